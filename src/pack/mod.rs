@@ -1,0 +1,1 @@
+//! Particle generation (packings). Being written.
