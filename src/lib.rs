@@ -1,5 +1,19 @@
 //! dembond: a discrete element method engine for bonded-particle materials.
 //! (crate docs are completed as the modules land)
 
+pub mod bond;
+pub mod broadphase;
+pub mod contact;
+pub mod csr;
+pub mod effects;
+pub mod error;
+pub mod integrate;
+pub mod model;
 pub mod output;
 pub mod pack;
+pub mod plates;
+pub mod state;
+pub mod timestep;
+pub mod world;
+
+pub use error::{DembondError, Problem, Result, check_non_negative, check_positive, check_range};

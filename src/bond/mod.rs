@@ -1,0 +1,349 @@
+//! Bonds: the bond graph and its pass (model.md §3).
+//!
+//! Storage is dense (one entry per intact bond, arrays of particle indices, constant
+//! properties and evolving loads); the public lookups are keyed by rapier
+//! [`RigidBodyHandle`] pairs so a host application can ask which bonds a body has,
+//! whether a pair is bonded and which bonds broke.
+//!
+//! Included: the graph, formation by the MAXGAP rule ([`form`]), the per-step pass
+//! with failure detection, removal with a failure log. Not included: the law itself
+//! ([`parallel`]).
+
+pub mod form;
+pub mod parallel;
+
+pub use parallel::{BondLoad, BondProps, FailureMode};
+
+use crate::contact::PairForce;
+use crate::csr::Csr;
+use crate::state::Vec3;
+use rapier3d::prelude::RigidBodyHandle;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// How the bond radius R̄ is chosen from the particle radii (thesis Fig. 2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BondRadiusRule {
+    /// R̄ = λ min(R_A, R_B) (the default, PFC's).
+    Min,
+    /// R̄ = λ (R_A + R_B) / 2.
+    ArithmeticMean,
+    /// R̄ = λ 2 R_A R_B / (R_A + R_B).
+    HarmonicMean,
+    /// R̄ = λ × this radius (m).
+    User(f64),
+}
+
+impl BondRadiusRule {
+    /// R̄ for radii `a`, `b` and multiplier `lambda`.
+    pub fn radius(&self, a: f64, b: f64, lambda: f64) -> f64 {
+        lambda
+            * match *self {
+                BondRadiusRule::Min => a.min(b),
+                BondRadiusRule::ArithmeticMean => 0.5 * (a + b),
+                BondRadiusRule::HarmonicMean => 2.0 * a * b / (a + b),
+                BondRadiusRule::User(r) => r,
+            }
+    }
+}
+
+/// Parallel-bond parameters (LS-DYNA's *DEFINE_DE_BOND; thesis Table 13 as defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ParallelBond {
+    /// PBN, G_b (Pa): k̄n = G_b / (R_A + R_B). Thesis: 320 GPa.
+    pub modulus_pa: f64,
+    /// PBS, k̄s/k̄n. Thesis: 0.7.
+    pub stiffness_ratio: f64,
+    /// PBN_S, σ̄c (Pa). Thesis: 0.5 GPa.
+    pub tensile_strength_pa: f64,
+    /// PBS_S, τ̄c (Pa). Thesis: 0.25 GPa.
+    pub shear_strength_pa: f64,
+    /// SFA, λ: bond-radius multiplier. Thesis: 1.0.
+    pub radius_multiplier: f64,
+    /// Which radius λ multiplies.
+    pub radius_rule: BondRadiusRule,
+    /// MAXGAP, X̄ (m): pairs with gap ≤ X̄ at initialisation are bonded. Thesis: 0.01 mm.
+    pub max_gap_m: f64,
+}
+
+impl Default for ParallelBond {
+    fn default() -> Self {
+        ParallelBond {
+            modulus_pa: 320e9,
+            stiffness_ratio: 0.7,
+            tensile_strength_pa: 0.5e9,
+            shear_strength_pa: 0.25e9,
+            radius_multiplier: 1.0,
+            radius_rule: BondRadiusRule::Min,
+            max_gap_m: 1e-5,
+        }
+    }
+}
+
+impl ParallelBond {
+    /// Checks the parameters.
+    pub fn validate(&self, path: &str, errors: &mut Vec<crate::Problem>) {
+        crate::check_positive(errors, &format!("{path}.modulus_pa"), self.modulus_pa);
+        crate::check_non_negative(
+            errors,
+            &format!("{path}.stiffness_ratio"),
+            self.stiffness_ratio,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.tensile_strength_pa"),
+            self.tensile_strength_pa,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.shear_strength_pa"),
+            self.shear_strength_pa,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.radius_multiplier"),
+            self.radius_multiplier,
+        );
+        crate::check_non_negative(errors, &format!("{path}.max_gap_m"), self.max_gap_m);
+        if let BondRadiusRule::User(r) = self.radius_rule {
+            crate::check_positive(errors, &format!("{path}.radius_rule.User"), r);
+        }
+    }
+
+    /// Bond properties for particles of radii `ra`, `rb` at centre distance `d0`.
+    pub fn props(&self, ra: f64, rb: f64, d0: f64) -> BondProps {
+        BondProps::new(
+            self.modulus_pa,
+            self.stiffness_ratio,
+            self.radius_rule.radius(ra, rb, self.radius_multiplier),
+            ra + rb,
+            d0,
+            self.tensile_strength_pa,
+            self.shear_strength_pa,
+        )
+    }
+}
+
+/// A bond failure, as recorded.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BondFailure {
+    /// Step at which it failed.
+    pub step: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Contact point at failure (m).
+    pub position: [f64; 3],
+    /// Tensile or shear.
+    pub mode: FailureMode,
+    /// σ_max at failure (Pa).
+    pub sigma_max_pa: f64,
+    /// τ_max at failure (Pa).
+    pub tau_max_pa: f64,
+    /// The two particles (indices).
+    pub particles: [u32; 2],
+}
+
+/// The bond graph: dense storage of intact bonds and the failure log.
+#[derive(Clone, Debug, Default)]
+pub struct BondGraph {
+    /// Particle index pairs (a < b).
+    pub pairs: Vec<[u32; 2]>,
+    /// Constant properties per bond.
+    pub props: Vec<BondProps>,
+    /// Evolving load per bond.
+    pub loads: Vec<BondLoad>,
+    /// Result of the last pass per bond.
+    pub out: Vec<PairForce>,
+    /// Failure found by the last pass (mode, σ, τ, point), per bond.
+    pending: Vec<Option<(FailureMode, f64, f64, Vec3)>>,
+    /// Gather lists.
+    pub csr: Csr,
+    /// Bonds that broke, in order.
+    pub broken: Vec<BondFailure>,
+    /// Handle of each particle (for the public, handle-keyed API).
+    pub handles: Vec<RigidBodyHandle>,
+    index_of_handle: HashMap<RigidBodyHandle, u32>,
+    n_particles: usize,
+}
+
+impl BondGraph {
+    /// An empty graph for `handles.len()` particles.
+    pub fn new(handles: Vec<RigidBodyHandle>) -> Self {
+        let index_of_handle = handles
+            .iter()
+            .enumerate()
+            .map(|(k, h)| (*h, k as u32))
+            .collect();
+        BondGraph {
+            n_particles: handles.len(),
+            handles,
+            index_of_handle,
+            ..Default::default()
+        }
+    }
+
+    /// Number of intact bonds.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// Whether there is no intact bond.
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+
+    /// Adds bonds (pairs sorted a < b, with their properties) and rebuilds the lists.
+    pub fn add(&mut self, bonds: Vec<([u32; 2], BondProps)>) {
+        for (p, props) in bonds {
+            self.pairs.push(p);
+            self.props.push(props);
+            self.loads.push(BondLoad::default());
+        }
+        self.rebuild();
+    }
+
+    fn rebuild(&mut self) {
+        self.out = vec![PairForce::default(); self.pairs.len()];
+        self.pending = vec![None; self.pairs.len()];
+        self.csr = Csr::build(
+            self.n_particles,
+            self.pairs.iter().map(|p| (p[0], Some(p[1]))),
+        );
+    }
+
+    /// The bonds of the body `h`: the other body's handle and the bond index.
+    pub fn bonds_of(&self, h: RigidBodyHandle) -> Vec<(RigidBodyHandle, usize)> {
+        let Some(&k) = self.index_of_handle.get(&h) else {
+            return Vec::new();
+        };
+        self.csr
+            .of(k as usize)
+            .iter()
+            .map(|e| {
+                let b = (e >> 1) as usize;
+                let p = self.pairs[b];
+                let other = if e & 1 == 0 { p[1] } else { p[0] };
+                (self.handles[other as usize], b)
+            })
+            .collect()
+    }
+
+    /// Whether bodies `a` and `b` are bonded (intact bond).
+    pub fn is_bonded(&self, a: RigidBodyHandle, b: RigidBodyHandle) -> bool {
+        self.bonds_of(a).iter().any(|(o, _)| *o == b)
+    }
+
+    /// The failures, with the handles of both bodies.
+    pub fn broken_with_handles(&self) -> Vec<(RigidBodyHandle, RigidBodyHandle, BondFailure)> {
+        self.broken
+            .iter()
+            .map(|f| {
+                (
+                    self.handles[f.particles[0] as usize],
+                    self.handles[f.particles[1] as usize],
+                    *f,
+                )
+            })
+            .collect()
+    }
+
+    /// Number of failures of each mode: (tension, shear).
+    pub fn broken_counts(&self) -> (usize, usize) {
+        let t = self
+            .broken
+            .iter()
+            .filter(|f| f.mode == FailureMode::Tension)
+            .count();
+        (t, self.broken.len() - t)
+    }
+
+    /// The bond pass: updates every bond, records failures (a failing bond applies
+    /// no force from this step on). Returns the number of bonds processed.
+    pub fn pass(
+        &mut self,
+        position: &[Vec3],
+        velocity: &[Vec3],
+        angular_velocity: &[Vec3],
+        radius: &[f64],
+        dt: f64,
+    ) -> u64 {
+        let pairs = &self.pairs;
+        let props = &self.props;
+        self.out
+            .par_iter_mut()
+            .zip(self.loads.par_iter_mut())
+            .zip(self.pending.par_iter_mut())
+            .enumerate()
+            .with_min_len(512)
+            .for_each(|(b, ((o, load), pend))| {
+                let [i, j] = pairs[b];
+                let (i, j) = (i as usize, j as usize);
+                let ends = parallel::BondEnds {
+                    x: [position[i], position[j]],
+                    v: [velocity[i], velocity[j]],
+                    w: [angular_velocity[i], angular_velocity[j]],
+                    r: [radius[i], radius[j]],
+                };
+                let p = &props[b];
+                let u = parallel::update(p, load, &ends, dt);
+                match parallel::failure(p, u.sigma, u.tau) {
+                    None => {
+                        *o = u.out;
+                        *pend = None;
+                    }
+                    Some(mode) => {
+                        *o = PairForce::default();
+                        *pend = Some((mode, u.sigma, u.tau, u.point));
+                    }
+                }
+            });
+        self.pairs.len() as u64
+    }
+
+    /// Whether the last pass found failures.
+    pub fn has_pending_failures(&self) -> bool {
+        self.pending.iter().any(|p| p.is_some())
+    }
+
+    /// Removes the bonds that failed in the last pass, logging them. Returns how many.
+    pub fn remove_failed(&mut self, step: u64, time_s: f64) -> usize {
+        if !self.has_pending_failures() {
+            return 0;
+        }
+        let mut keep = 0;
+        let mut removed = 0;
+        for b in 0..self.pairs.len() {
+            if let Some((mode, sigma, tau, point)) = self.pending[b] {
+                self.broken.push(BondFailure {
+                    step,
+                    time_s,
+                    position: [point.x, point.y, point.z],
+                    mode,
+                    sigma_max_pa: sigma,
+                    tau_max_pa: tau,
+                    particles: self.pairs[b],
+                });
+                removed += 1;
+            } else {
+                self.pairs[keep] = self.pairs[b];
+                self.props[keep] = self.props[b];
+                self.loads[keep] = self.loads[b];
+                keep += 1;
+            }
+        }
+        self.pairs.truncate(keep);
+        self.props.truncate(keep);
+        self.loads.truncate(keep);
+        self.rebuild();
+        removed
+    }
+
+    /// Number of intact bonds of each particle.
+    pub fn coordination(&self) -> Vec<u32> {
+        (0..self.n_particles)
+            .map(|k| self.csr.of(k).len() as u32)
+            .collect()
+    }
+}
