@@ -127,7 +127,14 @@ pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
         .map(|(k, (((x, v), w), q))| {
             let im = inv_mass[k];
             if im == 0.0 {
-                return 0.0;
+                // A fixed particle keeps its prescribed velocities.
+                *x += *v * dt;
+                if ROTATION {
+                    let half = *w * (0.5 * dt);
+                    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+                    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+                }
+                return (*x - reference[k]).norm_squared();
             }
             let mut f = force[k];
             if VISCOUS {

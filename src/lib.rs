@@ -7,6 +7,7 @@ pub mod contact;
 pub mod csr;
 pub mod effects;
 pub mod error;
+pub mod experiments;
 pub mod integrate;
 pub mod model;
 pub mod output;

@@ -88,7 +88,8 @@ pub struct Model {
     pub radius: Vec<f64>,
     /// Mass m = ρ 4/3 π R³ (kg).
     pub mass: Vec<f64>,
-    /// 1/m (1/kg); 0 for a fixed particle, which then never moves.
+    /// 1/m (1/kg); 0 for a fixed particle, which then keeps its prescribed velocity
+    /// and angular velocity whatever the forces.
     pub inv_mass: Vec<f64>,
     /// Rotational inertia of a solid sphere, 2/5 m R² (kg·m²).
     pub inertia: Vec<f64>,

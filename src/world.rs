@@ -65,7 +65,8 @@ pub struct ParticleSpec {
     pub velocity: Vec3,
     /// Initial angular velocity (rad/s).
     pub angular_velocity: Vec3,
-    /// Fixed in place.
+    /// Kinematic: keeps its given velocity and angular velocity whatever the forces
+    /// (a fixed particle when both are zero).
     pub fixed: bool,
 }
 

@@ -1,0 +1,84 @@
+//! Cost of one step of a bonded FCC block (about 10k and 50k particles) at 1 and 2
+//! threads, split into pair rebuild, bonds, contacts, gather + integration.
+//!
+//! `cargo bench --bench step` (set `DEMBOND_BENCH_SIZES=10000,50000,160000` to change
+//! the sizes and `DEMBOND_BENCH_STEPS` the steps timed).
+
+use dembond::bond::ParallelBond;
+use dembond::contact::ContactLaw;
+use dembond::effects::Effects;
+use dembond::experiments::specimens::{SplitMix64, fcc_block};
+use dembond::model::Material;
+use dembond::state::Vec3;
+use dembond::world::{ParticleSpec, World, WorldBuilder};
+use std::time::Instant;
+
+fn block(n_target: usize) -> World {
+    let r = 0.5e-3;
+    let cells = ((n_target as f64 / 4.0).cbrt()).round() as usize;
+    let mut b = WorldBuilder::new();
+    let m = b.material(Material::THESIS_CONCRETE);
+    let mut rng = SplitMix64(1);
+    for x in fcc_block(cells, cells, cells, r) {
+        let mut p = ParticleSpec::new(x, r, m);
+        p.velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-3;
+        b.particle(p);
+    }
+    b.bond = Some(ParallelBond::default());
+    b.law = ContactLaw::default();
+    b.effects = Effects {
+        local_damping: Some(0.2),
+        rolling_resistance: true,
+        plates: false,
+        ..Effects::default()
+    };
+    b.build().unwrap()
+}
+
+fn main() {
+    let sizes: Vec<usize> = std::env::var("DEMBOND_BENCH_SIZES")
+        .ok()
+        .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![10_000, 50_000]);
+    let steps: u64 = std::env::var("DEMBOND_BENCH_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
+    println!(
+        "| particles | bonds | threads | ns/particle-step | ns/bond-step (bond pass) | ns/bond-step/core | rebuild % | bonds % | contacts % | integrate % |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for &n in &sizes {
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut w = block(n);
+                w.run(20).unwrap();
+                w.timers = Default::default();
+                let t0 = Instant::now();
+                w.run(steps).unwrap();
+                let wall = t0.elapsed().as_secs_f64();
+                let t = w.timers;
+                let total = wall;
+                let per_particle = wall / (steps as f64 * w.len() as f64) * 1e9;
+                let bond_pass = t.bonds.as_secs_f64() / (steps as f64 * w.bonds.len() as f64) * 1e9;
+                println!(
+                    "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                    w.len(),
+                    w.bonds.len(),
+                    threads,
+                    per_particle,
+                    bond_pass,
+                    bond_pass * threads as f64,
+                    100.0 * t.pairs.as_secs_f64() / total,
+                    100.0 * t.bonds.as_secs_f64() / total,
+                    100.0 * t.contacts.as_secs_f64() / total,
+                    100.0 * t.integrate.as_secs_f64() / total,
+                );
+            });
+        }
+    }
+}

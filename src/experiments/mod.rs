@@ -1,0 +1,3 @@
+//! Lab tests as protocols over a [`crate::world::World`], and simple specimens.
+
+pub mod specimens;
