@@ -24,5 +24,7 @@
 //! checkpoint contents (only their atomic write).
 
 pub mod atomic;
+pub mod csv;
 
 pub use atomic::{AtomicFile, write_atomic};
+pub use csv::CsvLog;
