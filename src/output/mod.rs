@@ -25,6 +25,8 @@
 
 pub mod atomic;
 pub mod csv;
+pub mod summary;
 
 pub use atomic::{AtomicFile, write_atomic};
 pub use csv::CsvLog;
+pub use summary::write_json;
