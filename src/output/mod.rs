@@ -26,6 +26,7 @@
 pub mod atomic;
 pub mod csv;
 pub mod summary;
+pub mod vtk;
 
 pub use atomic::{AtomicFile, write_atomic};
 pub use csv::CsvLog;
