@@ -25,6 +25,7 @@
 
 pub mod atomic;
 pub mod csv;
+pub mod plot;
 pub mod summary;
 pub mod vtk;
 
