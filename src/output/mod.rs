@@ -26,6 +26,7 @@
 pub mod atomic;
 pub mod csv;
 pub mod plot;
+mod raster;
 pub mod summary;
 pub mod vtk;
 

@@ -37,19 +37,19 @@
 //! what is plotted beyond [`pareto_front`].
 
 use std::io;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::Shift;
-use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
-use plotters::coord::types::RangedCoordf64;
+use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, ValueFormatter};
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
 use super::atomic::write_atomic;
 
 /// DejaVu Sans, shipped in `assets/fonts/` (see `LICENSE-DejaVu.txt` there).
-static FONT_REGULAR: &[u8] = include_bytes!(concat!(
+pub(crate) static FONT_REGULAR: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/assets/fonts/DejaVuSans.ttf"
 ));
@@ -371,24 +371,8 @@ impl LineChart {
         let yr = self
             .y_range
             .unwrap_or_else(|| self.data_range(1, self.y_log));
-        match (self.x_log, self.y_log) {
-            (false, false) => self.draw_axes(root, xr.0..xr.1, yr.0..yr.1),
-            (true, false) => self.draw_axes(root, (xr.0..xr.1).log_scale(), yr.0..yr.1),
-            (false, true) => self.draw_axes(root, xr.0..xr.1, (yr.0..yr.1).log_scale()),
-            (true, true) => {
-                self.draw_axes(root, (xr.0..xr.1).log_scale(), (yr.0..yr.1).log_scale())
-            }
-        }
-    }
-
-    fn draw_axes<DB, X, Y>(&self, root: &DrawingArea<DB, Shift>, xs: X, ys: Y) -> io::Result<()>
-    where
-        DB: DrawingBackend,
-        X: AsRangedCoord<Value = f64>,
-        Y: AsRangedCoord<Value = f64>,
-        X::CoordDescType: ValueFormatter<f64>,
-        Y::CoordDescType: ValueFormatter<f64>,
-    {
+        let xs = Axis::new(xr.0, xr.1, self.x_log);
+        let ys = Axis::new(yr.0, yr.1, self.y_log);
         root.fill(&WHITE).map_err(plot_err)?;
         let mut chart = ChartBuilder::on(root)
             .caption(&self.title, ("sans-serif", TITLE_PX))
@@ -397,22 +381,16 @@ impl LineChart {
             .y_label_area_size(Y_LABEL_AREA_PX)
             .build_cartesian_2d(xs, ys)
             .map_err(plot_err)?;
-        let xfmt = |v: &f64| fmt_tick(*v);
-        let yfmt = |v: &f64| fmt_tick(*v);
-        let mut mesh = chart.configure_mesh();
-        mesh.x_desc(&self.x_label)
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
             .y_desc(&self.y_label)
             .label_style(("sans-serif", LABEL_PX))
             .axis_desc_style(("sans-serif", DESC_PX))
             .light_line_style(RGBColor(235, 235, 235))
-            .bold_line_style(RGBColor(205, 205, 205));
-        if self.x_log {
-            mesh.x_label_formatter(&xfmt);
-        }
-        if self.y_log {
-            mesh.y_label_formatter(&yfmt);
-        }
-        mesh.draw().map_err(plot_err)?;
+            .bold_line_style(RGBColor(205, 205, 205))
+            .draw()
+            .map_err(plot_err)?;
 
         let mut next = 0;
         for s in &self.series {
@@ -501,6 +479,179 @@ pub fn pareto_front(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
         }
     }
     front
+}
+
+/// One axis: a linear or logarithmic map from values to pixels, with its own ticks
+/// and tick labels (plotters' defaults print `300.0` and crowd log axes).
+#[derive(Debug, Clone, PartialEq)]
+struct Axis {
+    lo: f64,
+    hi: f64,
+    log: bool,
+    ticks: Ticks,
+    prefix: &'static str,
+}
+
+impl Axis {
+    fn new(lo: f64, hi: f64, log: bool) -> Self {
+        let log = log && lo > 0.0 && hi > 0.0;
+        Self {
+            lo,
+            hi,
+            log,
+            ticks: Ticks::new(lo, hi, log),
+            prefix: "",
+        }
+    }
+    /// Text put before every tick label (a space keeps a minus sign clear of a tick).
+    fn label_prefix(mut self, p: &'static str) -> Self {
+        self.prefix = p;
+        self
+    }
+    fn fraction(&self, v: f64) -> f64 {
+        if self.log {
+            (v.ln() - self.lo.ln()) / (self.hi.ln() - self.lo.ln())
+        } else {
+            (v - self.lo) / (self.hi - self.lo)
+        }
+    }
+}
+
+impl Ranged for Axis {
+    type FormatOption = NoDefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, v: &f64, limit: (i32, i32)) -> i32 {
+        let t = self.fraction(*v);
+        let px = limit.0 as f64 + (limit.1 - limit.0) as f64 * t;
+        if px.is_nan() {
+            limit.0
+        } else {
+            px.round() as i32
+        }
+    }
+    fn key_points<H: KeyPointHint>(&self, hint: H) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.ticks.light.clone()
+        } else {
+            self.ticks.bold.clone()
+        }
+    }
+    fn range(&self) -> Range<f64> {
+        self.lo..self.hi
+    }
+}
+
+impl ValueFormatter<f64> for Axis {
+    fn format_ext(&self, v: &f64) -> String {
+        format!("{}{}", self.prefix, self.ticks.label(*v))
+    }
+}
+
+/// Tick positions (bold: labelled, light: grid only) and how to label them.
+#[derive(Debug, Clone, PartialEq)]
+struct Ticks {
+    bold: Vec<f64>,
+    light: Vec<f64>,
+    /// Spacing of the bold ticks on a linear axis; `None` on a log axis.
+    step: Option<f64>,
+    /// Largest magnitude on the axis.
+    amax: f64,
+}
+
+impl Ticks {
+    fn new(lo: f64, hi: f64, log: bool) -> Self {
+        let (lo, hi) = (lo.min(hi), lo.max(hi));
+        let amax = lo.abs().max(hi.abs());
+        if log && lo > 0.0 {
+            return Self::log(lo, hi, amax);
+        }
+        let span = hi - lo;
+        let raw = span / 7.0;
+        let mag = 10f64.powf(raw.log10().floor());
+        let m = raw / mag;
+        let (unit, minor) = if m < 1.5 {
+            (1.0, 5.0)
+        } else if m < 3.5 {
+            (2.0, 4.0)
+        } else if m < 7.5 {
+            (5.0, 5.0)
+        } else {
+            (10.0, 5.0)
+        };
+        let step = unit * mag;
+        let multiples = |d: f64| -> Vec<f64> {
+            let (k0, k1) = ((lo / d).ceil() as i64, (hi / d).floor() as i64);
+            (k0..=k1)
+                .map(|k| {
+                    let v = k as f64 * d;
+                    if v.abs() < d * 1e-9 { 0.0 } else { v }
+                })
+                .collect()
+        };
+        Self {
+            bold: multiples(step),
+            light: multiples(step / minor),
+            step: Some(step),
+            amax,
+        }
+    }
+
+    fn log(lo: f64, hi: f64, amax: f64) -> Self {
+        let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        let within = |v: &f64| *v >= lo * (1.0 - 1e-12) && *v <= hi * (1.0 + 1e-12);
+        // Decades only on a wide axis (every n-th past ten), 1-2-5 on a narrow one,
+        // every integer mantissa within a single decade.
+        let span = (hi / lo).log10();
+        let every = ((k1 - k0) / 10).max(1);
+        let mants: &[f64] = if span < 1.0 {
+            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]
+        } else if span < 2.5 {
+            &[1.0, 2.0, 5.0]
+        } else {
+            &[1.0]
+        };
+        let bold = (k0..=k1)
+            .filter(|k| span < 2.5 || k.rem_euclid(every) == 0)
+            .flat_map(|k| mants.iter().map(move |m| m * 10f64.powi(k)))
+            .filter(within)
+            .collect();
+        let light = (k0..=k1)
+            .flat_map(|k| (1..10).map(move |m| m as f64 * 10f64.powi(k)))
+            .filter(within)
+            .collect();
+        Self {
+            bold,
+            light,
+            step: None,
+            amax,
+        }
+    }
+
+    fn label(&self, v: f64) -> String {
+        let Some(step) = self.step else {
+            return fmt_tick(v);
+        };
+        if v == 0.0 {
+            return "0".into();
+        }
+        let step_exp = step.log10().floor() as i32;
+        if self.amax >= 1e5 || self.amax < 1e-3 {
+            let e = self.amax.log10().floor() as i32;
+            let digits = (e - step_exp).max(0) as usize;
+            let s = format!("{v:.digits$e}");
+            let (m, e) = s.split_once('e').expect("exponent form");
+            let m = if m.contains('.') {
+                m.trim_end_matches('0').trim_end_matches('.')
+            } else {
+                m
+            };
+            format!("{m}e{e}")
+        } else {
+            let decimals = (-step_exp).max(0) as usize;
+            format!("{v:.decimals$}")
+        }
+    }
 }
 
 /// Tick text: plain decimals for 1e-3 ≤ |v| < 1e5, else `1e-4`, `2.5e6`.
@@ -621,13 +772,14 @@ impl SectionPicture {
             .map_err(plot_err)?;
 
         // Colour bar: a column of 256 rectangles with value ticks on its right.
+        let bar_axis = Axis::new(lo, hi, false).label_prefix(" ");
         let mut cb = ChartBuilder::on(&bar)
             .margin_top(MARGIN_PX)
             .margin_bottom(MARGIN_PX + X_LABEL_AREA_PX)
             .margin_left(10)
             .margin_right(MARGIN_PX)
             .right_y_label_area_size(COLORBAR_PX - 60)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .build_cartesian_2d(0.0..1.0, bar_axis)
             .map_err(plot_err)?;
         let n = 256;
         cb.draw_series((0..n).map(|i| {
@@ -645,12 +797,9 @@ impl SectionPicture {
             ShapeStyle::from(BLACK).stroke_width(1),
         )))
         .map_err(plot_err)?;
-        let fmt = |v: &f64| fmt_tick(*v);
         cb.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
-            .y_labels(9)
-            .y_label_formatter(&fmt)
             .y_desc(&self.colorbar_label)
             .label_style(("sans-serif", LABEL_PX))
             .axis_desc_style(("sans-serif", DESC_PX))
@@ -795,7 +944,7 @@ impl BondPicture {
     }
 }
 
-type PlaneChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type PlaneChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<Axis, Axis>>;
 
 /// A chart over `area` whose two axes have the same scale and that holds every disc
 /// (with its radius) and every extra point; returns it with its pixels per unit.
@@ -850,7 +999,10 @@ fn plane_chart<'a, DB: DrawingBackend>(
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
     let (hx, hy) = (pw / ppu / 2.0, ph / ppu / 2.0);
     let mut chart = builder()
-        .build_cartesian_2d(cx - hx..cx + hx, cy - hy..cy + hy)
+        .build_cartesian_2d(
+            Axis::new(cx - hx, cx + hx, false),
+            Axis::new(cy - hy, cy + hy, false),
+        )
         .map_err(plot_err)?;
     chart
         .configure_mesh()
@@ -894,7 +1046,8 @@ fn png_bytes<F: Figure>(fig: &F) -> io::Result<Vec<u8>> {
     let (w, h) = fig.size();
     let mut rgb = vec![255u8; w as usize * h as usize * 3];
     {
-        let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+        let root = super::raster::TextBitmap(BitMapBackend::with_buffer(&mut rgb, (w, h)))
+            .into_drawing_area();
         fig.draw(&root)?;
     }
     let mut out = Vec::new();
@@ -1001,6 +1154,26 @@ mod tests {
             Colormap::Diverging.color((0.0 - lo) / (hi - lo)),
             Rgb(247, 247, 247)
         );
+    }
+
+    #[test]
+    fn ticks_are_round_and_labelled_to_their_step() {
+        let t = Ticks::new(-0.03, 3.7, false);
+        assert_eq!(t.step, Some(0.5));
+        assert_eq!(t.bold.first(), Some(&0.0));
+        assert_eq!(t.label(1.5), "1.5");
+        assert_eq!(t.label(3.0), "3.0");
+        let t = Ticks::new(-105.0, 105.0, false);
+        assert_eq!(t.label(-100.0), "-100");
+        let t = Ticks::new(0.0, 4.0e7, false);
+        assert_eq!(t.label(1.0e7), "1e7");
+        let t = Ticks::new(0.0, 2.5e-4, false);
+        assert_eq!(t.label(5.0e-5), "5e-5");
+        let t = Ticks::new(0.0075, 0.55, true);
+        assert_eq!(t.bold, vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.5]);
+        assert!(t.light.contains(&0.5));
+        let t = Ticks::new(1.0, 3000.0, true);
+        assert_eq!(t.bold, vec![1.0, 10.0, 100.0, 1000.0]);
     }
 
     #[test]
