@@ -53,6 +53,7 @@ fn csv_log_survives_sigkill() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("log.csv");
     for round in 0..3 {
+        let _ = fs::remove_file(&path); // so the size polled below is this round's
         let mut child = Command::new(std::env::current_exe().unwrap())
             .args(["--ignored", "--exact", "csv_child_writer", "--nocapture"])
             .env("DEMBOND_CSV_CHILD", &path)
@@ -73,13 +74,34 @@ fn csv_log_survives_sigkill() {
         let status = child.wait().unwrap();
         assert!(!status.success(), "the child was killed, not finished");
 
-        let bytes = fs::read(&path).unwrap();
-        assert_eq!(bytes.last(), Some(&b'\n'), "file ends at a complete record");
         let (header, records) = read_records(&path).unwrap();
         assert_eq!(header, HEADER);
         assert!(records.len() > 100, "only {} records", records.len());
-        assert_eq!(records.len() % 7, 0, "whole batches only");
         check_consecutive(&records);
+        let text = fs::read_to_string(&path).unwrap();
+        if text.ends_with('\n') {
+            assert_eq!(records.len() % 7, 0, "whole batches only");
+        } else {
+            // A kill inside the write system call of a batch that crosses a page
+            // boundary can cut that one write short (Linux checks for a fatal signal
+            // between pages; seen about once in 100 kills here). What is there must
+            // then be the start of that batch, and reopening cuts the torn line off.
+            let batch_start = records.len() / 7 * 7;
+            let at = text
+                .match_indices('\n')
+                .nth(batch_start)
+                .map_or(0, |(i, _)| i + 1);
+            let batch: String = (batch_start as u64..batch_start as u64 + 7)
+                .map(|i| {
+                    let r = record(i);
+                    format!("{},{},{},{}\n", r[0], r[1], r[2], r[3])
+                })
+                .collect();
+            assert!(batch.starts_with(&text[at..]), "torn tail is not ours");
+            let log = CsvLog::reopen_complete(&path, &HEADER).unwrap();
+            assert_eq!(log.records(), records.len() as u64);
+        }
+        assert!(fs::read_to_string(&path).unwrap().ends_with('\n'));
     }
 
     // Resume from a "checkpoint" at 100 records.

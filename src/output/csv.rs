@@ -9,11 +9,15 @@
 //! `File` opened in append mode with one `write_all` per batch (batch size
 //! configurable, default 1 = every record goes straight to the kernel). So a
 //! `SIGKILL` at any moment leaves the file ending at a complete record: the records
-//! of the unflushed batch are lost, no half line is written by us. (The one case the
-//! kernel does not rule out is a kill *inside* a large `write` system call, which can
-//! leave a short tail; [`CsvLog::reopen_complete`] and
-//! [`CsvLog::reopen_truncated`] cut such a tail off, and [`read_records`] ignores
-//! it.) A power cut can lose what was not yet synced; [`CsvLog::sync`] forces it.
+//! of the unflushed batch are lost, no half line is written by us. One case the
+//! kernel does not rule out: a kill *inside* the `write` system call of a batch that
+//! crosses a page boundary can cut that write short (Linux checks for a fatal signal
+//! between pages; the test suite sees it about once in a hundred kills of a writer that
+//! does nothing but write). The file then ends with a torn line: [`read_records`]
+//! ignores an unterminated last line, and [`CsvLog::reopen_complete`] /
+//! [`CsvLog::reopen_truncated`] cut it off, so readers of a live or killed log must
+//! treat a last line without `\n` as absent. A power cut can lose what was not yet
+//! synced; [`CsvLog::sync`] forces it.
 //!
 //! Resuming a run from a checkpoint taken after `n` records:
 //! `CsvLog::reopen_truncated(path, header, n)` cuts the file back to exactly the
@@ -88,19 +92,16 @@ pub struct CsvLog {
 }
 
 impl CsvLog {
-    /// Creates (or truncates) `path` and writes the header line.
+    /// Creates (or replaces) `path` holding the header line. The header is written
+    /// atomically: the path holds either its old content or the header, never an
+    /// empty or half-written header.
     pub fn create(path: impl AsRef<Path>, header: &[&str]) -> io::Result<Self> {
         let path = path.as_ref().to_path_buf();
         check_header(header)?;
-        let mut file = OpenOptions::new()
-            .create(true)
-            .write(true)
-            .truncate(true)
-            .open(&path)?;
+        // The header lands atomically, so the file never exists without it.
         let mut line = String::new();
         push_header(&mut line, header);
-        file.write_all(line.as_bytes())?;
-        crate::output::atomic::sync_dir(crate::output::atomic::parent_dir(&path));
+        crate::output::atomic::write_atomic(&path, line.as_bytes())?;
         let file = OpenOptions::new().append(true).open(&path)?;
         Ok(Self::from_parts(file, path, header.len(), 0))
     }
