@@ -684,7 +684,8 @@ impl World {
         self.state.step += 1;
         self.state.time_s += dt;
         if self.effects.bonds {
-            self.bonds.remove_failed(self.state.step, self.state.time_s);
+            self.bonds
+                .remove_failed(self.state.step, self.state.time_s, &self.state.position, &self.model.radius);
         }
         let t4 = Instant::now();
         self.timers.bonds += t1 - t0;

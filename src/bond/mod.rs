@@ -156,8 +156,8 @@ pub struct BondGraph {
     pub loads: Vec<BondLoad>,
     /// Result of the last pass per bond.
     pub out: Vec<PairForce>,
-    /// Failure found by the last pass (mode, σ, τ, point), per bond.
-    pending: Vec<Option<(FailureMode, f64, f64, Vec3)>>,
+    /// Bonds that failed in the last pass (indices, ascending).
+    failed: Vec<u32>,
     /// Gather lists.
     pub csr: Csr,
     /// Bonds that broke, in order.
@@ -206,7 +206,7 @@ impl BondGraph {
 
     fn rebuild(&mut self) {
         self.out = vec![PairForce::default(); self.pairs.len()];
-        self.pending = vec![None; self.pairs.len()];
+        self.failed.clear();
         self.csr = Csr::build(
             self.n_particles,
             self.pairs.iter().map(|p| (p[0], Some(p[1]))),
@@ -271,13 +271,15 @@ impl BondGraph {
     ) -> u64 {
         let pairs = &self.pairs;
         let props = &self.props;
-        self.out
+        // Failing bonds are collected in index order (rayon's collect keeps it), so
+        // the failure log is the same whatever the thread count.
+        self.failed = self
+            .out
             .par_iter_mut()
             .zip(self.loads.par_iter_mut())
-            .zip(self.pending.par_iter_mut())
             .enumerate()
             .with_min_len(512)
-            .for_each(|(b, ((o, load), pend))| {
+            .filter_map(|(b, (o, load))| {
                 let [i, j] = pairs[b];
                 let (i, j) = (i as usize, j as usize);
                 let ends = parallel::BondEnds {
@@ -288,56 +290,68 @@ impl BondGraph {
                 };
                 let p = &props[b];
                 let u = parallel::update(p, load, &ends, dt);
-                match parallel::failure(p, u.sigma, u.tau) {
-                    None => {
-                        *o = u.out;
-                        *pend = None;
-                    }
-                    Some(mode) => {
-                        *o = PairForce::default();
-                        *pend = Some((mode, u.sigma, u.tau, u.point));
-                    }
+                if u.failing {
+                    *o = PairForce::default();
+                    Some(b as u32)
+                } else {
+                    *o = u.out;
+                    None
                 }
-            });
+            })
+            .collect();
         self.pairs.len() as u64
     }
 
     /// Whether the last pass found failures.
     pub fn has_pending_failures(&self) -> bool {
-        self.pending.iter().any(|p| p.is_some())
+        !self.failed.is_empty()
     }
 
-    /// Removes the bonds that failed in the last pass, logging them. Returns how many.
-    pub fn remove_failed(&mut self, step: u64, time_s: f64) -> usize {
-        if !self.has_pending_failures() {
+    /// Removes the bonds that failed in the last pass, logging them with their mode
+    /// and stresses (from the load at failure) and the contact point. Returns how many.
+    pub fn remove_failed(&mut self, step: u64, time_s: f64, position: &[Vec3], radius: &[f64]) -> usize {
+        if self.failed.is_empty() {
             return 0;
         }
+        let failed = std::mem::take(&mut self.failed);
+        for &b in &failed {
+            let b = b as usize;
+            let p = &self.props[b];
+            let (sigma, tau) = parallel::bond_stresses(p, &self.loads[b]);
+            let mode = parallel::failure(p, sigma, tau).unwrap_or(FailureMode::Tension);
+            let [i, j] = self.pairs[b];
+            let (xi, xj) = (position[i as usize], position[j as usize]);
+            let n = (xj - xi).normalize();
+            let d = (xj - xi).norm();
+            let ri = radius[i as usize];
+            let point = xi + n * (ri + 0.5 * (d - ri - radius[j as usize]));
+            self.broken.push(BondFailure {
+                step,
+                time_s,
+                position: [point.x, point.y, point.z],
+                mode,
+                sigma_max_pa: sigma,
+                tau_max_pa: tau,
+                particles: self.pairs[b],
+            });
+        }
         let mut keep = 0;
-        let mut removed = 0;
+        let mut next = 0;
         for b in 0..self.pairs.len() {
-            if let Some((mode, sigma, tau, point)) = self.pending[b] {
-                self.broken.push(BondFailure {
-                    step,
-                    time_s,
-                    position: [point.x, point.y, point.z],
-                    mode,
-                    sigma_max_pa: sigma,
-                    tau_max_pa: tau,
-                    particles: self.pairs[b],
-                });
-                removed += 1;
-            } else {
-                self.pairs[keep] = self.pairs[b];
-                self.props[keep] = self.props[b];
-                self.loads[keep] = self.loads[b];
-                keep += 1;
+            if next < failed.len() && failed[next] as usize == b {
+                next += 1;
+                continue;
             }
+            self.pairs[keep] = self.pairs[b];
+            self.props[keep] = self.props[b];
+            self.loads[keep] = self.loads[b];
+            keep += 1;
         }
         self.pairs.truncate(keep);
         self.props.truncate(keep);
         self.loads.truncate(keep);
         self.rebuild();
-        removed
+        failed.len()
     }
 
     /// Number of intact bonds of each particle.

@@ -54,6 +54,9 @@ pub struct BondProps {
     pub tensile_strength: f64,
     /// Shear strength τ̄c (Pa).
     pub shear_strength: f64,
+    /// 1 / (A σ̄c) and R̄ / (I σ̄c), 1 / (A τ̄c), R̄ / (J τ̄c): the failure test as
+    /// products (1/Pa·N etc.), precomputed.
+    pub failure_scale: [f64; 4],
 }
 
 impl BondProps {
@@ -85,6 +88,12 @@ impl BondProps {
             rest_length,
             tensile_strength,
             shear_strength,
+            failure_scale: [
+                1.0 / (area * tensile_strength),
+                radius / (inertia * tensile_strength),
+                1.0 / (area * shear_strength),
+                radius / (polar * shear_strength),
+            ],
         }
     }
 }
@@ -145,12 +154,8 @@ pub struct BondEnds {
 pub struct BondUpdate {
     /// Force on B and torques on A and B.
     pub out: PairForce,
-    /// σ_max (Pa).
-    pub sigma: f64,
-    /// τ_max (Pa).
-    pub tau: f64,
-    /// Contact point (m).
-    pub point: Vec3,
+    /// Whether the bond fails under this load (eqs. 21–22).
+    pub failing: bool,
 }
 
 /// Advances one bond by `dt`: updates its load and returns the force and torques.
@@ -177,7 +182,10 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
     load.twist_moment -= p.ks_polar * dtheta_n;
     load.bend_moment = rotate_into_plane(load.bend_moment, &n, spin) - dtheta_s * p.kn_inertia;
 
-    let (sigma, tau) = bond_stresses(p, load);
+    // σ_max/σ̄c and τ_max/τ̄c with precomputed factors (no division per bond).
+    let fs = &p.failure_scale;
+    let failing = load.normal_force * fs[0] + load.bend_moment.norm() * fs[1] >= 1.0
+        || load.shear_force.norm() * fs[2] + load.twist_moment.abs() * fs[3] >= 1.0;
     let f_b = load.shear_force - n * load.normal_force;
     let m_b = n * load.twist_moment + load.bend_moment;
     let nxf = n.cross(&f_b);
@@ -187,8 +195,6 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
             torque_i: -nxf * ra - m_b,
             torque_j: -nxf * rb + m_b,
         },
-        sigma,
-        tau,
-        point: e.x[0] + n * ra,
+        failing,
     }
 }

@@ -1,3 +1,4 @@
 //! Lab tests as protocols over a [`crate::world::World`], and simple specimens.
 
+pub mod cylinder;
 pub mod specimens;

@@ -1,0 +1,465 @@
+//! Uniaxial compression of a concrete cylinder between two rigid plates
+//! (thesis chapters 5–6; model.md §5).
+//!
+//! The specimen (80 mm × 25 mm radius by default) is packed at the thesis's density
+//! for the particle radius, bonded by MAXGAP and squeezed between two steel plates
+//! 80 × 80 × 5 mm: the bottom plate is fixed, the top plate moves down at the loading
+//! rate. Stress is the top plate's reaction over the initial cross-section, strain
+//! the plate displacement over the initial height (eqs. 29–30); the lateral gauge of
+//! [`crate::measure`] gives the radial and volumetric strains and Poisson's ratio.
+//!
+//! Stop rule: once past the peak, the run stops when the stress has fallen below
+//! `stop_below_peak` × peak (default 0.7) — well into softening — or at `max_strain`.
+
+use crate::bond::ParallelBond;
+use crate::contact::{ContactLaw, HertzMindlin, PlateContact};
+use crate::effects::Effects;
+use crate::error::{DembondError, Result};
+use crate::measure::{LateralGauge, at_first_crossing, slope_through_origin};
+use crate::model::Material;
+use crate::plates::{Plate, PlateMotion};
+use crate::state::Vec3;
+use crate::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The thesis's packing density of the 80 × 25 mm cylinder against particle radius
+/// (Table 16): radius (m), solid fraction.
+pub const THESIS_DENSITY: [(f64, f64); 4] = [
+    (0.5e-3, 0.537),
+    (0.75e-3, 0.528),
+    (1.0e-3, 0.520),
+    (1.25e-3, 0.514),
+];
+
+/// The thesis's packing density for a radius, interpolated linearly in Table 16 and
+/// held constant outside it.
+pub fn thesis_density(radius_m: f64) -> f64 {
+    let t = &THESIS_DENSITY;
+    if radius_m <= t[0].0 {
+        return t[0].1;
+    }
+    for k in 1..t.len() {
+        if radius_m <= t[k].0 {
+            let f = (radius_m - t[k - 1].0) / (t[k].0 - t[k - 1].0);
+            return t[k - 1].1 + f * (t[k].1 - t[k - 1].1);
+        }
+    }
+    t[t.len() - 1].1
+}
+
+/// Everything that defines a compression test. SI units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CylinderTest {
+    /// Preset name this test came from (for reports).
+    pub preset: String,
+    /// Specimen radius (m). Thesis: 25 mm.
+    pub specimen_radius_m: f64,
+    /// Specimen height (m). Thesis: 80 mm.
+    pub specimen_height_m: f64,
+    /// Particle radius (m), mono-disperse. Thesis: 0.5–1.25 mm, reference 0.75 mm.
+    pub particle_radius_m: f64,
+    /// Packing solid fraction; `None`: the thesis's value for the radius (Table 16).
+    pub packing_density: Option<f64>,
+    /// Packing seed.
+    pub seed: u64,
+    /// Top plate speed (m/s). Thesis: 0.03 mm/ms = 0.03 m/s.
+    pub loading_rate_m_s: f64,
+    /// Particle material (Table 11).
+    pub particle: Material,
+    /// Plate material (§5.3, steel).
+    pub plate: Material,
+    /// Particle–particle contact law (Table 12 friction and rolling friction).
+    pub contact: ContactLaw,
+    /// Particle–plate friction and damping (FS 0.3, VDC 20 %).
+    pub plate_contact: PlateContact,
+    /// Bond parameters (Table 13).
+    pub bond: ParallelBond,
+    /// Local damping α (Table 13: 0.2).
+    pub local_damping: f64,
+    /// Fraction of the critical time step.
+    pub time_step_safety: f64,
+    /// Density scaling: particle masses × this factor (1 = none); raises the critical
+    /// step by √factor at the price of inertia effects.
+    pub density_scale: f64,
+    /// Verlet skin as a fraction of the particle radius.
+    pub skin_over_radius: f64,
+    /// Stop once past the peak when stress < this × peak.
+    pub stop_below_peak: f64,
+    /// Stop at this axial strain in any case.
+    pub max_strain: f64,
+    /// Axial strain between records.
+    pub record_strain: f64,
+    /// VTK frames to write over the run (0 = none).
+    pub vtk_frames: usize,
+}
+
+impl Default for CylinderTest {
+    fn default() -> Self {
+        Self::preset("default").expect("default preset")
+    }
+}
+
+/// Preset names.
+pub const PRESETS: [&str; 3] = ["default", "paper", "quick"];
+
+impl CylinderTest {
+    /// The thesis's test with particles of radius `r` (m) at loading rate `v` (m/s).
+    pub fn thesis(r: f64, v: f64) -> Self {
+        CylinderTest {
+            preset: "thesis".into(),
+            specimen_radius_m: 25e-3,
+            specimen_height_m: 80e-3,
+            particle_radius_m: r,
+            packing_density: None,
+            seed: 1,
+            loading_rate_m_s: v,
+            particle: Material::THESIS_CONCRETE,
+            plate: Material::STEEL,
+            contact: ContactLaw::HertzMindlin(HertzMindlin {
+                restitution: 0.5,
+                friction: 0.41,
+                rolling_friction: 0.001,
+                twisting_friction: 0.0,
+            }),
+            plate_contact: PlateContact {
+                friction: 0.3,
+                damping_ratio: 0.2,
+            },
+            bond: ParallelBond::default(),
+            local_damping: 0.2,
+            time_step_safety: crate::world::DEFAULT_SAFETY,
+            density_scale: 1.0,
+            skin_over_radius: 0.1,
+            stop_below_peak: 0.7,
+            max_strain: 0.01,
+            record_strain: 1e-5,
+            vtk_frames: 0,
+        }
+    }
+
+    /// A named preset: `paper` (radius 0.75 mm at 0.03 m/s, as the thesis),
+    /// `default` (radius 1.25 mm at 0.3 m/s: minutes on 2 cores), `quick` (a 30 × 10 mm
+    /// cylinder of 1 mm particles at 1 m/s, for tests).
+    pub fn preset(name: &str) -> Result<Self> {
+        let mut t = match name {
+            "paper" => Self::thesis(0.75e-3, 0.03),
+            "default" => Self::thesis(1.25e-3, 0.3),
+            "quick" => {
+                let mut t = Self::thesis(1.0e-3, 1.0);
+                t.specimen_radius_m = 10e-3;
+                t.specimen_height_m = 30e-3;
+                t.record_strain = 2e-5;
+                t
+            }
+            other => {
+                return Err(DembondError::Invalid(vec![crate::Problem::new(
+                    "preset",
+                    other,
+                    &format!("unknown preset; one of {PRESETS:?}"),
+                )]));
+            }
+        };
+        t.preset = name.to_string();
+        Ok(t)
+    }
+}
+
+/// One record of the stress–strain series.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Record {
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Axial strain ε = δ / L₀ (compression positive).
+    pub axial_strain: f64,
+    /// Stress σ = F_top / A₀ (Pa, compression positive).
+    pub stress_pa: f64,
+    /// Stress from the bottom plate's reaction (Pa).
+    pub stress_bottom_pa: f64,
+    /// Radial strain of the thesis's gauge (expansion positive).
+    pub radial_strain: f64,
+    /// Axial strain of the gauge's top and bottom particles.
+    pub gauge_axial_strain: f64,
+    /// Radial strain of the surface fit.
+    pub radial_strain_surface: f64,
+    /// Volumetric strain ε_h − 2 ε_r (compaction positive).
+    pub volumetric_strain: f64,
+    /// Bonds broken in tension so far.
+    pub broken_tension: usize,
+    /// Bonds broken in shear so far.
+    pub broken_shear: usize,
+    /// Kinetic energy (J).
+    pub kinetic_energy_j: f64,
+    /// Work done by the plates on the specimen (J).
+    pub plate_work_j: f64,
+}
+
+/// What a compression test found.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    /// Preset and parameters.
+    pub test: Option<CylinderTest>,
+    /// Particles.
+    pub particles: usize,
+    /// Bonds formed.
+    pub bonds: usize,
+    /// Packing solid fraction reached.
+    pub packing_density: f64,
+    /// Mean bonds per particle.
+    pub mean_bond_coordination: f64,
+    /// Peak stress (Pa).
+    pub peak_stress_pa: f64,
+    /// Axial strain at the peak.
+    pub strain_at_peak: f64,
+    /// Secant Young's modulus at 40 % of the peak (Pa).
+    pub young_modulus_pa: f64,
+    /// Poisson's ratio by the thesis's gauge (eqs. 31–34) at 40 % of the peak.
+    pub poisson_ratio: f64,
+    /// Poisson's ratio of the surface fit, slope of ε_r against ε_h up to 40 % of peak.
+    pub poisson_ratio_surface: f64,
+    /// Bonds broken in tension.
+    pub broken_bonds_tension: usize,
+    /// Bonds broken in shear.
+    pub broken_bonds_shear: usize,
+    /// Largest kinetic energy before the peak (J).
+    pub max_kinetic_energy_before_peak_j: f64,
+    /// Kinetic energy over plate work at the peak: ≪ 1 means quasi-static.
+    pub kinetic_over_work_at_peak: f64,
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Critical time step (s).
+    pub critical_dt_s: f64,
+    /// Steps run.
+    pub steps: u64,
+    /// Wall time of the packing (s).
+    pub packing_wall_s: f64,
+    /// Wall time of the loading (s).
+    pub wall_s: f64,
+    /// Particle-steps per second of the loading.
+    pub particle_steps_per_s: f64,
+    /// Why the run stopped.
+    pub stop_reason: String,
+}
+
+/// A specimen: sphere centres and radii (m), and the solid fraction.
+#[derive(Clone, Debug, Default)]
+pub struct Specimen {
+    /// Centres (m).
+    pub centers: Vec<[f64; 3]>,
+    /// Radii (m).
+    pub radii: Vec<f64>,
+    /// Solid fraction of the cylinder.
+    pub density: f64,
+    /// Wall time to make it (s).
+    pub wall_s: f64,
+}
+
+/// Builds the world of a test from a specimen: plates touching the highest and
+/// lowest particles.
+pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
+    let mut b = WorldBuilder::new();
+    let mut particle = t.particle;
+    particle.density_kg_m3 *= t.density_scale;
+    let m = b.material(particle);
+    let steel = b.material(t.plate);
+    let mut zmin = f64::INFINITY;
+    let mut zmax = f64::NEG_INFINITY;
+    for (c, &r) in s.centers.iter().zip(&s.radii) {
+        b.particle(ParticleSpec::new(Vec3::from(*c), r, m));
+        zmin = zmin.min(c[2] - r);
+        zmax = zmax.max(c[2] + r);
+    }
+    let half = Vec3::new(40e-3, 40e-3, 2.5e-3);
+    let mut bottom = Plate::new("bottom", Vec3::new(0.0, 0.0, zmin - half.z), half, PlateMotion::Fixed, steel);
+    bottom.contact = t.plate_contact;
+    let mut top = Plate::new(
+        "top",
+        Vec3::new(0.0, 0.0, zmax + half.z),
+        half,
+        PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]),
+        steel,
+    );
+    top.contact = t.plate_contact;
+    b.plate(bottom);
+    b.plate(top);
+    b.law = t.contact;
+    b.bond = Some(t.bond);
+    b.effects = Effects {
+        gravity: None,
+        rotation: true,
+        friction: true,
+        rolling_resistance: t.contact.rolling_friction() > 0.0,
+        twisting_resistance: t.contact.twisting_friction() > 0.0,
+        bonds: true,
+        local_damping: Some(t.local_damping),
+        viscous_damping_per_s: None,
+        plates: true,
+    };
+    b.time_step = TimeStep::Auto {
+        safety: t.time_step_safety,
+    };
+    b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
+    Ok((b.build()?, zmax - zmin))
+}
+
+/// Observer of a running test (progress bars, outputs).
+pub trait Observer {
+    /// Called after each record.
+    fn record(&mut self, _w: &World, _r: &Record, _peak_pa: f64) -> Result<()> {
+        Ok(())
+    }
+    /// Called when a VTK frame is due.
+    fn frame(&mut self, _w: &World, _r: &Record) -> Result<()> {
+        Ok(())
+    }
+}
+
+impl Observer for () {}
+
+/// The result of a run.
+pub struct Outcome {
+    /// The records.
+    pub records: Vec<Record>,
+    /// The summary.
+    pub summary: Summary,
+    /// The world at the end.
+    pub world: World,
+    /// The gauge.
+    pub gauge: LateralGauge,
+}
+
+/// Runs a test on a specimen to the stop rule.
+pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Outcome> {
+    let (mut w, l0) = build_world(t, s)?;
+    let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
+    let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
+    let gauge = LateralGauge::new(&w.state.position, &w.model.radius, t.specimen_radius_m, z0, z0 + l0);
+    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt).ceil().max(1.0) as u64;
+    let max_steps = ((t.max_strain * l0 / t.loading_rate_m_s) / w.dt).ceil() as u64 + 1;
+    let frame_every = if t.vtk_frames > 0 {
+        (max_steps / t.vtk_frames as u64).max(1)
+    } else {
+        u64::MAX
+    };
+    let mut records = Vec::new();
+    let mut peak = 0.0f64;
+    let mut peak_idx = 0usize;
+    let mut max_ke_before_peak = 0.0f64;
+    let mut stop_reason = String::from("max strain reached");
+    let t0 = Instant::now();
+    let mut step = 0u64;
+    let record = |w: &World| -> Record {
+        let top = &w.plates[1];
+        let bottom = &w.plates[0];
+        let (er, eh, es) = gauge.strains(&w.state.position);
+        let (bt, bs) = w.bonds.broken_counts();
+        let e = w.energies();
+        Record {
+            time_s: w.state.time_s,
+            axial_strain: -top.displacement.z / l0,
+            stress_pa: top.reaction.z / area,
+            stress_bottom_pa: -bottom.reaction.z / area,
+            radial_strain: er,
+            gauge_axial_strain: eh,
+            radial_strain_surface: es,
+            volumetric_strain: eh - 2.0 * er,
+            broken_tension: bt,
+            broken_shear: bs,
+            kinetic_energy_j: e.kinetic_j(),
+            plate_work_j: e.plate_work_j,
+        }
+    };
+    while step < max_steps {
+        w.step()?;
+        step += 1;
+        if step % steps_per_record == 0 {
+            let r = record(&w);
+            if r.stress_pa > peak {
+                peak = r.stress_pa;
+                peak_idx = records.len();
+                max_ke_before_peak = max_ke_before_peak.max(r.kinetic_energy_j);
+            }
+            records.push(r);
+            obs.record(&w, &r, peak)?;
+            if peak > 0.0 && records.len() > peak_idx + 1 && r.stress_pa < t.stop_below_peak * peak {
+                stop_reason = format!("stress fell below {} × peak", t.stop_below_peak);
+                break;
+            }
+        }
+        if step % frame_every == 0 {
+            let r = record(&w);
+            obs.frame(&w, &r)?;
+        }
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let summary = summarize(t, s, &w, &records, peak_idx, max_ke_before_peak, wall, stop_reason);
+    Ok(Outcome {
+        records,
+        summary,
+        world: w,
+        gauge,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(
+    t: &CylinderTest,
+    s: &Specimen,
+    w: &World,
+    records: &[Record],
+    peak_idx: usize,
+    max_ke: f64,
+    wall: f64,
+    stop_reason: String,
+) -> Summary {
+    let mut sm = Summary {
+        test: Some(t.clone()),
+        particles: w.len(),
+        bonds: w.bonds.len() + w.bonds.broken.len(),
+        packing_density: s.density,
+        dt_s: w.dt,
+        critical_dt_s: w.critical.critical_s,
+        steps: w.state.step,
+        packing_wall_s: s.wall_s,
+        wall_s: wall,
+        particle_steps_per_s: w.len() as f64 * w.state.step as f64 / wall,
+        stop_reason,
+        max_kinetic_energy_before_peak_j: max_ke,
+        ..Default::default()
+    };
+    sm.mean_bond_coordination = 2.0 * sm.bonds as f64 / w.len().max(1) as f64;
+    let (bt, bs) = w.bonds.broken_counts();
+    sm.broken_bonds_tension = bt;
+    sm.broken_bonds_shear = bs;
+    if records.is_empty() {
+        return sm;
+    }
+    let p = &records[peak_idx];
+    sm.peak_stress_pa = p.stress_pa;
+    sm.strain_at_peak = p.axial_strain;
+    sm.kinetic_over_work_at_peak = if p.plate_work_j > 0.0 {
+        p.kinetic_energy_j / p.plate_work_j
+    } else {
+        f64::NAN
+    };
+    let pre = &records[..=peak_idx];
+    let stress: Vec<f64> = pre.iter().map(|r| r.stress_pa).collect();
+    let s40 = 0.4 * p.stress_pa;
+    let col = |f: fn(&Record) -> f64| pre.iter().map(f).collect::<Vec<f64>>();
+    let strain = col(|r| r.axial_strain);
+    let er = col(|r| r.radial_strain);
+    let eh = col(|r| r.gauge_axial_strain);
+    let es = col(|r| r.radial_strain_surface);
+    if let Some(e40) = at_first_crossing(&stress, &strain, s40) {
+        sm.young_modulus_pa = s40 / e40;
+    }
+    if let (Some(r40), Some(h40)) = (
+        at_first_crossing(&stress, &er, s40),
+        at_first_crossing(&stress, &eh, s40),
+    ) {
+        sm.poisson_ratio = r40 / h40;
+        sm.poisson_ratio_surface = slope_through_origin(&eh, &es, h40).unwrap_or(f64::NAN);
+    }
+    sm
+}
