@@ -11,7 +11,7 @@
 use crate::contact::ContactLaw;
 use crate::contact::{
     ContactHistory, HertzMindlin, LinearSpringDashpot, PairForce, PairProps, ParticleView,
-    PlateView, plate_pass, sphere_pass,
+    PlatePenalty, PlateView, plate_pass, sphere_pass,
 };
 use crate::csr::Csr;
 use crate::integrate::{self, Damping, Motion};
@@ -175,8 +175,9 @@ macro_rules! pick_slots {
 
 impl Kernels {
     /// Chooses the kernels for a law and a set of effects (rolling and twisting need
-    /// rotation; without rotation they are off).
-    pub fn choose(law: &ContactLaw, e: &Effects) -> Kernels {
+    /// rotation; without rotation they are off); `plate_penalty`: plates use linear
+    /// penalty springs instead of the particle law.
+    pub fn choose(law: &ContactLaw, e: &Effects, plate_penalty: bool) -> Kernels {
         let (fr, ro, tw) = (
             e.friction,
             e.rolling_resistance && e.rotation,
@@ -192,6 +193,11 @@ impl Kernels {
                 Some(pick_slots!(plate_pass, LinearSpringDashpot, fr, ro, tw)),
             ),
             ContactLaw::None => (None, None),
+        };
+        let plate = if plate_penalty && plate.is_some() {
+            Some(pick_slots!(plate_pass, PlatePenalty, fr, ro, tw))
+        } else {
+            plate
         };
         let integrate: IntegrateKernel = match (
             e.rotation,

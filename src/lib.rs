@@ -9,6 +9,7 @@ pub mod effects;
 pub mod error;
 pub mod experiments;
 pub mod integrate;
+pub mod interrupt;
 pub mod measure;
 pub mod model;
 pub mod output;

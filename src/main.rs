@@ -1,3 +1,208 @@
-fn main() {
-    println!("dembond: being built");
+//! The `dembond` command line: thin, it calls the experiments and scene runs.
+
+use clap::{Parser, Subcommand};
+use dembond::experiments::cylinder::{self, CylinderTest};
+use dembond::experiments::cylinder_output::{FileObserver, write_final};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "dembond",
+    version,
+    about = "Discrete element method for bonded-particle materials"
+)]
+struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Uniaxial compression of the concrete cylinder (thesis chapters 5–6).
+    Cylinder(CylinderArgs),
+    /// Generate a packing.
+    Pack(dembond::pack::cli::PackArgs),
+}
+
+#[derive(clap::Args)]
+struct CylinderArgs {
+    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
+    /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Particle radius (mm).
+    #[arg(long)]
+    radius_mm: Option<f64>,
+    /// Loading rate of the top plate (mm/ms = m/s).
+    #[arg(long)]
+    rate_mm_per_ms: Option<f64>,
+    /// Specimen height (mm).
+    #[arg(long)]
+    height_mm: Option<f64>,
+    /// Specimen radius (mm).
+    #[arg(long)]
+    specimen_radius_mm: Option<f64>,
+    /// Packing solid fraction (default: the thesis's for the radius).
+    #[arg(long)]
+    density: Option<f64>,
+    /// Packing seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Fraction of the critical time step.
+    #[arg(long)]
+    safety: Option<f64>,
+    /// Density (mass) scaling factor.
+    #[arg(long)]
+    density_scale: Option<f64>,
+    /// Stop at this axial strain.
+    #[arg(long)]
+    max_strain: Option<f64>,
+    /// VTK frames over the run.
+    #[arg(long)]
+    vtk_frames: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "out/cylinder")]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
+    let mut t = CylinderTest::preset(&a.preset)?;
+    if let Some(r) = a.radius_mm {
+        t.particle_radius_m = r * 1e-3;
+    }
+    if let Some(v) = a.rate_mm_per_ms {
+        t.loading_rate_m_s = v;
+    }
+    if let Some(h) = a.height_mm {
+        t.specimen_height_m = h * 1e-3;
+    }
+    if let Some(r) = a.specimen_radius_mm {
+        t.specimen_radius_m = r * 1e-3;
+    }
+    if a.density.is_some() {
+        t.packing_density = a.density;
+    }
+    if let Some(s) = a.seed {
+        t.seed = s;
+    }
+    if let Some(s) = a.safety {
+        t.time_step_safety = s;
+    }
+    if let Some(s) = a.density_scale {
+        t.density_scale = s;
+    }
+    if let Some(s) = a.max_strain {
+        t.max_strain = s;
+    }
+    if let Some(f) = a.vtk_frames {
+        t.vtk_frames = f;
+    }
+    t.validate()?;
+    Ok(t)
+}
+
+fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
+    let t = cylinder_test(a)?;
+    dembond::interrupt::install();
+    eprintln!(
+        "cylinder: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
+        t.preset,
+        t.specimen_height_m * 1e3,
+        t.specimen_radius_m * 1e3,
+        t.particle_radius_m * 1e3,
+        t.loading_rate_m_s,
+        a.out.display()
+    );
+    let specimen = cylinder::make_specimen(&t)?;
+    eprintln!(
+        "packed {} particles, density {:.2} % in {:.1} s",
+        specimen.radii.len(),
+        100.0 * specimen.density,
+        specimen.wall_s
+    );
+    let mut obs = FileObserver::create(&a.out)?;
+    let bar = if a.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new((t.max_strain * 1e6) as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} µε  {msg}  (left to max strain: {eta})",
+        )
+        .unwrap(),
+    );
+    let b2 = bar.clone();
+    obs.progress = Some(Box::new(move |r, peak| {
+        b2.set_position((r.axial_strain * 1e6).max(0.0) as u64);
+        b2.set_message(format!(
+            "σ {:.2} MPa (peak {:.2}), broken {} T / {} S",
+            r.stress_pa / 1e6,
+            peak / 1e6,
+            r.broken_tension,
+            r.broken_shear
+        ));
+    }));
+    let out = cylinder::run(&t, &specimen, &mut obs);
+    bar.finish_and_clear();
+    obs.flush()?;
+    let out = out?;
+    write_final(&a.out, &out)?;
+    let s = &out.summary;
+    println!(
+        "{} particles, {} bonds, packing {:.2} %\n\
+         peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
+         broken bonds: {} tension, {} shear; stopped: {}\n\
+         {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s); KE/work at peak {:.2e}\n\
+         outputs in {}",
+        s.particles,
+        s.bonds,
+        100.0 * s.packing_density,
+        s.peak_stress_pa / 1e6,
+        s.strain_at_peak,
+        s.young_modulus_pa / 1e9,
+        s.poisson_ratio,
+        s.poisson_ratio_surface,
+        s.broken_bonds_tension,
+        s.broken_bonds_shear,
+        s.stop_reason,
+        s.steps,
+        s.dt_s,
+        s.wall_s,
+        s.particle_steps_per_s,
+        s.kinetic_over_work_at_peak,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads
+        && let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+    {
+        eprintln!("error: --threads {n}: {e}");
+        return ExitCode::FAILURE;
+    }
+    let r = match &cli.command {
+        Command::Cylinder(a) => run_cylinder(a),
+        Command::Pack(a) => dembond::pack::cli::run(a).map_err(dembond::DembondError::Other),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

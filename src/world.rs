@@ -359,43 +359,13 @@ impl WorldBuilder {
                 );
             }
         }
-        let critical = critical_time_step(&StepInputs {
-            model: &model,
-            position: &state.position,
-            bonds: &bonds,
-            law: &b.law,
-            sphere_props: &sphere_props,
-            n_materials: nm,
-            sphere_pairs: &cands.spheres,
-            plate_pairs: if b.effects.plates { &cands.plates } else { &[] },
-            plate_props: &plate_props,
-            n_plates: np,
-            reference_overlap: b.reference_overlap,
+        let penalty = b.plates.iter().any(|p| {
+            matches!(
+                p.contact.stiffness,
+                crate::contact::PlateStiffness::Linear { .. }
+            )
         });
-        let dt = match b.time_step {
-            TimeStep::Auto { safety } => {
-                if critical.critical_s.is_finite() {
-                    safety * critical.critical_s
-                } else {
-                    return Err(DembondError::Other(
-                        "no spring in the model: give a fixed time step".into(),
-                    ));
-                }
-            }
-            TimeStep::Fixed(dt) => {
-                if dt > critical.critical_s {
-                    return Err(DembondError::TimeStepTooLarge {
-                        requested_s: dt,
-                        critical_s: critical.critical_s,
-                        particle: critical.particle,
-                        limit: critical.limit.clone(),
-                    });
-                }
-                dt
-            }
-            TimeStep::Unchecked(dt) => dt,
-        };
-        let kernels = Kernels::choose(&b.law, &b.effects);
+        let kernels = Kernels::choose(&b.law, &b.effects, penalty);
         let mut w = World {
             reference: state.position.clone(),
             plate_reference: b.plates.iter().map(|p| p.center).collect(),
@@ -407,9 +377,14 @@ impl WorldBuilder {
             plates: b.plates,
             law: b.law,
             effects: b.effects,
-            dt,
+            dt: f64::NAN,
             skin_m: skin,
-            critical,
+            critical: CriticalStep {
+                critical_s: f64::NAN,
+                particle: 0,
+                limit: String::new(),
+            },
+            reference_overlap: b.reference_overlap,
             counters: PassCounters::default(),
             timers: StageTimers::default(),
             source,
@@ -420,6 +395,7 @@ impl WorldBuilder {
             plate_work_j: 0.0,
         };
         w.apply_candidates(cands);
+        w.set_time_step(b.time_step)?;
         Ok(w)
     }
 }
@@ -491,14 +467,15 @@ pub struct World {
     pub counters: PassCounters,
     /// Wall time per stage.
     pub timers: StageTimers,
-    source: Box<dyn PairSource>,
-    kernels: Kernels,
-    sphere_props: Vec<PairProps>,
-    plate_props: Vec<PairProps>,
-    reference: Vec<Vec3>,
-    plate_reference: Vec<Vec3>,
-    needs_rebuild: bool,
-    plate_work_j: f64,
+    pub(crate) source: Box<dyn PairSource>,
+    pub(crate) kernels: Kernels,
+    pub(crate) sphere_props: Vec<PairProps>,
+    pub(crate) plate_props: Vec<PairProps>,
+    pub(crate) reference: Vec<Vec3>,
+    pub(crate) plate_reference: Vec<Vec3>,
+    pub(crate) needs_rebuild: bool,
+    pub(crate) plate_work_j: f64,
+    pub(crate) reference_overlap: f64,
 }
 
 impl World {
@@ -533,6 +510,97 @@ impl World {
             *r = p.center;
         }
         self.counters.pair_rebuilds += 1;
+    }
+
+    /// The critical time step of the world as it is now (bonds, candidate contacts).
+    pub fn critical_time_step(&self) -> CriticalStep {
+        critical_time_step(&StepInputs {
+            model: &self.model,
+            position: &self.state.position,
+            bonds: &self.bonds,
+            law: &self.law,
+            sphere_props: &self.sphere_props,
+            n_materials: self.model.materials.len(),
+            sphere_pairs: &self.contacts.pairs,
+            plate_pairs: &self.plate_contacts.pairs,
+            plate_props: &self.plate_props,
+            n_plates: self.plates.len(),
+            reference_overlap: self.reference_overlap,
+        })
+    }
+
+    /// Sets the time step by a rule, from the critical step of the world as it is now;
+    /// a fixed step above the critical one is refused (and nothing changes).
+    pub fn set_time_step(&mut self, rule: TimeStep) -> Result<()> {
+        let critical = self.critical_time_step();
+        let dt = match rule {
+            TimeStep::Auto { safety } => {
+                if critical.critical_s.is_finite() {
+                    safety * critical.critical_s
+                } else {
+                    return Err(DembondError::Other(
+                        "no spring in the model: give a fixed time step".into(),
+                    ));
+                }
+            }
+            TimeStep::Fixed(dt) => {
+                if dt > critical.critical_s {
+                    return Err(DembondError::TimeStepTooLarge {
+                        requested_s: dt,
+                        critical_s: critical.critical_s,
+                        particle: critical.particle,
+                        limit: critical.limit.clone(),
+                    });
+                }
+                dt
+            }
+            TimeStep::Unchecked(dt) => dt,
+        };
+        self.dt = dt;
+        self.critical = critical;
+        Ok(())
+    }
+
+    /// Forms parallel bonds by the MAXGAP rule among the current candidate pairs (the
+    /// pair list is rebuilt first, with a skin of at least MAXGAP). Pairs already
+    /// bonded are skipped. Returns the number of new bonds. The time step is not
+    /// changed: call [`World::set_time_step`] after, since bonds stiffen the model.
+    pub fn form_bonds(&mut self, params: &ParallelBond) -> usize {
+        if self.skin_m < params.max_gap_m {
+            self.skin_m = params.max_gap_m * 1.0001;
+        }
+        self.rebuild_pairs();
+        let existing: std::collections::HashSet<[u32; 2]> =
+            self.bonds.pairs.iter().copied().collect();
+        let candidates: Vec<[u32; 2]> = self
+            .contacts
+            .pairs
+            .iter()
+            .copied()
+            .filter(|p| !existing.contains(p))
+            .collect();
+        let new = form::by_max_gap(
+            params,
+            &candidates,
+            &self.state.position,
+            &self.model.radius,
+        );
+        let n = new.len();
+        self.bonds.add(new);
+        self.effects.bonds = true;
+        n
+    }
+
+    /// Makes the current configuration the origin of displacements: initial positions,
+    /// plate displacements and plate work are reset.
+    pub fn reset_origin(&mut self) {
+        self.state
+            .initial_position
+            .copy_from_slice(&self.state.position);
+        for p in &mut self.plates {
+            p.displacement = Vec3::zeros();
+        }
+        self.plate_work_j = 0.0;
     }
 
     /// Rebuilds the candidate pairs now.
@@ -684,8 +752,12 @@ impl World {
         self.state.step += 1;
         self.state.time_s += dt;
         if self.effects.bonds {
-            self.bonds
-                .remove_failed(self.state.step, self.state.time_s, &self.state.position, &self.model.radius);
+            self.bonds.remove_failed(
+                self.state.step,
+                self.state.time_s,
+                &self.state.position,
+                &self.model.radius,
+            );
         }
         let t4 = Instant::now();
         self.timers.bonds += t1 - t0;
@@ -800,7 +872,11 @@ impl World {
                 let delta = m.radius[i] - dist;
                 if delta > 0.0 {
                     let p = &self.plate_props[m.material[i] as usize * np + k as usize];
-                    total += spring_energy(p, delta, m.radius[i], m.radius[i], f64::INFINITY);
+                    total += if p.penalty[0] > 0.0 {
+                        0.5 * p.penalty[0] * delta * delta
+                    } else {
+                        spring_energy(p, delta, m.radius[i], m.radius[i], f64::INFINITY)
+                    };
                 }
             }
         }

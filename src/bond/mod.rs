@@ -309,7 +309,13 @@ impl BondGraph {
 
     /// Removes the bonds that failed in the last pass, logging them with their mode
     /// and stresses (from the load at failure) and the contact point. Returns how many.
-    pub fn remove_failed(&mut self, step: u64, time_s: f64, position: &[Vec3], radius: &[f64]) -> usize {
+    pub fn remove_failed(
+        &mut self,
+        step: u64,
+        time_s: f64,
+        position: &[Vec3],
+        radius: &[f64],
+    ) -> usize {
         if self.failed.is_empty() {
             return 0;
         }

@@ -82,16 +82,17 @@ impl ContactLaw {
 }
 
 /// How particles touch a plate (thesis §5.3: friction FS = 0.3, viscous damping
-/// VDC = 20 % of critical). The plate's stiffness follows the particle law
-/// (Hertz with the plate's material, or the linear law with R₂ → ∞).
+/// VDC = 20 % of critical).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct PlateContact {
     /// Sliding friction coefficient between particle and plate.
     pub friction: f64,
     /// Viscous damping as a fraction ζ of critical, c = 2 ζ √(m S) for the normal and
     /// tangential springs.
     pub damping_ratio: f64,
+    /// The plate's contact stiffness.
+    pub stiffness: PlateStiffness,
 }
 
 impl Default for PlateContact {
@@ -99,7 +100,35 @@ impl Default for PlateContact {
         PlateContact {
             friction: 0.3,
             damping_ratio: 0.2,
+            stiffness: PlateStiffness::Law,
         }
+    }
+}
+
+/// The normal and tangential springs of particle–plate contacts.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum PlateStiffness {
+    /// The particle law with the plate's material (Hertz with R₂ → ∞, or the linear
+    /// law with K₂R₂ → ∞).
+    Law,
+    /// A linear penalty spring, as LS-DYNA's node-to-surface contact with a rigid
+    /// plate: F_n = k_n δ, tangential k_t, in N/m.
+    Linear {
+        /// Normal stiffness k_n (N/m).
+        normal_n_per_m: f64,
+        /// Tangential stiffness k_t (N/m).
+        tangential_n_per_m: f64,
+    },
+}
+
+/// The linear penalty law of [`PlateStiffness::Linear`], as a [`SpringLaw`]: the
+/// stiffnesses are stored in the pair properties (`penalty`).
+pub struct PlatePenalty;
+
+impl SpringLaw for PlatePenalty {
+    #[inline(always)]
+    fn springs(p: &PairProps, delta: f64, _r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
+        (p.penalty[0] * delta, p.penalty[0], p.penalty[1])
     }
 }
 
@@ -126,6 +155,8 @@ pub struct PairProps {
     pub rolling_friction: f64,
     /// Twisting friction μ_tw.
     pub twisting_friction: f64,
+    /// Penalty springs k_n, k_t (N/m) of [`PlateStiffness::Linear`].
+    pub penalty: [f64; 2],
 }
 
 impl PairProps {
@@ -159,6 +190,13 @@ impl PairProps {
             ContactLaw::None => {}
         }
         if let Some(pc) = plate {
+            if let PlateStiffness::Linear {
+                normal_n_per_m,
+                tangential_n_per_m,
+            } = pc.stiffness
+            {
+                p.penalty = [normal_n_per_m, tangential_n_per_m];
+            }
             p.friction = pc.friction;
             p.cn_factor = 2.0 * pc.damping_ratio;
             p.ct_factor = 2.0 * pc.damping_ratio;

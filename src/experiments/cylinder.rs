@@ -8,8 +8,9 @@
 //! the plate displacement over the initial height (eqs. 29–30); the lateral gauge of
 //! [`crate::measure`] gives the radial and volumetric strains and Poisson's ratio.
 //!
-//! Stop rule: once past the peak, the run stops when the stress has fallen below
-//! `stop_below_peak` × peak (default 0.7) — well into softening — or at `max_strain`.
+//! Stop rule: once past the peak (a peak above three times the first record's), the
+//! run stops when the stress has fallen below `stop_below_peak` × peak (default 0.7)
+//! — well into softening — or at `max_strain`.
 
 use crate::bond::ParallelBond;
 use crate::contact::{ContactLaw, HertzMindlin, PlateContact};
@@ -48,6 +49,32 @@ pub fn thesis_density(radius_m: f64) -> f64 {
     t[t.len() - 1].1
 }
 
+/// The plates' penalty springs of the thesis's test: as stiff as one bond between two
+/// particles of radius `r`, k_n = k̄n A = G_b / (2r) · π (λ r)², k_t = (k̄s/k̄n) k_n.
+///
+/// Why not Hertz: a concrete sphere (E = 17 GPa) pressed on steel by its share of a
+/// 40 MPa load sinks δ = (F / (4/3 E* √R))^{2/3} ≈ 0.05 mm, which over two plate
+/// faces is a strain of about 0.003 on a 30 mm specimen — as large as the material's
+/// own strain at peak. LS-DYNA's node-to-surface penalty contact with a rigid plate is
+/// stiff; the thesis's strain at peak (0.0028) is the bonded network's.
+pub fn plate_penalty(bond: &ParallelBond, r: f64) -> crate::contact::PlateStiffness {
+    let rbar = bond.radius_rule.radius(r, r, bond.radius_multiplier);
+    let kn = bond.modulus_pa / (2.0 * r) * std::f64::consts::PI * rbar * rbar;
+    crate::contact::PlateStiffness::Linear {
+        normal_n_per_m: kn,
+        tangential_n_per_m: bond.stiffness_ratio * kn,
+    }
+}
+
+/// Which springs the plates use in a compression test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PlateSprings {
+    /// Linear penalty springs as stiff as one bond ([`plate_penalty`]; the default).
+    BondEquivalent,
+    /// `plate_contact.stiffness` as given (Hertz with steel by default).
+    AsGiven,
+}
+
 /// Everything that defines a compression test. SI units.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -74,6 +101,8 @@ pub struct CylinderTest {
     pub contact: ContactLaw,
     /// Particle–plate friction and damping (FS 0.3, VDC 20 %).
     pub plate_contact: PlateContact,
+    /// Particle–plate springs.
+    pub plate_springs: PlateSprings,
     /// Bond parameters (Table 13).
     pub bond: ParallelBond,
     /// Local damping α (Table 13: 0.2).
@@ -126,7 +155,9 @@ impl CylinderTest {
             plate_contact: PlateContact {
                 friction: 0.3,
                 damping_ratio: 0.2,
+                stiffness: crate::contact::PlateStiffness::Law,
             },
+            plate_springs: PlateSprings::AsGiven,
             bond: ParallelBond::default(),
             local_damping: 0.2,
             time_step_safety: crate::world::DEFAULT_SAFETY,
@@ -164,6 +195,86 @@ impl CylinderTest {
         t.preset = name.to_string();
         Ok(t)
     }
+}
+
+impl CylinderTest {
+    /// Checks every field; all problems are listed.
+    pub fn validate(&self) -> Result<()> {
+        let mut e = Vec::new();
+        let pos =
+            |e: &mut Vec<crate::Problem>, name: &str, v: f64| crate::check_positive(e, name, v);
+        pos(&mut e, "specimen_radius_m", self.specimen_radius_m);
+        pos(&mut e, "specimen_height_m", self.specimen_height_m);
+        pos(&mut e, "particle_radius_m", self.particle_radius_m);
+        pos(&mut e, "loading_rate_m_s", self.loading_rate_m_s);
+        pos(&mut e, "density_scale", self.density_scale);
+        pos(&mut e, "skin_over_radius", self.skin_over_radius);
+        pos(&mut e, "max_strain", self.max_strain);
+        pos(&mut e, "record_strain", self.record_strain);
+        crate::check_range(&mut e, "time_step_safety", self.time_step_safety, 1e-6, 1.0);
+        crate::check_range(&mut e, "stop_below_peak", self.stop_below_peak, 0.0, 1.0);
+        crate::check_range(&mut e, "local_damping", self.local_damping, 0.0, 1.0);
+        if let Some(d) = self.packing_density {
+            crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
+        }
+        if self.particle_radius_m.is_finite()
+            && self.particle_radius_m * 4.0 > self.specimen_radius_m.min(self.specimen_height_m)
+        {
+            e.push(crate::Problem::new(
+                "particle_radius_m",
+                self.particle_radius_m,
+                "too large for the specimen (need at least 4 radii across)",
+            ));
+        }
+        self.particle.validate("particle", &mut e);
+        self.plate.validate("plate", &mut e);
+        self.contact.validate("contact", &mut e);
+        self.bond.validate("bond", &mut e);
+        if e.is_empty() {
+            Ok(())
+        } else {
+            Err(DembondError::Invalid(e))
+        }
+    }
+}
+
+/// Packs the specimen of a test: mono-disperse spheres in the cylinder by collective
+/// rearrangement at the test's density (the thesis's for the radius by default).
+///
+/// Why not the constructive method: it fills upwards from a flat base, so its top
+/// face is rough by most of a radius (measured: particle tops from 29.2 to 30.0 mm on
+/// a 30 mm specimen of 1 mm spheres); the top plate then meets one particle first and
+/// the whole load goes through it. Rearrangement presses spheres against every wall,
+/// so both ends are flat (tops within 0.012 mm of the plate), like a ground specimen.
+pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
+    use crate::pack::{Domain, Method, PackSpec, SizeDistribution};
+    let t0 = Instant::now();
+    let domain = Domain::Cylinder {
+        radius_m: t.specimen_radius_m,
+        height_m: t.specimen_height_m,
+    };
+    let mut spec = PackSpec::new(
+        domain.clone(),
+        SizeDistribution::Mono {
+            radius_m: t.particle_radius_m,
+        },
+        Method::Rearrange,
+    );
+    spec.seed = t.seed;
+    spec.target_density = Some(
+        t.packing_density
+            .unwrap_or_else(|| thesis_density(t.particle_radius_m)),
+    );
+    spec.bond_gap_m = t.bond.max_gap_m;
+    let p = crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
+    let density = p.solid_volume_m3() / domain.volume_m3();
+    // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame).
+    Ok(Specimen {
+        centers: p.centers,
+        radii: p.radii,
+        density,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
 }
 
 /// One record of the stress–strain series.
@@ -240,6 +351,8 @@ pub struct Summary {
     pub particle_steps_per_s: f64,
     /// Why the run stopped.
     pub stop_reason: String,
+    /// Specimen height at the start of loading, L₀ (m).
+    pub initial_height_m: f64,
 }
 
 /// A specimen: sphere centres and radii (m), and the solid fraction.
@@ -271,8 +384,18 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         zmax = zmax.max(c[2] + r);
     }
     let half = Vec3::new(40e-3, 40e-3, 2.5e-3);
-    let mut bottom = Plate::new("bottom", Vec3::new(0.0, 0.0, zmin - half.z), half, PlateMotion::Fixed, steel);
-    bottom.contact = t.plate_contact;
+    let mut plate_contact = t.plate_contact;
+    if t.plate_springs == PlateSprings::BondEquivalent {
+        plate_contact.stiffness = plate_penalty(&t.bond, t.particle_radius_m);
+    }
+    let mut bottom = Plate::new(
+        "bottom",
+        Vec3::new(0.0, 0.0, zmin - half.z),
+        half,
+        PlateMotion::Fixed,
+        steel,
+    );
+    bottom.contact = plate_contact;
     let mut top = Plate::new(
         "top",
         Vec3::new(0.0, 0.0, zmax + half.z),
@@ -280,7 +403,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]),
         steel,
     );
-    top.contact = t.plate_contact;
+    top.contact = plate_contact;
     b.plate(bottom);
     b.plate(top);
     b.law = t.contact;
@@ -334,8 +457,16 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
     let (mut w, l0) = build_world(t, s)?;
     let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
     let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
-    let gauge = LateralGauge::new(&w.state.position, &w.model.radius, t.specimen_radius_m, z0, z0 + l0);
-    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt).ceil().max(1.0) as u64;
+    let gauge = LateralGauge::new(
+        &w.state.position,
+        &w.model.radius,
+        t.specimen_radius_m,
+        z0,
+        z0 + l0,
+    );
+    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt)
+        .ceil()
+        .max(1.0) as u64;
     let max_steps = ((t.max_strain * l0 / t.loading_rate_m_s) / w.dt).ceil() as u64 + 1;
     let frame_every = if t.vtk_frames > 0 {
         (max_steps / t.vtk_frames as u64).max(1)
@@ -373,7 +504,7 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
     while step < max_steps {
         w.step()?;
         step += 1;
-        if step % steps_per_record == 0 {
+        if step.is_multiple_of(steps_per_record) {
             let r = record(&w);
             if r.stress_pa > peak {
                 peak = r.stress_pa;
@@ -382,18 +513,37 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
             }
             records.push(r);
             obs.record(&w, &r, peak)?;
-            if peak > 0.0 && records.len() > peak_idx + 1 && r.stress_pa < t.stop_below_peak * peak {
+            // The peak counts once it is well above the first record.
+            let start = records[0].stress_pa;
+            if peak > 3.0 * start
+                && records.len() > peak_idx + 1
+                && r.stress_pa < t.stop_below_peak * peak
+            {
                 stop_reason = format!("stress fell below {} × peak", t.stop_below_peak);
                 break;
             }
+            if crate::interrupt::requested() {
+                stop_reason = "interrupted".into();
+                break;
+            }
         }
-        if step % frame_every == 0 {
+        if step.is_multiple_of(frame_every) {
             let r = record(&w);
             obs.frame(&w, &r)?;
         }
     }
     let wall = t0.elapsed().as_secs_f64();
-    let summary = summarize(t, s, &w, &records, peak_idx, max_ke_before_peak, wall, stop_reason);
+    let mut summary = summarize(
+        t,
+        s,
+        &w,
+        &records,
+        peak_idx,
+        max_ke_before_peak,
+        wall,
+        stop_reason,
+    );
+    summary.initial_height_m = l0;
     Ok(Outcome {
         records,
         summary,
