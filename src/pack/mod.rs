@@ -1,1 +1,266 @@
-//! Particle generation (packings). Being written.
+//! Particle packing generation: fill a [`Domain`] with spheres drawn from a
+//! [`SizeDistribution`], by a geometric constructive method or by collective
+//! rearrangement, to a chosen or the densest reachable solid fraction.
+//!
+//! ```
+//! use dembond::pack::{pack, report, Domain, Method, PackSpec, SizeDistribution};
+//! let spec = PackSpec::new(
+//!     Domain::Box { size_m: [4e-3, 4e-3, 4e-3] },
+//!     SizeDistribution::Mono { radius_m: 0.4e-3 },
+//!     Method::Constructive,
+//! );
+//! let p = pack(&spec).unwrap();
+//! let r = report(&p, &spec.domain, 1e-5);
+//! assert!(r.packing_density > 0.4 && r.max_overlap_over_radius < 1e-9);
+//! ```
+//!
+//! Units are SI throughout (metres). See `docs/packing.md` for the methods, their
+//! sources and measured densities.
+
+mod constructive;
+pub mod distribution;
+pub mod domain;
+pub(crate) mod geom;
+pub(crate) mod grid;
+mod io;
+mod rearrange;
+pub mod report;
+mod thin;
+
+pub mod cli;
+
+use rand::SeedableRng;
+use rand::rngs::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+pub use distribution::{Basis, GradingPoint, Sampler, SizeDistribution};
+pub use domain::Domain;
+pub use report::{PackingReport, report};
+
+/// The bond-forming gap of the engine, MAXGAP = 0.01 mm (m): every pair of spheres
+/// closer than this is bonded.
+pub const MAXGAP_M: f64 = 1e-5;
+
+/// Densest packing of equal spheres (Kepler, π / √18 ≈ 0.7405): the upper bound of a
+/// target density.
+pub const MAX_DENSITY: f64 = 0.74;
+
+/// A set of spheres. Metres.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Packing {
+    /// Sphere centres (m).
+    pub centers: Vec<[f64; 3]>,
+    /// Sphere radii (m), one per centre.
+    pub radii: Vec<f64>,
+}
+
+impl Packing {
+    /// Number of spheres.
+    pub fn len(&self) -> usize {
+        self.radii.len()
+    }
+
+    /// True when there is no sphere.
+    pub fn is_empty(&self) -> bool {
+        self.radii.is_empty()
+    }
+
+    /// Total solid volume Σ 4/3 π r³ (m³).
+    pub fn solid_volume_m3(&self) -> f64 {
+        self.radii
+            .iter()
+            .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
+            .sum()
+    }
+}
+
+/// How the spheres are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Geometric advancing front: each sphere is put at the lowest free position where
+    /// it touches three objects (spheres or walls). No overlap, every sphere in contact.
+    Constructive,
+    /// Collective rearrangement: random placement with overlaps, then growth and
+    /// overlap relaxation until the overlaps are below the tolerance.
+    Rearrange,
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Method::Constructive => "constructive",
+            Method::Rearrange => "rearrange",
+        })
+    }
+}
+
+/// Everything a packing is made from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PackSpec {
+    /// The region to fill.
+    pub domain: Domain,
+    /// Particle sizes.
+    pub distribution: SizeDistribution,
+    /// Placement method.
+    pub method: Method,
+    /// RNG seed (ChaCha8): the same seed gives the same packing, bit for bit.
+    #[serde(default)]
+    pub seed: u64,
+    /// Target solid volume fraction in (0, 0.74]; `None` packs as densely as the method
+    /// gets. Reached within ±0.005 (one particle's share of the volume where that is
+    /// coarser).
+    #[serde(default)]
+    pub target_density: Option<f64>,
+    /// Gap below which two spheres count as bonded/in contact (m); default MAXGAP.
+    #[serde(default = "default_bond_gap")]
+    pub bond_gap_m: f64,
+    /// Collective rearrangement stops when every overlap (and wall penetration) is
+    /// below this fraction of the smaller radius; default 1e-4.
+    #[serde(default = "default_overlap_tolerance")]
+    pub overlap_tolerance: f64,
+}
+
+fn default_bond_gap() -> f64 {
+    MAXGAP_M
+}
+
+fn default_overlap_tolerance() -> f64 {
+    1e-4
+}
+
+impl PackSpec {
+    /// A spec with seed 0, no density target, bond gap MAXGAP and overlap tolerance 1e-4.
+    pub fn new(domain: Domain, distribution: SizeDistribution, method: Method) -> Self {
+        Self {
+            domain,
+            distribution,
+            method,
+            seed: 0,
+            target_density: None,
+            bond_gap_m: MAXGAP_M,
+            overlap_tolerance: default_overlap_tolerance(),
+        }
+    }
+
+    /// Check every field; the error names the first bad field and its value.
+    pub fn validate(&self) -> Result<(), PackError> {
+        self.domain.validate()?;
+        self.distribution.validate()?;
+        let rmax = self.distribution.max_radius_m();
+        let fit = self.domain.largest_sphere_radius_m();
+        if rmax > fit {
+            return Err(PackError::Invalid {
+                field: "distribution (largest radius)".into(),
+                value: format!("{rmax} m"),
+                reason: format!("larger than the largest sphere the domain holds, {fit} m"),
+            });
+        }
+        if let Some(t) = self.target_density
+            && !(t > 0.0 && t <= MAX_DENSITY)
+        {
+            return Err(PackError::Invalid {
+                field: "target_density".into(),
+                value: t.to_string(),
+                reason: format!("must be in (0, {MAX_DENSITY}]"),
+            });
+        }
+        if !(self.bond_gap_m.is_finite() && self.bond_gap_m >= 0.0) {
+            return Err(PackError::Invalid {
+                field: "bond_gap_m".into(),
+                value: self.bond_gap_m.to_string(),
+                reason: "must be finite and ≥ 0".into(),
+            });
+        }
+        if !(self.overlap_tolerance > 0.0 && self.overlap_tolerance < 0.1) {
+            return Err(PackError::Invalid {
+                field: "overlap_tolerance".into(),
+                value: self.overlap_tolerance.to_string(),
+                reason: "must be in (0, 0.1)".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What can go wrong.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PackError {
+    /// A bad input value.
+    Invalid {
+        /// Which field (dotted path).
+        field: String,
+        /// The value given.
+        value: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The method cannot reach the requested density.
+    TargetUnreachable {
+        /// Method used.
+        method: Method,
+        /// Requested solid fraction.
+        target: f64,
+        /// Best reached.
+        reached: f64,
+    },
+    /// Reading or writing a file failed.
+    Io(String),
+}
+
+impl std::fmt::Display for PackError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PackError::Invalid {
+                field,
+                value,
+                reason,
+            } => {
+                write!(f, "invalid {field} = {value}: {reason}")
+            }
+            PackError::TargetUnreachable {
+                method,
+                target,
+                reached,
+            } => write!(
+                f,
+                "target_density = {target} cannot be reached by the {method} method here \
+                 (it gets {reached:.4}); lower the target or use smaller particles"
+            ),
+            PackError::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for PackError {}
+
+/// Generate a packing. Deterministic: the same spec gives the same bits (also for any
+/// rayon thread count).
+pub fn pack(spec: &PackSpec) -> Result<Packing, PackError> {
+    spec.validate()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let packing = match spec.method {
+        Method::Constructive => {
+            let full = constructive::pack(&spec.domain, &spec.distribution, &mut rng);
+            match spec.target_density {
+                None => full,
+                Some(t) => thin::thin_to_density(full, &spec.domain, t, spec.bond_gap_m, &mut rng)?,
+            }
+        }
+        Method::Rearrange => rearrange::pack(spec, &mut rng)?,
+    };
+    Ok(packing)
+}
+
+/// [`pack`], then [`report`] with the spec's bond gap, the method, seed and wall time.
+pub fn pack_with_report(spec: &PackSpec) -> Result<(Packing, PackingReport), PackError> {
+    let t0 = std::time::Instant::now();
+    let p = pack(spec)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let mut r = report(&p, &spec.domain, spec.bond_gap_m);
+    r.method = Some(spec.method);
+    r.seed = Some(spec.seed);
+    r.target_density = spec.target_density;
+    r.wall_time_s = Some(wall);
+    Ok((p, r))
+}
