@@ -37,7 +37,7 @@ pub struct PackArgs {
     #[arg(long, default_value_t = 80.0)]
     pub height_mm: f64,
     /// Box edges X,Y,Z (mm).
-    #[arg(long, value_delimiter = ',', num_args = 3, default_values_t = [10.0, 10.0, 10.0])]
+    #[arg(long, value_delimiter = ',', default_values_t = [10.0, 10.0, 10.0])]
     pub box_mm: Vec<f64>,
     /// Mono-disperse particle radius (mm).
     #[arg(long, conflicts_with_all = ["radius_range_mm", "distribution"])]
@@ -97,6 +97,12 @@ impl PackArgs {
         let distribution = if let Some(r) = self.radius_mm {
             SizeDistribution::Mono { radius_m: r * MM }
         } else if let Some(v) = &self.radius_range_mm {
+            if v.len() != 2 {
+                return Err(format!(
+                    "--radius-range-mm needs 2 values MIN,MAX, got {}",
+                    v.len()
+                ));
+            }
             SizeDistribution::Uniform {
                 min_radius_m: v[0] * MM,
                 max_radius_m: v[1] * MM,

@@ -46,6 +46,10 @@ pub(crate) const SEED_COVERAGE: f64 = 0.2;
 pub(crate) const BUFFER: usize = 16;
 /// Relative tolerance of the overlap and containment checks (× radius).
 const TOL: f64 = 1e-9;
+/// Gap filling after the front runs out is tried below this many spheres.
+pub(crate) const GAP_FILL_MAX_N: usize = 2000;
+/// Random spots tried per gap-filling round.
+const GAP_FILL_TRIES: usize = 4000;
 /// Support ids at or above this are walls (`id - WALL` indexes the support walls).
 const WALL: u32 = u32::MAX - 15;
 
@@ -78,7 +82,7 @@ impl Ord for Cand {
 
 struct Front<'a> {
     domain: &'a Domain,
-    /// Walls a sphere may rest against (not the lid).
+    /// Walls a sphere may touch (the lid too: its candidates come last).
     walls: Vec<Wall>,
     c: Vec<V3>,
     r: Vec<f64>,
@@ -87,17 +91,19 @@ struct Front<'a> {
     seq: u64,
     r_max: f64,
     nb: Vec<(V3, f64)>,
+    /// Random key offsets: key = z + jitter × r × U(0, 1) (0 = strictly lowest first).
+    jitter: f64,
+    keys: rand::rngs::ChaCha8Rng,
 }
 
 impl<'a> Front<'a> {
-    fn new(domain: &'a Domain, r_min: f64, r_max: f64) -> Self {
+    fn new(domain: &'a Domain, r_min: f64, r_max: f64, jitter: f64, key_seed: u64) -> Self {
         let (lo, hi) = domain.bounds();
         let vol = domain.volume_m3();
         // About two cells per sphere at most, whatever the size spread.
         let max_cells = ((vol / (r_min * r_min * r_min)) as usize).clamp(1, 1 << 26);
         let geom = GridGeom::new(lo, hi, 2.0 * r_max, max_cells);
-        let mut walls = domain.walls();
-        walls.pop(); // the lid: nothing rests against it
+        let walls = domain.walls();
         Self {
             domain,
             walls,
@@ -108,6 +114,8 @@ impl<'a> Front<'a> {
             seq: 0,
             r_max,
             nb: Vec::new(),
+            jitter,
+            keys: rand::SeedableRng::seed_from_u64(key_seed),
         }
     }
 
@@ -126,6 +134,23 @@ impl<'a> Front<'a> {
             }
         });
         ok
+    }
+
+    /// Move a free sphere straight down until it touches a sphere or the floor
+    /// (O(N): used only for small packings).
+    fn drop_down(&self, p: V3, r: f64) -> V3 {
+        let mut z = r;
+        for (q, &rq) in self.c.iter().zip(&self.r) {
+            let dxy2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+            let s = r + rq;
+            if dxy2 < s * s && q[2] < p[2] {
+                let zc = q[2] + (s * s - dxy2).sqrt();
+                if zc <= p[2] {
+                    z = z.max(zc);
+                }
+            }
+        }
+        [p[0], p[1], z]
     }
 
     /// Positions of a sphere of radius `r` touching the three supports.
@@ -165,27 +190,35 @@ impl<'a> Front<'a> {
             .filter(|&w| self.walls[w as usize].gap(&p, rp) <= 2.0 * rg)
             .collect();
         let tol = TOL * rg;
-        let push = |s: &geom::Sols, sup: [u32; 3], heap: &mut BinaryHeap<Cand>, seq: &mut u64| {
-            for q in s.as_slice() {
-                if self.domain.wall_gap_m(q, rg) < -tol {
-                    continue;
+        let jit = self.jitter * rg;
+        let mut keys = std::mem::replace(&mut self.keys, rand::SeedableRng::seed_from_u64(0));
+        let mut push =
+            |s: &geom::Sols, sup: [u32; 3], heap: &mut BinaryHeap<Cand>, seq: &mut u64| {
+                for q in s.as_slice() {
+                    if self.domain.wall_gap_m(q, rg) < -tol {
+                        continue;
+                    }
+                    if nb.iter().any(|(c, r)| {
+                        let m = rg + r - tol;
+                        dist2(q, c) < m * m
+                    }) {
+                        continue;
+                    }
+                    *seq += 1;
+                    let key = if jit > 0.0 {
+                        q[2] + jit * keys.random::<f64>()
+                    } else {
+                        q[2]
+                    };
+                    heap.push(Cand {
+                        key,
+                        seq: *seq,
+                        pos: *q,
+                        r: rg,
+                        sup,
+                    });
                 }
-                if nb.iter().any(|(c, r)| {
-                    let m = rg + r - tol;
-                    dist2(q, c) < m * m
-                }) {
-                    continue;
-                }
-                *seq += 1;
-                heap.push(Cand {
-                    key: q[2],
-                    seq: *seq,
-                    pos: *q,
-                    r: rg,
-                    sup,
-                });
-            }
-        };
+            };
         let mut heap = std::mem::take(&mut self.heap);
         let mut seq = self.seq;
         for i in 0..nb.len() {
@@ -216,6 +249,7 @@ impl<'a> Front<'a> {
                 push(&s, [id, WALL + w1, WALL + w2], &mut heap, &mut seq);
             }
         }
+        self.keys = keys;
         self.heap = heap;
         self.seq = seq;
         self.nb = nb;
@@ -249,6 +283,7 @@ fn solve_kinds(sph: &[(V3, f64)], wl: &[Wall], r: f64) -> geom::Sols {
 pub(crate) fn pack<R: rand::Rng + ?Sized>(
     domain: &Domain,
     dist: &SizeDistribution,
+    jitter: f64,
     rng: &mut R,
 ) -> Packing {
     let sampler = dist.sampler();
@@ -257,7 +292,7 @@ pub(crate) fn pack<R: rand::Rng + ?Sized>(
     let nbuf = if mono { 1 } else { BUFFER };
     let mut buf: VecDeque<f64> = (0..nbuf).map(|_| sampler.sample(rng)).collect();
     let buf_min = |b: &VecDeque<f64>| b.iter().copied().fold(f64::INFINITY, f64::min);
-    let mut f = Front::new(domain, r_min, r_max);
+    let mut f = Front::new(domain, r_min, r_max, jitter, rng.random::<u64>());
 
     // Seeds on the floor.
     let r0 = buf.pop_front().unwrap();
@@ -298,7 +333,31 @@ pub(crate) fn pack<R: rand::Rng + ?Sized>(
     }
 
     // Advance the front.
-    while let Some(cand) = f.heap.pop() {
+    loop {
+        let Some(cand) = f.heap.pop() else {
+            // Gap filling (small packings only): a pocket reachable only through a
+            // position touching fewer than three objects. Try random free spots; drop
+            // the first found straight down until it touches something, place it, and
+            // let the front go on from there.
+            if f.c.len() >= GAP_FILL_MAX_N {
+                break;
+            }
+            let r = buf[0];
+            let mut found = None;
+            for _ in 0..GAP_FILL_TRIES {
+                let p = domain.random_centre(r, rng);
+                if f.free(&p, r) {
+                    found = Some(f.drop_down(p, r));
+                    break;
+                }
+            }
+            let Some(p) = found else { break };
+            buf.pop_front();
+            buf.push_back(sampler.sample(rng));
+            let rg = buf_min(&buf);
+            f.place(p, r, rg);
+            continue;
+        };
         let mut hit = None;
         for (k, &r) in buf.iter().enumerate() {
             if r == cand.r {

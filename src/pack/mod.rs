@@ -241,7 +241,26 @@ pub fn pack(spec: &PackSpec) -> Result<Packing, PackError> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let packing = match spec.method {
         Method::Constructive => {
-            let full = constructive::pack(&spec.domain, &spec.distribution, &mut rng);
+            // Small domains: the densest of a few independent fronts (their seeds drawn
+            // from the spec's RNG), since one greedy front can lose a whole sphere to
+            // the wall there. About 20 000 spheres' worth of work in all, at most 16.
+            let n_est =
+                0.6 * spec.domain.volume_m3() / spec.distribution.sampler().mean_volume_m3();
+            let trials = ((20_000.0 / n_est.max(1.0)) as usize).clamp(1, 16);
+            let mut full = Packing::default();
+            let mut best = -1.0;
+            for k in 0..trials {
+                let mut sub = ChaCha8Rng::seed_from_u64(rand::Rng::next_u64(&mut rng));
+                // Trial 0 is strictly lowest-first; the others randomise the order of
+                // the front a little more each (key = z + 0.1 k r U).
+                let jitter = 0.1 * k as f64;
+                let p = constructive::pack(&spec.domain, &spec.distribution, jitter, &mut sub);
+                let v = p.solid_volume_m3();
+                if v > best {
+                    best = v;
+                    full = p;
+                }
+            }
             match spec.target_density {
                 None => full,
                 Some(t) => thin::thin_to_density(full, &spec.domain, t, spec.bond_gap_m, &mut rng)?,

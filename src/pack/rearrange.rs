@@ -35,9 +35,9 @@ use super::domain::{Domain, Wall};
 use super::grid::{CellList, GridGeom};
 use super::{Method, PackError, PackSpec, Packing};
 
-pub(crate) const STAGE_SWEEPS: usize = 3000;
+pub(crate) const STAGE_SWEEPS: usize = 4000;
 /// Bulk density aimed at without a target (random close packing is about 0.64).
-pub(crate) const BULK_DENSITY: f64 = 0.625;
+pub(crate) const BULK_DENSITY: f64 = 0.60;
 /// At most this many stages (removals) without a target.
 const MAX_STAGES: usize = 40;
 
