@@ -6,7 +6,8 @@
 //! - `PACK_BENCH_METHODS` = `constructive`, `rearrange` or both (default both);
 //! - `PACK_BENCH_RADII_MM` = a comma list to run only those radii;
 //! - `PACK_BENCH_HUGE=1` adds the Table 2 row of radius 0.05 mm (~0.8 M particles);
-//! - `PACK_BENCH_CSV` = a path: also write the rows as CSV (docs/data/packing_density.csv).
+//! - `PACK_BENCH_CSV` = a path: also write the rows as CSV (docs/data/packing_density.csv);
+//! - `PACK_BENCH_TARGET` = a solid fraction (e.g. 0.528): pack every row to that target.
 //!
 //! Prints a markdown table: ours beside the thesis.
 
@@ -82,6 +83,8 @@ fn main() {
             .map(|t| t.trim().parse().expect("PACK_BENCH_RADII_MM"))
             .collect()
     });
+    let target: Option<f64> =
+        env("PACK_BENCH_TARGET").map(|s| s.parse().expect("PACK_BENCH_TARGET"));
     let huge = env("PACK_BENCH_HUGE").is_some_and(|s| s != "0");
     let mut csv = env("PACK_BENCH_CSV").map(|p| {
         let mut f = std::fs::File::create(&p).expect("PACK_BENCH_CSV");
@@ -118,13 +121,14 @@ fn main() {
             height_m: dh * 1e-3,
         };
         for &m in &methods {
-            let spec = PackSpec::new(
+            let mut spec = PackSpec::new(
                 domain.clone(),
                 SizeDistribution::Mono {
                     radius_m: row.radius_mm * 1e-3,
                 },
                 m,
             );
+            spec.target_density = target;
             let t0 = Instant::now();
             let p = match pack(&spec) {
                 Ok(p) => p,
