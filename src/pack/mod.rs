@@ -81,8 +81,8 @@ pub enum Method {
     /// Geometric advancing front: each sphere is put at the lowest free position where
     /// it touches three objects (spheres or walls). No overlap, every sphere in contact.
     Constructive,
-    /// Collective rearrangement: random placement with overlaps, then growth and
-    /// overlap relaxation until the overlaps are below the tolerance.
+    /// Collective rearrangement: random placement with overlaps, then FIRE relaxation
+    /// of the overlap energy until every overlap is below the tolerance.
     Rearrange,
 }
 
@@ -271,7 +271,7 @@ pub fn pack(spec: &PackSpec) -> Result<Packing, PackError> {
     Ok(packing)
 }
 
-/// [`pack`], then [`report`] with the spec's bond gap, the method, seed and wall time.
+/// [`pack`], then [`report()`] with the spec's bond gap, the method, seed and wall time.
 pub fn pack_with_report(spec: &PackSpec) -> Result<(Packing, PackingReport), PackError> {
     let t0 = std::time::Instant::now();
     let p = pack(spec)?;

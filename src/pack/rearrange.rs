@@ -1,32 +1,26 @@
-//! Collective rearrangement: random placement, then growth with overlap relaxation.
+//! Collective rearrangement: random placement with overlaps, then overlap relaxation.
 //!
 //! The number of spheres is fixed first: radii are drawn from the distribution until
 //! their volume reaches the target fraction of the domain (so the sizes are exactly the
-//! requested ones). The centres are put at random in the domain with every radius
-//! scaled by s₀ = (0.25 / φ)^(1/3) (a dilute start at solid fraction 0.25). Then, per
-//! sweep (a Jacobi iteration, as in the overlap-removal step of Jodrey & Tory 1985 and
-//! the force-biased algorithm of Mościński, Bargieł, Rycerz & Jacobs 1989; Bezrukov,
-//! Bargieł & Stoyan 2002):
+//! requested ones). The centres are put uniformly at random, overlapping. Then the
+//! harmonic overlap energy E = ½ Σ δᵢⱼ² + ½ Σ (wall penetration)², δ = rᵢ + rⱼ − |xᵢ − xⱼ|,
+//! is minimised with FIRE (Bitzek, Koskinen, Gähler, Moseler & Gumbsch 2006; unit
+//! masses, each step's displacement capped at 0.1 r_min) until every overlap and wall
+//! penetration is below the spec's tolerance × the smaller radius. Below jamming
+//! (φ_J ≈ 0.64 for equal spheres) the minimum is E = 0, a valid hard-sphere packing:
+//! the soft-sphere protocol of O'Hern, Silbert, Liu & Nagel (2003), akin to the
+//! force-biased algorithm (Mościński et al. 1989; Bezrukov, Bargieł & Stoyan 2002).
 //!
-//! 1. every overlapping pair i, j (overlap δ = s (rᵢ + rⱼ) − |xᵢ − xⱼ| > 0) pushes i
-//!    away from j by δ wⱼ / (wᵢ + wⱼ), weights w = r³ (the larger sphere moves less, as
-//!    if by equal and opposite impulses), and every wall penetration is undone;
-//! 2. all displacements are applied at once, under-relaxed by [`OMEGA`];
-//! 3. while s < 1 the radii grow by the factor 1 + g (growth ends after about
-//!    [`GROWTH_SWEEPS`] sweeps), in the manner of Lubachevsky & Stillinger (1990), but
-//!    with overlap relaxation instead of event-driven dynamics.
+//! Each step is O(N) with a cell list rebuilt every step (counting sort); forces are
+//! gathered per sphere in parallel with rayon in a fixed neighbour order and FIRE's
+//! global sums are taken serially, so the result is the same bits for any number of
+//! threads.
 //!
-//! Sweeps go on at s = 1 until the largest overlap (and wall penetration) is below the
-//! spec's tolerance × the smaller radius. Each sweep is O(N) with a cell list rebuilt
-//! every sweep (counting sort), and runs in parallel with rayon: every sphere gathers
-//! its own displacement from its neighbours in a fixed order, so the result is the same
-//! bits for any number of threads.
-//!
-//! Without a density target the method aims at the densest state it can relax: it starts
-//! from [`BULK_DENSITY`] corrected for the wall layer and, each time a stage of
-//! [`STAGE_SWEEPS`] sweeps does not converge, removes 0.5 % of the spheres at random and
-//! goes on. With a target it does not remove anything and fails with
-//! [`PackError::TargetUnreachable`] when it cannot relax.
+//! Without a density target the method aims at [`BULK_DENSITY`] on the volume farther
+//! than half a radius from the walls and, each time a stage of [`STAGE_SWEEPS`] steps
+//! does not converge, removes 0.5 % of the spheres at random and goes on. With a target
+//! it removes nothing and fails with [`PackError::TargetUnreachable`] when it cannot
+//! relax.
 
 use rand::RngExt;
 use rayon::prelude::*;
@@ -35,6 +29,7 @@ use super::domain::{Domain, Wall};
 use super::grid::{CellList, GridGeom};
 use super::{Method, PackError, PackSpec, Packing};
 
+/// FIRE steps allowed per stage before a stage counts as jammed.
 pub(crate) const STAGE_SWEEPS: usize = 4000;
 /// Bulk density aimed at without a target (random close packing is about 0.64).
 pub(crate) const BULK_DENSITY: f64 = 0.60;
