@@ -88,10 +88,10 @@ pub(crate) fn thin_to_density<R: rand::Rng + ?Sized>(
         }
     }
     let mut out = Packing::default();
-    for i in 0..n {
-        if alive[i] {
-            out.centers.push(p.centers[i]);
-            out.radii.push(p.radii[i]);
+    for ((c, r), a) in p.centers.iter().zip(&p.radii).zip(&alive) {
+        if *a {
+            out.centers.push(*c);
+            out.radii.push(*r);
         }
     }
     Ok(out)
