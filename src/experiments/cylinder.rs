@@ -171,17 +171,18 @@ impl CylinderTest {
     }
 
     /// A named preset: `paper` (radius 0.75 mm at 0.03 m/s, as the thesis),
-    /// `default` (radius 1.25 mm at 0.3 m/s: minutes on 2 cores), `quick` (a 30 × 10 mm
-    /// cylinder of 1 mm particles at 1 m/s, for tests).
+    /// `default` (radius 1.25 mm at 0.3 m/s: minutes on 2 cores), `quick` (a 40 × 12.5 mm
+    /// cylinder of 1.25 mm particles at 1 m/s, for tests).
     pub fn preset(name: &str) -> Result<Self> {
         let mut t = match name {
             "paper" => Self::thesis(0.75e-3, 0.03),
             "default" => Self::thesis(1.25e-3, 0.3),
             "quick" => {
-                let mut t = Self::thesis(1.0e-3, 1.0);
-                t.specimen_radius_m = 10e-3;
-                t.specimen_height_m = 30e-3;
+                let mut t = Self::thesis(1.25e-3, 1.0);
+                t.specimen_radius_m = 12.5e-3;
+                t.specimen_height_m = 40e-3;
                 t.record_strain = 2e-5;
+                t.max_strain = 0.02;
                 t
             }
             other => {

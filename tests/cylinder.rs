@@ -1,0 +1,95 @@
+//! The cylinder compression protocol on a small specimen at a fast rate (the `quick`
+//! preset: 40 × 12.5 mm, ~1.2k particles of radius 1.25 mm, 1 mm/ms): it must show a
+//! peak, a softening branch and bonds broken in both modes, and write every output.
+
+use dembond::experiments::cylinder::{self, CylinderTest, thesis_density};
+use dembond::experiments::cylinder_output::{FileObserver, HEADER, write_final};
+
+#[test]
+fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
+    let t = CylinderTest::preset("quick").unwrap();
+    let s = cylinder::make_specimen(&t).unwrap();
+    // Packed at the thesis's density for the radius (Table 16: 51.4 % at 1.25 mm).
+    assert!((s.density - 0.514).abs() < 0.005, "density {}", s.density);
+    let dir = tempfile::tempdir().unwrap();
+    let mut obs = FileObserver::create(dir.path()).unwrap();
+    let out = cylinder::run(&t, &s, &mut obs).unwrap();
+    obs.flush().unwrap();
+    write_final(dir.path(), &out).unwrap();
+    let sm = &out.summary;
+    println!(
+        "peak {:.2} MPa at {:.5}, E {:.2} GPa, ν {:.3} / {:.3}, broken {} T {} S, {}",
+        sm.peak_stress_pa / 1e6,
+        sm.strain_at_peak,
+        sm.young_modulus_pa / 1e9,
+        sm.poisson_ratio,
+        sm.poisson_ratio_surface,
+        sm.broken_bonds_tension,
+        sm.broken_bonds_shear,
+        sm.stop_reason
+    );
+    // A peak inside the run, then softening to 70 % of it (the stop rule).
+    assert!(sm.stop_reason.contains("below"), "{}", sm.stop_reason);
+    let last = out.records.last().unwrap();
+    assert!(last.stress_pa < 0.7 * sm.peak_stress_pa);
+    assert!(last.axial_strain > sm.strain_at_peak);
+    assert!(sm.strain_at_peak > 1e-4 && sm.strain_at_peak < t.max_strain);
+    // Concrete-like magnitudes (the thesis accepts 10–70 MPa for its specimen; a
+    // small specimen is stronger): a broad sanity band, not a calibration.
+    assert!(sm.peak_stress_pa > 5e6 && sm.peak_stress_pa < 300e6);
+    assert!(sm.young_modulus_pa > 1e9 && sm.young_modulus_pa < 200e9);
+    assert!(sm.poisson_ratio > 0.0 && sm.poisson_ratio < 0.5);
+    assert!(sm.broken_bonds_tension > 0 && sm.broken_bonds_shear > 0);
+    // The secant modulus is 0.4 peak over the strain where the curve crosses it.
+    let s40 = 0.4 * sm.peak_stress_pa;
+    let e40 = s40 / sm.young_modulus_pa;
+    let k = out.records.iter().position(|r| r.stress_pa >= s40).unwrap();
+    assert!(out.records[k].axial_strain >= e40 && out.records[k - 1].axial_strain <= e40);
+    // Quasi-static enough: kinetic energy a small fraction of the work done.
+    assert!(sm.kinetic_over_work_at_peak < 0.05);
+    // Outputs.
+    let (header, rows) = dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
+    assert_eq!(header, HEADER.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    assert_eq!(rows.len(), out.records.len());
+    assert_eq!(rows.last().unwrap()[2], last.stress_pa);
+    for f in [
+        "summary.json",
+        "stress_strain.png",
+        "stress_strain.svg",
+        "volumetric_strain.png",
+        "broken_bonds.png",
+        "section_axial_displacement.png",
+        "section_lateral_displacement.png",
+        "broken_bonds_section.png",
+        "broken_bonds_projection.png",
+    ] {
+        let m = std::fs::metadata(dir.path().join(f)).unwrap();
+        assert!(m.len() > 1000, "{f} is too small");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["particles"].as_u64().unwrap() as usize, sm.particles);
+    assert!(json["peak_stress_pa"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn thesis_density_interpolates_table_16() {
+    assert_eq!(thesis_density(0.75e-3), 0.528);
+    assert!((thesis_density(0.875e-3) - 0.524).abs() < 1e-12);
+    assert_eq!(thesis_density(0.1e-3), 0.537);
+    assert_eq!(thesis_density(2e-3), 0.514);
+}
+
+#[test]
+fn bad_test_parameters_are_named() {
+    let mut t = CylinderTest::preset("paper").unwrap();
+    t.particle_radius_m = -1e-3;
+    t.loading_rate_m_s = f64::NAN;
+    t.particle.poisson_ratio = 0.5;
+    let e = t.validate().unwrap_err().to_string();
+    assert!(e.contains("particle_radius_m = -0.001"), "{e}");
+    assert!(e.contains("loading_rate_m_s = NaN"), "{e}");
+    assert!(e.contains("particle.poisson_ratio = 0.5"), "{e}");
+    let e = CylinderTest::preset("papr").unwrap_err().to_string();
+    assert!(e.contains("preset = papr"), "{e}");
+}
