@@ -48,8 +48,12 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
     // Quasi-static enough: kinetic energy a small fraction of the work done.
     assert!(sm.kinetic_over_work_at_peak < 0.05);
     // Outputs.
-    let (header, rows) = dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
-    assert_eq!(header, HEADER.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+    let (header, rows) =
+        dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
+    assert_eq!(
+        header,
+        HEADER.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    );
     assert_eq!(rows.len(), out.records.len());
     assert_eq!(rows.last().unwrap()[2], last.stress_pa);
     for f in [
@@ -67,7 +71,8 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
         assert!(m.len() > 1000, "{f} is too small");
     }
     let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
+            .unwrap();
     assert_eq!(json["particles"].as_u64().unwrap() as usize, sm.particles);
     assert!(json["peak_stress_pa"].as_f64().unwrap() > 0.0);
 }

@@ -163,7 +163,7 @@ pub struct BondUpdate {
 pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> BondUpdate {
     let d = e.x[1] - e.x[0];
     let dist = d.norm();
-    let n = d / dist;
+    let n = d * (1.0 / dist);
     // Contact point in the middle of the gap (or overlap).
     let ra = e.r[0] + 0.5 * (dist - e.r[0] - e.r[1]);
     let rb = dist - ra;
@@ -182,10 +182,16 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
     load.twist_moment -= p.ks_polar * dtheta_n;
     load.bend_moment = rotate_into_plane(load.bend_moment, &n, spin) - dtheta_s * p.kn_inertia;
 
-    // σ_max/σ̄c and τ_max/τ̄c with precomputed factors (no division per bond).
+    // σ_max/σ̄c = a F̄n + b |M̄s| ≥ 1 or τ_max/τ̄c = c |F̄s| + d |M̄n| ≥ 1, with precomputed
+    // factors and squared norms: b|M̄s| < 1 − a F̄n ⟺ b²|M̄s|² < (1 − a F̄n)² when the
+    // right side is positive, so no square root and no division per bond.
     let fs = &p.failure_scale;
-    let failing = load.normal_force * fs[0] + load.bend_moment.norm() * fs[1] >= 1.0
-        || load.shear_force.norm() * fs[2] + load.twist_moment.abs() * fs[3] >= 1.0;
+    let rest_t = 1.0 - load.normal_force * fs[0];
+    let rest_s = 1.0 - load.twist_moment.abs() * fs[3];
+    let failing = rest_t <= 0.0
+        || load.bend_moment.norm_squared() * (fs[1] * fs[1]) >= rest_t * rest_t
+        || rest_s <= 0.0
+        || load.shear_force.norm_squared() * (fs[2] * fs[2]) >= rest_s * rest_s;
     let f_b = load.shear_force - n * load.normal_force;
     let m_b = n * load.twist_moment + load.bend_moment;
     let nxf = n.cross(&f_b);

@@ -111,6 +111,18 @@ pub fn damping_factor(restitution: f64) -> f64 {
     if restitution >= 1.0 {
         return 0.0;
     }
+    // The bisection integrates ~40 impacts: remember results per restitution.
+    static CACHE: std::sync::Mutex<Vec<(u64, f64)>> = std::sync::Mutex::new(Vec::new());
+    let key = restitution.to_bits();
+    if let Some(&(_, f)) = CACHE.lock().unwrap().iter().find(|(k, _)| *k == key) {
+        return f;
+    }
+    let f = solve_damping_factor(restitution);
+    CACHE.lock().unwrap().push((key, f));
+    f
+}
+
+fn solve_damping_factor(restitution: f64) -> f64 {
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     while restitution_of_factor(hi) > restitution {
         hi *= 2.0;

@@ -434,7 +434,16 @@ pub fn rotate_into_plane(v: Vec3, n: &Vec3, spin_angle: f64) -> Vec3 {
     p += n.cross(&p) * spin_angle;
     let plen2 = p.norm_squared();
     if plen2 > 0.0 {
-        p *= (len2 / plen2).sqrt();
+        // √(len²/plen²) by one Newton step from 1: the projection shortens the vector
+        // by O(θ²) per step, so the error is O(θ⁴), far below round-off for the
+        // rotations of one time step; large turns fall back to the exact root.
+        let q = len2 / plen2;
+        let scale = if (q - 1.0).abs() < 1e-4 {
+            0.5 * (1.0 + q)
+        } else {
+            q.sqrt()
+        };
+        p *= scale;
     }
     p
 }
