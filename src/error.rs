@@ -88,6 +88,19 @@ pub enum DembondError {
         /// The value found.
         value: String,
     },
+    /// A scene file could not be read as the schema says (syntax, unknown field,
+    /// wrong type): where and what.
+    #[error("{file}:{line}:{column}: {message}")]
+    Parse {
+        /// The file (or a label for text that did not come from a file).
+        file: String,
+        /// Line, from 1.
+        line: usize,
+        /// Column, from 1.
+        column: usize,
+        /// What is wrong (names the field for unknown or missing fields).
+        message: String,
+    },
     /// Input/output failed.
     #[error("{context}: {source}")]
     Io {

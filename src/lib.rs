@@ -14,6 +14,7 @@ pub mod model;
 pub mod output;
 pub mod pack;
 pub mod plates;
+pub mod scene;
 pub mod state;
 pub mod timestep;
 pub mod world;

@@ -1,0 +1,479 @@
+//! Running a scene: the step loop, stop conditions, recorded outputs, the report.
+//!
+//! Files (only with an output folder): `particles.csv` (chosen particles),
+//! `plates.csv`, `pairs.csv` (chosen pairs: contact and bond force on the second
+//! particle), `energies.csv`, `vtk/particles_<step>.vtp` + `vtk/bonds_<step>.vtp`
+//! with `particles.pvd` and `bonds.pvd`, and `summary.json` (the [`SceneReport`]).
+
+use super::schema::{Outputs, Scene, Stop};
+use crate::bond::parallel::bond_stresses;
+use crate::effects::PassCounters;
+use crate::error::{DembondError, Result};
+use crate::output::csv::Field;
+use crate::output::vtk::{self, DataArray, Encoding, PvdCollection};
+use crate::output::{CsvLog, write_json};
+use crate::world::{Energies, World};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a run did.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneReport {
+    /// Scene name.
+    pub name: String,
+    /// Which stop condition ended the run.
+    pub stop_reason: String,
+    /// Steps taken.
+    pub steps: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Critical time step (s) and what limits it.
+    pub critical_dt_s: f64,
+    /// What limits the critical step.
+    pub critical_limit: String,
+    /// Particles.
+    pub particles: usize,
+    /// Bonds formed at the start.
+    pub bonds_initial: usize,
+    /// Bonds intact at the end.
+    pub bonds_intact: usize,
+    /// Bonds broken in tension.
+    pub bonds_broken_tension: usize,
+    /// Bonds broken in shear.
+    pub bonds_broken_shear: usize,
+    /// Largest bond stress ratio max(σ/σ̄c, τ/τ̄c) at the end (0 without bonds).
+    pub max_bond_stress_ratio: f64,
+    /// Energies at the end.
+    pub energies: Energies,
+    /// Items processed per pass.
+    pub counters: PassCounters,
+    /// Plates at the end.
+    pub plates: Vec<PlateReport>,
+    /// Wall time of the step loop (s).
+    pub wall_s: f64,
+    /// Files written.
+    pub files: Vec<PathBuf>,
+}
+
+/// A plate at the end of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct PlateReport {
+    /// Name.
+    pub name: String,
+    /// Force received from the particles (N).
+    pub reaction_n: [f64; 3],
+    /// Displacement since the start (m).
+    pub displacement_m: [f64; 3],
+}
+
+/// A finished run: the report and the world in its final state.
+pub struct SceneRun {
+    /// The report.
+    pub report: SceneReport,
+    /// The world after the last step.
+    pub world: World,
+}
+
+/// Largest max(σ/σ̄c, τ/τ̄c) over intact bonds.
+pub fn max_bond_stress_ratio(w: &World) -> f64 {
+    w.bonds
+        .props
+        .iter()
+        .zip(&w.bonds.loads)
+        .map(|(p, l)| {
+            let (s, t) = bond_stresses(p, l);
+            (s / p.tensile_strength).max(t / p.shear_strength)
+        })
+        .fold(0.0, f64::max)
+}
+
+fn io(context: &str) -> impl Fn(std::io::Error) -> DembondError + '_ {
+    move |e| DembondError::Io {
+        context: context.to_string(),
+        source: e,
+    }
+}
+
+struct Recorders {
+    dir: PathBuf,
+    particles: Option<CsvLog>,
+    plates: Option<CsvLog>,
+    pairs: Option<CsvLog>,
+    energies: Option<CsvLog>,
+    vtk: Option<(PvdCollection, PvdCollection)>,
+    files: Vec<PathBuf>,
+}
+
+impl Recorders {
+    fn open(dir: &Path, o: &Outputs, w: &World) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(io("creating the output folder"))?;
+        let mut files = Vec::new();
+        let mut csv = |name: &str, header: &[&str]| -> Result<CsvLog> {
+            let p = dir.join(name);
+            files.push(p.clone());
+            CsvLog::create(&p, header).map_err(io(name))
+        };
+        let particles = (!o.particles.is_empty())
+            .then(|| {
+                csv(
+                    "particles.csv",
+                    &[
+                        "step", "time_s", "particle", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s",
+                        "vz_m_s", "wx_rad_s", "wy_rad_s", "wz_rad_s", "fx_n", "fy_n", "fz_n",
+                    ],
+                )
+            })
+            .transpose()?;
+        let plates = (o.plate_forces && !w.plates.is_empty())
+            .then(|| {
+                csv(
+                    "plates.csv",
+                    &[
+                        "step", "time_s", "plate", "fx_n", "fy_n", "fz_n", "dx_m", "dy_m", "dz_m",
+                    ],
+                )
+            })
+            .transpose()?;
+        let pairs = (!o.pairs.is_empty())
+            .then(|| {
+                csv(
+                    "pairs.csv",
+                    &[
+                        "step",
+                        "time_s",
+                        "i",
+                        "j",
+                        "gap_m",
+                        "contact_fx_n",
+                        "contact_fy_n",
+                        "contact_fz_n",
+                        "bonded",
+                        "bond_fx_n",
+                        "bond_fy_n",
+                        "bond_fz_n",
+                    ],
+                )
+            })
+            .transpose()?;
+        let energies = o
+            .energies
+            .then(|| {
+                csv(
+                    "energies.csv",
+                    &[
+                        "step",
+                        "time_s",
+                        "kinetic_translation_j",
+                        "kinetic_rotation_j",
+                        "bond_strain_j",
+                        "contact_strain_j",
+                        "gravity_potential_j",
+                        "plate_work_j",
+                        "bonds_intact",
+                        "bonds_broken",
+                    ],
+                )
+            })
+            .transpose()?;
+        let vtk = match o.vtk_every_steps {
+            Some(_) => {
+                std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating vtk/"))?;
+                let a = PvdCollection::create(dir.join("particles.pvd")).map_err(io("pvd"))?;
+                let b = PvdCollection::create(dir.join("bonds.pvd")).map_err(io("pvd"))?;
+                files.push(dir.join("particles.pvd"));
+                files.push(dir.join("bonds.pvd"));
+                Some((a, b))
+            }
+            None => None,
+        };
+        Ok(Recorders {
+            dir: dir.to_path_buf(),
+            particles,
+            plates,
+            pairs,
+            energies,
+            vtk,
+            files,
+        })
+    }
+
+    fn record(&mut self, w: &World, o: &Outputs) -> Result<()> {
+        let (step, t) = (w.state.step, w.state.time_s);
+        if let Some(log) = &mut self.particles {
+            for &i in &o.particles {
+                let s = &w.state;
+                let (x, v, om, f) = (
+                    s.position[i],
+                    s.velocity[i],
+                    s.angular_velocity[i],
+                    s.force[i],
+                );
+                let mut row: Vec<Field> = vec![step.into(), t.into(), i.into()];
+                for q in [x, v, om, f] {
+                    row.extend([Field::F64(q.x), Field::F64(q.y), Field::F64(q.z)]);
+                }
+                log.append_fields(&row).map_err(io("particles.csv"))?;
+            }
+        }
+        if let Some(log) = &mut self.plates {
+            for (k, p) in w.plates.iter().enumerate() {
+                let (f, d) = (p.reaction, p.displacement);
+                log.append_fields(&[
+                    step.into(),
+                    t.into(),
+                    k.into(),
+                    f.x.into(),
+                    f.y.into(),
+                    f.z.into(),
+                    d.x.into(),
+                    d.y.into(),
+                    d.z.into(),
+                ])
+                .map_err(io("plates.csv"))?;
+            }
+        }
+        if let Some(log) = &mut self.pairs {
+            for &[i, j] in &o.pairs {
+                let (a, b) = (i.min(j) as u32, i.max(j) as u32);
+                let sign = if i < j { 1.0 } else { -1.0 };
+                let gap = (w.state.position[j] - w.state.position[i]).norm()
+                    - w.model.radius[i]
+                    - w.model.radius[j];
+                let fc = w
+                    .contacts
+                    .pairs
+                    .binary_search(&[a, b])
+                    .ok()
+                    .map_or(crate::state::Vec3::zeros(), |k| w.contacts.out[k].force_j)
+                    * sign;
+                let bond = w.bonds.pairs.iter().position(|p| *p == [a, b]);
+                let fb =
+                    bond.map_or(crate::state::Vec3::zeros(), |k| w.bonds.out[k].force_j) * sign;
+                log.append_fields(&[
+                    step.into(),
+                    t.into(),
+                    i.into(),
+                    j.into(),
+                    gap.into(),
+                    fc.x.into(),
+                    fc.y.into(),
+                    fc.z.into(),
+                    (bond.is_some() as u64).into(),
+                    fb.x.into(),
+                    fb.y.into(),
+                    fb.z.into(),
+                ])
+                .map_err(io("pairs.csv"))?;
+            }
+        }
+        if let Some(log) = &mut self.energies {
+            let e = w.energies();
+            log.append_fields(&[
+                step.into(),
+                t.into(),
+                e.kinetic_translation_j.into(),
+                e.kinetic_rotation_j.into(),
+                e.bond_strain_j.into(),
+                e.contact_strain_j.into(),
+                e.gravity_potential_j.into(),
+                e.plate_work_j.into(),
+                w.bonds.len().into(),
+                w.bonds.broken.len().into(),
+            ])
+            .map_err(io("energies.csv"))?;
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, w: &World) -> Result<()> {
+        let Some((pp, bp)) = &mut self.vtk else {
+            return Ok(());
+        };
+        let step = w.state.step;
+        let pts: Vec<[f64; 3]> = w.state.position.iter().map(|x| [x.x, x.y, x.z]).collect();
+        let vel: Vec<[f64; 3]> = w.state.velocity.iter().map(|x| [x.x, x.y, x.z]).collect();
+        let om: Vec<[f64; 3]> = w
+            .state
+            .angular_velocity
+            .iter()
+            .map(|x| [x.x, x.y, x.z])
+            .collect();
+        let coord: Vec<i32> = w.bonds.coordination().iter().map(|&c| c as i32).collect();
+        let name = format!("vtk/particles_{step:08}.vtp");
+        vtk::write_particles(
+            self.dir.join(&name),
+            &pts,
+            &[
+                DataArray::f64("radius_m", &w.model.radius),
+                DataArray::vec3("velocity_m_s", &vel),
+                DataArray::vec3("angular_velocity_rad_s", &om),
+                DataArray::i32("bonds", &coord),
+            ],
+            Encoding::Base64,
+        )
+        .map_err(io("vtk frame"))?;
+        pp.push(w.state.time_s, &name)
+            .map_err(io("particles.pvd"))?;
+        let bname = format!("vtk/bonds_{step:08}.vtp");
+        let ratio: Vec<f64> = w
+            .bonds
+            .props
+            .iter()
+            .zip(&w.bonds.loads)
+            .map(|(p, l)| {
+                let (s, t) = bond_stresses(p, l);
+                (s / p.tensile_strength).max(t / p.shear_strength)
+            })
+            .collect();
+        vtk::write_bonds(
+            self.dir.join(&bname),
+            &pts,
+            &w.bonds.pairs,
+            &[],
+            &[DataArray::f64("stress_ratio", &ratio)],
+            Encoding::Base64,
+        )
+        .map_err(io("vtk bonds frame"))?;
+        bp.push(w.state.time_s, &bname).map_err(io("bonds.pvd"))?;
+        self.files.push(self.dir.join(name));
+        self.files.push(self.dir.join(bname));
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        for log in [
+            &mut self.particles,
+            &mut self.plates,
+            &mut self.pairs,
+            &mut self.energies,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            log.flush_batch().map_err(io("flushing CSV"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Why to stop now, if at all.
+fn should_stop(w: &World, st: &Stop) -> Option<String> {
+    let s = &w.state;
+    if let Some(n) = st.steps
+        && s.step >= n
+    {
+        return Some(format!("steps: {n}"));
+    }
+    if let Some(t) = st.time_s
+        && s.time_s >= t - 0.5 * w.dt
+    {
+        return Some(format!("time_s: {t:e}"));
+    }
+    if let Some(n) = st.bonds_broken_at_least
+        && w.bonds.broken.len() >= n
+    {
+        return Some(format!("bonds_broken_at_least: {n}"));
+    }
+    if s.step < st.min_steps.max(1) {
+        return None;
+    }
+    if let Some(k) = st.kinetic_energy_below_j {
+        let e = w.energies().kinetic_j();
+        if e < k {
+            return Some(format!("kinetic_energy_below_j: {e:e} < {k:e}"));
+        }
+    }
+    if let Some(r) = st.bond_stress_ratio_above {
+        let m = max_bond_stress_ratio(w);
+        if m >= r {
+            return Some(format!("bond_stress_ratio_above: {m} ≥ {r}"));
+        }
+    }
+    None
+}
+
+/// Runs a checked scene's world to its stop condition, recording into `out_dir`.
+pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Result<SceneRun> {
+    let o = &scene.outputs;
+    let mut rec = match out_dir {
+        Some(d) => Some(Recorders::open(d, o, &world)?),
+        None => None,
+    };
+    let bonds_initial = world.bonds.len();
+    if let Some(r) = &mut rec {
+        r.record(&world, o)?;
+        if o.vtk_every_steps.is_some() {
+            r.frame(&world)?;
+        }
+    }
+    let t0 = Instant::now();
+    let reason = loop {
+        if let Some(reason) = should_stop(&world, &scene.stop) {
+            break reason;
+        }
+        world.step()?;
+        if let Some(r) = &mut rec {
+            let k = world.state.step;
+            if k % o.every_steps == 0 {
+                r.record(&world, o)?;
+            }
+            if let Some(v) = o.vtk_every_steps
+                && k % v == 0
+            {
+                r.frame(&world)?;
+            }
+        }
+    };
+    let wall_s = t0.elapsed().as_secs_f64();
+    let k = world.state.step;
+    let (t, s) = world.bonds.broken_counts();
+    let mut report = SceneReport {
+        name: scene.name.clone(),
+        stop_reason: reason,
+        steps: k,
+        time_s: world.state.time_s,
+        dt_s: world.dt,
+        critical_dt_s: world.critical.critical_s,
+        critical_limit: world.critical.limit.clone(),
+        particles: world.len(),
+        bonds_initial,
+        bonds_intact: world.bonds.len(),
+        bonds_broken_tension: t,
+        bonds_broken_shear: s,
+        max_bond_stress_ratio: max_bond_stress_ratio(&world),
+        energies: world.energies(),
+        counters: world.counters,
+        plates: world
+            .plates
+            .iter()
+            .map(|p| PlateReport {
+                name: p.name.clone(),
+                reaction_n: p.reaction.into(),
+                displacement_m: p.displacement.into(),
+            })
+            .collect(),
+        wall_s,
+        files: Vec::new(),
+    };
+    if let Some(r) = &mut rec {
+        if k % o.every_steps != 0 {
+            r.record(&world, o)?;
+        }
+        if let Some(v) = o.vtk_every_steps
+            && k % v != 0
+        {
+            r.frame(&world)?;
+        }
+        r.finish()?;
+        report.files = r.files.clone();
+        if o.summary {
+            let p = r.dir.join("summary.json");
+            report.files.push(p.clone());
+            write_json(&p, &report).map_err(io("summary.json"))?;
+        }
+    }
+    Ok(SceneRun { report, world })
+}

@@ -1,0 +1,372 @@
+//! The scene schema: what a `.ron` scene file may say, as serde types.
+//!
+//! Every struct and enum denies unknown fields, so a typo is an error with its line and
+//! column, never a silently ignored setting. Units are in the field names (`radius_m`,
+//! `young_modulus_pa`). The engine's own parameter types are used directly where they
+//! already are plain data with `deny_unknown_fields` ([`ContactLaw`], [`ParallelBond`],
+//! [`Effects`]); the rest (materials with names, particles, plates, time step, stop
+//! conditions, outputs) are defined here and converted by [`super::build`].
+//!
+//! docs/scenes.md documents every field with a commented example.
+
+use crate::bond::ParallelBond;
+use crate::contact::ContactLaw;
+use crate::effects::Effects;
+use serde::{Deserialize, Serialize};
+
+/// A whole scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name, used in outputs.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Materials of particles and plates, referred to by name.
+    pub materials: Vec<NamedMaterial>,
+    /// Particle sources, in order; particle indices count through them.
+    pub particles: Vec<ParticleSource>,
+    /// Rigid plates and walls (axis-aligned cuboids).
+    #[serde(default)]
+    pub plates: Vec<PlateDef>,
+    /// Contact law (default Hertz–Mindlin with its defaults).
+    #[serde(default)]
+    pub contact: ContactLaw,
+    /// Parallel-bond law and formation rule (MAXGAP, bond-radius rule); none: no bonds.
+    #[serde(default)]
+    pub bond: Option<ParallelBond>,
+    /// Which physics runs.
+    #[serde(default)]
+    pub effects: Effects,
+    /// Time step rule (default `Auto(safety: 0.5)`).
+    #[serde(default)]
+    pub time_step: TimeStepDef,
+    /// Verlet skin (m); default 0.1 × the median radius.
+    #[serde(default)]
+    pub skin_m: Option<f64>,
+    /// Largest initial overlap accepted, as a fraction of the smaller radius.
+    #[serde(default = "default_max_overlap")]
+    pub max_initial_overlap: f64,
+    /// When to stop.
+    pub stop: Stop,
+    /// What to record.
+    #[serde(default)]
+    pub outputs: Outputs,
+}
+
+fn default_max_overlap() -> f64 {
+    0.02
+}
+
+/// A material with a name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NamedMaterial {
+    /// Name particles and plates use.
+    pub name: String,
+    /// ρ (kg/m³).
+    pub density_kg_m3: f64,
+    /// E (Pa).
+    pub young_modulus_pa: f64,
+    /// ν, in [0, 0.5).
+    pub poisson_ratio: f64,
+}
+
+/// Where particles come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum ParticleSource {
+    /// An explicit list.
+    Explicit(Vec<ParticleDef>),
+    /// A packing generated at load time (needs the packing generator).
+    Packing(PackingBlock),
+    /// A packing read from a CSV file with header `x_m,y_m,z_m,r_m`.
+    PackingFile(PackingFileDef),
+    /// A face-centred cubic block of touching spheres.
+    FccBlock(FccBlockDef),
+}
+
+fn zero3() -> [f64; 3] {
+    [0.0; 3]
+}
+
+/// One particle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleDef {
+    /// Centre (m).
+    pub position_m: [f64; 3],
+    /// Radius (m).
+    pub radius_m: f64,
+    /// Material name.
+    pub material: String,
+    /// Initial velocity (m/s).
+    #[serde(default = "zero3")]
+    pub velocity_m_s: [f64; 3],
+    /// Initial angular velocity (rad/s).
+    #[serde(default = "zero3")]
+    pub angular_velocity_rad_s: [f64; 3],
+    /// Kinematic: keeps its velocities whatever the forces.
+    #[serde(default)]
+    pub fixed: bool,
+}
+
+/// A packing to generate (the packing generator's `PackSpec`, in scene form).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingBlock {
+    /// The region filled.
+    pub domain: DomainDef,
+    /// Particle sizes.
+    pub distribution: DistributionDef,
+    /// Generation method.
+    pub method: MethodDef,
+    /// Random seed.
+    #[serde(default)]
+    pub seed: u64,
+    /// Solid fraction aimed at (method-dependent), or the method's own.
+    #[serde(default)]
+    pub target_density: Option<f64>,
+    /// Material name.
+    pub material: String,
+    /// Offset added to every generated centre (m).
+    #[serde(default = "zero3")]
+    pub origin_m: [f64; 3],
+}
+
+/// Packing domain. A cylinder stands on z = 0 with its axis on z.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum DomainDef {
+    /// Cylinder of radius and height (m).
+    Cylinder {
+        /// Radius (m).
+        radius_m: f64,
+        /// Height (m).
+        height_m: f64,
+    },
+    /// Box with a corner at the origin (m).
+    Box {
+        /// Edge lengths (m).
+        size_m: [f64; 3],
+    },
+}
+
+/// Particle size distribution.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum DistributionDef {
+    /// One radius.
+    Mono {
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// Radii uniform in [min, max].
+    Uniform {
+        /// Smallest radius (m).
+        min_radius_m: f64,
+        /// Largest radius (m).
+        max_radius_m: f64,
+    },
+}
+
+/// Packing method.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum MethodDef {
+    /// Constructive (advancing front / sequential placement).
+    Constructive,
+    /// Collective rearrangement.
+    Rearrange,
+}
+
+/// A packing read from a file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingFileDef {
+    /// CSV path, relative to the scene file's folder; header `x_m,y_m,z_m,r_m`.
+    pub path: String,
+    /// Material name.
+    pub material: String,
+    /// Offset added to every centre (m).
+    #[serde(default = "zero3")]
+    pub origin_m: [f64; 3],
+}
+
+/// An FCC block (see [`crate::experiments::specimens::fcc_block`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FccBlockDef {
+    /// Cubic cells along x, y, z (4 spheres each).
+    pub cells: [usize; 3],
+    /// Radius (m).
+    pub radius_m: f64,
+    /// Material name.
+    pub material: String,
+    /// Offset of the block's corner (m): the first centre is at origin + r.
+    #[serde(default = "zero3")]
+    pub origin_m: [f64; 3],
+    /// Initial velocity of every particle (m/s).
+    #[serde(default = "zero3")]
+    pub velocity_m_s: [f64; 3],
+}
+
+/// A rigid plate or wall.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlateDef {
+    /// Name (outputs).
+    pub name: String,
+    /// Centre (m).
+    pub center_m: [f64; 3],
+    /// Half extents (m).
+    pub half_extents_m: [f64; 3],
+    /// Material name.
+    pub material: String,
+    /// Motion (default fixed).
+    #[serde(default)]
+    pub motion: MotionDef,
+    /// Particle–plate sliding friction (thesis §5.3: 0.3).
+    #[serde(default = "default_plate_friction")]
+    pub friction: f64,
+    /// Particle–plate viscous damping, fraction of critical (thesis: 0.2).
+    #[serde(default = "default_plate_damping")]
+    pub damping_ratio: f64,
+}
+
+fn default_plate_friction() -> f64 {
+    0.3
+}
+fn default_plate_damping() -> f64 {
+    0.2
+}
+
+/// How a plate moves (see [`crate::plates::PlateMotion`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum MotionDef {
+    /// Does not move.
+    #[default]
+    Fixed,
+    /// Constant velocity.
+    Velocity {
+        /// Velocity (m/s).
+        velocity_m_s: [f64; 3],
+    },
+    /// Servo towards a target force along one axis.
+    ForceControlled {
+        /// Axis index 0, 1, 2.
+        axis: usize,
+        /// Target force received from the particles along the axis (N).
+        target_force_n: f64,
+        /// Gain (m/s per N).
+        gain_m_per_n_s: f64,
+        /// Speed cap (m/s).
+        max_speed_m_s: f64,
+    },
+}
+
+/// Time step rule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum TimeStepDef {
+    /// A fraction of the critical step.
+    Auto {
+        /// In (0, 1].
+        safety: f64,
+    },
+    /// A given step, refused if above the critical one.
+    Fixed {
+        /// Step (s).
+        dt_s: f64,
+    },
+    /// A given step, not checked (stability studies).
+    Unchecked {
+        /// Step (s).
+        dt_s: f64,
+    },
+}
+
+impl Default for TimeStepDef {
+    fn default() -> Self {
+        TimeStepDef::Auto {
+            safety: crate::world::DEFAULT_SAFETY,
+        }
+    }
+}
+
+/// When to stop: the first condition met ends the run. At least one of `time_s` and
+/// `steps` must be given.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stop {
+    /// Simulated time (s).
+    #[serde(default)]
+    pub time_s: Option<f64>,
+    /// Number of steps.
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Kinetic energy (translation + rotation) below this (J), checked from
+    /// `min_steps` on.
+    #[serde(default)]
+    pub kinetic_energy_below_j: Option<f64>,
+    /// The largest bond stress ratio max(σ/σ̄c, τ/τ̄c) over intact bonds reaches this.
+    #[serde(default)]
+    pub bond_stress_ratio_above: Option<f64>,
+    /// At least this many bonds have broken.
+    #[serde(default)]
+    pub bonds_broken_at_least: Option<usize>,
+    /// Steps before the energy and stress conditions are checked.
+    #[serde(default)]
+    pub min_steps: u64,
+}
+
+/// What to record (files only when the run is given an output folder).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outputs {
+    /// Record the time series every this many steps (and at the first and last step).
+    #[serde(default = "default_every")]
+    pub every_steps: u64,
+    /// Particles whose position, velocity, angular velocity and force go to
+    /// `particles.csv`.
+    #[serde(default)]
+    pub particles: Vec<usize>,
+    /// Plate reactions and displacements to `plates.csv`.
+    #[serde(default = "yes")]
+    pub plate_forces: bool,
+    /// Pairs whose contact and bond forces go to `pairs.csv`.
+    #[serde(default)]
+    pub pairs: Vec<[usize; 2]>,
+    /// Energies and bond counts to `energies.csv`.
+    #[serde(default = "yes")]
+    pub energies: bool,
+    /// VTK frames (particles, bonds) every this many steps, in `vtk/` with `particles.pvd`.
+    #[serde(default)]
+    pub vtk_every_steps: Option<u64>,
+    /// `summary.json` with the run report.
+    #[serde(default = "yes")]
+    pub summary: bool,
+}
+
+fn default_every() -> u64 {
+    100
+}
+fn yes() -> bool {
+    true
+}
+
+impl Default for Outputs {
+    fn default() -> Self {
+        Outputs {
+            every_steps: default_every(),
+            particles: Vec::new(),
+            plate_forces: true,
+            pairs: Vec::new(),
+            energies: true,
+            vtk_every_steps: None,
+            summary: true,
+        }
+    }
+}
