@@ -1,3 +1,4 @@
 //! Lab tests as protocols over a [`crate::world::World`], and simple specimens.
 
 pub mod specimens;
+pub mod three_particle;
