@@ -135,7 +135,7 @@ pub fn build_world(scene: &Scene, base_dir: &Path) -> Result<World> {
                 format!("time_step.{variant}.dt_s"),
                 requested_s,
                 &format!(
-                    "above the critical time step {critical_s:e} s (limited by {} , {limit}); \
+                    "above the critical time step {critical_s:e} s (limited by {}, {limit}); \
                      use at most {critical_s:e} s or Auto(safety: 0.5)",
                     paths.get(particle).map_or("?", String::as_str)
                 ),
