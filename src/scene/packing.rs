@@ -55,8 +55,10 @@ pub fn validate_block(block: &PackingBlock, path: &str, e: &mut Vec<crate::Probl
             }
         }
     }
-    if let Some(d) = block.target_density {
-        if !(d.is_finite() && d > 0.0 && d < 0.7405) {
+    if let Some(d) = block.target_density
+        && !(d.is_finite() && d > 0.0 && d < 0.7405)
+    {
+        {
             e.push(crate::Problem::new(
                 format!("{path}.target_density"),
                 d,

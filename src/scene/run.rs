@@ -417,11 +417,11 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         world.step()?;
         if let Some(r) = &mut rec {
             let k = world.state.step;
-            if k % o.every_steps == 0 {
+            if k.is_multiple_of(o.every_steps) {
                 r.record(&world, o)?;
             }
             if let Some(v) = o.vtk_every_steps
-                && k % v == 0
+                && k.is_multiple_of(v)
             {
                 r.frame(&world)?;
             }
@@ -459,11 +459,11 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         files: Vec::new(),
     };
     if let Some(r) = &mut rec {
-        if k % o.every_steps != 0 {
+        if !k.is_multiple_of(o.every_steps) {
             r.record(&world, o)?;
         }
         if let Some(v) = o.vtk_every_steps
-            && k % v != 0
+            && !k.is_multiple_of(v)
         {
             r.frame(&world)?;
         }
