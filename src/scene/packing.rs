@@ -58,13 +58,11 @@ pub fn validate_block(block: &PackingBlock, path: &str, e: &mut Vec<crate::Probl
     if let Some(d) = block.target_density
         && !(d.is_finite() && d > 0.0 && d < 0.7405)
     {
-        {
-            e.push(crate::Problem::new(
-                format!("{path}.target_density"),
-                d,
-                "must be in (0, 0.7405) (the densest sphere packing is π/(3√2))",
-            ));
-        }
+        e.push(crate::Problem::new(
+            format!("{path}.target_density"),
+            d,
+            "must be in (0, 0.7405) (the densest sphere packing is π/(3√2))",
+        ));
     }
 }
 
