@@ -71,12 +71,10 @@ pub fn run(scene_path: &Path, ratio: f64, out_dir: Option<&Path>) -> Result<PsrP
     let w = &run.world;
     let x = &w.state.position;
     let x0 = &w.state.initial_position;
-    let r = w.model.radius[0];
     let s = |p: &[crate::state::Vec3]| (p[1] - p[0]).norm();
     let h = |p: &[crate::state::Vec3]| p[2].z - 0.5 * (p[0].z + p[1].z);
     let eps_x = (s(x) - s(x0)) / s(x0);
     let eps_z = -(h(x) - h(x0)) / h(x0);
-    let _ = r;
     Ok(PsrPoint {
         stiffness_ratio: ratio,
         eps_x,
