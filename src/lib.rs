@@ -15,6 +15,7 @@ pub mod model;
 pub mod output;
 pub mod pack;
 pub mod plates;
+pub mod scene;
 pub mod state;
 pub mod timestep;
 pub mod world;

@@ -3,3 +3,4 @@
 pub mod cylinder;
 pub mod cylinder_output;
 pub mod specimens;
+pub mod three_particle;
