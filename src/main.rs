@@ -27,6 +27,53 @@ enum Command {
     Cylinder(CylinderArgs),
     /// Generate a packing.
     Pack(dembond::pack::cli::PackArgs),
+    /// Run a scene file (RON; see docs/scenes.md).
+    Run(RunArgs),
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The scene file.
+    scene: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Field overrides, `path=value` (e.g. `stop.steps=100`).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    overrides: Vec<String>,
+    /// Only load and check the scene.
+    #[arg(long)]
+    check: bool,
+}
+
+fn run_scene(a: &RunArgs) -> dembond::Result<()> {
+    let mut ov = Vec::new();
+    for o in &a.overrides {
+        let Some((k, v)) = o.split_once('=') else {
+            return Err(dembond::DembondError::Invalid(vec![dembond::Problem::new(
+                "--set",
+                o,
+                "expected PATH=VALUE",
+            )]));
+        };
+        ov.push((k.to_string(), v.to_string()));
+    }
+    dembond::interrupt::install();
+    if a.check {
+        let w = dembond::scene::check_scene_file(&a.scene, &ov)?;
+        println!(
+            "{}: ok, {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
+            a.scene.display(),
+            w.len(),
+            w.bonds.len(),
+            w.dt,
+            w.critical.critical_s
+        );
+        return Ok(());
+    }
+    let rep = dembond::scene::run_scene_file(&a.scene, a.out.as_deref(), &ov)?;
+    println!("{}", serde_json::to_string_pretty(&rep).unwrap_or_default());
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -197,6 +244,7 @@ fn main() -> ExitCode {
     let r = match &cli.command {
         Command::Cylinder(a) => run_cylinder(a),
         Command::Pack(a) => dembond::pack::cli::run(a).map_err(dembond::DembondError::Other),
+        Command::Run(a) => run_scene(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,

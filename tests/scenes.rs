@@ -37,12 +37,6 @@ fn every_asset_scene_runs_shortened() {
                 assert!(rep.steps <= 50 && rep.steps > 0, "{name}");
                 assert!(dir.path().join("summary.json").exists(), "{name}");
             }
-            Err(DembondError::Invalid(ps))
-                if ps.iter().all(|p| p.message.contains("packing generator")) =>
-            {
-                println!("{name}: waits for the packing generator");
-                assert_eq!(name, "cylinder.ron");
-            }
             Err(e) => panic!("{name}: {e}"),
         }
     }
@@ -226,23 +220,24 @@ fn a_particle_outside_every_wall_is_refused() {
 }
 
 #[test]
-fn a_packing_block_waits_for_the_generator() {
-    let bad = GOOD.replace(
+fn a_packing_block_generates_its_particles() {
+    // The two explicit particles sit at x ≤ 3 mm; the packed box starts at x = 5 mm.
+    let text = GOOD.replace(
         "Explicit([",
         r#"Packing(domain: Box(size_m: (0.01, 0.01, 0.01)), distribution: Mono(radius_m: 1e-3),
-            method: Constructive, material: "concrete"),
+            method: Constructive, material: "concrete", origin_m: (5e-3, -5e-3, -5e-3)),
         Explicit(["#,
     );
-    let ps = problems(&bad);
-    let p = ps
-        .iter()
-        .find(|p| p.path == "particles[0].Packing")
-        .unwrap();
-    assert!(
-        p.message
-            .contains("packing blocks need the packing generator"),
-        "{p}"
-    );
+    let sc = parse_scene(&text, "packed.ron").unwrap();
+    let w = scene::build_world(&sc, Path::new(".")).unwrap();
+    // A 10 mm box of 1 mm spheres holds well over a hundred; the packing's spheres touch
+    // (constructive), so the MAXGAP rule bonds them.
+    assert!(w.len() > 100, "{} particles", w.len());
+    assert!(w.bonds.len() > w.len(), "{} bonds", w.bonds.len());
+    for k in 0..w.len() - 2 {
+        let x = w.state.position[k];
+        assert!(x.x >= 5e-3 + 1e-3 - 1e-9 && x.x <= 15e-3 - 1e-3 + 1e-9);
+    }
 }
 
 #[test]
@@ -320,7 +315,7 @@ fn every_scene_in_the_docs_parses() {
     for (k, b) in blocks.iter().enumerate() {
         let sc =
             parse_scene(b, &format!("docs/scenes.md block {k}")).unwrap_or_else(|e| panic!("{e}"));
-        // Checked too, unless it needs the packing generator.
+        // Built too.
         match scene::build_world(
             &sc,
             Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -328,8 +323,6 @@ fn every_scene_in_the_docs_parses() {
                 .as_path(),
         ) {
             Ok(_) => {}
-            Err(DembondError::Invalid(ps))
-                if ps.iter().all(|p| p.message.contains("packing generator")) => {}
             Err(e) => panic!("docs block {k}: {e}"),
         }
     }

@@ -1,25 +1,46 @@
 //! Particles from packings: generated (`Packing` blocks) or read from a CSV file.
 //!
-//! The packing generator lives in [`crate::pack`] and is not merged yet: until it is,
-//! [`generate`] returns [`PACKING_GENERATOR_MISSING`] and a scene with a `Packing`
-//! block is refused with that message. When it lands, [`generate`] is the one
-//! function to fill in (map [`PackingBlock`] to `pack::PackSpec`, call `pack::pack`).
+//! A `Packing` block maps onto [`crate::pack::PackSpec`] and is generated at load time
+//! by [`crate::pack::pack`].
 
-use super::schema::{DistributionDef, DomainDef, PackingBlock};
+use super::schema::{DistributionDef, DomainDef, MethodDef, PackingBlock};
 use std::path::Path;
-
-/// Why a `Packing` block cannot be used yet.
-pub const PACKING_GENERATOR_MISSING: &str = "packing blocks need the packing generator (crate::pack), which is not merged yet; \
-     use a PackingFile or an Explicit list meanwhile";
 
 /// Centres (m) and radii (m).
 pub type Packed = (Vec<[f64; 3]>, Vec<f64>);
 
 /// Generates the packing a block describes.
 pub fn generate(block: &PackingBlock) -> Result<Packed, String> {
-    // Checked here so the checks are in place when the generator lands.
-    let _ = (&block.domain, &block.distribution, block.method, block.seed);
-    Err(PACKING_GENERATOR_MISSING.to_string())
+    use crate::pack::{Domain, Method, PackSpec, SizeDistribution};
+    let domain = match &block.domain {
+        DomainDef::Cylinder { radius_m, height_m } => Domain::Cylinder {
+            radius_m: *radius_m,
+            height_m: *height_m,
+        },
+        DomainDef::Box { size_m } => Domain::Box { size_m: *size_m },
+    };
+    let distribution = match &block.distribution {
+        DistributionDef::Mono { radius_m } => SizeDistribution::Mono {
+            radius_m: *radius_m,
+        },
+        DistributionDef::Uniform {
+            min_radius_m,
+            max_radius_m,
+        } => SizeDistribution::Uniform {
+            min_radius_m: *min_radius_m,
+            max_radius_m: *max_radius_m,
+            basis: crate::pack::distribution::Basis::Number,
+        },
+    };
+    let method = match block.method {
+        MethodDef::Constructive => Method::Constructive,
+        MethodDef::Rearrange => Method::Rearrange,
+    };
+    let mut spec = PackSpec::new(domain, distribution, method);
+    spec.seed = block.seed;
+    spec.target_density = block.target_density;
+    let p = crate::pack::pack(&spec).map_err(|e| format!("packing: {e}"))?;
+    Ok((p.centers, p.radii))
 }
 
 /// Checks a block's numbers; `path` names it in problems.
