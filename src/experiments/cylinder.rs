@@ -8,9 +8,10 @@
 //! the plate displacement over the initial height (eqs. 29–30); the lateral gauge of
 //! [`crate::measure`] gives the radial and volumetric strains and Poisson's ratio.
 //!
-//! Stop rule: once past the peak (a peak above three times the first record's), the
-//! run stops when the stress has fallen below `stop_below_peak` × peak (default 0.7)
-//! — well into softening — or at `max_strain`.
+//! Stop rule: once past the peak, with bonds broken (at least 10 and 0.2 % of them, so
+//! that the dips of the first stress waves do not count), the run stops when the
+//! stress has fallen below `stop_below_peak` × peak (default 0.7) — well into
+//! softening — or at `max_strain`.
 
 use crate::bond::ParallelBond;
 use crate::contact::{ContactLaw, HertzMindlin, PlateContact};
@@ -354,6 +355,24 @@ pub struct Summary {
     pub stop_reason: String,
     /// Specimen height at the start of loading, L₀ (m).
     pub initial_height_m: f64,
+    /// Wall time per stage of the loading (s): pair rebuilds, bonds, contacts,
+    /// gather + integration, bond removal.
+    pub stage_wall_s: StageSeconds,
+}
+
+/// Wall time per stage (s).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    /// Pair-list rebuilds (rapier).
+    pub pairs: f64,
+    /// Bond pass.
+    pub bonds: f64,
+    /// Contact passes.
+    pub contacts: f64,
+    /// Gather and integration.
+    pub integrate: f64,
+    /// Bond removal.
+    pub failures: f64,
 }
 
 /// A specimen: sphere centres and radii (m), and the solid fraction.
@@ -514,9 +533,11 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
             }
             records.push(r);
             obs.record(&w, &r, peak)?;
-            // The peak counts once it is well above the first record.
-            let start = records[0].stress_pa;
-            if peak > 3.0 * start
+            // A peak of a bonded material comes with broken bonds: the dips of the
+            // first stress waves (none broken) do not count.
+            let broken = r.broken_tension + r.broken_shear;
+            let min_broken = 10.max(w.bonds.len() / 500);
+            if broken >= min_broken
                 && records.len() > peak_idx + 1
                 && r.stress_pa < t.stop_below_peak * peak
             {
@@ -545,6 +566,14 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
         stop_reason,
     );
     summary.initial_height_m = l0;
+    let tm = &w.timers;
+    summary.stage_wall_s = StageSeconds {
+        pairs: tm.pairs.as_secs_f64(),
+        bonds: tm.bonds.as_secs_f64(),
+        contacts: tm.contacts.as_secs_f64(),
+        integrate: tm.integrate.as_secs_f64(),
+        failures: tm.failures.as_secs_f64(),
+    };
     Ok(Outcome {
         records,
         summary,
