@@ -96,6 +96,15 @@ pub enum DembondError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// A checkpoint file cannot be used (missing, truncated, corrupt, another format
+    /// version or another kind of run): which file and what is wrong.
+    #[error("checkpoint {}: {problem}", path.display())]
+    Checkpoint {
+        /// The checkpoint file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// Anything else, described.
     #[error("{0}")]
     Other(String),

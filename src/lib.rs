@@ -3,6 +3,7 @@
 
 pub mod bond;
 pub mod broadphase;
+pub mod checkpoint;
 pub mod contact;
 pub mod csr;
 pub mod effects;

@@ -24,7 +24,7 @@ use crate::model::Model;
 use crate::state::Vec3;
 
 /// The critical step and what limits it.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CriticalStep {
     /// Critical time step (s).
     pub critical_s: f64,

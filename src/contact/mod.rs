@@ -133,7 +133,7 @@ impl SpringLaw for PlatePenalty {
 }
 
 /// Effective properties of a pair of materials, computed once per run.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
 pub struct PairProps {
     /// E* (Pa).
     pub e_star: f64,
@@ -226,7 +226,7 @@ pub struct ContactHistory {
 }
 
 /// One pair's result for the gather: force on j, torques on i and j.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct PairForce {
     /// Force on j (N); i receives the opposite.
     pub force_j: Vec3,
