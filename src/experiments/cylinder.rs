@@ -122,6 +122,11 @@ pub struct CylinderTest {
     pub record_strain: f64,
     /// VTK frames to write over the run (0 = none).
     pub vtk_frames: usize,
+    /// Write a checkpoint every this many steps (0 = not by steps). Only observers that
+    /// keep files write checkpoints ([`Observer::checkpoint`]).
+    pub checkpoint_every_steps: u64,
+    /// Write a checkpoint every this many minutes of wall time (0 = not by time).
+    pub checkpoint_every_minutes: f64,
 }
 
 impl Default for CylinderTest {
@@ -167,6 +172,8 @@ impl CylinderTest {
             max_strain: 0.01,
             record_strain: 1e-5,
             vtk_frames: 0,
+            checkpoint_every_steps: 0,
+            checkpoint_every_minutes: 10.0,
         }
     }
 
@@ -211,6 +218,11 @@ impl CylinderTest {
         pos(&mut e, "skin_over_radius", self.skin_over_radius);
         pos(&mut e, "max_strain", self.max_strain);
         pos(&mut e, "record_strain", self.record_strain);
+        crate::check_non_negative(
+            &mut e,
+            "checkpoint_every_minutes",
+            self.checkpoint_every_minutes,
+        );
         crate::check_range(&mut e, "time_step_safety", self.time_step_safety, 1e-6, 1.0);
         crate::check_range(&mut e, "stop_below_peak", self.stop_below_peak, 0.0, 1.0);
         crate::check_range(&mut e, "local_damping", self.local_damping, 0.0, 1.0);
@@ -278,7 +290,7 @@ pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
 }
 
 /// One record of the stress–strain series.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     /// Simulated time (s).
     pub time_s: f64,
@@ -436,6 +448,51 @@ pub trait Observer {
     fn frame(&mut self, _w: &World, _r: &Record) -> Result<()> {
         Ok(())
     }
+    /// Called when a checkpoint is due (by [`CylinderTest::checkpoint_every_steps`] or
+    /// [`CylinderTest::checkpoint_every_minutes`], on an interrupt, and once at the
+    /// end with [`RunProgress::stopped`] set): `w` and `p` are everything needed to go
+    /// on. Observers without files ignore it.
+    fn checkpoint(&mut self, _w: &World, _p: &RunProgress) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// The state of a compression run between two steps, apart from the world: with the
+/// world, everything [`continue_run`] needs to go on as if it had never stopped.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunProgress {
+    /// The test.
+    pub test: CylinderTest,
+    /// Steps of the loading run so far.
+    pub step: u64,
+    /// Records so far (every one was handed to the observer).
+    pub records: Vec<Record>,
+    /// Peak stress so far (Pa).
+    pub peak: f64,
+    /// Index of the peak record.
+    pub peak_idx: usize,
+    /// Largest kinetic energy up to the peak (J).
+    pub max_ke_before_peak: f64,
+    /// Steps between records.
+    pub steps_per_record: u64,
+    /// Steps to the maximum strain.
+    pub max_steps: u64,
+    /// Steps between VTK frames (`u64::MAX`: none).
+    pub frame_every: u64,
+    /// Initial specimen height L₀ (m).
+    pub l0: f64,
+    /// Initial cross-section A₀ (m²).
+    pub area: f64,
+    /// The lateral gauge.
+    pub gauge: LateralGauge,
+    /// Solid fraction of the specimen.
+    pub packing_density: f64,
+    /// Wall time of the packing (s).
+    pub packing_wall_s: f64,
+    /// Wall time of the loading before the current session (s).
+    pub wall_s: f64,
+    /// Why the run stopped, once it has (`None` while it can go on).
+    pub stopped: Option<String>,
 }
 
 impl Observer for () {}
@@ -454,7 +511,13 @@ pub struct Outcome {
 
 /// Runs a test on a specimen to the stop rule.
 pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Outcome> {
-    let (mut w, l0) = build_world(t, s)?;
+    let (w, p) = start(t, s)?;
+    continue_run(w, p, obs)
+}
+
+/// Builds the world of a test and the state of a run that has not taken a step yet.
+pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
+    let (w, l0) = build_world(t, s)?;
     let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
     let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
     let gauge = LateralGauge::new(
@@ -473,14 +536,44 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
     } else {
         u64::MAX
     };
-    let mut records = Vec::new();
-    let mut peak = 0.0f64;
-    let mut peak_idx = 0usize;
-    let mut max_ke_before_peak = 0.0f64;
+    let p = RunProgress {
+        test: t.clone(),
+        step: 0,
+        records: Vec::new(),
+        peak: 0.0,
+        peak_idx: 0,
+        max_ke_before_peak: 0.0,
+        steps_per_record,
+        max_steps,
+        frame_every,
+        l0,
+        area,
+        gauge,
+        packing_density: s.density,
+        packing_wall_s: s.wall_s,
+        wall_s: 0.0,
+        stopped: None,
+    };
+    Ok((w, p))
+}
+
+/// Runs to the stop rule from where `p` left off (a fresh [`start`] or a checkpoint):
+/// the records, frames and final state are those of an uninterrupted run.
+pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) -> Result<Outcome> {
+    if let Some(why) = &p.stopped {
+        return Err(DembondError::Other(format!(
+            "the run has already stopped ({why}): nothing to continue"
+        )));
+    }
+    let t = p.test.clone();
+    let (l0, area) = (p.l0, p.area);
     let mut stop_reason = String::from("max strain reached");
     let t0 = Instant::now();
-    let mut step = 0u64;
-    let record = |w: &World| -> Record {
+    let ckpt_every = std::time::Duration::from_secs_f64(t.checkpoint_every_minutes * 60.0);
+    let mut last_ckpt = Instant::now();
+    // A resumed run, or one that wrote a checkpoint, marks its last one as stopped.
+    let mut checkpointed = p.step > 0;
+    let record = |w: &World, gauge: &LateralGauge| -> Record {
         let top = &w.plates[1];
         let bottom = &w.plates[0];
         let (er, eh, es) = gauge.strains(&w.state.position);
@@ -501,54 +594,77 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
             plate_work_j: e.plate_work_j,
         }
     };
-    while step < max_steps {
+    while p.step < p.max_steps {
         w.step()?;
-        step += 1;
-        if step.is_multiple_of(steps_per_record) {
-            let r = record(&w);
-            if r.stress_pa > peak {
-                peak = r.stress_pa;
-                peak_idx = records.len();
-                max_ke_before_peak = max_ke_before_peak.max(r.kinetic_energy_j);
+        p.step += 1;
+        let mut interrupted = false;
+        if p.step.is_multiple_of(p.steps_per_record) {
+            let r = record(&w, &p.gauge);
+            if r.stress_pa > p.peak {
+                p.peak = r.stress_pa;
+                p.peak_idx = p.records.len();
+                p.max_ke_before_peak = p.max_ke_before_peak.max(r.kinetic_energy_j);
             }
-            records.push(r);
-            obs.record(&w, &r, peak)?;
+            p.records.push(r);
+            obs.record(&w, &r, p.peak)?;
             // The peak counts once it is well above the first record.
-            let start = records[0].stress_pa;
-            if peak > 3.0 * start
-                && records.len() > peak_idx + 1
-                && r.stress_pa < t.stop_below_peak * peak
+            let start = p.records[0].stress_pa;
+            if p.peak > 3.0 * start
+                && p.records.len() > p.peak_idx + 1
+                && r.stress_pa < t.stop_below_peak * p.peak
             {
                 stop_reason = format!("stress fell below {} × peak", t.stop_below_peak);
                 break;
             }
-            if crate::interrupt::requested() {
-                stop_reason = "interrupted".into();
-                break;
-            }
+            interrupted = crate::interrupt::requested();
         }
-        if step.is_multiple_of(frame_every) {
-            let r = record(&w);
+        if p.step.is_multiple_of(p.frame_every) {
+            let r = record(&w, &p.gauge);
             obs.frame(&w, &r)?;
         }
+        let due = (t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps))
+            || (t.checkpoint_every_minutes > 0.0 && last_ckpt.elapsed() >= ckpt_every);
+        if due || interrupted {
+            let before = p.wall_s;
+            p.wall_s = before + t0.elapsed().as_secs_f64();
+            obs.checkpoint(&w, &p)?;
+            p.wall_s = before;
+            last_ckpt = Instant::now();
+            checkpointed = true;
+        }
+        if interrupted {
+            stop_reason = "interrupted".into();
+            break;
+        }
     }
-    let wall = t0.elapsed().as_secs_f64();
+    let wall = p.wall_s + t0.elapsed().as_secs_f64();
+    if checkpointed && stop_reason != "interrupted" {
+        // The last checkpoint says the run is over, so it is not resumed past its end.
+        p.wall_s = wall;
+        p.stopped = Some(stop_reason.clone());
+        obs.checkpoint(&w, &p)?;
+    }
+    let s = Specimen {
+        density: p.packing_density,
+        wall_s: p.packing_wall_s,
+        ..Default::default()
+    };
     let mut summary = summarize(
-        t,
-        s,
+        &t,
+        &s,
         &w,
-        &records,
-        peak_idx,
-        max_ke_before_peak,
+        &p.records,
+        p.peak_idx,
+        p.max_ke_before_peak,
         wall,
         stop_reason,
     );
     summary.initial_height_m = l0;
     Ok(Outcome {
-        records,
+        records: p.records,
         summary,
         world: w,
-        gauge,
+        gauge: p.gauge,
     })
 }
 

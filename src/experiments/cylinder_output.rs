@@ -2,8 +2,9 @@
 //! VTK frames, and at the end the summary JSON, plots and crack-pattern pictures.
 //!
 //! Files in the output folder:
-//! - `stress_strain.csv`: one record per line (see [`HEADER`]), appended in batches
-//!   of whole lines;
+//! - `stress_strain.csv`: one record per line (see [`HEADER`]), rewritten atomically
+//!   after each batch of records (never torn; see [`super::cylinder_checkpoint`]);
+//! - `checkpoint.bin`: the latest checkpoint ([`super::cylinder_checkpoint`]);
 //! - `summary.json`: [`super::cylinder::Summary`];
 //! - `stress_strain.{png,svg}`, `volumetric_strain.{png,svg}`, `broken_bonds.{png,svg}`;
 //! - `section_axial_displacement.{png,svg}`, `section_lateral_displacement.{png,svg}`:
@@ -13,14 +14,15 @@
 //!   (every broken bond projected on the x–z plane), coloured by mode;
 //! - `vtk/particles_NNNN.vtp`, `vtk/bonds_NNNN.vtp` and `particles.pvd`, `bonds.pvd`.
 
-use super::cylinder::{Observer, Outcome, Record};
+use super::cylinder::{Observer, Outcome, Record, RunProgress};
+use super::cylinder_checkpoint::{self as ckpt, WholeCsv};
 use crate::bond::FailureMode;
 use crate::error::{DembondError, Result};
 use crate::output::plot::{
     BondPicture, Colormap, Disc, LegendPos, LineChart, SectionPicture, Segment, Series,
 };
 use crate::output::vtk::{self, DataArray, Encoding, PvdCollection};
-use crate::output::{CsvLog, write_json};
+use crate::output::write_json;
 use crate::world::World;
 use std::path::{Path, PathBuf};
 
@@ -51,7 +53,7 @@ pub type ProgressFn = Box<dyn FnMut(&Record, f64)>;
 /// Writes a test's outputs into a folder while it runs.
 pub struct FileObserver {
     dir: PathBuf,
-    csv: CsvLog,
+    csv: WholeCsv,
     frame: usize,
     particles_pvd: PvdCollection,
     bonds_pvd: PvdCollection,
@@ -60,13 +62,15 @@ pub struct FileObserver {
 }
 
 impl FileObserver {
-    /// Creates the folder and the CSV.
+    /// Creates the folder and the CSV (a checkpoint left by an earlier run is removed).
     pub fn create(dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating", dir))?;
+        let stale = dir.join(ckpt::CHECKPOINT_FILE);
+        if stale.exists() {
+            std::fs::remove_file(&stale).map_err(io("removing", &stale))?;
+        }
         let csv_path = dir.join("stress_strain.csv");
-        let csv = CsvLog::create(&csv_path, &HEADER)
-            .map_err(io("creating", &csv_path))?
-            .with_batch_size(50);
+        let csv = WholeCsv::create(&csv_path, &HEADER, 50).map_err(io("creating", &csv_path))?;
         let particles_pvd =
             PvdCollection::create(dir.join("particles.pvd")).map_err(io("creating", dir))?;
         let bonds_pvd =
@@ -81,10 +85,47 @@ impl FileObserver {
         })
     }
 
+    /// Reopens the outputs of a run for resuming from a checkpoint taken at time
+    /// `time_s` after `records` and `frames` VTK frames: the CSV is rewritten with
+    /// exactly those records, the PVD collections keep the frames up to `time_s` (there
+    /// must be `frames` of them), and leftovers of killed atomic writes are removed.
+    pub fn reopen(dir: &Path, records: &[Record], frames: u64, time_s: f64) -> Result<Self> {
+        ckpt::remove_stale_temporaries(dir);
+        ckpt::remove_stale_temporaries(&dir.join("vtk"));
+        std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating", dir))?;
+        let csv_path = dir.join("stress_strain.csv");
+        let rows: Vec<[f64; 12]> = records.iter().map(record_values).collect();
+        let csv = WholeCsv::with_records(&csv_path, &HEADER, 50, rows.iter().map(|r| &r[..]))
+            .map_err(io("rewriting", &csv_path))?;
+        let pvd = |name: &str| -> Result<PvdCollection> {
+            let p = dir.join(name);
+            let mut c = PvdCollection::load(&p).map_err(io("reading", &p))?;
+            c.retain_until(time_s).map_err(io("rewriting", &p))?;
+            if c.entries().len() as u64 != frames {
+                return Err(DembondError::Other(format!(
+                    "{}: {} frames up to t = {time_s:e} s, the checkpoint wrote {frames}",
+                    p.display(),
+                    c.entries().len()
+                )));
+            }
+            Ok(c)
+        };
+        let particles_pvd = pvd("particles.pvd")?;
+        let bonds_pvd = pvd("bonds.pvd")?;
+        Ok(FileObserver {
+            dir: dir.to_path_buf(),
+            csv,
+            frame: frames as usize,
+            particles_pvd,
+            bonds_pvd,
+            progress: None,
+        })
+    }
+
     /// Flushes the CSV.
     pub fn flush(&mut self) -> Result<()> {
         let p = self.dir.join("stress_strain.csv");
-        self.csv.flush_batch().map_err(io("writing", &p))
+        self.csv.flush().map_err(io("writing", &p))
     }
 }
 
@@ -130,6 +171,10 @@ impl Observer for FileObserver {
             .map_err(io("writing", &self.dir))?;
         self.frame += 1;
         Ok(())
+    }
+
+    fn checkpoint(&mut self, w: &World, p: &RunProgress) -> Result<()> {
+        ckpt::observer_checkpoint(&self.dir, &mut self.csv, self.frame as u64, w, p)
     }
 }
 
