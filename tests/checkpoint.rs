@@ -321,3 +321,24 @@ fn a_run_checkpoint_is_not_taken_for_another_kind() {
         "{msg}"
     );
 }
+
+/// Presets written before the checkpoint fields existed still read, with checkpoints
+/// every 10 minutes and not by steps.
+#[test]
+fn old_cylinder_presets_read_with_checkpoint_defaults() {
+    use dembond::experiments::cylinder::CylinderTest;
+    let mut v = serde_json::to_value(CylinderTest::preset("quick").unwrap()).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.remove("checkpoint_every_steps").unwrap();
+    o.remove("checkpoint_every_minutes").unwrap();
+    let t: CylinderTest = serde_json::from_value(v).unwrap();
+    assert_eq!(t.checkpoint_every_steps, 0);
+    assert_eq!(t.checkpoint_every_minutes, 10.0);
+    let ron_text = ron::to_string(&t).unwrap();
+    let ron_old = ron_text
+        .replace(",checkpoint_every_steps:0", "")
+        .replace(",checkpoint_every_minutes:10.0", "");
+    assert!(!ron_old.contains("checkpoint"), "{ron_old}");
+    let t2: CylinderTest = ron::from_str(&ron_old).unwrap();
+    assert_eq!(t2, t);
+}

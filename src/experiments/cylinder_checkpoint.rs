@@ -22,7 +22,7 @@
 //! the file atomically (temporary file, fsync, rename) after each batch: a reader sees
 //! the previous batch or the new one, never a cut line. The cost is writing the file
 //! again per batch: batches grow with the file (at least 50 records, at least 1/20 of
-//! those written), so the bytes written stay under ~20× the final size — 1000 records
+//! those written), so the bytes written stay under ~40× the final size — 1000 records
 //! of ~200 bytes (the thesis's run) are 20 rewrites, 2 MB, a few fsyncs, nothing next to
 //! hours of stepping. Resuming needs no truncation: the checkpoint holds every record
 //! and the file is rewritten from them.
