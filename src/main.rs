@@ -2,7 +2,7 @@
 
 use clap::{Parser, Subcommand};
 use dembond::experiments::cylinder::{self, CylinderTest};
-use dembond::experiments::cylinder_output::{FileObserver, write_final};
+use dembond::experiments::cylinder_output::ProgressFn;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -118,6 +118,15 @@ struct CylinderArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Continue the run in --out from its latest checkpoint (other options are ignored).
+    #[arg(long)]
+    resume: bool,
+    /// Checkpoint every N steps (0 = not by steps).
+    #[arg(long)]
+    checkpoint_every_steps: Option<u64>,
+    /// Checkpoint every M minutes of wall time (0 = not by time; default 10).
+    #[arg(long)]
+    checkpoint_every_minutes: Option<f64>,
 }
 
 fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
@@ -152,15 +161,27 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
     if let Some(f) = a.vtk_frames {
         t.vtk_frames = f;
     }
+    if let Some(n) = a.checkpoint_every_steps {
+        t.checkpoint_every_steps = n;
+    }
+    if let Some(m) = a.checkpoint_every_minutes {
+        t.checkpoint_every_minutes = m;
+    }
     t.validate()?;
     Ok(t)
 }
 
 fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
-    let t = cylinder_test(a)?;
+    use dembond::experiments::cylinder_checkpoint;
     dembond::interrupt::install();
+    let t = if a.resume {
+        cylinder_checkpoint::load(&a.out)?.1.progress.test
+    } else {
+        cylinder_test(a)?
+    };
     eprintln!(
-        "cylinder: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
+        "cylinder{}: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
+        if a.resume { " (resumed)" } else { "" },
         t.preset,
         t.specimen_height_m * 1e3,
         t.specimen_radius_m * 1e3,
@@ -168,14 +189,6 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         t.loading_rate_m_s,
         a.out.display()
     );
-    let specimen = cylinder::make_specimen(&t)?;
-    eprintln!(
-        "packed {} particles, density {:.2} % in {:.1} s",
-        specimen.radii.len(),
-        100.0 * specimen.density,
-        specimen.wall_s
-    );
-    let mut obs = FileObserver::create(&a.out)?;
     let bar = if a.quiet {
         ProgressBar::hidden()
     } else {
@@ -188,7 +201,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         .unwrap(),
     );
     let b2 = bar.clone();
-    obs.progress = Some(Box::new(move |r, peak| {
+    let progress: ProgressFn = Box::new(move |r, peak| {
         b2.set_position((r.axial_strain * 1e6).max(0.0) as u64);
         b2.set_message(format!(
             "σ {:.2} MPa (peak {:.2}), broken {} T / {} S",
@@ -197,12 +210,21 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
             r.broken_tension,
             r.broken_shear
         ));
-    }));
-    let out = cylinder::run(&t, &specimen, &mut obs);
+    });
+    let out = if a.resume {
+        cylinder_checkpoint::resume(&a.out, Some(progress))
+    } else {
+        let specimen = cylinder::make_specimen(&t)?;
+        eprintln!(
+            "packed {} particles, density {:.2} % in {:.1} s",
+            specimen.radii.len(),
+            100.0 * specimen.density,
+            specimen.wall_s
+        );
+        cylinder_checkpoint::run_in_dir(&t, &specimen, &a.out, Some(progress))
+    };
     bar.finish_and_clear();
-    obs.flush()?;
     let out = out?;
-    write_final(&a.out, &out)?;
     let s = &out.summary;
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
