@@ -18,7 +18,7 @@ fn main() {
         "stress [MPa]",
     );
     for run in runs {
-        let (label, dir) = run.split_once('=').unwrap_or((run, run));
+        let (label, dir) = run.rsplit_once('=').unwrap_or((run, run));
         let (header, rows) =
             read_records(format!("{dir}/stress_strain.csv")).expect("stress_strain.csv");
         let ce = header.iter().position(|h| h == "axial_strain").unwrap();

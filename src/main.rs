@@ -29,6 +29,116 @@ enum Command {
     Pack(dembond::pack::cli::PackArgs),
     /// Run a scene file (RON; see docs/scenes.md).
     Run(RunArgs),
+    /// Calibrate bond parameters to target concrete properties (docs/calibration.md).
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Cylinder preset whose test is calibrated (its bonds are the starting guess).
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Particle radius (mm).
+    #[arg(long)]
+    radius_mm: Option<f64>,
+    /// Loading rate (mm/ms).
+    #[arg(long)]
+    rate_mm_per_ms: Option<f64>,
+    /// Target uniaxial strength (MPa).
+    #[arg(long)]
+    strength_mpa: Option<f64>,
+    /// Target Young's modulus (GPa).
+    #[arg(long)]
+    young_gpa: Option<f64>,
+    /// Target Poisson's ratio.
+    #[arg(long)]
+    poisson: Option<f64>,
+    /// Target strain at peak.
+    #[arg(long)]
+    strain_at_peak: Option<f64>,
+    /// Multiply the starting bond modulus and strengths by this (to start deliberately off).
+    #[arg(long, default_value_t = 1.0)]
+    start_scale: f64,
+    /// Starting k̄s/k̄n (default: the preset's).
+    #[arg(long)]
+    start_stiffness_ratio: Option<f64>,
+    /// Small calibration specimen height (mm).
+    #[arg(long, default_value_t = 40.0)]
+    small_height_mm: f64,
+    /// Small calibration specimen radius (mm).
+    #[arg(long, default_value_t = 12.5)]
+    small_radius_mm: f64,
+    /// Largest number of small-specimen trials per pass.
+    #[arg(long, default_value_t = 6)]
+    max_trials: usize,
+    /// Output folder (trials.jsonl, report.json); a calibration continues there.
+    #[arg(long, default_value = "out/calibrate")]
+    out: PathBuf,
+}
+
+fn run_calibrate(a: &CalibrateArgs) -> dembond::Result<()> {
+    use dembond::experiments::calibrate::{Calibration, Targets, Tolerances, calibrate};
+    let mut t = CylinderTest::preset(&a.preset)?;
+    if let Some(r) = a.radius_mm {
+        t.particle_radius_m = r * 1e-3;
+    }
+    if let Some(v) = a.rate_mm_per_ms {
+        t.loading_rate_m_s = v;
+    }
+    t.bond.modulus_pa *= a.start_scale;
+    t.bond.tensile_strength_pa *= a.start_scale;
+    t.bond.shear_strength_pa *= a.start_scale;
+    if let Some(r) = a.start_stiffness_ratio {
+        t.bond.stiffness_ratio = r;
+    }
+    t.validate()?;
+    let c = Calibration {
+        test: t,
+        targets: Targets {
+            strength_pa: a.strength_mpa.map(|v| v * 1e6),
+            young_modulus_pa: a.young_gpa.map(|v| v * 1e9),
+            poisson_ratio: a.poisson,
+            strain_at_peak: a.strain_at_peak,
+        },
+        tolerances: Tolerances::default(),
+        calibration_height_m: a.small_height_mm * 1e-3,
+        calibration_radius_m: a.small_radius_mm * 1e-3,
+        max_trials_per_pass: a.max_trials,
+    };
+    dembond::interrupt::install();
+    let rep = calibrate(&c, &a.out, &mut |tr| {
+        eprintln!(
+            "trial {:2} ({}, pass {}): G_b {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5} ({:.0} s)",
+            tr.index,
+            tr.specimen,
+            tr.pass,
+            tr.knobs.modulus_pa / 1e9,
+            tr.knobs.stiffness_ratio,
+            tr.knobs.tensile_strength_pa / 1e9,
+            tr.knobs.shear_strength_pa / 1e9,
+            tr.measured.strength_pa / 1e6,
+            tr.measured.young_modulus_pa / 1e9,
+            tr.measured.poisson_ratio,
+            tr.measured.strain_at_peak,
+            tr.wall_s
+        );
+    })?;
+    println!(
+        "{} trials in {:.0} s; verification: {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}; {}\n{}",
+        rep.trials.len(),
+        rep.wall_s,
+        rep.verification.strength_pa / 1e6,
+        rep.verification.young_modulus_pa / 1e9,
+        rep.verification.poisson_ratio,
+        rep.verification.strain_at_peak,
+        if rep.converged {
+            "within tolerance"
+        } else {
+            "NOT within tolerance"
+        },
+        rep.scene_snippet
+    );
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -267,6 +377,7 @@ fn main() -> ExitCode {
         Command::Cylinder(a) => run_cylinder(a),
         Command::Pack(a) => dembond::pack::cli::run(a).map_err(dembond::DembondError::Other),
         Command::Run(a) => run_scene(a),
+        Command::Calibrate(a) => run_calibrate(a),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
