@@ -6,6 +6,7 @@ pub mod broadphase;
 pub mod contact;
 pub mod csr;
 pub mod effects;
+pub mod embed;
 pub mod error;
 pub mod experiments;
 pub mod integrate;

@@ -393,6 +393,8 @@ impl WorldBuilder {
             plate_props,
             needs_rebuild: false,
             plate_work_j: 0.0,
+            external_force: None,
+            external_torque: None,
         };
         w.apply_candidates(cands);
         w.set_time_step(b.time_step)?;
@@ -476,6 +478,12 @@ pub struct World {
     pub(crate) needs_rebuild: bool,
     pub(crate) plate_work_j: f64,
     pub(crate) reference_overlap: f64,
+    /// Optional external force (N) added to each particle's force after the gather
+    /// (e.g. contacts with a host application's bodies, [`crate::embed`]); `None`
+    /// costs nothing.
+    pub external_force: Option<Vec<Vec3>>,
+    /// Optional external torque (N·m) per particle, as `external_force`.
+    pub external_torque: Option<Vec<Vec3>>,
 }
 
 impl World {
@@ -709,6 +717,16 @@ impl World {
             plate_list,
         );
         self.counters.gather += n;
+        if let Some(ext) = &self.external_force {
+            for (f, e) in self.state.force.iter_mut().zip(ext) {
+                *f += e;
+            }
+        }
+        if let Some(ext) = &self.external_torque {
+            for (t, e) in self.state.torque.iter_mut().zip(ext) {
+                *t += e;
+            }
+        }
         if self.effects.gravity.is_some() {
             self.counters.gravity += n;
         }

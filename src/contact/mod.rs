@@ -345,21 +345,26 @@ fn carry_history(
 }
 
 /// Relative kinematics of a touching pair.
-struct Touch {
-    n: Vec3,
-    delta: f64,
+pub(crate) struct Touch {
+    pub(crate) n: Vec3,
+    pub(crate) delta: f64,
     /// Lever arms from the centres to the contact point.
-    ri: f64,
-    rj: f64,
+    pub(crate) ri: f64,
+    pub(crate) rj: f64,
     /// Velocity of j relative to i at the contact point.
-    vc: Vec3,
+    pub(crate) vc: Vec3,
 }
 
 /// The law applied to one touching pair; returns the force on j and the moment on i
 /// from rolling/twisting resistance (the moment on j is its negative).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn pair_law<L: SpringLaw, const FRICTION: bool, const ROLLING: bool, const TWISTING: bool>(
+pub(crate) fn pair_law<
+    L: SpringLaw,
+    const FRICTION: bool,
+    const ROLLING: bool,
+    const TWISTING: bool,
+>(
     p: &PairProps,
     t: &Touch,
     r_star: f64,
