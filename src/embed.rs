@@ -45,9 +45,11 @@
 //!   the DEM contact impulses received so far and the host gravity
 //!   ([`DemMaterialBuilder::host_gravity`]), so that a body resting on the material is
 //!   resolved at DEM resolution instead of bouncing once per frame. Rapier's own
-//!   velocity at the end of its step is then the sub-cycled one; its position is
-//!   rapier's integration of it (the sub-cycled trajectory is not written back). Other
-//!   host forces (joints, host–host contacts, damping) act only in rapier's step.
+//!   velocity at the end of its step is then the sub-cycled one, and a body that
+//!   touched the material is placed (`set_position`) so that rapier's step, which
+//!   moves it by its new velocity × host_dt, ends where the substeps took it. Other
+//!   host forces (joints, host–host contacts, damping, gravity scale) act only in
+//!   rapier's step, and a body is assumed to feel `host_gravity`.
 //! - **Precision.** The host is f32 (rapier), dembond f64: particle state is kept and
 //!   reported in f64 and rounded to f32 only when written into the host's bodies;
 //!   host poses and velocities are read as f32 and widened.
@@ -230,6 +232,7 @@ impl DemMaterialBuilder {
             impulses: Vec::new(),
             last_host_dt: 0.0,
             max_radius: 0.0,
+            placed: HashMap::new(),
         };
         m.max_radius = m.world.model.radius.iter().copied().fold(0.0, f64::max);
         m.world.external_force = Some(vec![Vec3::zeros(); n]);
@@ -421,6 +424,16 @@ pub struct DemMaterial {
     impulses: Vec<BodyImpulse>,
     last_host_dt: f64,
     max_radius: f64,
+    placed: HashMap<RigidBodyHandle, Placed>,
+}
+
+/// Where a sub-cycled body was placed before the host's step, to measure how far
+/// rapier's step moved it beyond v·dt.
+struct Placed {
+    com: Vec3,
+    v: Vec3,
+    dt: f64,
+    excess: Vec3,
 }
 
 impl DemMaterial {
@@ -694,6 +707,10 @@ impl DemMaterial {
             }
             let (body, local) = match parent.and_then(|p| bodies.get(p).map(|b| (p, b))) {
                 Some((p, b)) => {
+                    if let Some(pl) = self.placed.get_mut(&p) {
+                        let com = widen(b.center_of_mass()) / u;
+                        pl.excess = com - pl.com - pl.v * pl.dt;
+                    }
                     let slot = *body_slot.entry(p).or_insert_with(|| {
                         hbodies.push(HostBody {
                             handle: p,
@@ -893,6 +910,7 @@ impl DemMaterial {
 
         // Impulses to the host's bodies.
         self.impulses.clear();
+        let mut placed = HashMap::new();
         for b in &hbodies {
             if b.impulse == Vec3::zeros() && b.torque_impulse == Vec3::zeros() {
                 continue;
@@ -902,6 +920,36 @@ impl DemMaterial {
             if b.dynamic
                 && let Some(rb) = bodies.get_mut(b.handle)
             {
+                if self.sub_cycle {
+                    // Place the body so that rapier's step (x += v dt with the velocity
+                    // it will then have, the sub-cycled one) ends where the substeps
+                    // took it: otherwise the difference between the sub-cycled
+                    // trajectory and rapier's one straight line is an overlap error
+                    // that pumps energy into resting contacts every frame.
+                    // Rapier's step also moves a body by more than v·dt (gravity
+                    // inside its own substeps): that excess, measured in the last
+                    // step, is taken off as well.
+                    let excess = self
+                        .placed
+                        .get(&b.handle)
+                        .map_or(Vec3::zeros(), |p| p.excess);
+                    let back = UnitQuaternion::from_scaled_axis(-b.w * host_dt);
+                    let com = b.com - b.v * host_dt - excess;
+                    placed.insert(
+                        b.handle,
+                        Placed {
+                            com,
+                            v: b.v,
+                            dt: host_dt,
+                            excess,
+                        },
+                    );
+                    let set = PoseF64 {
+                        t: com + back * (b.pose.t - b.com),
+                        q: back * b.pose.q,
+                    };
+                    rb.set_position(set.to_f32(u), true);
+                }
                 rb.apply_impulse(narrow(&j), true);
                 rb.apply_torque_impulse(narrow(&l), true);
             }
@@ -911,6 +959,7 @@ impl DemMaterial {
                 torque_impulse: l,
             });
         }
+        self.placed = placed;
         // The particles' bodies follow dembond.
         for (k, h) in self.handles.iter().enumerate() {
             if let Some(rb) = bodies.get_mut(*h) {
