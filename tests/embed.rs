@@ -107,7 +107,8 @@ fn momentum_is_conserved_across_the_coupling() {
     assert!(hit, "the ball never touched the slab");
     // The ball was pushed back up (it bounced or was stopped).
     assert!(total.z > 0.2 * mass * 1.0, "impulse {total:?}");
-    assert!(host.bodies[ball].linvel().z > -0.5);
+    // The free slab (lighter than the ball) is carried along: the ball is slowed.
+    assert!(host.bodies[ball].linvel().z > -0.95);
 }
 
 #[test]
