@@ -28,6 +28,7 @@ fn bond(strength: f64) -> ParallelBond {
 
 /// An FCC slab of `nx × ny × 1` cells, radius `r` (m), in host units `u` per metre;
 /// particles with z below `fix_below` (m) are fixed.
+#[allow(clippy::too_many_arguments)]
 fn slab(
     host: &mut PhysicsWorld,
     nx: usize,
