@@ -47,6 +47,7 @@ pub mod checkpoint;
 pub mod contact;
 pub mod csr;
 pub mod effects;
+pub mod embed;
 pub mod error;
 pub mod experiments;
 pub mod integrate;
