@@ -64,7 +64,7 @@ use std::path::Path;
 pub const MAGIC: [u8; 8] = *b"DEMBCKPT";
 /// The format version this build writes and reads. Bump it whenever the payload's
 /// layout changes (a field added, removed, reordered or retyped anywhere in it).
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Length of the fixed header (magic, version, length, checksum).
 pub const HEADER_LEN: usize = 24;
 /// The `kind` of a checkpoint written by [`World::save_checkpoint`].
@@ -101,6 +101,8 @@ struct WorldImage<'a> {
     needs_rebuild: bool,
     plate_work_j: f64,
     reference_overlap: f64,
+    external_force: Option<Vec<Vec3>>,
+    external_torque: Option<Vec<Vec3>>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -148,6 +150,8 @@ impl<'a> WorldImage<'a> {
             needs_rebuild: w.needs_rebuild,
             plate_work_j: w.plate_work_j,
             reference_overlap: w.reference_overlap,
+            external_force: w.external_force.clone(),
+            external_torque: w.external_torque.clone(),
         }
     }
 
@@ -322,6 +326,8 @@ impl<'a> WorldImage<'a> {
             needs_rebuild: self.needs_rebuild,
             plate_work_j: self.plate_work_j,
             reference_overlap: self.reference_overlap,
+            external_force: self.external_force,
+            external_torque: self.external_torque,
         }
     }
 }
