@@ -56,7 +56,8 @@ struct CalibrateArgs {
     /// Target strain at peak.
     #[arg(long)]
     strain_at_peak: Option<f64>,
-    /// Multiply the starting bond modulus and strengths by this (to start deliberately off).
+    /// Multiply the starting bond modulus, strengths and particle modulus by this (to
+    /// start deliberately off).
     #[arg(long, default_value_t = 1.0)]
     start_scale: f64,
     /// Starting k̄s/k̄n (default: the preset's).
@@ -86,6 +87,7 @@ fn run_calibrate(a: &CalibrateArgs) -> dembond::Result<()> {
         t.loading_rate_m_s = v;
     }
     t.bond.modulus_pa *= a.start_scale;
+    t.particle.young_modulus_pa *= a.start_scale;
     t.bond.tensile_strength_pa *= a.start_scale;
     t.bond.shear_strength_pa *= a.start_scale;
     if let Some(r) = a.start_stiffness_ratio {
@@ -108,11 +110,12 @@ fn run_calibrate(a: &CalibrateArgs) -> dembond::Result<()> {
     dembond::interrupt::install();
     let rep = calibrate(&c, &a.out, &mut |tr| {
         eprintln!(
-            "trial {:2} ({}, pass {}): G_b {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5} ({:.0} s)",
+            "trial {:2} ({}, pass {}): G_b {:.1} GPa, E_p {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5} ({:.0} s)",
             tr.index,
             tr.specimen,
             tr.pass,
             tr.knobs.modulus_pa / 1e9,
+            tr.knobs.particle_modulus_pa / 1e9,
             tr.knobs.stiffness_ratio,
             tr.knobs.tensile_strength_pa / 1e9,
             tr.knobs.shear_strength_pa / 1e9,

@@ -163,7 +163,12 @@ fn assert_same_outputs(a: &Path, b: &Path) {
     let summary = |d: &Path| -> serde_json::Value {
         let mut v: serde_json::Value =
             serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap();
-        for k in ["wall_s", "particle_steps_per_s", "packing_wall_s", "stage_wall_s"] {
+        for k in [
+            "wall_s",
+            "particle_steps_per_s",
+            "packing_wall_s",
+            "stage_wall_s",
+        ] {
             v.as_object_mut().unwrap().remove(k);
         }
         v

@@ -6,7 +6,11 @@
 //!   σ̄c and τ̄c are scaled together by target / measured strength;
 //! - stiffness scales with G_b (Table 5: δ = F L / (G_b A)); with the strength held,
 //!   the strain at peak goes as 1/G_b, so G_b is scaled by measured / target strain
-//!   (or by target / measured Young's modulus when that is the target);
+//!   (or by target / measured Young's modulus when that is the target). The particles'
+//!   Young's modulus is scaled with it: it sets the Hertz springs, above all the
+//!   particle–plate ones, whose seating is a large part of the measured strain (first
+//!   trials with G_b alone: ×4 on G_b moved the secant modulus only from 5.6 to
+//!   6.8 GPa on the 40 × 12.5 mm specimen);
 //! - Poisson's ratio falls as k̄s/k̄n grows (the three-particle statics,
 //!   docs/three-particle.md), so k̄s/k̄n is moved by secant steps on ν(k̄s/k̄n), the
 //!   first step a proportional guess.
@@ -66,11 +70,14 @@ impl Default for Tolerances {
     }
 }
 
-/// The bond parameters a calibration moves.
+/// The parameters a calibration moves: the bonds, and the particles' Young's modulus
+/// (which sets the contact and particle–plate springs) scaled with G_b.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BondKnobs {
     /// G_b (Pa).
     pub modulus_pa: f64,
+    /// Particle Young's modulus E (Pa), moved in proportion to G_b.
+    pub particle_modulus_pa: f64,
     /// k̄s/k̄n.
     pub stiffness_ratio: f64,
     /// σ̄c (Pa).
@@ -159,6 +166,7 @@ pub struct Report {
 fn knobs_of(t: &CylinderTest) -> BondKnobs {
     BondKnobs {
         modulus_pa: t.bond.modulus_pa,
+        particle_modulus_pa: t.particle.young_modulus_pa,
         stiffness_ratio: t.bond.stiffness_ratio,
         tensile_strength_pa: t.bond.tensile_strength_pa,
         shear_strength_pa: t.bond.shear_strength_pa,
@@ -168,6 +176,7 @@ fn knobs_of(t: &CylinderTest) -> BondKnobs {
 fn with_knobs(t: &CylinderTest, k: &BondKnobs) -> CylinderTest {
     let mut t = t.clone();
     t.bond.modulus_pa = k.modulus_pa;
+    t.particle.young_modulus_pa = k.particle_modulus_pa;
     t.bond.stiffness_ratio = k.stiffness_ratio;
     t.bond.tensile_strength_pa = k.tensile_strength_pa;
     t.bond.shear_strength_pa = k.shear_strength_pa;
@@ -198,15 +207,19 @@ pub fn next_knobs(last: &Trial, prev: Option<&Trial>, t: &Targets) -> BondKnobs 
         k.tensile_strength_pa *= f;
         k.shear_strength_pa *= f;
     }
-    if let Some(e) = t.young_modulus_pa
+    let stiffen = if let Some(e) = t.young_modulus_pa
         && m.young_modulus_pa > 0.0
     {
-        k.modulus_pa *= (e / m.young_modulus_pa).clamp(0.25, 4.0);
+        (e / m.young_modulus_pa).clamp(0.25, 4.0)
     } else if let Some(eps) = t.strain_at_peak
         && m.strain_at_peak > 0.0
     {
-        k.modulus_pa *= (m.strain_at_peak / eps).clamp(0.25, 4.0);
-    }
+        (m.strain_at_peak / eps).clamp(0.25, 4.0)
+    } else {
+        1.0
+    };
+    k.modulus_pa *= stiffen;
+    k.particle_modulus_pa *= stiffen;
     if let Some(nu) = t.poisson_ratio {
         let r = last.knobs.stiffness_ratio;
         let secant = prev.and_then(|p| {
@@ -362,7 +375,10 @@ pub fn calibrate(c: &Calibration, dir: &Path, progress: &mut dyn FnMut(&Trial)) 
         .unwrap();
     let k = last_full.knobs;
     let snippet = format!(
-        "bond: (modulus_pa: {:.4e}, stiffness_ratio: {:.4}, tensile_strength_pa: {:.4e}, shear_strength_pa: {:.4e}, radius_multiplier: {}, max_gap_m: {:e}),",
+        "materials: [(name: \"concrete\", density_kg_m3: {}, young_modulus_pa: {:.4e}, poisson_ratio: {})],\nbond: (modulus_pa: {:.4e}, stiffness_ratio: {:.4}, tensile_strength_pa: {:.4e}, shear_strength_pa: {:.4e}, radius_multiplier: {}, max_gap_m: {:e}),",
+        c.test.particle.density_kg_m3,
+        k.particle_modulus_pa,
+        c.test.particle.poisson_ratio,
         k.modulus_pa,
         k.stiffness_ratio,
         k.tensile_strength_pa,
@@ -452,6 +468,7 @@ mod tests {
 
     const K: BondKnobs = BondKnobs {
         modulus_pa: 320e9,
+        particle_modulus_pa: 17e9,
         stiffness_ratio: 0.7,
         tensile_strength_pa: 0.5e9,
         shear_strength_pa: 0.25e9,
@@ -475,6 +492,7 @@ mod tests {
         assert!((k.shear_strength_pa - 0.125e9).abs() < 1.0);
         // Strain at peak too large → stiffer bonds: G_b × 0.004 / 0.002.
         assert!((k.modulus_pa - 640e9).abs() < 1.0);
+        assert!((k.particle_modulus_pa - 34e9).abs() < 1.0);
         assert_eq!(k.stiffness_ratio, 0.7);
     }
 
