@@ -184,8 +184,12 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
 
     // σ_max/σ̄c and τ_max/τ̄c with precomputed factors (no division per bond).
     let fs = &p.failure_scale;
-    let failing = load.normal_force * fs[0] + load.bend_moment.norm() * fs[1] >= 1.0
-        || load.shear_force.norm() * fs[2] + load.twist_moment.abs() * fs[3] >= 1.0;
+    let tension = load.normal_force * fs[0] + load.bend_moment.norm() * fs[1];
+    let shear = load.shear_force.norm() * fs[2] + load.twist_moment.abs() * fs[3];
+    // A load whose stress overflowed is a numerical blow-up, not a fracture: the bond
+    // keeps it, so the state turns non-finite and the step reports it (a failure here
+    // would zero the force and hide the blow-up behind finite runaway particles).
+    let failing = (tension >= 1.0 || shear >= 1.0) && tension.is_finite() && shear.is_finite();
     let f_b = load.shear_force - n * load.normal_force;
     let m_b = n * load.twist_moment + load.bend_moment;
     let nxf = n.cross(&f_b);
