@@ -620,6 +620,7 @@ impl World {
 
     /// Advances the world by one time step.
     pub fn step(&mut self) -> Result<()> {
+        self.check_inputs()?;
         if self.needs_rebuild {
             self.rebuild_pairs();
         }
@@ -780,6 +781,41 @@ impl World {
         Ok(())
     }
 
+    /// Refuses to step from a non-finite position, velocity or angular velocity (one
+    /// set between steps: the state is public). Checked before the passes, so the
+    /// error names the particle and quantity it was set on, at the step that would
+    /// have run, rather than a neighbour it spread to through a bond or contact.
+    /// One multiply-add per component: `c × 0` is NaN only for a non-finite `c`.
+    fn check_inputs(&self) -> Result<()> {
+        let s = &self.state;
+        let mut acc = 0.0f64;
+        for ((x, v), w) in s.position.iter().zip(&s.velocity).zip(&s.angular_velocity) {
+            acc += (x.x + x.y + x.z + v.x + v.y + v.z + w.x + w.y + w.z) * 0.0;
+        }
+        if acc == 0.0 {
+            return Ok(());
+        }
+        for k in 0..s.len() {
+            for (q, v) in [
+                ("position", s.position[k]),
+                ("velocity", s.velocity[k]),
+                ("angular velocity", s.angular_velocity[k]),
+            ] {
+                if !v.iter().all(|c| c.is_finite()) {
+                    return Err(DembondError::NonFinite {
+                        quantity: q,
+                        particle: k,
+                        step: s.step + 1,
+                        time_s: s.time_s,
+                        value: format!("[{}, {}, {}]", v.x, v.y, v.z),
+                    });
+                }
+            }
+        }
+        // Finite values whose sum overflowed: nothing to refuse.
+        Ok(())
+    }
+
     fn non_finite(&self) -> DembondError {
         let s = &self.state;
         for k in 0..s.len() {
@@ -799,6 +835,20 @@ impl World {
                         value: format!("[{}, {}, {}]", v.x, v.y, v.z),
                     };
                 }
+            }
+        }
+        // Finite but so large that the displacement since the last pair-list rebuild
+        // overflows when squared (|x| > 1e154 m): a blow-up all the same.
+        for k in 0..s.len() {
+            let d = s.position[k] - self.reference[k];
+            if !d.norm_squared().is_finite() {
+                return DembondError::NonFinite {
+                    quantity: "squared displacement",
+                    particle: k,
+                    step: s.step,
+                    time_s: s.time_s,
+                    value: format!("[{:e}, {:e}, {:e}]", d.x, d.y, d.z),
+                };
             }
         }
         DembondError::Other("non-finite state".into())
