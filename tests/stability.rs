@@ -640,7 +640,12 @@ fn every_bond_of_a_block_breaks_in_one_step_and_forces_vanish() {
         );
         assert_eq!(w.bonds.broken.len(), n_bonds);
         assert_eq!((tension, shear), (n_bonds, 0));
-        assert!(w.bonds.broken.iter().all(|f| f.mode == FailureMode::Tension));
+        assert!(
+            w.bonds
+                .broken
+                .iter()
+                .all(|f| f.mode == FailureMode::Tension)
+        );
         assert!(steps.iter().all(|&s| s == 2));
         assert!(w.bonds.is_empty());
         for f in &w.bonds.broken {
@@ -1119,7 +1124,7 @@ fn nan_set_between_steps_fails_the_next_step_naming_it() {
                 _ => w.state.position[k].z = f64::NAN,
             }
             let before = w.state.position.clone();
-            let err = w.step().err().expect("a NaN must fail the step");
+            let err = w.step().expect_err("a NaN must fail the step");
             // Refused before anything ran: nothing was written.
             assert_eq!(w.state.step, 10);
             for (a, b) in w.state.position.iter().zip(&before) {
