@@ -171,7 +171,8 @@ fn chain_at_09_critical_is_stable_for_1e5_steps() {
         // Leapfrog's own energy is conserved to round-off and the chain's (tiny)
         // geometric nonlinearity.
         assert!(h_err < 5e-6, "leapfrog energy error {h_err}");
-        // ½mv² + U with half-step velocities oscillates about it but stays bounded.
+        // ½mv² + U with half-step velocities oscillates about it but stays bounded
+        // (measured: 0.90 to 1.39 × its start; leapfrog energy error 5.8e-7).
         assert!(e_max < 3.0 * e0 && e_min > e0 / 3.0);
     });
 }
@@ -265,7 +266,11 @@ fn chain_forced_at_3x_critical_fails_as_non_finite() {
 }
 
 /// How far the Gershgorin bound is below the true limit of the chain (bisection on
-/// the ratio dt / bound, 20 000 steps per try). Measured: see the report printed.
+/// the ratio dt / bound, 20 000 steps per try, to 1e-3).
+///
+/// Measured: the chain of 20 (bound 7.3208e-8 s, limited by particle 12's rotation
+/// row) is stable up to 1.4618 × the bound, i.e. the bound is 32 % below the true
+/// limit; `src/timestep.rs` says 1.3–1.8× for a bonded packing, which is asserted.
 #[test]
 fn chain_true_stability_limit_by_bisection() {
     serial(|| {
@@ -285,7 +290,7 @@ fn chain_true_stability_limit_by_bisection() {
             0.5 * (lo + hi),
             chain_critical()
         );
-        assert!(lo > 1.0 && hi < 4.0);
+        assert!(lo > 1.3 && hi < 1.8, "limit {lo}..{hi} × the bound");
     });
 }
 
