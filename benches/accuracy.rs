@@ -22,7 +22,7 @@ use dembond::contact::{ContactLaw, HertzMindlin};
 use dembond::effects::Effects;
 use dembond::experiments::cylinder::{self, CylinderTest, Specimen, Summary};
 use dembond::model::{Material, effective_young_modulus};
-use dembond::output::plot::{LineChart, Rgb, Series, pareto_front};
+use dembond::output::plot::{LegendPos, LineChart, Rgb, Series, pareto_front};
 use dembond::state::Vec3;
 use dembond::world::{ParticleSpec, TimeStep, WorldBuilder};
 use std::collections::BTreeMap;
@@ -334,6 +334,7 @@ fn cylinder_study(radii: &[f64]) -> String {
         };
         chart = chart.with(Series::scatter(label, pts).width(4));
     }
+    chart.legend = LegendPos::LowerLeft;
     chart.x_range = Some((0.3, 300.0));
     chart.y_range = Some((0.005, 100.0));
     chart.save_png(dir.join("accuracy_cost.png")).unwrap();
