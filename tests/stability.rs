@@ -254,12 +254,15 @@ fn chain_forced_at_3x_critical_fails_as_non_finite() {
                     );
                     assert!(value.contains("NaN") || value.contains("inf"), "{value}");
                 }
-                // From 1e-10 m of motion to f64 overflow: a few hundred steps at the
-                // ~14× growth per step of ω dt ≈ 4.
-                assert!(*step < 2_000, "took {step} steps");
+                // From 1e-10 m of motion to overflow in a few steps (measured: 13, as
+                // "squared displacement" of particle 0, positions ~1e158 m).
+                assert!(*step < 100, "took {step} steps");
             }
             other => panic!("wrong error {other:?}"),
         }
+        // The overflowing bond loads were not logged as failures (which would zero
+        // their forces and hide the blow-up behind finite runaway particles).
+        assert!(w.bonds.broken.is_empty(), "{:?}", w.bonds.broken.first());
         // The world does not carry on silently: the next step fails too.
         assert!(w.step().is_err());
     });
