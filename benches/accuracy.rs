@@ -7,8 +7,9 @@
 //! 2. Accuracy against cost of the cylinder compression: one knob at a time around the
 //!    default preset's values (particle radius 1.25 mm, safety 0.5, loading rate
 //!    0.3 m/s, skin 0.1 R, no density scaling), on a reduced specimen (30 mm high,
-//!    10 mm radius: the full 80 × 25 mm one takes ~8 minutes a run here), plus one
-//!    reference run with the finest numerics (safety 0.25, 0.1 m/s). Each run's
+//!    10 mm radius: the full 80 × 25 mm one takes 3 minutes a run here and ~6× that
+//!    at the reference's knobs), plus one reference run with the finest numerics
+//!    (safety 0.25, 0.1 m/s). Each run's
 //!    strength, strain at peak, Young's modulus, Poisson's ratio, wall time and
 //!    particle-steps per second, with the error of each figure against the reference;
 //!    written to `docs/data/accuracy_cost.csv`, plotted to `docs/accuracy_cost.png`.
