@@ -188,10 +188,18 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
     let fs = &p.failure_scale;
     let rest_t = 1.0 - load.normal_force * fs[0];
     let rest_s = 1.0 - load.twist_moment.abs() * fs[3];
-    let failing = rest_t <= 0.0
-        || load.bend_moment.norm_squared() * (fs[1] * fs[1]) >= rest_t * rest_t
-        || rest_s <= 0.0
-        || load.shear_force.norm_squared() * (fs[2] * fs[2]) >= rest_s * rest_s;
+    let bend2 = load.bend_moment.norm_squared() * (fs[1] * fs[1]);
+    let shear2 = load.shear_force.norm_squared() * (fs[2] * fs[2]);
+    // A load whose stress overflowed is a numerical blow-up, not a fracture: the bond
+    // keeps it, so the state turns non-finite and the step reports it (a failure here
+    // would zero the force and hide the blow-up behind finite runaway particles).
+    let finite =
+        rest_t.is_finite() && rest_s.is_finite() && bend2.is_finite() && shear2.is_finite();
+    let failing = finite
+        && (rest_t <= 0.0
+            || bend2 >= rest_t * rest_t
+            || rest_s <= 0.0
+            || shear2 >= rest_s * rest_s);
     let f_b = load.shear_force - n * load.normal_force;
     let m_b = n * load.twist_moment + load.bend_moment;
     let nxf = n.cross(&f_b);
