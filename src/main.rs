@@ -72,6 +72,9 @@ struct CalibrateArgs {
     /// Largest number of small-specimen trials per pass.
     #[arg(long, default_value_t = 6)]
     max_trials: usize,
+    /// Largest number of passes (each ends with a full-size run).
+    #[arg(long, default_value_t = 3)]
+    max_passes: usize,
     /// Output folder (trials.jsonl, report.json); a calibration continues there.
     #[arg(long, default_value = "out/calibrate")]
     out: PathBuf,
@@ -106,6 +109,7 @@ fn run_calibrate(a: &CalibrateArgs) -> dembond::Result<()> {
         calibration_height_m: a.small_height_mm * 1e-3,
         calibration_radius_m: a.small_radius_mm * 1e-3,
         max_trials_per_pass: a.max_trials,
+        max_passes: a.max_passes,
     };
     dembond::interrupt::install();
     let rep = calibrate(&c, &a.out, &mut |tr| {

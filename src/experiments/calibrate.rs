@@ -19,8 +19,9 @@
 //! `calibration_radius_m`). Specimen size matters (a 40 × 12.5 mm cylinder is about
 //! twice as strong as the 80 × 25 mm one with the same bonds), so it is measured, not
 //! assumed: after the small-specimen loop converges, one full-size run gives the ratio
-//! of each property between the sizes; the small-specimen targets are divided by it and
-//! the loop runs again; the final full-size run is the verification.
+//! of each property between the sizes (an offset for ν); the small-specimen targets
+//! are corrected by it and the loop runs again, up to `max_passes` times, until a
+//! full-size run — the verification — meets every target.
 //!
 //! Every trial is appended to `trials.jsonl` in the output folder; a calibration
 //! started again in the same folder continues from its last trial.
@@ -144,6 +145,9 @@ pub struct Calibration {
     pub calibration_radius_m: f64,
     /// Largest number of small-specimen trials per pass.
     pub max_trials_per_pass: usize,
+    /// Largest number of passes (each ends with a full-size run that re-measures the
+    /// size effect).
+    pub max_passes: usize,
 }
 
 /// The result.
