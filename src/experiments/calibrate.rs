@@ -277,17 +277,18 @@ pub fn calibrate(c: &Calibration, dir: &Path, progress: &mut dyn FnMut(&Trial)) 
         trials.push(tr);
         Ok(())
     };
-    for pass in 1..=2 {
-        // In pass 2, aim the small specimen at the targets divided by the size effect.
-        if pass == 2 {
+    for pass in 1..=c.max_passes.max(1) {
+        // From pass 2 on, aim the small specimen at the targets corrected by the size
+        // effect measured in the previous pass (its last small trial and its full run).
+        if pass >= 2 {
             let full = trials
                 .iter()
                 .rev()
-                .find(|t| t.specimen == "full" && t.pass == 1);
+                .find(|t| t.specimen == "full" && t.pass == pass - 1);
             let small_last = trials
                 .iter()
                 .rev()
-                .find(|t| t.specimen == "small" && t.pass == 1);
+                .find(|t| t.specimen == "small" && t.pass == pass - 1);
             if let (Some(f), Some(s)) = (full, small_last) {
                 if meets(&f.measured, &c.targets, &c.tolerances) {
                     break;
@@ -315,6 +316,12 @@ pub fn calibrate(c: &Calibration, dir: &Path, progress: &mut dyn FnMut(&Trial)) 
                 };
                 knobs = f.knobs;
             }
+        }
+        if trials
+            .iter()
+            .any(|t| t.pass == pass && t.specimen == "full")
+        {
+            continue; // this pass was finished before a restart
         }
         let done_in_pass = trials
             .iter()
