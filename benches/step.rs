@@ -1,8 +1,9 @@
-//! Cost of one step of a bonded FCC block (about 10k and 50k particles) at 1 and 2
-//! threads, split into pair rebuild, bonds, contacts, gather + integration.
+//! Cost of one step of an FCC block, granular (contacts only) and bonded, against the
+//! particle count (default 1k, 10k, 50k) at 1 and 2 threads, split into pair rebuild,
+//! bonds, contacts, gather + integration, with the memory per particle.
 //!
-//! `cargo bench --bench step` (set `DEMBOND_BENCH_SIZES=10000,50000,160000` to change
-//! the sizes and `DEMBOND_BENCH_STEPS` the steps timed).
+//! `cargo bench --bench step` (set `DEMBOND_BENCH_SIZES=1000,10000,50000,160000` to
+//! change the sizes and `DEMBOND_BENCH_STEPS` the steps timed).
 
 use dembond::bond::ParallelBond;
 use dembond::contact::ContactLaw;
@@ -13,7 +14,19 @@ use dembond::state::Vec3;
 use dembond::world::{ParticleSpec, World, WorldBuilder};
 use std::time::Instant;
 
-fn block(n_target: usize) -> World {
+/// Resident memory of this process (bytes), from /proc/self/statm (Linux; 0 elsewhere).
+fn resident_bytes() -> usize {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|x| x.parse::<usize>().ok())
+        })
+        .map_or(0, |pages| pages * 4096)
+}
+
+fn block(n_target: usize, bonded: bool) -> World {
     let r = 0.5e-3;
     let cells = ((n_target as f64 / 4.0).cbrt()).round() as usize;
     let mut b = WorldBuilder::new();
@@ -24,11 +37,12 @@ fn block(n_target: usize) -> World {
         p.velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-3;
         b.particle(p);
     }
-    b.bond = Some(ParallelBond::default());
+    b.bond = bonded.then(ParallelBond::default);
     b.law = ContactLaw::default();
     b.effects = Effects {
         local_damping: Some(0.2),
         rolling_resistance: true,
+        bonds: bonded,
         plates: false,
         ..Effects::default()
     };
@@ -39,23 +53,26 @@ fn main() {
     let sizes: Vec<usize> = std::env::var("DEMBOND_BENCH_SIZES")
         .ok()
         .map(|s| s.split(',').filter_map(|x| x.trim().parse().ok()).collect())
-        .unwrap_or_else(|| vec![10_000, 50_000]);
+        .unwrap_or_else(|| vec![1_000, 10_000, 50_000]);
     let steps: u64 = std::env::var("DEMBOND_BENCH_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
     println!(
-        "| particles | bonds | threads | ns/particle-step | ns/bond-step (bond pass) | ns/bond-step/core | rebuild % | bonds % | contacts % | integrate % |"
+        "| scene | particles | bonds | threads | ns/particle-step | ns/bond-step (bond pass) | ns/bond-step/core | rebuild % | bonds % | contacts % | integrate % | bytes/particle |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
-    for &n in &sizes {
-        for threads in [1usize, 2] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
-                let mut w = block(n);
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for bonded in [false, true] {
+        for &n in &sizes {
+            for threads in [1usize, 2] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| {
+                let mem0 = resident_bytes();
+                let mut w = block(n, bonded);
+                let mem = resident_bytes().saturating_sub(mem0) / w.len().max(1);
                 w.run(20).unwrap();
                 w.timers = Default::default();
                 let t0 = Instant::now();
@@ -64,9 +81,14 @@ fn main() {
                 let t = w.timers;
                 let total = wall;
                 let per_particle = wall / (steps as f64 * w.len() as f64) * 1e9;
-                let bond_pass = t.bonds.as_secs_f64() / (steps as f64 * w.bonds.len() as f64) * 1e9;
+                let bond_pass = if w.bonds.is_empty() {
+                    0.0
+                } else {
+                    t.bonds.as_secs_f64() / (steps as f64 * w.bonds.len() as f64) * 1e9
+                };
                 println!(
-                    "| {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                    "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
+                    if bonded { "bonded" } else { "granular" },
                     w.len(),
                     w.bonds.len(),
                     threads,
@@ -77,8 +99,10 @@ fn main() {
                     100.0 * t.bonds.as_secs_f64() / total,
                     100.0 * t.contacts.as_secs_f64() / total,
                     100.0 * t.integrate.as_secs_f64() / total,
+                    mem,
                 );
             });
+            }
         }
     }
 }
