@@ -249,22 +249,17 @@ impl WorldBuilder {
     /// fixes the time step. Nothing is built if any input is wrong: every problem is
     /// listed.
     pub fn build(self) -> Result<World> {
+        let plate_views: Vec<PlateView> = self.plates.iter().map(|p| p.view()).collect();
+        let positions: Vec<Vec3> = self.particles.iter().map(|p| p.position).collect();
+        let radii: Vec<f64> = self.particles.iter().map(|p| p.radius).collect();
+        // Validated before rapier sees anything (a NaN or negative radius never
+        // reaches it): `build_with_source` checks again, at no cost worth counting.
         let problems = self.validate();
         if !problems.is_empty() {
             return Err(DembondError::Invalid(problems));
         }
-        let mut model = Model {
-            materials: self.materials.clone(),
-            ..Default::default()
-        };
-        let mut state = State::default();
-        for p in &self.particles {
-            model.push_particle(p.radius, p.material, p.fixed);
-            state.push_particle(p.position, p.velocity, p.angular_velocity);
-        }
-        let plate_views: Vec<PlateView> = self.plates.iter().map(|p| p.view()).collect();
-        let source = RapierPairSource::new(&state.position, &model.radius, &plate_views);
-        Self::finish(self, model, state, Box::new(source))
+        let source = RapierPairSource::new(&positions, &radii, &plate_views);
+        self.build_with_source(Box::new(source))
     }
 
     /// Like [`WorldBuilder::build`] with another pair source.
