@@ -470,3 +470,42 @@ fn cli_packs_and_writes() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The dynamic method: gravity deposition with the engine into a box, then settling.
+#[test]
+fn gravity_deposition_settles_dense_without_large_overlaps() {
+    use dembond::pack::{Domain, Method, PackSpec, SizeDistribution, pack, report};
+    let domain = Domain::Box {
+        size_m: [6e-3, 6e-3, 6e-3],
+    };
+    let mut spec = PackSpec::new(
+        domain.clone(),
+        SizeDistribution::Mono { radius_m: 0.5e-3 },
+        Method::GravityDeposition,
+    );
+    spec.seed = 3;
+    let p = pack(&spec).unwrap();
+    let r = report(&p, &domain, 1e-5);
+    println!(
+        "gravity deposition: {} spheres, density {:.4}, max overlap {:.2e} r, wall {:.2e} r, Z {:.2}",
+        r.particle_count,
+        r.packing_density,
+        r.max_overlap_over_radius,
+        r.max_wall_penetration_over_radius,
+        r.mean_coordination
+    );
+    // Settled under 1000 g: the static Hertz overlaps are ~1e-3 of the radius.
+    assert!(r.max_overlap_over_radius < 0.01);
+    assert!(r.max_wall_penetration_over_radius < 0.01);
+    // A 12-radii box loses density at the walls; a settled heap is still above 45 %
+    // (measured 53 % in a 20-radii box) and connected enough to bond.
+    assert!(
+        r.packing_density > 0.45 && r.packing_density < 0.64,
+        "{}",
+        r.packing_density
+    );
+    assert!(r.mean_coordination > 4.0);
+    // Deterministic for a seed.
+    let q = pack(&spec).unwrap();
+    assert!(p == q, "same seed, different packing");
+}

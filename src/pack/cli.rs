@@ -22,6 +22,8 @@ pub enum MethodArg {
     Constructive,
     /// Collective rearrangement (growth with overlap relaxation).
     Rearrange,
+    /// Gravity deposition with the engine, then settling.
+    Gravity,
 }
 
 /// Arguments of `dembond pack`.
@@ -118,6 +120,7 @@ impl PackArgs {
         let method = match self.method {
             MethodArg::Constructive => Method::Constructive,
             MethodArg::Rearrange => Method::Rearrange,
+            MethodArg::Gravity => Method::GravityDeposition,
         };
         let mut spec = PackSpec::new(domain, distribution, method);
         spec.seed = self.seed;

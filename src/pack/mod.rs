@@ -20,6 +20,7 @@
 mod constructive;
 pub mod distribution;
 pub mod domain;
+pub mod dynamic;
 pub(crate) mod geom;
 pub(crate) mod grid;
 mod io;
@@ -84,6 +85,9 @@ pub enum Method {
     /// Collective rearrangement: random placement with overlaps, then FIRE relaxation
     /// of the overlap energy until every overlap is below the tolerance.
     Rearrange,
+    /// Dynamic: gravity deposition with the engine itself, then settling
+    /// ([`dynamic`]).
+    GravityDeposition,
 }
 
 impl std::fmt::Display for Method {
@@ -91,6 +95,7 @@ impl std::fmt::Display for Method {
         f.write_str(match self {
             Method::Constructive => "constructive",
             Method::Rearrange => "rearrange",
+            Method::GravityDeposition => "gravity_deposition",
         })
     }
 }
@@ -267,6 +272,7 @@ pub fn pack(spec: &PackSpec) -> Result<Packing, PackError> {
             }
         }
         Method::Rearrange => rearrange::pack(spec, &mut rng)?,
+        Method::GravityDeposition => dynamic::pack(spec, &mut rng)?,
     };
     Ok(packing)
 }
