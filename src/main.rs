@@ -343,6 +343,12 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
     bar.finish_and_clear();
     let out = out?;
     let s = &out.summary;
+    if s.time_step_above_critical {
+        eprintln!(
+            "warning: the time step {:.3e} s ended above the critical step {:.3e} s of the contacts that formed; rerun with a lower --safety",
+            s.dt_s, s.critical_dt_s
+        );
+    }
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\

@@ -458,7 +458,7 @@ pub struct World {
     pub dt: f64,
     /// Verlet skin (m).
     pub skin_m: f64,
-    /// The critical step computed at build.
+    /// The lowest critical step seen: at build, then at every pair-list rebuild.
     pub critical: CriticalStep,
     /// Items processed per pass.
     pub counters: PassCounters,
@@ -617,6 +617,12 @@ impl World {
             self.skin_m,
         );
         self.apply_candidates(c);
+        // Contacts that formed since the build can lower the critical step: keep the
+        // lowest seen, so a run can tell (and report) when its step went above it.
+        let critical = self.critical_time_step();
+        if critical.critical_s < self.critical.critical_s {
+            self.critical = critical;
+        }
         self.needs_rebuild = false;
         self.timers.pairs += t0.elapsed();
     }

@@ -353,8 +353,11 @@ pub struct Summary {
     pub kinetic_over_work_at_peak: f64,
     /// Time step (s).
     pub dt_s: f64,
-    /// Critical time step (s).
+    /// Lowest critical time step seen during the run (s).
     pub critical_dt_s: f64,
+    /// Whether the time step ended above that critical step (new contacts stiffened
+    /// the model): results are then suspect; rerun with a lower safety factor.
+    pub time_step_above_critical: bool,
     /// Steps run.
     pub steps: u64,
     /// Wall time of the packing (s).
@@ -716,6 +719,7 @@ fn summarize(
         packing_density: s.density,
         dt_s: w.dt,
         critical_dt_s: w.critical.critical_s,
+        time_step_above_critical: w.dt > w.critical.critical_s,
         steps: w.state.step,
         packing_wall_s: s.wall_s,
         wall_s: wall,
