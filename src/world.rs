@@ -594,18 +594,6 @@ impl World {
         n
     }
 
-    /// Makes the current configuration the origin of displacements: initial positions,
-    /// plate displacements and plate work are reset.
-    pub fn reset_origin(&mut self) {
-        self.state
-            .initial_position
-            .copy_from_slice(&self.state.position);
-        for p in &mut self.plates {
-            p.displacement = Vec3::zeros();
-        }
-        self.plate_work_j = 0.0;
-    }
-
     /// Rebuilds the candidate pairs now.
     pub fn rebuild_pairs(&mut self) {
         let t0 = Instant::now();

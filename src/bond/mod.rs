@@ -302,11 +302,6 @@ impl BondGraph {
         self.pairs.len() as u64
     }
 
-    /// Whether the last pass found failures.
-    pub fn has_pending_failures(&self) -> bool {
-        !self.failed.is_empty()
-    }
-
     /// Removes the bonds that failed in the last pass, logging them with their mode
     /// and stresses (from the load at failure) and the contact point. Returns how many.
     pub fn remove_failed(

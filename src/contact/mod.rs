@@ -289,14 +289,6 @@ impl ContactStore {
         self.pairs = new_pairs;
         self.history = history;
     }
-
-    /// Number of pairs in contact (overlap > 0) in the last pass.
-    pub fn touching(&self) -> usize {
-        self.out
-            .iter()
-            .filter(|o| o.force_j != Vec3::zeros())
-            .count()
-    }
 }
 
 /// Sphere–plate contacts: candidate (particle, plate) pairs, history and results.
