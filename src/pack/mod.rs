@@ -66,6 +66,52 @@ impl Packing {
         self.radii.is_empty()
     }
 
+    /// Renumbers the spheres along a Z-order (Morton) curve through their bounding
+    /// box, 21 bits per axis, ties kept in the old order. Spheres close in space then
+    /// sit close in memory, so a pass over bonds or contacts (pairs sorted by index)
+    /// reads its particles from cache instead of from all over the arrays: every
+    /// method's packing leaves here in this order.
+    pub fn sort_spatially(&mut self) {
+        let n = self.len();
+        if n < 2 {
+            return;
+        }
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for c in &self.centers {
+            for a in 0..3 {
+                lo[a] = lo[a].min(c[a]);
+                hi[a] = hi[a].max(c[a]);
+            }
+        }
+        // One scale for all axes, so the curve's cells are cubes.
+        let extent = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        if !(extent > 0.0 && extent.is_finite()) {
+            return;
+        }
+        let levels = ((1u64 << 21) - 1) as f64;
+        let key = |c: &[f64; 3]| -> u64 {
+            let mut k = 0u64;
+            for a in 0..3 {
+                let q = (((c[a] - lo[a]) / extent) * levels).clamp(0.0, levels) as u64;
+                k |= spread_bits_3(q) << a;
+            }
+            k
+        };
+        let mut order: Vec<(u64, u32)> = self
+            .centers
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (key(c), i as u32))
+            .collect();
+        order.sort_unstable();
+        self.centers = order
+            .iter()
+            .map(|&(_, i)| self.centers[i as usize])
+            .collect();
+        self.radii = order.iter().map(|&(_, i)| self.radii[i as usize]).collect();
+    }
+
     /// Total solid volume Σ 4/3 π r³ (m³).
     pub fn solid_volume_m3(&self) -> f64 {
         self.radii
@@ -73,6 +119,17 @@ impl Packing {
             .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
             .sum()
     }
+}
+
+/// The low 21 bits of `x` spread to every third bit (bit k to bit 3k), for Morton keys.
+fn spread_bits_3(x: u64) -> u64 {
+    let mut x = x & 0x1f_ffff;
+    x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
+    x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
+    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+    x
 }
 
 /// How the spheres are placed.
@@ -274,6 +331,8 @@ pub fn pack(spec: &PackSpec) -> Result<Packing, PackError> {
         Method::Rearrange => rearrange::pack(spec, &mut rng)?,
         Method::GravityDeposition => dynamic::pack(spec, &mut rng)?,
     };
+    let mut packing = packing;
+    packing.sort_spatially();
     Ok(packing)
 }
 
@@ -288,4 +347,63 @@ pub fn pack_with_report(spec: &PackSpec) -> Result<(Packing, PackingReport), Pac
     r.target_density = spec.target_density;
     r.wall_time_s = Some(wall);
     Ok((p, r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn morton_bits_interleave() {
+        assert_eq!(spread_bits_3(0b1), 0b1);
+        assert_eq!(spread_bits_3(0b11), 0b1001);
+        assert_eq!(spread_bits_3(0b101), 0b1_000_001);
+        assert_eq!(spread_bits_3((1 << 21) - 1), 0x1249_2492_4924_9249);
+        // Bits above 21 are dropped.
+        assert_eq!(spread_bits_3(1 << 21), 0);
+    }
+
+    /// A shuffled grid comes back as the same spheres, now in Z order: the mean step
+    /// between consecutive spheres is close to the grid spacing instead of a third of
+    /// the box.
+    #[test]
+    fn spatial_sort_is_a_permutation_in_z_order() {
+        let n = 16;
+        let mut p = Packing::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for i in 0..n * n * n {
+            let (x, y, z) = (i % n, (i / n) % n, i / (n * n));
+            p.centers.push([x as f64, y as f64, z as f64]);
+            p.radii.push(0.1 + 1e-3 * i as f64);
+        }
+        let orig = p.clone();
+        use rand::seq::SliceRandom;
+        let mut idx: Vec<usize> = (0..p.len()).collect();
+        idx.shuffle(&mut rng);
+        p.centers = idx.iter().map(|&i| orig.centers[i]).collect();
+        p.radii = idx.iter().map(|&i| orig.radii[i]).collect();
+        let mean_step = |p: &Packing| {
+            p.centers
+                .windows(2)
+                .map(|w| {
+                    let d: f64 = (0..3).map(|a| (w[1][a] - w[0][a]).powi(2)).sum();
+                    d.sqrt()
+                })
+                .sum::<f64>()
+                / (p.len() - 1) as f64
+        };
+        assert!(mean_step(&p) > 5.0, "shuffled: {}", mean_step(&p));
+        p.sort_spatially();
+        // Z order on a 16³ grid: mean step 1.40 cells (the jumps between blocks).
+        assert!(mean_step(&p) < 1.6, "sorted: {}", mean_step(&p));
+        // Same spheres: each radius is unique and still beside its centre.
+        for (c, r) in p.centers.iter().zip(&p.radii) {
+            let i = ((r - 0.1) / 1e-3).round() as usize;
+            assert_eq!(*c, orig.centers[i]);
+        }
+        assert_eq!(p.len(), orig.len());
+        // The first sphere is the grid's corner, the last the opposite one.
+        assert_eq!(p.centers[0], [0.0, 0.0, 0.0]);
+        assert_eq!(p.centers[p.len() - 1], [15.0, 15.0, 15.0]);
+    }
 }
