@@ -378,20 +378,27 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(n) = cli.threads
-        && let Err(e) = rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-    {
-        eprintln!("error: --threads {n}: {e}");
-        return ExitCode::FAILURE;
+    // The whole command runs on a worker of the pool: each pass's parallel loop then
+    // starts on the calling thread, instead of handing the work to the pool and
+    // sleeping until it comes back (two thread wake-ups per pass, measured at 7 % of
+    // a one-thread cylinder run).
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = cli.threads {
+        builder = builder.num_threads(n);
     }
-    let r = match &cli.command {
+    let pool = match builder.build() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: --threads {:?}: {e}", cli.threads);
+            return ExitCode::FAILURE;
+        }
+    };
+    let r = pool.install(|| match &cli.command {
         Command::Cylinder(a) => run_cylinder(a),
         Command::Pack(a) => dembond::pack::cli::run(a).map_err(dembond::DembondError::Other),
         Command::Run(a) => run_scene(a),
         Command::Calibrate(a) => run_calibrate(a),
-    };
+    });
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
