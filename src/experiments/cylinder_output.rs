@@ -306,7 +306,7 @@ pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
         discs.clone(),
         axial,
         Colormap::Viridis,
-        "axial displacement [mm]",
+        "axial displacement [mm], 1st–99th percentile",
     )
     .labels("x [mm]", "z [mm]");
     save(
@@ -322,7 +322,7 @@ pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
         discs.clone(),
         lateral,
         Colormap::Diverging,
-        "lateral displacement [mm]",
+        "lateral displacement [mm], 1st–99th percentile",
     )
     .labels("x [mm]", "z [mm]");
     save(

@@ -157,16 +157,20 @@ impl Colormap {
         Rgb(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
     }
 
-    /// The default value range for `values`: min..max for viridis, ±max|v| for the
-    /// diverging map; never empty.
+    /// The default value range for `values`: from the 1st to the 99th percentile for
+    /// viridis, ±(the larger of their magnitudes) for the diverging map; values beyond
+    /// take the end colours. Percentiles, not min..max, so a few loose particles (a
+    /// fractured specimen sheds some) do not wash the rest of the picture into one
+    /// colour. Never empty.
     pub fn auto_range(self, values: &[f64]) -> (f64, f64) {
-        let finite = values.iter().copied().filter(|v| v.is_finite());
-        let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-        if lo > hi {
+        let mut v: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        if v.is_empty() {
             return (0.0, 1.0);
         }
+        v.sort_by(f64::total_cmp);
+        let last = (v.len() - 1) as f64;
+        let lo = v[(0.01 * last).floor() as usize];
+        let hi = v[(0.99 * last).ceil() as usize];
         let (lo, hi) = match self {
             Colormap::Viridis => (lo, hi),
             Colormap::Diverging => {
@@ -1154,6 +1158,23 @@ mod tests {
             Colormap::Diverging.color((0.0 - lo) / (hi - lo)),
             Rgb(247, 247, 247)
         );
+    }
+
+    /// 1,000 values in [0, 1) and two loose particles at 250: the range stays that of
+    /// the body (the 99th percentile), not the outliers'.
+    #[test]
+    fn colour_range_ignores_a_few_outliers() {
+        let mut v: Vec<f64> = (0..1000).map(|k| k as f64 / 1000.0).collect();
+        v.push(250.0);
+        v.push(-250.0);
+        v.push(f64::NAN);
+        let (lo, hi) = Colormap::Viridis.auto_range(&v);
+        assert!(
+            (lo - 0.01).abs() < 0.002 && (hi - 0.99).abs() < 0.002,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = Colormap::Diverging.auto_range(&v);
+        assert!(lo == -hi && (hi - 0.99).abs() < 0.002, "{lo} {hi}");
     }
 
     #[test]
