@@ -226,6 +226,13 @@ struct CylinderArgs {
     /// Stop at this axial strain.
     #[arg(long)]
     max_strain: Option<f64>,
+    /// Stop once the stress has fallen below this fraction of the peak (default 0.7).
+    #[arg(long)]
+    stop_below_peak: Option<f64>,
+    /// Particle–plate friction coefficient (default 0.3, as the thesis; 0 for
+    /// lubricated plates).
+    #[arg(long)]
+    plate_friction: Option<f64>,
     /// VTK frames over the run.
     #[arg(long)]
     vtk_frames: Option<usize>,
@@ -274,6 +281,12 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
     }
     if let Some(s) = a.max_strain {
         t.max_strain = s;
+    }
+    if let Some(f) = a.stop_below_peak {
+        t.stop_below_peak = f;
+    }
+    if let Some(f) = a.plate_friction {
+        t.plate_contact.friction = f;
     }
     if let Some(f) = a.vtk_frames {
         t.vtk_frames = f;

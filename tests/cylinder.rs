@@ -91,7 +91,11 @@ fn bad_test_parameters_are_named() {
     t.particle_radius_m = -1e-3;
     t.loading_rate_m_s = f64::NAN;
     t.particle.poisson_ratio = 0.5;
+    t.plate_contact.friction = -0.3;
+    t.plate_contact.damping_ratio = 1.5;
     let e = t.validate().unwrap_err().to_string();
+    assert!(e.contains("plate_contact.friction = -0.3"), "{e}");
+    assert!(e.contains("plate_contact.damping_ratio = 1.5"), "{e}");
     assert!(e.contains("particle_radius_m = -0.001"), "{e}");
     assert!(e.contains("loading_rate_m_s = NaN"), "{e}");
     assert!(e.contains("particle.poisson_ratio = 0.5"), "{e}");

@@ -228,6 +228,18 @@ impl CylinderTest {
         crate::check_range(&mut e, "time_step_safety", self.time_step_safety, 1e-6, 1.0);
         crate::check_range(&mut e, "stop_below_peak", self.stop_below_peak, 0.0, 1.0);
         crate::check_range(&mut e, "local_damping", self.local_damping, 0.0, 1.0);
+        crate::check_non_negative(
+            &mut e,
+            "plate_contact.friction",
+            self.plate_contact.friction,
+        );
+        crate::check_range(
+            &mut e,
+            "plate_contact.damping_ratio",
+            self.plate_contact.damping_ratio,
+            0.0,
+            1.0,
+        );
         if let Some(d) = self.packing_density {
             crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
         }
