@@ -1,0 +1,56 @@
+//! The bond pass alone on the default preset's specimen (9,869 particles of radius
+//! 1.25 mm packed at 51.4 % and bonded by MAXGAP, Morton-ordered as every packing is),
+//! in ns per bond-step: 15 rounds of 200 passes, the fastest and the median round
+//! (the fastest is the one least disturbed by other work on the machine). The
+//! particles get small random velocities and spins so the shear and moment updates do
+//! real work (zero motion would take the early exits); the time step is tiny so no
+//! bond ever nears failure. Runs inside a rayon pool, as the CLI does.
+//!
+//! `cargo bench --bench bonds` (one thread: `RAYON_NUM_THREADS=1`).
+
+use dembond::experiments::cylinder::{CylinderTest, build_world, make_specimen};
+use dembond::experiments::specimens::SplitMix64;
+use dembond::state::Vec3;
+use std::time::Instant;
+
+fn main() {
+    let t = CylinderTest::preset("default").unwrap();
+    let s = make_specimen(&t).unwrap();
+    let (mut w, _) = build_world(&t, &s).unwrap();
+    let mut rng = SplitMix64(3);
+    for k in 0..w.len() {
+        w.state.velocity[k] = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-3;
+        w.state.angular_velocity[k] = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
+    }
+    let n_bonds = w.bonds.len();
+    let (pos, vel, ang) = (
+        w.state.position.clone(),
+        w.state.velocity.clone(),
+        w.state.angular_velocity.clone(),
+    );
+    let radius = w.model.radius.clone();
+    let pool = rayon::ThreadPoolBuilder::new().build().unwrap();
+    let threads = pool.current_num_threads();
+    let passes = 200;
+    let mut rounds: Vec<f64> = pool.install(|| {
+        for _ in 0..passes {
+            w.bonds.pass(&pos, &vel, &ang, &radius, 1e-15);
+        }
+        (0..15)
+            .map(|_| {
+                let t0 = Instant::now();
+                for _ in 0..passes {
+                    w.bonds.pass(&pos, &vel, &ang, &radius, 1e-15);
+                }
+                t0.elapsed().as_secs_f64() * 1e9 / (passes * n_bonds) as f64
+            })
+            .collect()
+    });
+    rounds.sort_by(f64::total_cmp);
+    println!(
+        "bond pass, {} particles, {n_bonds} bonds, {threads} thread(s): fastest {:.1} ns/bond-step, median {:.1}",
+        w.len(),
+        rounds[0],
+        rounds[rounds.len() / 2]
+    );
+}
