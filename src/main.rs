@@ -365,7 +365,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
-         broken bonds: {} tension, {} shear; stopped: {}\n\
+         broken bonds: {} tension, {} shear, {:.0} % within two diameters of a plate; stopped: {}\n\
          {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s); KE/work at peak {:.2e}\n\
          outputs in {}",
         s.particles,
@@ -378,6 +378,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         s.poisson_ratio_surface,
         s.broken_bonds_tension,
         s.broken_bonds_shear,
+        100.0 * s.broken_bonds_near_plates_fraction,
         s.stop_reason,
         s.steps,
         s.dt_s,

@@ -75,6 +75,40 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
             .unwrap();
     assert_eq!(json["particles"].as_u64().unwrap() as usize, sm.particles);
     assert!(json["peak_stress_pa"].as_f64().unwrap() > 0.0);
+    // The crack distribution counts every broken bond once.
+    let total: usize = sm.broken_bonds_by_height.iter().sum();
+    assert_eq!(total, sm.broken_bonds_tension + sm.broken_bonds_shear);
+    assert!((0.0..=1.0).contains(&sm.broken_bonds_near_plates_fraction));
+    assert_eq!(json["broken_bonds_by_height"].as_array().unwrap().len(), 10);
+}
+
+/// Failure points placed by hand: slices of a tenth of the height, the end bands of
+/// two diameters, points beyond the faces in the end slices.
+#[test]
+fn crack_distribution_bins_failure_points_by_height() {
+    use dembond::bond::{BondFailure, FailureMode};
+    let at = |z: f64| BondFailure {
+        step: 0,
+        time_s: 0.0,
+        position: [0.0, 0.0, z],
+        mode: FailureMode::Shear,
+        sigma_max_pa: 0.0,
+        tau_max_pa: 0.0,
+        particles: [0, 1],
+    };
+    // Bottom face at z = 1 mm, height 80 mm, radius 1 mm: end bands 4 mm thick.
+    let (z0, l0, r) = (1e-3, 80e-3, 1e-3);
+    let broken: Vec<BondFailure> = [0.5e-3, 2e-3, 4.9e-3, 5.1e-3, 40e-3, 77.5e-3, 80.9e-3, 82e-3]
+        .iter()
+        .map(|&z| at(z))
+        .collect();
+    let (hist, near) = cylinder::crack_distribution(&broken, z0, l0, r);
+    assert_eq!(hist, [4, 0, 0, 0, 1, 0, 0, 0, 0, 3]);
+    // Within 4 mm of a face: 0.5 (below it), 2, 4.9, 77.5, 80.9, 82 mm; not 5.1 or 40.
+    assert!((near - 6.0 / 8.0).abs() < 1e-12, "{near}");
+    let (hist, near) = cylinder::crack_distribution(&[], z0, l0, r);
+    assert_eq!(hist, [0; 10]);
+    assert!(near.is_nan());
 }
 
 #[test]

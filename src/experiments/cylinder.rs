@@ -385,6 +385,42 @@ pub struct Summary {
     /// Wall time per stage of the loading (s): pair rebuilds, bonds, contacts,
     /// gather + integration, bond removal.
     pub stage_wall_s: StageSeconds,
+    /// Broken bonds in ten equal slices of the initial height, bottom to top, by
+    /// the height of the failure point ([`crack_distribution`]).
+    pub broken_bonds_by_height: [usize; 10],
+    /// Share of the broken bonds that failed within two particle diameters of a
+    /// plate's initial face: near 1, the damage is confined to the end layers; the
+    /// share of the specimen's height that band covers is its value for damage spread
+    /// evenly.
+    pub broken_bonds_near_plates_fraction: f64,
+}
+
+/// Where the bonds broke along the axis: counts in ten equal slices of the initial
+/// height `l0_m` above the bottom plate's face `z0_m` (points outside fall in the end
+/// slices), and the share within 4 radii (two diameters) of either initial face.
+pub fn crack_distribution(
+    broken: &[crate::bond::BondFailure],
+    z0_m: f64,
+    l0_m: f64,
+    particle_radius_m: f64,
+) -> ([usize; 10], f64) {
+    let mut hist = [0usize; 10];
+    let mut near = 0usize;
+    for f in broken {
+        let h = (f.position[2] - z0_m) / l0_m;
+        hist[((h * 10.0).floor().max(0.0) as usize).min(9)] += 1;
+        let band = 4.0 * particle_radius_m;
+        let z = f.position[2] - z0_m;
+        if z < band || z > l0_m - band {
+            near += 1;
+        }
+    }
+    let share = if broken.is_empty() {
+        f64::NAN
+    } else {
+        near as f64 / broken.len() as f64
+    };
+    (hist, share)
 }
 
 /// Wall time per stage (s).
@@ -697,6 +733,10 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
         stop_reason,
     );
     summary.initial_height_m = l0;
+    let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
+    let (hist, near) = crack_distribution(&w.bonds.broken, z0, l0, t.particle_radius_m);
+    summary.broken_bonds_by_height = hist;
+    summary.broken_bonds_near_plates_fraction = near;
     let tm = &w.timers;
     summary.stage_wall_s = StageSeconds {
         pairs: tm.pairs.as_secs_f64(),
