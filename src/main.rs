@@ -233,6 +233,10 @@ struct CylinderArgs {
     /// lubricated plates).
     #[arg(long)]
     plate_friction: Option<f64>,
+    /// Particle–plate springs: hertz (with steel, the presets') or bond-equivalent
+    /// (linear, as stiff as one bond).
+    #[arg(long, value_enum)]
+    plate_springs: Option<PlateSpringsArg>,
     /// VTK frames over the run.
     #[arg(long)]
     vtk_frames: Option<usize>,
@@ -251,6 +255,15 @@ struct CylinderArgs {
     /// Checkpoint every M minutes of wall time (0 = not by time; default 10).
     #[arg(long)]
     checkpoint_every_minutes: Option<f64>,
+}
+
+/// `--plate-springs`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum PlateSpringsArg {
+    /// Hertz with the plate's material (steel).
+    Hertz,
+    /// Linear, as stiff as one bond.
+    BondEquivalent,
 }
 
 fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
@@ -287,6 +300,17 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
     }
     if let Some(f) = a.plate_friction {
         t.plate_contact.friction = f;
+    }
+    if let Some(p) = a.plate_springs {
+        t.plate_springs = match p {
+            PlateSpringsArg::Hertz => {
+                t.plate_contact.stiffness = dembond::contact::PlateStiffness::Law;
+                dembond::experiments::cylinder::PlateSprings::AsGiven
+            }
+            PlateSpringsArg::BondEquivalent => {
+                dembond::experiments::cylinder::PlateSprings::BondEquivalent
+            }
+        };
     }
     if let Some(f) = a.vtk_frames {
         t.vtk_frames = f;

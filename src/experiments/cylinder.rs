@@ -50,10 +50,11 @@ pub fn thesis_density(radius_m: f64) -> f64 {
     t[t.len() - 1].1
 }
 
-/// The plates' penalty springs of the thesis's test: as stiff as one bond between two
-/// particles of radius `r`, k_n = k̄n A = G_b / (2r) · π (λ r)², k_t = (k̄s/k̄n) k_n.
+/// Linear penalty springs for the plates, as stiff as one bond between two particles
+/// of radius `r`: k_n = k̄n A = G_b / (2r) · π (λ r)², k_t = (k̄s/k̄n) k_n
+/// ([`PlateSprings::BondEquivalent`]; the presets use Hertz with steel).
 ///
-/// Why not Hertz: a concrete sphere (E = 17 GPa) pressed on steel by its share of a
+/// Why offer it: a concrete sphere (E = 17 GPa) pressed on steel by its share of a
 /// 40 MPa load sinks δ = (F / (4/3 E* √R))^{2/3} ≈ 0.05 mm, which over two plate
 /// faces is a strain of about 0.003 on a 30 mm specimen — as large as the material's
 /// own strain at peak. LS-DYNA's node-to-surface penalty contact with a rigid plate is
@@ -70,9 +71,9 @@ pub fn plate_penalty(bond: &ParallelBond, r: f64) -> crate::contact::PlateStiffn
 /// Which springs the plates use in a compression test.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PlateSprings {
-    /// Linear penalty springs as stiff as one bond ([`plate_penalty`]; the default).
+    /// Linear penalty springs as stiff as one bond ([`plate_penalty`]).
     BondEquivalent,
-    /// `plate_contact.stiffness` as given (Hertz with steel by default).
+    /// `plate_contact.stiffness` as given (Hertz with steel in every preset).
     AsGiven,
 }
 
