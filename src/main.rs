@@ -386,11 +386,18 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
             s.dt_s, s.critical_dt_s
         );
     }
+    if s.plate_force_imbalance_at_peak.abs() > 0.05 {
+        eprintln!(
+            "warning: at the peak the bottom plate felt {:.1} % less force than the top one: not quasi-static; the strength is rate-dependent here (a slower --rate-mm-per-ms reduces it; docs/accuracy-cost.md)",
+            100.0 * s.plate_force_imbalance_at_peak
+        );
+    }
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
          broken bonds: {} tension, {} shear, {:.0} % within two diameters of a plate; stopped: {}\n\
-         {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s); KE/work at peak {:.2e}\n\
+         {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
+         quasi-static check at the peak: KE/work {:.2e}, top-to-bottom plate force loss {:.1} %\n\
          outputs in {}",
         s.particles,
         s.bonds,
@@ -409,6 +416,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         s.wall_s,
         s.particle_steps_per_s,
         s.kinetic_over_work_at_peak,
+        100.0 * s.plate_force_imbalance_at_peak,
         a.out.display()
     );
     Ok(())

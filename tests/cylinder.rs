@@ -47,6 +47,16 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
     assert!(out.records[k].axial_strain >= e40 && out.records[k - 1].axial_strain <= e40);
     // Quasi-static enough: kinetic energy a small fraction of the work done.
     assert!(sm.kinetic_over_work_at_peak < 0.05);
+    // The plate-force imbalance is what the records say at the peak.
+    let pk = &out.records[out
+        .records
+        .iter()
+        .position(|r| r.stress_pa == sm.peak_stress_pa)
+        .unwrap()];
+    assert_eq!(
+        sm.plate_force_imbalance_at_peak,
+        (pk.stress_pa - pk.stress_bottom_pa) / pk.stress_pa
+    );
     // Outputs.
     let (header, rows) =
         dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
@@ -80,6 +90,9 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
     assert_eq!(total, sm.broken_bonds_tension + sm.broken_bonds_shear);
     assert!((0.0..=1.0).contains(&sm.broken_bonds_near_plates_fraction));
     assert_eq!(json["broken_bonds_by_height"].as_array().unwrap().len(), 10);
+    // Coordination by slice: every slice holds bonded particles.
+    let c = &sm.bond_coordination_by_height;
+    assert!(c.iter().all(|&x| x > 1.0 && x < 12.0), "{c:?}");
 }
 
 /// Failure points placed by hand: slices of a tenth of the height, the end bands of

@@ -364,6 +364,12 @@ pub struct Summary {
     pub max_kinetic_energy_before_peak_j: f64,
     /// Kinetic energy over plate work at the peak: ≪ 1 means quasi-static.
     pub kinetic_over_work_at_peak: f64,
+    /// (σ_top − σ_bottom) / σ_top at the peak: the share of the top plate's force that
+    /// did not reach the bottom plate. In equilibrium it is 0; inertia and the local
+    /// damping (a force against each particle's velocity, so a steady bias on every
+    /// particle the top plate drags along) carry the rest. The stricter quasi-static
+    /// check: a small kinetic energy does not imply it is small.
+    pub plate_force_imbalance_at_peak: f64,
     /// Time step (s).
     pub dt_s: f64,
     /// Lowest critical time step seen during the run (s).
@@ -394,6 +400,38 @@ pub struct Summary {
     /// share of the specimen's height that band covers is its value for damage spread
     /// evenly.
     pub broken_bonds_near_plates_fraction: f64,
+    /// Bonds per particle at the start of loading, in the same ten slices of the
+    /// height (by the initial positions; every bond formed, broken or not, counted
+    /// at both its particles' slices): how much weaker the layers at the plates are.
+    pub bond_coordination_by_height: [f64; 10],
+}
+
+/// Bonds per particle in ten slices of the initial height above `z0_m`, by initial
+/// positions, over every bond formed (intact and broken).
+fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
+    let x0 = &w.state.initial_position;
+    let slice = |k: usize| (((x0[k].z - z0_m) / l0_m * 10.0).floor().max(0.0) as usize).min(9);
+    let mut particles = [0usize; 10];
+    for k in 0..w.len() {
+        particles[slice(k)] += 1;
+    }
+    let mut ends = [0usize; 10];
+    let pairs = w
+        .bonds
+        .pairs
+        .iter()
+        .chain(w.bonds.broken.iter().map(|f| &f.particles));
+    for &[a, b] in pairs {
+        ends[slice(a as usize)] += 1;
+        ends[slice(b as usize)] += 1;
+    }
+    std::array::from_fn(|s| {
+        if particles[s] > 0 {
+            ends[s] as f64 / particles[s] as f64
+        } else {
+            f64::NAN
+        }
+    })
 }
 
 /// Where the bonds broke along the axis: counts in ten equal slices of the initial
@@ -738,6 +776,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     let (hist, near) = crack_distribution(&w.bonds.broken, z0, l0, t.particle_radius_m);
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
+    summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
     let tm = &w.timers;
     summary.stage_wall_s = StageSeconds {
         pairs: tm.pairs.as_secs_f64(),
@@ -791,6 +830,11 @@ fn summarize(
     let p = &records[peak_idx];
     sm.peak_stress_pa = p.stress_pa;
     sm.strain_at_peak = p.axial_strain;
+    sm.plate_force_imbalance_at_peak = if p.stress_pa > 0.0 {
+        (p.stress_pa - p.stress_bottom_pa) / p.stress_pa
+    } else {
+        f64::NAN
+    };
     sm.kinetic_over_work_at_peak = if p.plate_work_j > 0.0 {
         p.kinetic_energy_j / p.plate_work_j
     } else {
