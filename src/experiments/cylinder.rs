@@ -406,11 +406,17 @@ pub struct Summary {
     pub bond_coordination_by_height: [f64; 10],
 }
 
+/// Which tenth of the height `l0_m` above `z0_m` holds `z_m` (0 = bottom; points
+/// outside fall in the end tenths).
+fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
+    (((z_m - z0_m) / l0_m * 10.0).floor().max(0.0) as usize).min(9)
+}
+
 /// Bonds per particle in ten slices of the initial height above `z0_m`, by initial
 /// positions, over every bond formed (intact and broken).
 fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
     let x0 = &w.state.initial_position;
-    let slice = |k: usize| (((x0[k].z - z0_m) / l0_m * 10.0).floor().max(0.0) as usize).min(9);
+    let slice = |k: usize| tenth_of_height(x0[k].z, z0_m, l0_m);
     let mut particles = [0usize; 10];
     for k in 0..w.len() {
         particles[slice(k)] += 1;
@@ -446,8 +452,7 @@ pub fn crack_distribution(
     let mut hist = [0usize; 10];
     let mut near = 0usize;
     for f in broken {
-        let h = (f.position[2] - z0_m) / l0_m;
-        hist[((h * 10.0).floor().max(0.0) as usize).min(9)] += 1;
+        hist[tenth_of_height(f.position[2], z0_m, l0_m)] += 1;
         let band = 4.0 * particle_radius_m;
         let z = f.position[2] - z0_m;
         if z < band || z > l0_m - band {
