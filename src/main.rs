@@ -388,7 +388,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
     }
     if s.plate_force_imbalance_at_peak.abs() > 0.05 {
         eprintln!(
-            "warning: at the peak the bottom plate felt {:.1} % less force than the top one: not quasi-static; the strength is rate-dependent here (a slower --rate-mm-per-ms reduces it; docs/accuracy-cost.md)",
+            "warning: at the peak the bottom plate felt {:.1} % less force than the top one: not quasi-static; check the result at a slower --rate-mm-per-ms (docs/validation.md, quasi-static check)",
             100.0 * s.plate_force_imbalance_at_peak
         );
     }
