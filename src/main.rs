@@ -237,6 +237,13 @@ struct CylinderArgs {
     /// (linear, as stiff as one bond).
     #[arg(long, value_enum)]
     plate_springs: Option<PlateSpringsArg>,
+    /// Capped ends: bonds within this distance (mm) of either plate get
+    /// `--end-cap-strength` times the strength (default: no caps, as the thesis).
+    #[arg(long)]
+    end_caps_mm: Option<f64>,
+    /// Strength factor of the bonds in the end caps (with `--end-caps-mm`; default 2).
+    #[arg(long, requires = "end_caps_mm")]
+    end_cap_strength: Option<f64>,
     /// VTK frames over the run.
     #[arg(long)]
     vtk_frames: Option<usize>,
@@ -311,6 +318,12 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
                 dembond::experiments::cylinder::PlateSprings::BondEquivalent
             }
         };
+    }
+    if let Some(mm) = a.end_caps_mm {
+        t.end_caps = Some(dembond::experiments::cylinder::EndCaps {
+            thickness_m: mm * 1e-3,
+            strength_factor: a.end_cap_strength.unwrap_or(2.0),
+        });
     }
     if let Some(f) = a.vtk_frames {
         t.vtk_frames = f;

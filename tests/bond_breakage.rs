@@ -102,6 +102,42 @@ fn pure_tension_breaks_at_sigma_c_times_area() {
     }
 }
 
+/// A bond given other strengths (`BondProps::with_strengths`, as the cylinder's end
+/// caps do) breaks at the new σ̄c·A in tension and τ̄c·A in shear.
+#[test]
+fn with_strengths_moves_both_thresholds() {
+    let (ra, rb) = (1e-3, 1e-3);
+    let bp = params(1.0);
+    let area = PI * ra * ra;
+    let factor = 2.5;
+    let (sigma, tau) = (
+        factor * bp.tensile_strength_pa,
+        factor * bp.shear_strength_pa,
+    );
+    let k = bp.modulus_pa / (ra + rb) * area;
+    for (axis, f_c, k_dir, mode) in [
+        (Vec3::x(), sigma * area, k, FailureMode::Tension),
+        (
+            Vec3::y(),
+            tau * area,
+            bp.stiffness_ratio * k,
+            FailureMode::Shear,
+        ),
+    ] {
+        let mut w = pair(ra, rb, bp);
+        w.bonds.props[0] = w.bonds.props[0].with_strengths(sigma, tau);
+        w.state.velocity[1] = axis * (f_c / k_dir / (STEPS_TO_BREAK * w.dt));
+        let f = run_to_failure(&mut w);
+        assert_eq!(f.mode, mode);
+        let f_break = match mode {
+            FailureMode::Tension => f.sigma_max_pa * area,
+            FailureMode::Shear => f.tau_max_pa * area,
+        };
+        println!("{mode:?}: broke at {f_break:.6e} N, {factor} × strength · A = {f_c:.6e} N");
+        assert!(rel(f_break, f_c) < 2e-3, "{f_break} vs {f_c}");
+    }
+}
+
 #[test]
 fn pure_shear_breaks_at_tau_c_times_area() {
     for (ra, rb, lambda) in cases() {

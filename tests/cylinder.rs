@@ -148,4 +148,63 @@ fn bad_test_parameters_are_named() {
     assert!(e.contains("particle.poisson_ratio = 0.5"), "{e}");
     let e = CylinderTest::preset("papr").unwrap_err().to_string();
     assert!(e.contains("preset = papr"), "{e}");
+    let mut t = CylinderTest::preset("default").unwrap();
+    t.end_caps = Some(cylinder::EndCaps {
+        thickness_m: 45e-3,
+        strength_factor: -2.0,
+    });
+    let e = t.validate().unwrap_err().to_string();
+    assert!(e.contains("end_caps.thickness_m = 0.045"), "{e}");
+    assert!(e.contains("end_caps.strength_factor = -2"), "{e}");
+}
+
+/// Capped ends: exactly the bonds whose midpoints lie within the cap thickness of a
+/// plate face get the factor on both strengths; the others keep the thesis's.
+#[test]
+fn end_caps_strengthen_only_the_bonds_near_the_plates() {
+    let mut t = CylinderTest::preset("quick").unwrap();
+    let caps = cylinder::EndCaps {
+        thickness_m: 4e-3,
+        strength_factor: 2.5,
+    };
+    t.end_caps = Some(caps);
+    t.validate().unwrap();
+    let s = cylinder::make_specimen(&t).unwrap();
+    let (capped, l0) = cylinder::build_world(&t, &s).unwrap();
+    t.end_caps = None;
+    let (plain, _) = cylinder::build_world(&t, &s).unwrap();
+    assert_eq!(capped.bonds.pairs, plain.bonds.pairs);
+    let z0 = plain.plates[0].center.z + plain.plates[0].half_extents.z;
+    let x = &plain.state.position;
+    let (sigma, tau) = (t.bond.tensile_strength_pa, t.bond.shear_strength_pa);
+    let mut in_caps = 0;
+    for ((pair, a), b) in plain
+        .bonds
+        .pairs
+        .iter()
+        .zip(&capped.bonds.props)
+        .zip(&plain.bonds.props)
+    {
+        let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z) - z0;
+        assert_eq!(b.tensile_strength, sigma);
+        assert_eq!(a.rest_length, b.rest_length);
+        assert_eq!(a.kn_area, b.kn_area);
+        if z < 4e-3 || z > l0 - 4e-3 {
+            in_caps += 1;
+            assert!((a.tensile_strength / sigma - 2.5).abs() < 1e-12);
+            assert!((a.shear_strength / tau - 2.5).abs() < 1e-12);
+            assert!((a.failure_scale[0] * 2.5 / b.failure_scale[0] - 1.0).abs() < 1e-12);
+            assert!((a.failure_scale[3] * 2.5 / b.failure_scale[3] - 1.0).abs() < 1e-12);
+        } else {
+            assert_eq!(a, b);
+        }
+    }
+    // Two 4 mm caps on a 40 mm specimen: a fifth of the height, a bit less of the
+    // bonds (the end layers are the least bonded).
+    let share = in_caps as f64 / plain.bonds.len() as f64;
+    println!(
+        "{in_caps} of {} bonds in the caps ({share:.3})",
+        plain.bonds.len()
+    );
+    assert!(share > 0.08 && share < 0.2, "{share}");
 }

@@ -88,12 +88,24 @@ impl BondProps {
             rest_length,
             tensile_strength,
             shear_strength,
+            failure_scale: [0.0; 4],
+        }
+        .with_strengths(tensile_strength, shear_strength)
+    }
+
+    /// The same bond with tensile strength σ̄c and shear strength τ̄c (Pa) replaced,
+    /// its precomputed failure test with them.
+    pub fn with_strengths(&self, tensile_strength: f64, shear_strength: f64) -> Self {
+        BondProps {
+            tensile_strength,
+            shear_strength,
             failure_scale: [
-                1.0 / (area * tensile_strength),
-                radius / (inertia * tensile_strength),
-                1.0 / (area * shear_strength),
-                radius / (polar * shear_strength),
+                1.0 / (self.area * tensile_strength),
+                self.radius / (self.inertia * tensile_strength),
+                1.0 / (self.area * shear_strength),
+                self.radius / (self.polar * shear_strength),
             ],
+            ..*self
         }
     }
 }

@@ -77,6 +77,24 @@ pub enum PlateSprings {
     AsGiven,
 }
 
+/// Stronger bonds in a layer at each end of the specimen: a capped specimen, as a
+/// laboratory caps a cylinder's ends so they are not its weakest planes.
+///
+/// Why: against a flat plate a particle has neighbours on one side only, so the end
+/// layers of a packing have fewer bonds per particle than its core (measured on the
+/// default specimen: 2.8 against 3.7–4.2 in the bottom and top tenths) and fail
+/// first. Scaling σ̄c and τ̄c of the bonds there by `strength_factor` tests whether
+/// the core then fails in the thesis's cones. Stiffness is left as it is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndCaps {
+    /// Thickness of each cap from the plate's face (m): bonds whose midpoint lies
+    /// this close to a face at the start are in a cap.
+    pub thickness_m: f64,
+    /// Factor on the tensile and shear strengths of the bonds in the caps.
+    pub strength_factor: f64,
+}
+
 /// Everything that defines a compression test. SI units.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -105,6 +123,8 @@ pub struct CylinderTest {
     pub plate_contact: PlateContact,
     /// Particle–plate springs.
     pub plate_springs: PlateSprings,
+    /// Stronger bonds at both ends (`None`: every bond as `bond` says, the thesis's).
+    pub end_caps: Option<EndCaps>,
     /// Bond parameters (Table 13).
     pub bond: ParallelBond,
     /// Local damping α (Table 13: 0.2).
@@ -165,6 +185,7 @@ impl CylinderTest {
                 stiffness: crate::contact::PlateStiffness::Law,
             },
             plate_springs: PlateSprings::AsGiven,
+            end_caps: None,
             bond: ParallelBond::default(),
             local_damping: 0.2,
             time_step_safety: crate::world::DEFAULT_SAFETY,
@@ -241,6 +262,17 @@ impl CylinderTest {
             0.0,
             1.0,
         );
+        if let Some(c) = &self.end_caps {
+            pos(&mut e, "end_caps.thickness_m", c.thickness_m);
+            pos(&mut e, "end_caps.strength_factor", c.strength_factor);
+            if c.thickness_m.is_finite() && 2.0 * c.thickness_m >= self.specimen_height_m {
+                e.push(crate::Problem::new(
+                    "end_caps.thickness_m",
+                    c.thickness_m,
+                    "two caps would fill the specimen (need less than half its height)",
+                ));
+            }
+        }
         if let Some(d) = self.packing_density {
             crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
         }
@@ -550,7 +582,30 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         safety: t.time_step_safety,
     };
     b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
-    Ok((b.build()?, zmax - zmin))
+    let mut w = b.build()?;
+    if let Some(c) = &t.end_caps {
+        strengthen_end_caps(&mut w, c, zmin, zmax);
+    }
+    Ok((w, zmax - zmin))
+}
+
+/// Scales σ̄c and τ̄c of every bond whose midpoint lies within `c.thickness_m` of
+/// the faces at `zmin_m` and `zmax_m` (the plates' faces) by `c.strength_factor`;
+/// returns how many bonds it changed.
+pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64) -> usize {
+    let x = &w.state.position;
+    let mut changed = 0;
+    for (pair, props) in w.bonds.pairs.iter().zip(w.bonds.props.iter_mut()) {
+        let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z);
+        if z - zmin_m < c.thickness_m || zmax_m - z < c.thickness_m {
+            *props = props.with_strengths(
+                props.tensile_strength * c.strength_factor,
+                props.shear_strength * c.strength_factor,
+            );
+            changed += 1;
+        }
+    }
+    changed
 }
 
 /// Observer of a running test (progress bars, outputs).
