@@ -399,10 +399,12 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
             s.dt_s, s.critical_dt_s
         );
     }
-    if s.plate_force_imbalance_at_peak.abs() > 0.05 {
+    let peak_gap = 1.0 - s.bottom_plate_peak_stress_pa / s.peak_stress_pa;
+    if s.plate_force_imbalance_rms > 0.05 || peak_gap.abs() > 0.05 {
         eprintln!(
-            "warning: at the peak the bottom plate felt {:.1} % less force than the top one: not quasi-static; check the result at a slower --rate-mm-per-ms (docs/validation.md, quasi-static check)",
-            100.0 * s.plate_force_imbalance_at_peak
+            "warning: not quasi-static: the plates' stresses differ by {:.1} % (rms over the loading branch) and their peaks by {:.1} %; check the result at a slower --rate-mm-per-ms (docs/validation.md, quasi-static check)",
+            100.0 * s.plate_force_imbalance_rms,
+            100.0 * peak_gap
         );
     }
     println!(
@@ -410,7 +412,7 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
          broken bonds: {} tension, {} shear, {:.0} % within two diameters of a plate; stopped: {}\n\
          {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
-         quasi-static check at the peak: KE/work {:.2e}, top-to-bottom plate force loss {:.1} %\n\
+         quasi-static check: KE/work at the peak {:.2e}; top and bottom plate stresses differ by {:.1} % rms before the peak, peaks {:.2} / {:.2} MPa\n\
          outputs in {}",
         s.particles,
         s.bonds,
@@ -429,7 +431,9 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         s.wall_s,
         s.particle_steps_per_s,
         s.kinetic_over_work_at_peak,
-        100.0 * s.plate_force_imbalance_at_peak,
+        100.0 * s.plate_force_imbalance_rms,
+        s.peak_stress_pa / 1e6,
+        s.bottom_plate_peak_stress_pa / 1e6,
         a.out.display()
     );
     Ok(())

@@ -57,6 +57,17 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
         sm.plate_force_imbalance_at_peak,
         (pk.stress_pa - pk.stress_bottom_pa) / pk.stress_pa
     );
+    // The bottom plate measures nearly the same strength, and its stress follows the
+    // top plate's along the loading branch within the stress waves (this small,
+    // fast test: 1 m/s on 40 mm; measured 7.1 % rms and peaks 4.4 % apart).
+    println!(
+        "plates: rms imbalance {:.4}, peaks {:.2} / {:.2} MPa",
+        sm.plate_force_imbalance_rms,
+        sm.peak_stress_pa / 1e6,
+        sm.bottom_plate_peak_stress_pa / 1e6
+    );
+    assert!(sm.plate_force_imbalance_rms > 0.0 && sm.plate_force_imbalance_rms < 0.15);
+    assert!((sm.bottom_plate_peak_stress_pa / sm.peak_stress_pa - 1.0).abs() < 0.1);
     // Outputs.
     let (header, rows) =
         dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
@@ -207,4 +218,29 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
         plain.bonds.len()
     );
     assert!(share > 0.08 && share < 0.2, "{share}");
+}
+
+/// The rms plate-force imbalance by hand: only records between 20 % and 90 % of the
+/// peak count; ±3 % alternating differences give 3 % rms.
+#[test]
+fn plate_force_imbalance_rms_counts_the_loading_branch_only() {
+    use dembond::experiments::cylinder::{Record, plate_force_imbalance_rms};
+    let peak = 100e6;
+    let pre: Vec<Record> = (1..=10)
+        .map(|k| {
+            let top = 10e6 * k as f64;
+            let d = if k % 2 == 0 { 0.03 } else { -0.03 };
+            // Outside 20–90 % of the peak (10, 20, 90 and 100 MPa): a large gap that
+            // must not count.
+            let d = if (3..=8).contains(&k) { d } else { 0.5 };
+            Record {
+                stress_pa: top,
+                stress_bottom_pa: top * (1.0 - d),
+                ..Record::default()
+            }
+        })
+        .collect();
+    let rms = plate_force_imbalance_rms(&pre, peak);
+    assert!((rms - 0.03).abs() < 1e-12, "{rms}");
+    assert!(plate_force_imbalance_rms(&pre[..1], peak).is_nan());
 }

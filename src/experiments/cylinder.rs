@@ -396,12 +396,22 @@ pub struct Summary {
     pub max_kinetic_energy_before_peak_j: f64,
     /// Kinetic energy over plate work at the peak: ≪ 1 means quasi-static.
     pub kinetic_over_work_at_peak: f64,
-    /// (σ_top − σ_bottom) / σ_top at the peak: the share of the top plate's force that
-    /// did not reach the bottom plate. In equilibrium it is 0; inertia and the local
-    /// damping (a force against each particle's velocity, so a steady bias on every
-    /// particle the top plate drags along) carry the rest. The stricter quasi-static
-    /// check: a small kinetic energy does not imply it is small.
+    /// (σ_top − σ_bottom) / σ_top at the instant of the peak. Not a quasi-static
+    /// measure on its own: the plate nearer the layer that starts to fail feels the
+    /// drop first, a wave transit time (L/c ≈ 30 µs on the 80 mm specimen) before the
+    /// other, so this is large when failure starts at the bottom and small when it
+    /// starts at the top (measured: 15.8 % and 0.6 % for the default specimen and
+    /// the same specimen upside down). Use [`Summary::plate_force_imbalance_rms`] and
+    /// [`Summary::bottom_plate_peak_stress_pa`].
     pub plate_force_imbalance_at_peak: f64,
+    /// Root mean square of (σ_top − σ_bottom) / σ_top over the loading branch, the
+    /// records before the peak between 20 % and 90 % of the peak stress: the stress
+    /// waves' share of the load, 0 in equilibrium. The quasi-static check on forces
+    /// (a small kinetic energy does not imply it is small).
+    pub plate_force_imbalance_rms: f64,
+    /// The bottom (fixed) plate's largest stress up to the top plate's peak (Pa): the
+    /// strength as the other plate measures it.
+    pub bottom_plate_peak_stress_pa: f64,
     /// Time step (s).
     pub dt_s: f64,
     /// Lowest critical time step seen during the run (s).
@@ -497,6 +507,25 @@ pub fn crack_distribution(
         near as f64 / broken.len() as f64
     };
     (hist, share)
+}
+
+/// Root mean square of (σ_top − σ_bottom) / σ_top over the records of `pre` (the
+/// loading branch) whose top stress lies between 20 % and 90 % of `peak_pa`; NaN
+/// when none does.
+pub fn plate_force_imbalance_rms(pre: &[Record], peak_pa: f64) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for r in pre {
+        if r.stress_pa > 0.2 * peak_pa && r.stress_pa < 0.9 * peak_pa {
+            let d = (r.stress_pa - r.stress_bottom_pa) / r.stress_pa;
+            sum += d * d;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
+    }
 }
 
 /// Wall time per stage (s).
@@ -895,12 +924,14 @@ fn summarize(
     } else {
         f64::NAN
     };
+    let pre = &records[..=peak_idx];
+    sm.bottom_plate_peak_stress_pa = pre.iter().map(|r| r.stress_bottom_pa).fold(0.0, f64::max);
+    sm.plate_force_imbalance_rms = plate_force_imbalance_rms(pre, p.stress_pa);
     sm.kinetic_over_work_at_peak = if p.plate_work_j > 0.0 {
         p.kinetic_energy_j / p.plate_work_j
     } else {
         f64::NAN
     };
-    let pre = &records[..=peak_idx];
     let stress: Vec<f64> = pre.iter().map(|r| r.stress_pa).collect();
     let s40 = 0.4 * p.stress_pa;
     let col = |f: fn(&Record) -> f64| pre.iter().map(f).collect::<Vec<f64>>();
