@@ -400,7 +400,9 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         );
     }
     let peak_gap = 1.0 - s.bottom_plate_peak_stress_pa / s.peak_stress_pa;
-    if s.plate_force_imbalance_rms > 0.05 || peak_gap.abs() > 0.05 {
+    // Measured (docs/validation.md): 3-8 % rms and peaks within 5 % at 0.3 mm/ms,
+    // where the tenfold slower rate moves the strength by about 1 %.
+    if s.plate_force_imbalance_rms > 0.1 || peak_gap.abs() > 0.05 {
         eprintln!(
             "warning: not quasi-static: the plates' stresses differ by {:.1} % (rms over the loading branch) and their peaks by {:.1} %; check the result at a slower --rate-mm-per-ms (docs/validation.md, quasi-static check)",
             100.0 * s.plate_force_imbalance_rms,
