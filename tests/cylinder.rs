@@ -28,6 +28,7 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
         sm.broken_bonds_shear,
         sm.stop_reason
     );
+    assert_eq!(sm.threads, rayon::current_num_threads());
     // A peak inside the run, then softening to 70 % of it (the stop rule).
     assert!(sm.stop_reason.contains("below"), "{}", sm.stop_reason);
     let last = out.records.last().unwrap();

@@ -427,6 +427,9 @@ pub struct Summary {
     pub wall_s: f64,
     /// Particle-steps per second of the loading.
     pub particle_steps_per_s: f64,
+    /// Worker threads of the pool the run ended in (a resumed run may have used
+    /// others before; the results do not depend on it).
+    pub threads: usize,
     /// Why the run stopped.
     pub stop_reason: String,
     /// Specimen height at the start of loading, L₀ (m).
@@ -905,6 +908,7 @@ fn summarize(
         packing_wall_s: s.wall_s,
         wall_s: wall,
         particle_steps_per_s: w.len() as f64 * w.state.step as f64 / wall,
+        threads: rayon::current_num_threads(),
         stop_reason,
         max_kinetic_energy_before_peak_j: max_ke,
         ..Default::default()
