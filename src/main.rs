@@ -237,6 +237,10 @@ struct CylinderArgs {
     /// (linear, as stiff as one bond).
     #[arg(long, value_enum)]
     plate_springs: Option<PlateSpringsArg>,
+    /// Bond gap MAXGAP (mm): particle pairs closer than this at the start are bonded
+    /// (default 0.01, the thesis's Table 13).
+    #[arg(long)]
+    bond_gap_mm: Option<f64>,
     /// Capped ends: bonds within this distance (mm) of either plate get
     /// `--end-cap-strength` times the strength (default: no caps, as the thesis).
     #[arg(long)]
@@ -318,6 +322,9 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
                 dembond::experiments::cylinder::PlateSprings::BondEquivalent
             }
         };
+    }
+    if let Some(g) = a.bond_gap_mm {
+        t.bond.max_gap_m = g * 1e-3;
     }
     if let Some(mm) = a.end_caps_mm {
         t.end_caps = Some(dembond::experiments::cylinder::EndCaps {

@@ -152,7 +152,9 @@ fn bad_test_parameters_are_named() {
     t.particle.poisson_ratio = 0.5;
     t.plate_contact.friction = -0.3;
     t.plate_contact.damping_ratio = 1.5;
+    t.bond.max_gap_m = -1e-3;
     let e = t.validate().unwrap_err().to_string();
+    assert!(e.contains("bond.max_gap_m = -0.001"), "{e}");
     assert!(e.contains("plate_contact.friction = -0.3"), "{e}");
     assert!(e.contains("plate_contact.damping_ratio = 1.5"), "{e}");
     assert!(e.contains("particle_radius_m = -0.001"), "{e}");
