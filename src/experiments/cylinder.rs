@@ -622,11 +622,9 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
 }
 
 /// Scales σ̄c and τ̄c of every bond whose midpoint lies within `c.thickness_m` of
-/// the faces at `zmin_m` and `zmax_m` (the plates' faces) by `c.strength_factor`;
-/// returns how many bonds it changed.
-pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64) -> usize {
+/// the faces at `zmin_m` and `zmax_m` (the plates' faces) by `c.strength_factor`.
+pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64) {
     let x = &w.state.position;
-    let mut changed = 0;
     for (pair, props) in w.bonds.pairs.iter().zip(w.bonds.props.iter_mut()) {
         let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z);
         if z - zmin_m < c.thickness_m || zmax_m - z < c.thickness_m {
@@ -634,10 +632,8 @@ pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64)
                 props.tensile_strength * c.strength_factor,
                 props.shear_strength * c.strength_factor,
             );
-            changed += 1;
         }
     }
-    changed
 }
 
 /// Observer of a running test (progress bars, outputs).
