@@ -68,6 +68,10 @@ pub struct PackArgs {
     /// Bond gap (mm): pairs closer than this count as bonded (MAXGAP = 0.01 mm).
     #[arg(long, default_value_t = 0.01)]
     pub bond_gap_mm: f64,
+    /// Collective rearrangement: stop once every overlap is below this fraction of the
+    /// smaller radius.
+    #[arg(long, default_value_t = 1e-4)]
+    pub overlap_tolerance: f64,
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -126,6 +130,7 @@ impl PackArgs {
         spec.seed = self.seed;
         spec.target_density = self.target_density;
         spec.bond_gap_m = self.bond_gap_mm * MM;
+        spec.overlap_tolerance = self.overlap_tolerance;
         Ok(spec)
     }
 }
