@@ -217,6 +217,11 @@ struct CylinderArgs {
     /// Packing seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Several specimens: run the test once per seed (e.g. `--seeds 1,2,3`), each in
+    /// `--out`/seed-S, and write the mean and standard deviation of the results to
+    /// `--out`/seeds_summary.json.
+    #[arg(long, value_delimiter = ',', num_args = 1.., conflicts_with_all = ["seed", "resume"])]
+    seeds: Vec<u64>,
     /// Fraction of the critical time step.
     #[arg(long)]
     safety: Option<f64>,
@@ -348,22 +353,103 @@ fn cylinder_test(a: &CylinderArgs) -> dembond::Result<CylinderTest> {
 fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
     use dembond::experiments::cylinder_checkpoint;
     dembond::interrupt::install();
+    if !a.seeds.is_empty() {
+        return run_cylinder_seeds(a);
+    }
     let t = if a.resume {
         cylinder_checkpoint::load(&a.out)?.1.progress.test
     } else {
         cylinder_test(a)?
     };
+    run_one_cylinder(&t, &a.out, a.quiet, a.resume).map(|_| ())
+}
+
+/// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
+/// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
+fn run_cylinder_seeds(a: &CylinderArgs) -> dembond::Result<()> {
+    use dembond::experiments::cylinder::SeedStatistics;
+    let base = cylinder_test(a)?;
+    let mut done = Vec::new();
+    for &seed in &a.seeds {
+        let t = CylinderTest {
+            seed,
+            ..base.clone()
+        };
+        let out = run_one_cylinder(&t, &a.out.join(format!("seed-{seed}")), a.quiet, false)?;
+        if out.summary.stop_reason == "interrupted" {
+            eprintln!(
+                "interrupted: seed {seed} left out of the statistics (resume it with --resume --out {})",
+                a.out.join(format!("seed-{seed}")).display()
+            );
+            break;
+        }
+        done.push((seed, out.summary));
+    }
+    if done.is_empty() {
+        return Ok(());
+    }
+    let runs: Vec<(u64, &cylinder::Summary)> = done.iter().map(|(k, s)| (*k, s)).collect();
+    let st = SeedStatistics::of(&runs);
+    let path = a.out.join("seeds_summary.json");
+    let json = serde_json::to_string_pretty(&st)
+        .map_err(|e| dembond::DembondError::Other(format!("seeds_summary.json: {e}")))?;
+    std::fs::write(&path, json)
+        .map_err(|e| dembond::DembondError::Other(format!("{}: {e}", path.display())))?;
+    let line = |name: &str, m: &cylinder::MeanSd, scale: f64, digits: usize, unit: &str| {
+        let f = |v: f64| format!("{:.*}", digits, v * scale);
+        let all: Vec<String> = m.values.iter().map(|&v| f(v)).collect();
+        println!(
+            "{name}: {} ± {}{unit}  ({})",
+            f(m.mean),
+            f(m.sd),
+            all.join(", ")
+        );
+    };
+    println!(
+        "over seeds {:?} (mean ± sample standard deviation):",
+        st.seeds
+    );
+    line("peak stress", &st.peak_stress_pa, 1e-6, 2, " MPa");
+    line("strain at peak", &st.strain_at_peak, 1.0, 5, "");
+    line("Young's modulus", &st.young_modulus_pa, 1e-9, 2, " GPa");
+    line(
+        "Poisson's ratio (thesis gauge)",
+        &st.poisson_ratio,
+        1.0,
+        3,
+        "",
+    );
+    line(
+        "Poisson's ratio (surface fit)",
+        &st.poisson_ratio_surface,
+        1.0,
+        3,
+        "",
+    );
+    println!("statistics in {}", path.display());
+    Ok(())
+}
+
+/// Runs (or resumes) one test with its outputs in `out_dir`, with a progress bar unless
+/// `quiet`, and prints its summary and warnings.
+fn run_one_cylinder(
+    t: &CylinderTest,
+    out_dir: &std::path::Path,
+    quiet: bool,
+    resume: bool,
+) -> dembond::Result<cylinder::Outcome> {
+    use dembond::experiments::cylinder_checkpoint;
     eprintln!(
         "cylinder{}: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
-        if a.resume { " (resumed)" } else { "" },
+        if resume { " (resumed)" } else { "" },
         t.preset,
         t.specimen_height_m * 1e3,
         t.specimen_radius_m * 1e3,
         t.particle_radius_m * 1e3,
         t.loading_rate_m_s,
-        a.out.display()
+        out_dir.display()
     );
-    let bar = if a.quiet {
+    let bar = if quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::new((t.max_strain * 1e6) as u64)
@@ -385,17 +471,17 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
             r.broken_shear
         ));
     });
-    let out = if a.resume {
-        cylinder_checkpoint::resume(&a.out, Some(progress))
+    let out = if resume {
+        cylinder_checkpoint::resume(out_dir, Some(progress))
     } else {
-        let specimen = cylinder::make_specimen(&t)?;
+        let specimen = cylinder::make_specimen(t)?;
         eprintln!(
             "packed {} particles, density {:.2} % in {:.1} s",
             specimen.radii.len(),
             100.0 * specimen.density,
             specimen.wall_s
         );
-        cylinder_checkpoint::run_in_dir(&t, &specimen, &a.out, Some(progress))
+        cylinder_checkpoint::run_in_dir(t, &specimen, out_dir, Some(progress))
     };
     bar.finish_and_clear();
     let out = out?;
@@ -443,9 +529,9 @@ fn run_cylinder(a: &CylinderArgs) -> dembond::Result<()> {
         100.0 * s.plate_force_imbalance_rms,
         s.peak_stress_pa / 1e6,
         s.bottom_plate_peak_stress_pa / 1e6,
-        a.out.display()
+        out_dir.display()
     );
-    Ok(())
+    Ok(out)
 }
 
 fn main() -> ExitCode {

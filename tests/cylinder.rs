@@ -247,3 +247,39 @@ fn plate_force_imbalance_rms_counts_the_loading_branch_only() {
     assert!((rms - 0.03).abs() < 1e-12, "{rms}");
     assert!(plate_force_imbalance_rms(&pre[..1], peak).is_nan());
 }
+
+/// Statistics over seeds by hand: the 0.75 mm strengths of docs/validation.md
+/// (44.91, 45.49, 44.14 MPa) give 44.85 ± 0.68 MPa; one value has no spread.
+#[test]
+fn seed_statistics_are_mean_and_sample_standard_deviation() {
+    use dembond::experiments::cylinder::{MeanSd, SeedStatistics, Summary};
+    let m = MeanSd::of(vec![44.91, 45.49, 44.14]);
+    assert!((m.mean - 44.846_666_666_666_67).abs() < 1e-9, "{}", m.mean);
+    // Deviations 0.0633, 0.6433, -0.7067: squares sum to 0.917267; / 2, square root.
+    assert!(
+        (m.sd - (0.917_266_666_666_67f64 / 2.0).sqrt()).abs() < 1e-9,
+        "{}",
+        m.sd
+    );
+    assert!((m.sd - 0.677).abs() < 1e-3);
+    assert!(MeanSd::of(vec![1.0]).sd.is_nan());
+    let a = Summary {
+        peak_stress_pa: 40e6,
+        strain_at_peak: 0.003,
+        poisson_ratio_surface: 0.1,
+        ..Summary::default()
+    };
+    let b = Summary {
+        peak_stress_pa: 50e6,
+        strain_at_peak: 0.004,
+        poisson_ratio_surface: 0.2,
+        ..Summary::default()
+    };
+    let st = SeedStatistics::of(&[(2, &a), (5, &b)]);
+    assert_eq!(st.seeds, vec![2, 5]);
+    assert_eq!(st.peak_stress_pa.values, vec![40e6, 50e6]);
+    assert!((st.peak_stress_pa.mean - 45e6).abs() < 1e-6);
+    assert!((st.peak_stress_pa.sd - 50f64.sqrt() * 1e6).abs() < 1e-3);
+    assert!((st.strain_at_peak.mean - 0.0035).abs() < 1e-15);
+    assert!((st.poisson_ratio_surface.mean - 0.15).abs() < 1e-15);
+}

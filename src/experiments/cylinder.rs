@@ -531,6 +531,66 @@ pub fn plate_force_imbalance_rms(pre: &[Record], peak_pa: f64) -> f64 {
     }
 }
 
+/// One result over several specimens: the values, their mean and sample standard
+/// deviation (NaN below two values).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MeanSd {
+    /// The values, one per specimen.
+    pub values: Vec<f64>,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation, √(Σ (x − mean)² / (n − 1)).
+    pub sd: f64,
+}
+
+impl MeanSd {
+    /// Mean and sample standard deviation of `values`.
+    pub fn of(values: Vec<f64>) -> Self {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let sd = if values.len() < 2 {
+            f64::NAN
+        } else {
+            (values.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        };
+        MeanSd { values, mean, sd }
+    }
+}
+
+/// A test's results over several specimens (packing seeds): a bonded packing past its
+/// linear range is chaotic, so one specimen is one sample (measured on the default
+/// preset: ±13 % in strength between seeds; docs/validation.md).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SeedStatistics {
+    /// The seeds, in the order of the values.
+    pub seeds: Vec<u64>,
+    /// Peak stress (Pa).
+    pub peak_stress_pa: MeanSd,
+    /// Strain at the peak.
+    pub strain_at_peak: MeanSd,
+    /// Secant Young's modulus at 40 % of the peak (Pa).
+    pub young_modulus_pa: MeanSd,
+    /// Poisson's ratio, the thesis's gauge.
+    pub poisson_ratio: MeanSd,
+    /// Poisson's ratio, the surface fit.
+    pub poisson_ratio_surface: MeanSd,
+}
+
+impl SeedStatistics {
+    /// The statistics of the runs `(seed, summary)`.
+    pub fn of(runs: &[(u64, &Summary)]) -> Self {
+        let col = |f: fn(&Summary) -> f64| MeanSd::of(runs.iter().map(|(_, s)| f(s)).collect());
+        SeedStatistics {
+            seeds: runs.iter().map(|(k, _)| *k).collect(),
+            peak_stress_pa: col(|s| s.peak_stress_pa),
+            strain_at_peak: col(|s| s.strain_at_peak),
+            young_modulus_pa: col(|s| s.young_modulus_pa),
+            poisson_ratio: col(|s| s.poisson_ratio),
+            poisson_ratio_surface: col(|s| s.poisson_ratio_surface),
+        }
+    }
+}
+
 /// Wall time per stage (s).
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageSeconds {
