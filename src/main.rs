@@ -375,11 +375,12 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> dembond::Result<()> {
             seed,
             ..base.clone()
         };
-        let out = run_one_cylinder(&t, &a.out.join(format!("seed-{seed}")), a.quiet, false)?;
+        let dir = a.out.join(format!("seed-{seed}"));
+        let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
         if out.summary.stop_reason == "interrupted" {
             eprintln!(
                 "interrupted: seed {seed} left out of the statistics (resume it with --resume --out {})",
-                a.out.join(format!("seed-{seed}")).display()
+                dir.display()
             );
             break;
         }
