@@ -36,12 +36,7 @@ fn main() -> ExitCode {
     }
     dembond::interrupt::install();
     let r = cylinder::make_specimen(&t).and_then(|mut s| {
-        let lo = s.centers.iter().zip(&s.radii).map(|(c, r)| c[2] - r);
-        let hi = s.centers.iter().zip(&s.radii).map(|(c, r)| c[2] + r);
-        let (zmin, zmax) = (
-            lo.fold(f64::INFINITY, f64::min),
-            hi.fold(f64::MIN, f64::max),
-        );
+        let (zmin, zmax) = s.z_range();
         for c in &mut s.centers {
             c[2] = zmin + zmax - c[2];
         }

@@ -188,7 +188,7 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
     t.end_caps = None;
     let (plain, _) = cylinder::build_world(&t, &s).unwrap();
     assert_eq!(capped.bonds.pairs, plain.bonds.pairs);
-    let z0 = plain.plates[0].center.z + plain.plates[0].half_extents.z;
+    let z0 = cylinder::bottom_face_z(&plain);
     let x = &plain.state.position;
     let (sigma, tau) = (t.bond.tensile_strength_pa, t.bond.shear_strength_pa);
     let mut in_caps = 0;

@@ -451,6 +451,18 @@ pub struct Summary {
     pub bond_coordination_by_height: [f64; 10],
 }
 
+impl Record {
+    /// (σ_top − σ_bottom) / σ_top: the share of the driven plate's force the fixed one
+    /// did not feel at this instant (NaN while the top plate carries nothing).
+    pub fn plate_force_imbalance(&self) -> f64 {
+        if self.stress_pa > 0.0 {
+            (self.stress_pa - self.stress_bottom_pa) / self.stress_pa
+        } else {
+            f64::NAN
+        }
+    }
+}
+
 /// Which tenth of the height `l0_m` above `z0_m` holds `z_m` (0 = bottom; points
 /// outside fall in the end tenths).
 fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
@@ -519,7 +531,7 @@ pub fn plate_force_imbalance_rms(pre: &[Record], peak_pa: f64) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for r in pre {
         if r.stress_pa > 0.2 * peak_pa && r.stress_pa < 0.9 * peak_pa {
-            let d = (r.stress_pa - r.stress_bottom_pa) / r.stress_pa;
+            let d = r.plate_force_imbalance();
             sum += d * d;
             n += 1;
         }
@@ -619,6 +631,25 @@ pub struct Specimen {
     pub wall_s: f64,
 }
 
+impl Specimen {
+    /// Lowest sphere bottom and highest sphere top (m): where the plates' faces go.
+    pub fn z_range(&self) -> (f64, f64) {
+        let mut zmin = f64::INFINITY;
+        let mut zmax = f64::NEG_INFINITY;
+        for (c, &r) in self.centers.iter().zip(&self.radii) {
+            zmin = zmin.min(c[2] - r);
+            zmax = zmax.max(c[2] + r);
+        }
+        (zmin, zmax)
+    }
+}
+
+/// The bottom plate's face (m): the base of the specimen, z of the initial height's
+/// origin. The bottom plate is fixed, so this holds for the whole run.
+pub fn bottom_face_z(w: &World) -> f64 {
+    w.plates[0].center.z + w.plates[0].half_extents.z
+}
+
 /// Builds the world of a test from a specimen: plates touching the highest and
 /// lowest particles.
 pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
@@ -627,13 +658,10 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
     particle.density_kg_m3 *= t.density_scale;
     let m = b.material(particle);
     let steel = b.material(t.plate);
-    let mut zmin = f64::INFINITY;
-    let mut zmax = f64::NEG_INFINITY;
     for (c, &r) in s.centers.iter().zip(&s.radii) {
         b.particle(ParticleSpec::new(Vec3::from(*c), r, m));
-        zmin = zmin.min(c[2] - r);
-        zmax = zmax.max(c[2] + r);
     }
+    let (zmin, zmax) = s.z_range();
     let half = Vec3::new(40e-3, 40e-3, 2.5e-3);
     let mut plate_contact = t.plate_contact;
     if t.plate_springs == PlateSprings::BondEquivalent {
@@ -777,7 +805,7 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
 pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     let (w, l0) = build_world(t, s)?;
     let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
-    let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
+    let z0 = bottom_face_z(&w);
     let gauge = LateralGauge::new(
         &w.state.position,
         &w.model.radius,
@@ -920,7 +948,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
         stop_reason,
     );
     summary.initial_height_m = l0;
-    let z0 = w.plates[0].center.z + w.plates[0].half_extents.z;
+    let z0 = bottom_face_z(&w);
     let (hist, near) = crack_distribution(&w.bonds.broken, z0, l0, t.particle_radius_m);
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
@@ -979,11 +1007,7 @@ fn summarize(
     let p = &records[peak_idx];
     sm.peak_stress_pa = p.stress_pa;
     sm.strain_at_peak = p.axial_strain;
-    sm.plate_force_imbalance_at_peak = if p.stress_pa > 0.0 {
-        (p.stress_pa - p.stress_bottom_pa) / p.stress_pa
-    } else {
-        f64::NAN
-    };
+    sm.plate_force_imbalance_at_peak = p.plate_force_imbalance();
     let pre = &records[..=peak_idx];
     sm.bottom_plate_peak_stress_pa = pre.iter().map(|r| r.stress_bottom_pa).fold(0.0, f64::max);
     sm.plate_force_imbalance_rms = plate_force_imbalance_rms(pre, p.stress_pa);
