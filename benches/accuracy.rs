@@ -18,14 +18,14 @@
 //! `cylinder` runs one part; `DEMBOND_ACCURACY_RADII=1.0,0.75` sets the radii (mm) of
 //! the radius knob besides the baseline's 1.25 (default `1.0`).
 
-use dembond::contact::hertz_mindlin::elastic_impact;
-use dembond::contact::{ContactLaw, HertzMindlin};
-use dembond::effects::Effects;
-use dembond::experiments::cylinder::{self, CylinderTest, Specimen, Summary};
-use dembond::model::{Material, effective_young_modulus};
-use dembond::output::plot::{LegendPos, LineChart, Rgb, Series, pareto_front};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, TimeStep, WorldBuilder};
+use dembond::engine::contact::hertz_mindlin::elastic_impact;
+use dembond::engine::contact::{ContactModel, HertzMindlin};
+use dembond::engine::effects::Effects;
+use dembond::engine::model::{Material, effective_young_modulus};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
+use dembond::io::plot::{LegendPos, LineChart, Rgb, Series, pareto_front};
+use dembond::lab::cylinder::{self, CylinderTest, Specimen, Summary};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -53,7 +53,7 @@ fn impact(e: f64, safety: f64) -> Impact {
     let mut q = ParticleSpec::new(Vec3::new(R + gap, 0.0, 0.0), R, m);
     q.velocity = Vec3::new(-V, 0.0, 0.0);
     b.particle(q);
-    b.law = ContactLaw::HertzMindlin(HertzMindlin {
+    b.law = ContactModel::HertzMindlin(HertzMindlin {
         restitution: e,
         friction: 0.0,
         rolling_friction: 0.0,
@@ -68,8 +68,8 @@ fn impact(e: f64, safety: f64) -> Impact {
     b.time_step = TimeStep::Auto { safety };
     let mut w = b.build().unwrap();
     let mut out = Impact {
-        dt: w.dt,
-        critical: w.critical.critical_s,
+        dt: w.dt(),
+        critical: w.critical().critical_s,
         contact_steps: 0,
         peak_force: 0.0,
         max_overlap: 0.0,
@@ -79,19 +79,19 @@ fn impact(e: f64, safety: f64) -> Impact {
     let mut touched = false;
     for _ in 0..10_000_000 {
         w.step().unwrap();
-        let f = w.state.force[1].norm();
-        let d = (w.state.position[1] - w.state.position[0]).norm();
+        let f = w.state().force[1].norm();
+        let d = (w.state().position[1] - w.state().position[0]).norm();
         out.peak_force = out.peak_force.max(f);
         out.max_overlap = out.max_overlap.max(2.0 * R - d);
         if f > 0.0 {
             touched = true;
             out.contact_steps += 1;
-            out.duration += w.dt;
+            out.duration += w.dt();
         } else if touched {
             break;
         }
     }
-    out.restitution = (w.state.velocity[1].x - w.state.velocity[0].x) / (2.0 * V);
+    out.restitution = (w.state().velocity[1].x - w.state().velocity[0].x) / (2.0 * V);
     out
 }
 

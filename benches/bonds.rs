@@ -8,9 +8,10 @@
 //!
 //! `cargo bench --bench bonds` (one thread: `RAYON_NUM_THREADS=1`).
 
-use dembond::experiments::cylinder::{CylinderTest, build_world, make_specimen};
-use dembond::experiments::specimens::SplitMix64;
-use dembond::state::Vec3;
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::state::Vec3;
+use dembond::lab::cylinder::{CylinderTest, build_world, make_specimen};
+use dembond::pack::lattice::SplitMix64;
 use std::time::Instant;
 
 fn main() {
@@ -19,28 +20,31 @@ fn main() {
     let (mut w, _) = build_world(&t, &s).unwrap();
     let mut rng = SplitMix64(3);
     for k in 0..w.len() {
-        w.state.velocity[k] = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-3;
-        w.state.angular_velocity[k] = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
+        w.state_mut().velocity[k] =
+            Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-3;
+        w.state_mut().angular_velocity[k] =
+            Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
     }
-    let n_bonds = w.bonds.len();
+    let n_bonds = w.bonds().len();
     let (pos, vel, ang) = (
-        w.state.position.clone(),
-        w.state.velocity.clone(),
-        w.state.angular_velocity.clone(),
+        w.state().position.clone(),
+        w.state().velocity.clone(),
+        w.state().angular_velocity.clone(),
     );
-    let radius = w.model.radius.clone();
+    let radius = w.model().radius.clone();
+    let mut graph = w.bonds().clone();
     let pool = rayon::ThreadPoolBuilder::new().build().unwrap();
     let threads = pool.current_num_threads();
     let passes = 200;
     let mut rounds: Vec<f64> = pool.install(|| {
         for _ in 0..passes {
-            w.bonds.pass(&pos, &vel, &ang, &radius, 1e-15);
+            graph.pass::<ParallelBond>(&pos, &vel, &ang, &radius, 1e-15);
         }
         (0..15)
             .map(|_| {
                 let t0 = Instant::now();
                 for _ in 0..passes {
-                    w.bonds.pass(&pos, &vel, &ang, &radius, 1e-15);
+                    graph.pass::<ParallelBond>(&pos, &vel, &ang, &radius, 1e-15);
                 }
                 t0.elapsed().as_secs_f64() * 1e9 / (passes * n_bonds) as f64
             })

@@ -9,8 +9,8 @@
 //! `cargo bench --bench effects` (`DEMBOND_BENCH_CELLS=12` for 12³ cells × 4 = 6912
 //! particles, the default; `DEMBOND_BENCH_STEPS=300` steps timed after 30 warm-up).
 
+use dembond::engine::state::Vec3;
 use dembond::scene::{build_world, parse_scene};
-use dembond::state::Vec3;
 use std::path::Path;
 use std::time::Instant;
 
@@ -65,8 +65,8 @@ fn main() {
         );
         let sc = parse_scene(&text, "bench").unwrap();
         let mut w = build_world(&sc, Path::new(".")).unwrap();
-        let mut rng = dembond::experiments::specimens::SplitMix64(3);
-        for v in w.state.velocity.iter_mut() {
+        let mut rng = dembond::pack::lattice::SplitMix64(3);
+        for v in w.state_mut().velocity.iter_mut() {
             *v = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 1e-2;
         }
         w.run(30).unwrap();
@@ -76,9 +76,9 @@ fn main() {
         println!(
             "| {name} | {} | {} | {} | {:.1e} | {:.1} | {:.1} |",
             w.len(),
-            w.bonds.len(),
-            w.contacts.pairs.len(),
-            w.dt,
+            w.bonds().len(),
+            w.contacts().pairs.len(),
+            w.dt(),
             s * 1e6,
             s * 1e9 / w.len() as f64
         );

@@ -5,13 +5,13 @@
 //! `cargo bench --bench step` (set `DEMBOND_BENCH_SIZES=1000,10000,50000,160000` to
 //! change the sizes and `DEMBOND_BENCH_STEPS` the steps timed).
 
-use dembond::bond::ParallelBond;
-use dembond::contact::ContactLaw;
-use dembond::effects::Effects;
-use dembond::experiments::specimens::{SplitMix64, fcc_block};
-use dembond::model::Material;
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, World, WorldBuilder};
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::ContactModel;
+use dembond::engine::effects::Effects;
+use dembond::engine::model::Material;
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, World, WorldBuilder};
+use dembond::pack::lattice::{SplitMix64, fcc_block};
 use std::time::Instant;
 
 /// Resident memory of this process (bytes), from /proc/self/statm (Linux; 0 elsewhere).
@@ -38,7 +38,7 @@ fn block(n_target: usize, bonded: bool) -> World {
         b.particle(p);
     }
     b.bond = bonded.then(ParallelBond::default);
-    b.law = ContactLaw::default();
+    b.law = ContactModel::default();
     b.effects = Effects {
         local_damping: Some(0.2),
         rolling_resistance: true,
@@ -74,23 +74,23 @@ fn main() {
                 let mut w = block(n, bonded);
                 let mem = resident_bytes().saturating_sub(mem0) / w.len().max(1);
                 w.run(20).unwrap();
-                w.timers = Default::default();
+                w.reset_timers();
                 let t0 = Instant::now();
                 w.run(steps).unwrap();
                 let wall = t0.elapsed().as_secs_f64();
-                let t = w.timers;
+                let t = *w.timers();
                 let total = wall;
                 let per_particle = wall / (steps as f64 * w.len() as f64) * 1e9;
-                let bond_pass = if w.bonds.is_empty() {
+                let bond_pass = if w.bonds().is_empty() {
                     0.0
                 } else {
-                    t.bonds.as_secs_f64() / (steps as f64 * w.bonds.len() as f64) * 1e9
+                    t.bonds.as_secs_f64() / (steps as f64 * w.bonds().len() as f64) * 1e9
                 };
                 println!(
                     "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
                     if bonded { "bonded" } else { "granular" },
                     w.len(),
-                    w.bonds.len(),
+                    w.bonds().len(),
                     threads,
                     per_particle,
                     bond_pass,

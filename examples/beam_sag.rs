@@ -7,10 +7,10 @@
 //! I = π R_b⁴ / 4, so the tip deflection should be close to q L⁴ / (8 E I) with
 //! q = m g / 2r (shear deformation of the short segments makes it a little larger).
 
-use dembond::bond::ParallelBond;
 use dembond::embed::DemMaterialBuilder;
-use dembond::model::Material;
-use dembond::state::Vec3;
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::model::Material;
+use dembond::engine::state::Vec3;
 use rapier3d::prelude::*;
 
 fn main() {

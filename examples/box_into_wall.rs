@@ -4,10 +4,10 @@
 //! an FCC slab (weak parallel bonds, bottom row fixed), the box a steel cube thrown at
 //! 4 m/s. Prints bonds broken and the box's speed before and after.
 
-use dembond::bond::ParallelBond;
 use dembond::embed::DemMaterialBuilder;
-use dembond::experiments::specimens::fcc_block;
-use dembond::model::Material;
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::model::Material;
+use dembond::pack::lattice::fcc_block;
 use rapier3d::prelude::*;
 
 fn main() {
@@ -79,7 +79,7 @@ fn main() {
         }
     }
     let broken = mat.broken_with_handles();
-    let (t, s) = mat.world().bonds.broken_counts();
+    let (t, s) = mat.world().bonds().broken_counts();
     let moved = mat
         .handles()
         .iter()

@@ -6,8 +6,8 @@
 //! in DIR; `cylinder_ckpt resume DIR` continues it from its latest checkpoint. Ctrl-C
 //! writes a checkpoint and closes the outputs. Prints `steps N records R stop REASON`.
 
-use dembond::experiments::cylinder::{self, CylinderTest};
-use dembond::experiments::cylinder_checkpoint;
+use dembond::lab::cylinder::{self, CylinderTest};
+use dembond::lab::cylinder_checkpoint;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -34,7 +34,7 @@ fn main() -> ExitCode {
         eprintln!("usage: cylinder_ckpt run|resume DIR [MAX_STRAIN] [CHECKPOINT_EVERY_STEPS]");
         return ExitCode::from(2);
     }
-    dembond::interrupt::install();
+    let stop = dembond::cli::interrupt::install();
     let dir = PathBuf::from(&args[2]);
     let r = match args[1].as_str() {
         "run" => {
@@ -44,9 +44,9 @@ fn main() -> ExitCode {
             let every = args.get(4).map_or(200, |s| s.parse().expect("EVERY"));
             let t = test(max_strain, every);
             cylinder::make_specimen(&t)
-                .and_then(|s| cylinder_checkpoint::run_in_dir(&t, &s, &dir, None))
+                .and_then(|s| cylinder_checkpoint::run_in_dir(&t, &s, &dir, None, &stop))
         }
-        "resume" => cylinder_checkpoint::resume(&dir, None),
+        "resume" => cylinder_checkpoint::resume(&dir, None, &stop),
         other => {
             eprintln!("unknown command {other}");
             return ExitCode::from(2);

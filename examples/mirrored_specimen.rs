@@ -10,8 +10,8 @@
 //! Compare `broken_bonds_by_height` in OUT/summary.json with the unmirrored run's:
 //! if the damage moves to the top tenth, the packing decides where it goes.
 
-use dembond::experiments::cylinder::{self, CylinderTest};
-use dembond::experiments::cylinder_checkpoint;
+use dembond::lab::cylinder::{self, CylinderTest};
+use dembond::lab::cylinder_checkpoint;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -34,13 +34,13 @@ fn main() -> ExitCode {
         eprintln!("{e}");
         return ExitCode::from(2);
     }
-    dembond::interrupt::install();
+    let stop = dembond::cli::interrupt::install();
     let r = cylinder::make_specimen(&t).and_then(|mut s| {
         let (zmin, zmax) = s.z_range();
         for c in &mut s.centers {
             c[2] = zmin + zmax - c[2];
         }
-        cylinder_checkpoint::run_in_dir(&t, &s, &out, None)
+        cylinder_checkpoint::run_in_dir(&t, &s, &out, None, &stop)
     });
     match r {
         Ok(o) => {

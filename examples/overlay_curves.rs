@@ -3,8 +3,8 @@
 //! `cargo run --release --example overlay_curves -- OUT_STEM LABEL=DIR [LABEL=DIR ...]`
 //! reads `DIR/stress_strain.csv` of each run and writes `OUT_STEM.png` and `.svg`.
 
-use dembond::output::csv::read_records;
-use dembond::output::plot::{LineChart, Series};
+use dembond::io::csv::read_records;
+use dembond::io::plot::{LineChart, Series};
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();

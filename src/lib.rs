@@ -1,17 +1,13 @@
 //! dembond: a discrete element method engine for bonded-particle materials.
 //!
-//! Spheres bonded by Potyondy–Cundall parallel bonds, touching through Hertz–Mindlin or
-//! linear spring–dashpot contacts, pressed by rigid plates. rapier3d's collision
-//! pipeline lists the candidate pairs; dembond's explicit f64 stepper computes every
-//! force. The physics is in `shared/reference/model.md`, the layout in
+//! Spheres bonded by Potyondy–Cundall parallel bonds, touching through Hertz–Mindlin,
+//! linear spring–dashpot or adhesive (DMT) contacts, pressed by rigid plates. rapier3d's
+//! collision pipeline lists the candidate pairs; dembond's explicit f64 stepper computes
+//! every force. The physics is in `shared/reference/model.md`, the layout in
 //! `docs/architecture.md`.
 //!
 //! ```
-//! use dembond::bond::ParallelBond;
-//! use dembond::effects::Effects;
-//! use dembond::model::Material;
-//! use dembond::state::Vec3;
-//! use dembond::world::{ParticleSpec, WorldBuilder};
+//! use dembond::prelude::*;
 //!
 //! // Two bonded concrete spheres of radius 1 mm; the second is pulled away at 1 mm/s.
 //! let mut b = WorldBuilder::new();
@@ -26,40 +22,43 @@
 //! b.bond = Some(ParallelBond::default()); // thesis Table 13: G_b 320 GPa, σ̄c 0.5 GPa
 //! b.effects = Effects { plates: false, ..Effects::default() };
 //! let mut w = b.build().unwrap();
-//! assert_eq!(w.bonds.len(), 1);
+//! assert_eq!(w.bonds().len(), 1);
 //! w.run(1000).unwrap();
 //! // Normal force k̄n A (d − d₀), tension positive, from the positions the last step
 //! // started from (one step of 1 mm/s earlier).
-//! let stretch = w.state.position[1].x - 2e-3 - 1e-3 * w.dt;
+//! let stretch = w.state().position[1].x - 2e-3 - 1e-3 * w.dt();
 //! let kn_a = 320e9 / 2e-3 * std::f64::consts::PI * 1e-6;
-//! assert!((w.bonds.loads[0].normal_force - kn_a * stretch).abs() < 1e-6 * kn_a * stretch);
+//! assert!((w.bonds().loads[0].normal_force - kn_a * stretch).abs() < 1e-6 * kn_a * stretch);
 //! ```
 //!
-//! Module map: [`model`] and [`state`] (struct-of-arrays data), [`broadphase`]
-//! (rapier), [`contact`], [`bond`], [`integrate`], [`plates`], [`timestep`],
-//! [`effects`], [`world`] (the stepper), [`measure`], [`experiments`] (cylinder
-//! compression, three-particle study, specimens), [`pack`] (packings), [`scene`] (RON
-//! scenes), [`output`] (CSV, VTK, plots, JSON), [`interrupt`], [`error`].
+//! Layers (each depends only on those before it; `docs/architecture.md` has one line
+//! per module):
+//! - [`error`], [`atomic`]: problems naming field and value; whole-file writes.
+//! - [`engine`]: the core — model and state (struct-of-arrays), contact and bond laws,
+//!   pair source (rapier), passes, kernel table, stepper, critical step, checkpoints.
+//!   Always compiled; needs nothing of what follows.
+//! - [`embed`]: the engine inside a host's rapier world.
+//! - [`io`] (feature `io`): CSV, VTK, JSON, and with `plots` PNG/SVG.
+//! - [`pack`] (feature `pack`): packings and lattices.
+//! - [`scene`] (feature `scenes`): RON scene files.
+//! - [`lab`] (feature `lab`): the laboratory tests (cylinder, calibration, …).
+//! - [`cli`] (feature `cli`): the `dembond` command.
 
-pub mod bond;
-pub mod broadphase;
-pub mod checkpoint;
-pub mod contact;
-pub mod csr;
-pub mod effects;
+pub mod atomic;
 pub mod embed;
+pub mod engine;
 pub mod error;
-pub mod experiments;
-pub mod integrate;
-pub mod interrupt;
-pub mod measure;
-pub mod model;
-pub mod output;
+pub mod prelude;
+
+#[cfg(feature = "cli")]
+pub mod cli;
+#[cfg(feature = "io")]
+pub mod io;
+#[cfg(feature = "lab")]
+pub mod lab;
+#[cfg(feature = "pack")]
 pub mod pack;
-pub mod plates;
+#[cfg(feature = "scenes")]
 pub mod scene;
-pub mod state;
-pub mod timestep;
-pub mod world;
 
 pub use error::{DembondError, Problem, Result, check_non_negative, check_positive, check_range};

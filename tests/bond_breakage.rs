@@ -6,12 +6,12 @@
 //! failing step is read off the failure log. The increment per step is below 1e-4 of
 //! the threshold, so "breaks at X" is checked within 0.1 %.
 
-use dembond::bond::{BondRadiusRule, FailureMode, ParallelBond};
-use dembond::contact::ContactLaw;
-use dembond::effects::Effects;
-use dembond::model::Material;
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use dembond::engine::bond::{BondRadiusRule, FailureMode, ParallelBond};
+use dembond::engine::contact::ContactModel;
+use dembond::engine::effects::Effects;
+use dembond::engine::model::Material;
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use std::f64::consts::PI;
 
 const STEPS_TO_BREAK: f64 = 20_000.0;
@@ -34,23 +34,23 @@ fn pair(ra: f64, rb: f64, bond: ParallelBond) -> World {
     q.fixed = true;
     b.particle(q);
     b.bond = Some(bond);
-    b.law = ContactLaw::None;
+    b.law = ContactModel::None;
     b.effects = Effects {
         plates: false,
         ..Effects::default()
     };
     b.time_step = TimeStep::Unchecked(1e-7);
     let w = b.build().unwrap();
-    assert_eq!(w.bonds.len(), 1);
+    assert_eq!(w.bonds().len(), 1);
     w
 }
 
 /// Runs until the bond breaks; returns the failure record.
-fn run_to_failure(w: &mut World) -> dembond::bond::BondFailure {
+fn run_to_failure(w: &mut World) -> dembond::engine::bond::BondFailure {
     for _ in 0..(3.0 * STEPS_TO_BREAK) as u64 {
         w.step().unwrap();
-        if let Some(f) = w.bonds.broken.first() {
-            assert!(w.bonds.is_empty());
+        if let Some(f) = w.bonds().broken.first() {
+            assert!(w.bonds().is_empty());
             return *f;
         }
     }
@@ -80,8 +80,8 @@ fn pure_tension_breaks_at_sigma_c_times_area() {
         let f_c = bp.tensile_strength_pa * area;
         let k = bp.modulus_pa / (ra + rb) * area;
         let mut w = pair(ra, rb, bp);
-        let v = f_c / k / (STEPS_TO_BREAK * w.dt);
-        w.state.velocity[1] = Vec3::new(v, 0.0, 0.0);
+        let v = f_c / k / (STEPS_TO_BREAK * w.dt());
+        w.state_mut().velocity[1] = Vec3::new(v, 0.0, 0.0);
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, FailureMode::Tension);
         let f_break = f.sigma_max_pa * area;
@@ -91,13 +91,13 @@ fn pure_tension_breaks_at_sigma_c_times_area() {
         assert!(rel(f_break, f_c) < 1e-3);
         // Holds at 0.99 σc·A for many steps.
         let mut w = pair(ra, rb, bp);
-        w.state.velocity[1] = Vec3::new(v, 0.0, 0.0);
+        w.state_mut().velocity[1] = Vec3::new(v, 0.0, 0.0);
         let steps = (0.99 * STEPS_TO_BREAK) as u64;
         w.run(steps).unwrap();
-        w.state.velocity[1] = Vec3::zeros();
+        w.state_mut().velocity[1] = Vec3::zeros();
         w.run(10_000).unwrap();
-        assert_eq!(w.bonds.len(), 1, "broke below σc·A");
-        let fn_now = w.bonds.loads[0].normal_force;
+        assert_eq!(w.bonds().len(), 1, "broke below σc·A");
+        let fn_now = w.bonds().loads[0].normal_force;
         assert!(fn_now > 0.985 * f_c && fn_now < f_c);
     }
 }
@@ -125,8 +125,8 @@ fn with_strengths_moves_both_thresholds() {
         ),
     ] {
         let mut w = pair(ra, rb, bp);
-        w.bonds.props[0] = w.bonds.props[0].with_strengths(sigma, tau);
-        w.state.velocity[1] = axis * (f_c / k_dir / (STEPS_TO_BREAK * w.dt));
+        w.set_bond_strengths(0, sigma, tau);
+        w.state_mut().velocity[1] = axis * (f_c / k_dir / (STEPS_TO_BREAK * w.dt()));
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, mode);
         let f_break = match mode {
@@ -147,8 +147,8 @@ fn pure_shear_breaks_at_tau_c_times_area() {
         let f_c = bp.shear_strength_pa * area;
         let ks = bp.stiffness_ratio * bp.modulus_pa / (ra + rb) * area;
         let mut w = pair(ra, rb, bp);
-        let v = f_c / ks / (STEPS_TO_BREAK * w.dt);
-        w.state.velocity[1] = Vec3::new(0.0, v, 0.0);
+        let v = f_c / ks / (STEPS_TO_BREAK * w.dt());
+        w.state_mut().velocity[1] = Vec3::new(0.0, v, 0.0);
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, FailureMode::Shear);
         let f_break = f.tau_max_pa * area;
@@ -163,8 +163,8 @@ fn spin(w: &mut World, ra: f64, rb: f64, axis: Vec3, rate: f64) {
     // Relative rotation rate ω_b − ω_a = rate, with ω_a r_a + ω_b r_b = 0 for bending.
     let wa = -rate * rb / (ra + rb);
     let wb = rate * ra / (ra + rb);
-    w.state.angular_velocity[0] = axis * wa;
-    w.state.angular_velocity[1] = axis * wb;
+    w.state_mut().angular_velocity[0] = axis * wa;
+    w.state_mut().angular_velocity[1] = axis * wb;
 }
 
 #[test]
@@ -176,7 +176,7 @@ fn pure_bending_breaks_at_sigma_c_i_over_r() {
         let m_c = bp.tensile_strength_pa * inertia / rbar;
         let kb = bp.modulus_pa / (ra + rb) * inertia;
         let mut w = pair(ra, rb, bp);
-        let rate = m_c / kb / (STEPS_TO_BREAK * w.dt);
+        let rate = m_c / kb / (STEPS_TO_BREAK * w.dt());
         spin(&mut w, ra, rb, Vec3::y(), rate);
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, FailureMode::Tension);
@@ -197,9 +197,9 @@ fn pure_twist_breaks_at_tau_c_j_over_r() {
         let m_c = bp.shear_strength_pa * polar / rbar;
         let kt = bp.stiffness_ratio * bp.modulus_pa / (ra + rb) * polar;
         let mut w = pair(ra, rb, bp);
-        let rate = m_c / kt / (STEPS_TO_BREAK * w.dt);
-        w.state.angular_velocity[0] = Vec3::x() * (-0.5 * rate);
-        w.state.angular_velocity[1] = Vec3::x() * (0.5 * rate);
+        let rate = m_c / kt / (STEPS_TO_BREAK * w.dt());
+        w.state_mut().angular_velocity[0] = Vec3::x() * (-0.5 * rate);
+        w.state_mut().angular_velocity[1] = Vec3::x() * (0.5 * rate);
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, FailureMode::Shear);
         let m_break = f.tau_max_pa * polar / rbar;
@@ -219,12 +219,12 @@ fn tension_with_bending_breaks_where_eq_21_predicts() {
         let inertia = PI * rbar.powi(4) / 4.0;
         let kn = bp.modulus_pa / (ra + rb);
         let mut w = pair(ra, rb, bp);
-        let dt = w.dt;
+        let dt = w.dt();
         // Tension rate and bending rate each reaching σc alone in 2 × STEPS_TO_BREAK.
         let t_alone = 2.0 * STEPS_TO_BREAK * dt;
         let v = bp.tensile_strength_pa / kn / t_alone;
         let rate = bp.tensile_strength_pa / (kn * rbar) / t_alone;
-        w.state.velocity[1] = Vec3::new(v, 0.0, 0.0);
+        w.state_mut().velocity[1] = Vec3::new(v, 0.0, 0.0);
         spin(&mut w, ra, rb, Vec3::y(), rate);
         let f = run_to_failure(&mut w);
         assert_eq!(f.mode, FailureMode::Tension);
@@ -283,7 +283,7 @@ fn thesis_table_5_axial_displacement() {
                 shear_strength_pa: 1e12,
                 ..ParallelBond::default()
             });
-            b.law = ContactLaw::None;
+            b.law = ContactModel::None;
             let mass = Material::THESIS_CONCRETE.density_kg_m3 * 4.0 / 3.0 * PI * r.powi(3);
             b.effects = Effects {
                 gravity: Some([f / mass, 0.0, 0.0]),
@@ -293,7 +293,7 @@ fn thesis_table_5_axial_displacement() {
             };
             let mut w = b.build().unwrap();
             w.run(4000).unwrap();
-            let ours_mm = (w.state.position[1].x - 2.0 * r) * 1e3;
+            let ours_mm = (w.state().position[1].x - 2.0 * r) * 1e3;
             let closed_mm = f * 2.0 * r / (gb * area) * 1e3;
             println!(
                 "{:.0} | {:.1} | {ours_mm:.5} | {closed_mm:.5} | {t}",
@@ -326,8 +326,8 @@ fn thesis_table_9_force_at_failure() {
         };
         let mut w = pair(r, r, bp);
         let kn = 150e9 / (2.0 * r) * area;
-        let v = sc * area / kn / (STEPS_TO_BREAK * w.dt);
-        w.state.velocity[1] = Vec3::new(v, 0.0, 0.0);
+        let v = sc * area / kn / (STEPS_TO_BREAK * w.dt());
+        w.state_mut().velocity[1] = Vec3::new(v, 0.0, 0.0);
         let f = run_to_failure(&mut w);
         let ours = f.sigma_max_pa * area / 1e3;
         let exact = sc * area / 1e3;

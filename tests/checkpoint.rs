@@ -2,15 +2,15 @@
 //! bits as one that ran 2N steps; damaged checkpoints are refused with clear errors.
 
 use dembond::DembondError;
-use dembond::bond::ParallelBond;
-use dembond::checkpoint::{self, FORMAT_VERSION, HEADER_LEN};
-use dembond::contact::ContactLaw;
-use dembond::effects::Effects;
-use dembond::experiments::specimens::{SplitMix64, fcc_block};
-use dembond::model::Material;
-use dembond::plates::{Plate, PlateMotion};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, World, WorldBuilder};
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::checkpoint::{self, FORMAT_VERSION, HEADER_LEN};
+use dembond::engine::contact::ContactModel;
+use dembond::engine::effects::Effects;
+use dembond::engine::model::Material;
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, World, WorldBuilder};
+use dembond::pack::lattice::{SplitMix64, fcc_block};
 use std::path::Path;
 
 const N: u64 = 600;
@@ -42,7 +42,7 @@ fn world() -> World {
         shear_strength_pa: 10e6,
         ..ParallelBond::default()
     });
-    b.law = ContactLaw::default();
+    b.law = ContactModel::default();
     b.effects = Effects {
         gravity: Some([0.0, 0.0, -9.81]),
         rolling_resistance: true,
@@ -59,7 +59,7 @@ fn image(w: &World) -> Vec<u8> {
 }
 
 fn bits(w: &World) -> Vec<u64> {
-    let s = &w.state;
+    let s = &w.state();
     let mut out = Vec::new();
     for k in 0..w.len() {
         for c in 0..3 {
@@ -68,7 +68,7 @@ fn bits(w: &World) -> Vec<u64> {
             out.push(s.angular_velocity[k][c].to_bits());
         }
     }
-    for l in &w.bonds.loads {
+    for l in &w.bonds().loads {
         out.push(l.normal_force.to_bits());
         for c in 0..3 {
             out.push(l.shear_force[c].to_bits());
@@ -76,13 +76,13 @@ fn bits(w: &World) -> Vec<u64> {
         }
         out.push(l.twist_moment.to_bits());
     }
-    for f in &w.bonds.broken {
+    for f in &w.bonds().broken {
         out.push(f.step);
         out.push(f.time_s.to_bits());
         out.push(f.sigma_max_pa.to_bits());
         out.push(((f.particles[0] as u64) << 32) | f.particles[1] as u64);
     }
-    out.push(w.plates[0].reaction.z.to_bits());
+    out.push(w.plates()[0].reaction.z.to_bits());
     out
 }
 
@@ -96,8 +96,8 @@ fn resumed_run_matches_uninterrupted_bit_for_bit() {
 
     let mut first = world();
     first.run(N).unwrap();
-    let broken_at_n = first.bonds.broken.len();
-    let rebuilds_at_n = first.counters.pair_rebuilds;
+    let broken_at_n = first.bonds().broken.len();
+    let rebuilds_at_n = first.counters().pair_rebuilds;
     first.save_checkpoint(&path).unwrap();
     drop(first);
     let mut resumed = World::load_checkpoint(&path).unwrap();
@@ -109,23 +109,23 @@ fn resumed_run_matches_uninterrupted_bit_for_bit() {
     // and after the checkpoint, contacts with history, plate contacts.
     assert!(broken_at_n > 0, "no bond broke before the checkpoint");
     assert!(
-        straight.bonds.broken.len() > broken_at_n,
+        straight.bonds().broken.len() > broken_at_n,
         "no bond broke after the checkpoint"
     );
-    assert!(rebuilds_at_n >= 1 && straight.counters.pair_rebuilds > rebuilds_at_n);
+    assert!(rebuilds_at_n >= 1 && straight.counters().pair_rebuilds > rebuilds_at_n);
     assert!(
         straight
-            .contacts
+            .contacts()
             .history
             .iter()
             .any(|h| h.tangential != Vec3::zeros() && h.rolling != Vec3::zeros())
     );
-    assert!(straight.plate_contacts.touching_count() > 0);
+    assert!(straight.plate_contacts().touching_count() > 0);
 
     assert_eq!(bits(&straight), bits(&resumed));
-    assert_eq!(straight.bonds.broken, resumed.bonds.broken);
-    assert_eq!(straight.state.step, 2 * N);
-    assert_eq!(resumed.state.step, 2 * N);
+    assert_eq!(straight.bonds().broken, resumed.bonds().broken);
+    assert_eq!(straight.state().step, 2 * N);
+    assert_eq!(resumed.state().step, 2 * N);
     // Everything else too: the whole saved image, counters included.
     assert!(image(&straight) == image(&resumed), "world images differ");
 }
@@ -139,8 +139,8 @@ fn chained_reloads_match_too() {
     let mut straight = world();
     straight.run(2 * N).unwrap();
     let mut w = world();
-    while w.state.step < 2 * N {
-        w.run(97.min(2 * N - w.state.step)).unwrap();
+    while w.state().step < 2 * N {
+        w.run(97.min(2 * N - w.state().step)).unwrap();
         w.save_checkpoint(&path).unwrap();
         w = World::load_checkpoint(&path).unwrap();
     }
@@ -150,7 +150,7 @@ fn chained_reloads_match_too() {
 trait Touching {
     fn touching_count(&self) -> usize;
 }
-impl Touching for dembond::contact::PlateContactStore {
+impl Touching for dembond::engine::contact::PlateContactStore {
     fn touching_count(&self) -> usize {
         self.out
             .iter()
@@ -326,7 +326,7 @@ fn a_run_checkpoint_is_not_taken_for_another_kind() {
 /// every 10 minutes and not by steps.
 #[test]
 fn old_cylinder_presets_read_with_checkpoint_defaults() {
-    use dembond::experiments::cylinder::CylinderTest;
+    use dembond::lab::cylinder::CylinderTest;
     let mut v = serde_json::to_value(CylinderTest::preset("quick").unwrap()).unwrap();
     let o = v.as_object_mut().unwrap();
     o.remove("checkpoint_every_steps").unwrap();

@@ -2,8 +2,8 @@
 //! preset: 40 × 12.5 mm, ~1.2k particles of radius 1.25 mm, 1 mm/ms): it must show a
 //! peak, a softening branch and bonds broken in both modes, and write every output.
 
-use dembond::experiments::cylinder::{self, CylinderTest, thesis_density};
-use dembond::experiments::cylinder_output::{FileObserver, HEADER, write_final};
+use dembond::lab::cylinder::{self, CylinderTest, thesis_density};
+use dembond::lab::cylinder_output::{FileObserver, HEADER, write_final};
 
 #[test]
 fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
@@ -71,7 +71,7 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
     assert!((sm.bottom_plate_peak_stress_pa / sm.peak_stress_pa - 1.0).abs() < 0.1);
     // Outputs.
     let (header, rows) =
-        dembond::output::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
+        dembond::io::csv::read_records(dir.path().join("stress_strain.csv")).unwrap();
     assert_eq!(
         header,
         HEADER.iter().map(|s| s.to_string()).collect::<Vec<_>>()
@@ -111,7 +111,7 @@ fn quick_cylinder_peaks_softens_and_breaks_bonds_in_both_modes() {
 /// two diameters, points beyond the faces in the end slices.
 #[test]
 fn crack_distribution_bins_failure_points_by_height() {
-    use dembond::bond::{BondFailure, FailureMode};
+    use dembond::engine::bond::{BondFailure, FailureMode};
     let at = |z: f64| BondFailure {
         step: 0,
         time_s: 0.0,
@@ -187,17 +187,17 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
     let (capped, l0) = cylinder::build_world(&t, &s).unwrap();
     t.end_caps = None;
     let (plain, _) = cylinder::build_world(&t, &s).unwrap();
-    assert_eq!(capped.bonds.pairs, plain.bonds.pairs);
+    assert_eq!(capped.bonds().pairs, plain.bonds().pairs);
     let z0 = cylinder::bottom_face_z(&plain);
-    let x = &plain.state.position;
+    let x = &plain.state().position;
     let (sigma, tau) = (t.bond.tensile_strength_pa, t.bond.shear_strength_pa);
     let mut in_caps = 0;
     for ((pair, a), b) in plain
-        .bonds
+        .bonds()
         .pairs
         .iter()
-        .zip(&capped.bonds.props)
-        .zip(&plain.bonds.props)
+        .zip(&capped.bonds().props)
+        .zip(&plain.bonds().props)
     {
         let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z) - z0;
         assert_eq!(b.tensile_strength, sigma);
@@ -215,10 +215,10 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
     }
     // Two 4 mm caps on a 40 mm specimen: a fifth of the height, a bit less of the
     // bonds (the end layers are the least bonded).
-    let share = in_caps as f64 / plain.bonds.len() as f64;
+    let share = in_caps as f64 / plain.bonds().len() as f64;
     println!(
         "{in_caps} of {} bonds in the caps ({share:.3})",
-        plain.bonds.len()
+        plain.bonds().len()
     );
     assert!(share > 0.08 && share < 0.2, "{share}");
 }
@@ -227,7 +227,7 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
 /// peak count; ±3 % alternating differences give 3 % rms.
 #[test]
 fn plate_force_imbalance_rms_counts_the_loading_branch_only() {
-    use dembond::experiments::cylinder::{Record, plate_force_imbalance_rms};
+    use dembond::lab::cylinder::{Record, plate_force_imbalance_rms};
     let peak = 100e6;
     let pre: Vec<Record> = (1..=10)
         .map(|k| {
@@ -252,7 +252,7 @@ fn plate_force_imbalance_rms_counts_the_loading_branch_only() {
 /// (44.91, 45.49, 44.14 MPa) give 44.85 ± 0.68 MPa; one value has no spread.
 #[test]
 fn seed_statistics_are_mean_and_sample_standard_deviation() {
-    use dembond::experiments::cylinder::{MeanSd, SeedStatistics, Summary};
+    use dembond::lab::cylinder::{MeanSd, SeedStatistics, Summary};
     let m = MeanSd::of(vec![44.91, 45.49, 44.14]);
     assert!((m.mean - 44.846_666_666_666_67).abs() < 1e-9, "{}", m.mean);
     // Deviations 0.0633, 0.6433, -0.7067: squares sum to 0.917267; / 2, square root.

@@ -1,13 +1,13 @@
 //! Determinism: the same scene gives the same bits with 1 and 2 threads.
 
-use dembond::bond::ParallelBond;
-use dembond::contact::ContactLaw;
-use dembond::effects::Effects;
-use dembond::experiments::specimens::{SplitMix64, fcc_block};
-use dembond::model::Material;
-use dembond::plates::{Plate, PlateMotion};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, WorldBuilder};
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::ContactModel;
+use dembond::engine::effects::Effects;
+use dembond::engine::model::Material;
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, WorldBuilder};
+use dembond::pack::lattice::{SplitMix64, fcc_block};
 
 /// A bonded FCC block with random velocities, gravity, local damping, a floor plate
 /// rising into it and weak bonds so that some break and contacts form.
@@ -41,7 +41,7 @@ fn run(threads: usize) -> (Vec<u64>, usize, usize) {
             shear_strength_pa: 10e6,
             ..ParallelBond::default()
         });
-        b.law = ContactLaw::default();
+        b.law = ContactModel::default();
         b.effects = Effects {
             gravity: Some([0.0, 0.0, -9.81]),
             rolling_resistance: true,
@@ -49,18 +49,18 @@ fn run(threads: usize) -> (Vec<u64>, usize, usize) {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        let bonds0 = w.bonds.len();
+        let bonds0 = w.bonds().len();
         w.run(10_000).unwrap();
         let mut bits = Vec::new();
         for k in 0..w.len() {
             for c in 0..3 {
-                bits.push(w.state.position[k][c].to_bits());
-                bits.push(w.state.velocity[k][c].to_bits());
-                bits.push(w.state.angular_velocity[k][c].to_bits());
+                bits.push(w.state().position[k][c].to_bits());
+                bits.push(w.state().velocity[k][c].to_bits());
+                bits.push(w.state().angular_velocity[k][c].to_bits());
             }
         }
-        bits.push(w.plates[0].reaction.z.to_bits());
-        (bits, bonds0, w.bonds.broken.len())
+        bits.push(w.plates()[0].reaction.z.to_bits());
+        (bits, bonds0, w.bonds().broken.len())
     })
 }
 

@@ -4,8 +4,8 @@
 //! Every scene here is RON text run through the scene layer (parse → check → build →
 //! run), so these are also tests of the schema's `effects` block.
 
+use dembond::engine::world::World;
 use dembond::scene::{Scene, build_world, parse_scene, run_world};
-use dembond::world::World;
 use std::path::Path;
 
 const MATERIALS: &str = r#"[
@@ -76,23 +76,23 @@ fn no_gravity_a_resting_particle_stays_put_bit_for_bit() {
         ..S::default()
     };
     let w = s.run();
-    assert_eq!(w.state.step, 1000);
-    assert_eq!(w.state.position[0], w.state.initial_position[0]);
-    assert_eq!(w.state.velocity[0], dembond::state::Vec3::zeros());
-    assert_eq!(w.counters.gravity, 0);
+    assert_eq!(w.state().step, 1000);
+    assert_eq!(w.state().position[0], w.state().initial_position[0]);
+    assert_eq!(w.state().velocity[0], dembond::engine::state::Vec3::zeros());
+    assert_eq!(w.counters().gravity, 0);
     // With gravity the leapfrog gives x_N = x_0 − g dt² N(N+1)/2 exactly (to rounding).
     let s = S {
         effects: "(gravity: (0, 0, -9.81))",
         ..s
     };
     let w = s.run();
-    assert_eq!(w.counters.gravity, 1000);
+    assert_eq!(w.counters().gravity, 1000);
     let n = 1000.0;
     let expect = 0.3 - 9.81 * 1e-12 * n * (n + 1.0) / 2.0;
     assert!(
-        (w.state.position[0].z - expect).abs() < 1e-12,
+        (w.state().position[0].z - expect).abs() < 1e-12,
         "{}",
-        w.state.position[0].z
+        w.state().position[0].z
     );
 }
 
@@ -114,22 +114,26 @@ fn no_friction_a_sliding_sphere_keeps_its_tangential_speed() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.friction, 0);
-    assert!(w.counters.plate_contacts > 0);
+    assert_eq!(w.counters().friction, 0);
+    assert!(w.counters().plate_contacts > 0);
     assert_eq!(
-        w.state.velocity[0].x, 0.1,
+        w.state().velocity[0].x,
+        0.1,
         "tangential speed changed without friction"
     );
-    assert_eq!(w.state.angular_velocity[0], dembond::state::Vec3::zeros());
+    assert_eq!(
+        w.state().angular_velocity[0],
+        dembond::engine::state::Vec3::zeros()
+    );
     let w = on.run();
-    assert!(w.counters.friction > 0);
+    assert!(w.counters().friction > 0);
     assert!(
-        w.state.velocity[0].x < 0.1 - 1e-4,
+        w.state().velocity[0].x < 0.1 - 1e-4,
         "{}",
-        w.state.velocity[0].x
+        w.state().velocity[0].x
     );
     assert!(
-        w.state.angular_velocity[0].y > 0.0,
+        w.state().angular_velocity[0].y > 0.0,
         "friction spins it up about +y"
     );
 }
@@ -148,13 +152,20 @@ fn no_rotation_angular_velocities_stay_zero() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.rotation, 0);
-    assert_eq!(w.counters.rolling, 0, "rolling resistance needs rotation");
-    assert_eq!(w.counters.twisting, 0, "twisting resistance needs rotation");
-    assert_eq!(w.state.angular_velocity[0], dembond::state::Vec3::zeros());
+    assert_eq!(w.counters().rotation, 0);
+    assert_eq!(w.counters().rolling, 0, "rolling resistance needs rotation");
+    assert_eq!(
+        w.counters().twisting,
+        0,
+        "twisting resistance needs rotation"
+    );
+    assert_eq!(
+        w.state().angular_velocity[0],
+        dembond::engine::state::Vec3::zeros()
+    );
     let w = on.run();
-    assert!(w.counters.rotation > 0 && w.counters.rolling > 0);
-    assert!(w.state.angular_velocity[0].y > 0.0);
+    assert!(w.counters().rotation > 0 && w.counters().rolling > 0);
+    assert!(w.state().angular_velocity[0].y > 0.0);
 }
 
 /// Sliding turns into rolling at 5/7 of the initial speed only if the sphere may turn:
@@ -174,18 +185,21 @@ fn no_rotation_sliding_never_turns_into_rolling() {
         ..on
     };
     let w = on.run();
-    let (v, om) = (w.state.velocity[0].x, w.state.angular_velocity[0].y);
+    let (v, om) = (w.state().velocity[0].x, w.state().angular_velocity[0].y);
     // Sliding stops at t = 2 v0 / (7 μ g) ≈ 5 ms < 12 ms; then v = 5/7 v0 = ω R.
     assert!((v - 0.1 * 5.0 / 7.0).abs() < 0.002, "{v}");
     assert!((om * 1e-3 - v).abs() < 0.002 * v, "{om} {v}");
     let w = off.run();
-    let v_off = w.state.velocity[0].x;
+    let v_off = w.state().velocity[0].x;
     // Braked at μ g for 12 ms: 0.1 − 0.41 × 9.81 × 0.012 ≈ 0.0517.
     assert!(
         (v_off - (0.1 - 0.41 * 9.81 * 0.012)).abs() < 0.003,
         "{v_off}"
     );
-    assert_eq!(w.state.angular_velocity[0], dembond::state::Vec3::zeros());
+    assert_eq!(
+        w.state().angular_velocity[0],
+        dembond::engine::state::Vec3::zeros()
+    );
 }
 
 /// Rolling without slip: ω_y = v / R.
@@ -206,12 +220,12 @@ fn no_rolling_resistance_a_rolling_sphere_keeps_rolling() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.rolling, 0);
-    let v_off = w.state.velocity[0].x;
+    assert_eq!(w.counters().rolling, 0);
+    let v_off = w.state().velocity[0].x;
     assert!((v_off - 0.1).abs() < 1e-6, "{v_off}");
     let w = on.run();
-    assert!(w.counters.rolling > 0);
-    let v_on = w.state.velocity[0].x;
+    assert!(w.counters().rolling > 0);
+    let v_on = w.state().velocity[0].x;
     assert!(
         v_on < 0.1 - 1e-3,
         "rolling resistance did not slow it: {v_on}"
@@ -236,14 +250,14 @@ fn no_twisting_resistance_a_spinning_sphere_keeps_its_spin() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.twisting, 0);
-    assert_eq!(w.state.angular_velocity[0].z, 100.0);
+    assert_eq!(w.counters().twisting, 0);
+    assert_eq!(w.state().angular_velocity[0].z, 100.0);
     let w = on.run();
-    assert!(w.counters.twisting > 0);
+    assert!(w.counters().twisting > 0);
     assert!(
-        w.state.angular_velocity[0].z < 100.0 - 1e-6,
+        w.state().angular_velocity[0].z < 100.0 - 1e-6,
         "{}",
-        w.state.angular_velocity[0].z
+        w.state().angular_velocity[0].z
     );
 }
 
@@ -265,18 +279,18 @@ fn no_bonds_a_pulled_pair_separates_freely() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.bonds, 0);
-    assert!(w.bonds.is_empty());
-    let d = (w.state.position[1] - w.state.position[0]).norm();
-    let expect = 2e-3 + 0.2 * w.state.time_s;
+    assert_eq!(w.counters().bonds, 0);
+    assert!(w.bonds().is_empty());
+    let d = (w.state().position[1] - w.state().position[0]).norm();
+    let expect = 2e-3 + 0.2 * w.state().time_s;
     assert!((d - expect).abs() < 1e-15, "{d} vs {expect}");
     let w = on.run();
-    assert_eq!(w.counters.bonds, 2000);
-    assert_eq!(w.bonds.len(), 1);
-    let d = (w.state.position[1] - w.state.position[0]).norm();
+    assert_eq!(w.counters().bonds, 2000);
+    assert_eq!(w.bonds().len(), 1);
+    let d = (w.state().position[1] - w.state().position[0]).norm();
     // The bond holds: the stretch stays below the elastic amplitude v_rel √(m*/k).
     let k = 150e9 / 2e-3 * std::f64::consts::PI * 1e-6;
-    let m_star = 0.5 * w.model.mass[0];
+    let m_star = 0.5 * w.model().mass[0];
     let amp = 0.2 * (m_star / k).sqrt();
     assert!(d - 2e-3 < 1.01 * amp, "{} vs {amp}", d - 2e-3);
 }
@@ -305,14 +319,14 @@ fn no_local_damping_a_bonded_pair_keeps_its_amplitude() {
         let (mut first, mut last) = (0.0f64, 0.0f64);
         for k in 0..6000 {
             w.step().unwrap();
-            let d = ((w.state.position[1] - w.state.position[0]).norm() - 2e-3).abs();
+            let d = ((w.state().position[1] - w.state().position[0]).norm() - 2e-3).abs();
             if k < 1000 {
                 first = first.max(d);
             } else if k >= 5000 {
                 last = last.max(d);
             }
         }
-        (first, last, w.counters)
+        (first, last, *w.counters())
     };
     let (a0, a1, c) = amplitudes(&off);
     assert_eq!(c.local_damping, 0);
@@ -335,13 +349,13 @@ fn no_viscous_damping_a_free_particle_keeps_its_speed() {
         ..off
     };
     let w = off.run();
-    assert_eq!(w.counters.viscous_damping, 0);
-    assert_eq!(w.state.velocity[0].x, 0.1);
+    assert_eq!(w.counters().viscous_damping, 0);
+    assert_eq!(w.state().velocity[0].x, 0.1);
     let w = on.run();
-    assert_eq!(w.counters.viscous_damping, 1000);
+    assert_eq!(w.counters().viscous_damping, 1000);
     // v_N = v_0 (1 − c dt)^N.
     let expect = 0.1 * (1.0f64 - 100.0 * 1e-6).powi(1000);
-    assert!((w.state.velocity[0].x - expect).abs() < 1e-12);
+    assert!((w.state().velocity[0].x - expect).abs() < 1e-12);
 }
 
 #[test]
@@ -359,15 +373,15 @@ fn no_plates_a_falling_particle_passes_through_the_floor() {
         ..on
     };
     let w = off.run();
-    assert_eq!(w.counters.plate_contacts, 0);
-    let t = w.state.time_s;
-    let n = w.state.step as f64;
-    let dt = w.dt;
+    assert_eq!(w.counters().plate_contacts, 0);
+    let t = w.state().time_s;
+    let n = w.state().step as f64;
+    let dt = w.dt();
     let expect = 1.2e-3 - 0.5 * t - 9.81 * dt * dt * n * (n + 1.0) / 2.0;
-    assert!((w.state.position[0].z - expect).abs() < 1e-12);
+    assert!((w.state().position[0].z - expect).abs() < 1e-12);
     let w = on.run();
-    assert!(w.counters.plate_contacts > 0);
-    assert!(w.state.velocity[0].z > 0.0, "it bounces off the floor");
+    assert!(w.counters().plate_contacts > 0);
+    assert!(w.state().velocity[0].z > 0.0, "it bounces off the floor");
 }
 
 /// A bonded FCC block on a floor with everything on; each effect off in turn processes
@@ -394,7 +408,7 @@ fn each_effect_off_processes_zero_items() {
              effects: ({effects}), stop: (steps: 300))"
         )
     };
-    type Get = fn(&dembond::effects::PassCounters) -> u64;
+    type Get = fn(&dembond::engine::effects::PassCounters) -> u64;
     let cases: [(&str, &str, Get); 9] = [
         ("gravity", "gravity: None", |c| c.gravity),
         ("rotation", "rotation: false", |c| c.rotation),
@@ -411,7 +425,7 @@ fn each_effect_off_processes_zero_items() {
     let run = |effects: &str| {
         let sc = parse_scene(&text(effects), "block").unwrap();
         let w = build_world(&sc, Path::new(".")).unwrap();
-        run_world(&sc, w, None).unwrap().world.counters
+        *run_world(&sc, w, None).unwrap().world.counters()
     };
     let full = run(&all.join(", "));
     for (name, _, get) in &cases {

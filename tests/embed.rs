@@ -1,12 +1,13 @@
 //! The rapier embedding (dembond::embed): momentum across the coupling, a host body
 //! held up by a bonded slab, handles after bonds break.
+use dembond::engine::effects::Effects;
 
-use dembond::bond::ParallelBond;
-use dembond::contact::{ContactLaw, HertzMindlin};
 use dembond::embed::{DemMaterial, DemMaterialBuilder};
-use dembond::experiments::specimens::fcc_block;
-use dembond::model::Material;
-use dembond::state::Vec3;
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::{ContactModel, HertzMindlin};
+use dembond::engine::model::Material;
+use dembond::engine::state::Vec3;
+use dembond::pack::lattice::fcc_block;
 use rapier3d::prelude::*;
 
 fn soft() -> Material {
@@ -42,7 +43,7 @@ fn slab(
     let mut b = DemMaterialBuilder::new(u);
     let m = b.material(soft());
     b.world.bond = Some(bond(strength));
-    b.world.law = ContactLaw::HertzMindlin(HertzMindlin::default());
+    b.world.law = ContactModel::HertzMindlin(HertzMindlin::default());
     b.gravity(gravity);
     for x in fcc_block(nx, ny, 1, r) {
         if x.z < fix_below {
@@ -63,7 +64,7 @@ fn momentum_is_conserved_across_the_coupling() {
     let mut mat = slab(&mut host, 2, 2, r, 1.0, 1e12, -1.0, [0.0; 3]);
     assert_eq!(
         mat.world()
-            .model
+            .model()
             .inv_mass
             .iter()
             .filter(|m| **m == 0.0)
@@ -122,7 +123,12 @@ fn a_host_body_resting_on_a_bonded_slab_is_held_up() {
     host.integration_parameters.dt = 0.01;
     let r = 0.005;
     let mut mat = slab(&mut host, 3, 3, r, u, 1e12, 1.5 * r, [0.0, 0.0, g as f64]);
-    mat.world_mut().effects.local_damping = Some(0.3);
+    let effects = Effects {
+        local_damping: Some(0.3),
+        ..*mat.world().effects()
+    };
+    let law = *mat.world().law();
+    mat.rebuild(law, effects).unwrap();
     let top = (2.0 * r + std::f64::consts::SQRT_2 * r) * u; // top of the top layer
     let mass = 0.1;
     let c = (1.5 * 2.0 * std::f64::consts::SQRT_2 * r + r) * u; // the slab's centre
@@ -159,7 +165,7 @@ fn a_host_body_resting_on_a_bonded_slab_is_held_up() {
     assert!(!mat.host_contacts().is_empty());
     let summed: Vec3 = mat.host_contacts().iter().map(|c| c.force_on_body).sum();
     assert!((summed.z + weight).abs() < 0.05 * weight || (summed.z - weight).abs() < 0.05 * weight);
-    assert_eq!(mat.world().bonds.broken.len(), 0);
+    assert_eq!(mat.world().bonds().broken.len(), 0);
 }
 
 #[test]
@@ -180,7 +186,7 @@ fn handles_stay_valid_after_bonds_break() {
     assert!(!mat.is_bonded(h[0], h[2]));
     assert_eq!(mat.bonds_of(h[1]).len(), 2);
     // Pull the first particle away hard: its bond fails.
-    mat.world_mut().state.velocity[0] = Vec3::new(-5.0, 0.0, 0.0);
+    mat.state_mut().velocity[0] = Vec3::new(-5.0, 0.0, 0.0);
     for _ in 0..5 {
         mat.step(&mut host.bodies, &host.colliders, 1e-3).unwrap();
         host.step();

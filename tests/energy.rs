@@ -1,13 +1,13 @@
 //! Energy behaviour: an undamped bonded pair keeps its energy over 10⁶ steps; a
 //! sphere dropped on a plate under gravity comes to rest at Hertz's static overlap.
 
-use dembond::bond::ParallelBond;
-use dembond::contact::{ContactLaw, HertzMindlin};
-use dembond::effects::Effects;
-use dembond::model::{Material, effective_young_modulus};
-use dembond::plates::{Plate, PlateMotion};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, WorldBuilder};
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::{ContactModel, HertzMindlin};
+use dembond::engine::effects::Effects;
+use dembond::engine::model::{Material, effective_young_modulus};
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, WorldBuilder};
 
 /// Runs the undamped bonded pair for `n` steps at `safety` × the critical step;
 /// returns (largest relative energy error, drift between first and last tenth).
@@ -29,28 +29,28 @@ fn bonded_pair_energy(safety: f64, n: u64) -> (f64, f64) {
         shear_strength_pa: 1e12,
         ..ParallelBond::default()
     });
-    b.law = ContactLaw::None;
+    b.law = ContactModel::None;
     b.effects = Effects {
         plates: false,
         ..Effects::default()
     };
-    b.time_step = dembond::world::TimeStep::Auto { safety };
+    b.time_step = dembond::engine::world::TimeStep::Auto { safety };
     let mut w = b.build().unwrap();
     // After step k the state holds x_{k+1} and v_{k+1/2}, and the bond loads of x_k:
     // the energy at time k takes the mean of v_{k-1/2} and v_{k+1/2}.
-    let total = |w: &dembond::world::World, prev: &[Vec3]| {
+    let total = |w: &dembond::engine::world::World, prev: &[Vec3]| {
         let e = w.energies();
         let mut ke = 0.0;
         for k in 0..2 {
-            let v = 0.5 * (prev[k] + w.state.velocity[k]);
-            let om = 0.5 * (prev[k + 2] + w.state.angular_velocity[k]);
-            ke += 0.5 * w.model.mass[k] * v.norm_squared()
-                + 0.5 * w.model.inertia[k] * om.norm_squared();
+            let v = 0.5 * (prev[k] + w.state().velocity[k]);
+            let om = 0.5 * (prev[k + 2] + w.state().angular_velocity[k]);
+            ke += 0.5 * w.model().mass[k] * v.norm_squared()
+                + 0.5 * w.model().inertia[k] * om.norm_squared();
         }
         ke + e.bond_strain_j
     };
-    let snapshot = |w: &dembond::world::World| {
-        let s = &w.state;
+    let snapshot = |w: &dembond::engine::world::World| {
+        let s = &w.state();
         vec![
             s.velocity[0],
             s.velocity[1],
@@ -81,7 +81,7 @@ fn bonded_pair_energy(safety: f64, n: u64) -> (f64, f64) {
 
 #[test]
 fn undamped_bonded_pair_conserves_energy_over_a_million_steps() {
-    let (max_err, drift) = bonded_pair_energy(dembond::world::DEFAULT_SAFETY, 1_000_000);
+    let (max_err, drift) = bonded_pair_energy(dembond::engine::world::DEFAULT_SAFETY, 1_000_000);
     println!(
         "energy over 1e6 steps: max error {max_err:.3e}, drift between first and last tenth {drift:.3e}"
     );
@@ -111,7 +111,7 @@ fn sphere_dropped_on_a_plate_comes_to_rest() {
         PlateMotion::Fixed,
         steel,
     ));
-    b.law = ContactLaw::HertzMindlin(HertzMindlin {
+    b.law = ContactModel::HertzMindlin(HertzMindlin {
         restitution: 0.5,
         ..HertzMindlin::default()
     });
@@ -122,16 +122,16 @@ fn sphere_dropped_on_a_plate_comes_to_rest() {
     };
     let mut w = b.build().unwrap();
     // 0.3 s of fall and bouncing (the bounces of e = 0.5 end after about 0.08 s).
-    let steps = (0.3 / w.dt) as u64;
+    let steps = (0.3 / w.dt()) as u64;
     w.run(steps).unwrap();
-    let z1 = w.state.position[0].z;
+    let z1 = w.state().position[0].z;
     w.run(steps / 4).unwrap();
-    let z2 = w.state.position[0].z;
-    let mass = w.model.mass[0];
+    let z2 = w.state().position[0].z;
+    let mass = w.model().mass[0];
     let estar = effective_young_modulus(&Material::THESIS_CONCRETE, &Material::STEEL);
     // Static Hertz overlap: m g = 4/3 E* √R δ^{3/2}.
     let delta = (mass * g / (4.0 / 3.0 * estar * r.sqrt())).powf(2.0 / 3.0);
-    let v = w.state.velocity[0].norm();
+    let v = w.state().velocity[0].norm();
     println!(
         "rest: z = {z2:.9e} m, expected {:.9e} m (overlap {delta:.3e} m), speed {v:.3e} m/s",
         r - delta
@@ -139,6 +139,6 @@ fn sphere_dropped_on_a_plate_comes_to_rest() {
     assert!((z2 - (r - delta)).abs() < 0.01 * delta);
     assert!((z2 - z1).abs() < 0.01 * delta, "still moving: {z1} → {z2}");
     assert!(v < 1e-6);
-    assert_eq!(w.plates[0].reaction.z.signum(), -1.0);
-    assert!((w.plates[0].reaction.z + mass * g).abs() < 1e-3 * mass * g);
+    assert_eq!(w.plates()[0].reaction.z.signum(), -1.0);
+    assert!((w.plates()[0].reaction.z + mass * g).abs() < 1e-3 * mass * g);
 }

@@ -4,19 +4,19 @@
 //! largest overlap and contact duration within 1 % of Hertz's closed form; damped
 //! impacts: measured restitution within 2 % of the requested e.
 
-use dembond::contact::hertz_mindlin::elastic_impact;
-use dembond::contact::{ContactLaw, HertzMindlin};
-use dembond::effects::Effects;
-use dembond::model::{Material, effective_young_modulus};
-use dembond::plates::{Plate, PlateMotion};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, TimeStep, WorldBuilder};
+use dembond::engine::contact::hertz_mindlin::elastic_impact;
+use dembond::engine::contact::{ContactModel, HertzMindlin};
+use dembond::engine::effects::Effects;
+use dembond::engine::model::{Material, effective_young_modulus};
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
 
 const R: f64 = 1e-3;
 const V: f64 = 0.5;
 
-fn law(e: f64) -> ContactLaw {
-    ContactLaw::HertzMindlin(HertzMindlin {
+fn law(e: f64) -> ContactModel {
+    ContactModel::HertzMindlin(HertzMindlin {
         restitution: e,
         friction: 0.0,
         rolling_friction: 0.0,
@@ -64,19 +64,19 @@ fn sphere_sphere(e: f64, dt: f64) -> Impact {
     let mut touched = false;
     for _ in 0..2_000_000 {
         w.step().unwrap();
-        let f = w.state.force[1].norm();
-        let d = (w.state.position[1] - w.state.position[0]).norm();
+        let f = w.state().force[1].norm();
+        let d = (w.state().position[1] - w.state().position[0]).norm();
         let overlap = 2.0 * R - d;
         imp.peak_force = imp.peak_force.max(f);
         imp.max_overlap = imp.max_overlap.max(overlap);
         if f > 0.0 {
             touched = true;
-            imp.duration += w.dt;
+            imp.duration += w.dt();
         } else if touched {
             break;
         }
     }
-    imp.restitution = (w.state.velocity[1].x - w.state.velocity[0].x) / (2.0 * V);
+    imp.restitution = (w.state().velocity[1].x - w.state().velocity[0].x) / (2.0 * V);
     imp
 }
 
@@ -113,17 +113,17 @@ fn sphere_plate(e: f64, dt: f64) -> Impact {
     let mut touched = false;
     for _ in 0..2_000_000 {
         w.step().unwrap();
-        let f = w.plates[0].reaction.norm();
+        let f = w.plates()[0].reaction.norm();
         imp.peak_force = imp.peak_force.max(f);
-        imp.max_overlap = imp.max_overlap.max(R - w.state.position[0].z);
+        imp.max_overlap = imp.max_overlap.max(R - w.state().position[0].z);
         if f > 0.0 {
             touched = true;
-            imp.duration += w.dt;
+            imp.duration += w.dt();
         } else if touched {
             break;
         }
     }
-    imp.restitution = w.state.velocity[0].z / V;
+    imp.restitution = w.state().velocity[0].z / V;
     imp
 }
 

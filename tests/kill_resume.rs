@@ -7,13 +7,14 @@
 //! `DEMBOND_KR_CHILD` set so that only [`child_process`] does anything: no other binary
 //! has to be built, whatever `cargo test` was asked for.
 
-use dembond::checkpoint::{self, KIND_WORLD};
-use dembond::experiments::cylinder::{self, CylinderTest};
-use dembond::experiments::cylinder_checkpoint::{self as ckpt, CHECKPOINT_FILE};
-use dembond::experiments::cylinder_output::HEADER;
-use dembond::output::csv::read_records;
-use dembond::output::vtk::PvdCollection;
-use dembond::world::World;
+use dembond::engine::checkpoint::{self, KIND_WORLD};
+use dembond::engine::contact::ContactModel;
+use dembond::engine::world::World;
+use dembond::io::csv::read_records;
+use dembond::io::vtk::PvdCollection;
+use dembond::lab::cylinder::{self, CylinderTest};
+use dembond::lab::cylinder_checkpoint::{self as ckpt, CHECKPOINT_FILE};
+use dembond::lab::cylinder_output::HEADER;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -43,14 +44,14 @@ fn child_process() {
         return;
     };
     let dir = PathBuf::from(std::env::var("DEMBOND_KR_DIR").unwrap());
-    dembond::interrupt::install();
+    let stop = dembond::cli::interrupt::install();
     let out = match what.as_str() {
         "run" => {
             let t = test();
             let s = cylinder::make_specimen(&t).unwrap();
-            ckpt::run_in_dir(&t, &s, &dir, None).unwrap()
+            ckpt::run_in_dir(&t, &s, &dir, None, &stop).unwrap()
         }
-        "resume" => ckpt::resume(&dir, None).unwrap(),
+        "resume" => ckpt::resume(&dir, None, &stop).unwrap(),
         other => panic!("unknown child command {other}"),
     };
     println!("CHILD-STOP {}", out.summary.stop_reason);
@@ -88,7 +89,7 @@ fn finish(child: Child) -> String {
 fn checkpoint_step(dir: &Path) -> Option<u64> {
     World::load_checkpoint(dir.join(CHECKPOINT_FILE))
         .ok()
-        .map(|w| w.state.step)
+        .map(|w| w.state().step)
 }
 
 /// Waits until the child has written a checkpoint later than `after`, then signals
@@ -218,12 +219,22 @@ fn sigkill_twice_then_resume_matches_an_uninterrupted_run() {
     assert_same_outputs(&straight, &killed);
 
     // A finished run is not resumed past its end.
-    let e = ckpt::resume(&killed, None).err().unwrap().to_string();
+    let e = ckpt::resume(&killed, None, &Default::default())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("already stopped"), "{e}");
 }
 
 #[test]
 fn ctrl_c_writes_a_checkpoint_and_closes_outputs_then_resume_matches() {
+    // Loading a checkpoint computes the law's dashpot factor (a bisection over Hertz
+    // impacts, ~0.2 s the first time in a process): done here first, so that this
+    // process's first look at the child's checkpoint does not delay the signal past
+    // the end of the (one-second) run.
+    if let ContactModel::HertzMindlin(h) = test().contact {
+        dembond::engine::contact::hertz_mindlin::damping_factor(h.restitution);
+    }
     let root = tempfile::tempdir().unwrap();
     let straight = root.path().join("straight");
     let stopped = root.path().join("sigint");
@@ -237,7 +248,7 @@ fn ctrl_c_writes_a_checkpoint_and_closes_outputs_then_resume_matches() {
     // The interrupt wrote a checkpoint at the interrupted step, with every record the
     // CSV holds, and the summary of the partial run.
     let (w, saved) = ckpt::load(&stopped).unwrap();
-    assert!(w.state.step > at);
+    assert!(w.state().step > at);
     assert!(saved.progress.stopped.is_none());
     let (_, rows) = read_records(stopped.join("stress_strain.csv")).unwrap();
     assert_eq!(rows.len(), saved.progress.records.len());
@@ -253,12 +264,18 @@ fn ctrl_c_writes_a_checkpoint_and_closes_outputs_then_resume_matches() {
 #[test]
 fn resume_refuses_a_damaged_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
-    let e = ckpt::resume(dir.path(), None).err().unwrap().to_string();
+    let e = ckpt::resume(dir.path(), None, &Default::default())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(
         e.contains(CHECKPOINT_FILE) && e.contains("cannot be read"),
         "{e}"
     );
     std::fs::write(dir.path().join(CHECKPOINT_FILE), b"DEMBCKPT\x01\0\0\0").unwrap();
-    let e = ckpt::resume(dir.path(), None).err().unwrap().to_string();
+    let e = ckpt::resume(dir.path(), None, &Default::default())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(e.contains("truncated"), "{e}");
 }

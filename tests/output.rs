@@ -7,12 +7,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use dembond::output::csv::{CsvLog, read_records};
-use dembond::output::plot::{
+use dembond::io::csv::{CsvLog, read_records};
+use dembond::io::plot::{
     BondPicture, Colormap, Disc, LineChart, Rgb, SectionPicture, Segment, Series, pareto_front,
 };
-use dembond::output::vtk::{self, DataArray, Encoding, PvdCollection};
-use dembond::output::{AtomicFile, write_atomic, write_json};
+use dembond::io::vtk::{self, DataArray, Encoding, PvdCollection};
+use dembond::io::{AtomicFile, write_atomic, write_json};
 
 // ---------------------------------------------------------------------------------
 // CSV

@@ -2,7 +2,7 @@
 //! release.
 
 use clap::Parser;
-use dembond::pack::cli::{PackArgs, run};
+use dembond::cli::pack::{PackArgs, run};
 use dembond::pack::*;
 use rand::SeedableRng;
 

@@ -80,7 +80,7 @@ fn has(ps: &[dembond::Problem], path: &str, value: &str) {
 fn the_good_scene_runs() {
     let sc = parse_scene(GOOD, "good.ron").unwrap();
     let w = scene::build_world(&sc, Path::new(".")).unwrap();
-    assert_eq!(w.bonds.len(), 1);
+    assert_eq!(w.bonds().len(), 1);
     let run = scene::run_world(&sc, w, None).unwrap();
     assert_eq!(run.report.steps, 10);
 }
@@ -233,9 +233,9 @@ fn a_packing_block_generates_its_particles() {
     // A 10 mm box of 1 mm spheres holds well over a hundred; the packing's spheres touch
     // (constructive), so the MAXGAP rule bonds them.
     assert!(w.len() > 100, "{} particles", w.len());
-    assert!(w.bonds.len() > w.len(), "{} bonds", w.bonds.len());
+    assert!(w.bonds().len() > w.len(), "{} bonds", w.bonds().len());
     for k in 0..w.len() - 2 {
-        let x = w.state.position[k];
+        let x = w.state().position[k];
         assert!(x.x >= 5e-3 + 1e-3 - 1e-9 && x.x <= 15e-3 - 1e-3 + 1e-9);
     }
 }
@@ -258,7 +258,7 @@ fn a_packing_file_is_read_relative_to_the_scene() {
     std::fs::write(dir.path().join("s.ron"), &text).unwrap();
     let w = scene::check_scene_file(&dir.path().join("s.ron"), &[]).unwrap();
     assert_eq!(w.len(), 3);
-    assert_eq!(w.bonds.len(), 2);
+    assert_eq!(w.bonds().len(), 2);
     // A bad header is refused with the file's name.
     std::fs::write(dir.path().join("pack.csv"), "x,y,z,r\n0,0,0,1e-3\n").unwrap();
     match scene::check_scene_file(&dir.path().join("s.ron"), &[]) {

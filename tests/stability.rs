@@ -11,15 +11,15 @@
 //! particles every step (same results, several times faster here).
 
 use dembond::DembondError;
-use dembond::bond::{FailureMode, ParallelBond};
-use dembond::contact::hertz_mindlin::elastic_impact;
-use dembond::contact::{ContactLaw, HertzMindlin};
-use dembond::effects::Effects;
-use dembond::experiments::specimens::{SplitMix64, fcc_block};
-use dembond::model::{Material, effective_young_modulus};
-use dembond::plates::{Plate, PlateMotion};
-use dembond::state::Vec3;
-use dembond::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use dembond::engine::bond::{FailureMode, ParallelBond};
+use dembond::engine::contact::hertz_mindlin::elastic_impact;
+use dembond::engine::contact::{ContactModel, HertzMindlin};
+use dembond::engine::effects::Effects;
+use dembond::engine::model::{Material, effective_young_modulus};
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use dembond::pack::lattice::{SplitMix64, fcc_block};
 use std::f64::consts::PI;
 
 /// Runs `f` in a one-thread rayon pool (see the module docs).
@@ -69,32 +69,35 @@ fn chain(time_step: TimeStep) -> dembond::Result<World> {
         b.particle(p);
     }
     b.bond = Some(unbreakable());
-    b.law = ContactLaw::None;
+    b.law = ContactModel::None;
     b.effects = Effects {
         plates: false,
         ..Effects::default()
     };
     b.time_step = time_step;
     let w = b.build()?;
-    assert_eq!(w.bonds.len(), CHAIN - 1);
+    assert_eq!(w.bonds().len(), CHAIN - 1);
     Ok(w)
 }
 
 /// The chain's Gershgorin critical step (s).
 fn chain_critical() -> f64 {
-    chain(TimeStep::default()).unwrap().critical.critical_s
+    chain(TimeStep::default()).unwrap().critical().critical_s
 }
 
 fn velocities(w: &World) -> (Vec<Vec3>, Vec<Vec3>) {
-    (w.state.velocity.clone(), w.state.angular_velocity.clone())
+    (
+        w.state().velocity.clone(),
+        w.state().angular_velocity.clone(),
+    )
 }
 
 /// The energy leapfrog conserves exactly for linear springs: after step k the state
 /// holds v(k+½) and the bond loads of x(k); with v(k−½) from before the step,
 /// H = Σ ½ m v(k−½)·v(k+½) + ½ I ω(k−½)·ω(k+½) + U(x(k)).
 fn leapfrog_energy(w: &World, prev: &(Vec<Vec3>, Vec<Vec3>)) -> f64 {
-    let s = &w.state;
-    let m = &w.model;
+    let s = &w.state();
+    let m = &w.model();
     let mut e = w.energies().bond_strain_j;
     for k in 0..w.len() {
         e += 0.5 * m.mass[k] * prev.0[k].dot(&s.velocity[k])
@@ -112,7 +115,7 @@ fn chain_blows_up(ratio: f64, steps: u64) -> bool {
     let crit = chain_critical();
     let mut w = chain(TimeStep::Unchecked(ratio * crit)).unwrap();
     let v_max0 = w
-        .state
+        .state()
         .velocity
         .iter()
         .map(|v| v.norm())
@@ -122,7 +125,7 @@ fn chain_blows_up(ratio: f64, steps: u64) -> bool {
             return true;
         }
         let v_max = w
-            .state
+            .state()
             .velocity
             .iter()
             .map(|v| v.norm())
@@ -139,7 +142,7 @@ fn chain_at_09_critical_is_stable_for_1e5_steps() {
     serial(|| {
         let crit = chain_critical();
         let mut w = chain(TimeStep::Auto { safety: 0.9 }).unwrap();
-        assert!(rel(w.dt, 0.9 * crit) < 1e-15);
+        assert!(rel(w.dt(), 0.9 * crit) < 1e-15);
         let mut prev = velocities(&w);
         w.step().unwrap();
         let h0 = leapfrog_energy(&w, &prev);
@@ -154,16 +157,16 @@ fn chain_at_09_critical_is_stable_for_1e5_steps() {
             e_min = e_min.min(e);
         }
         let finite = w
-            .state
+            .state()
             .position
             .iter()
-            .chain(&w.state.velocity)
-            .chain(&w.state.angular_velocity)
+            .chain(&w.state().velocity)
+            .chain(&w.state().angular_velocity)
             .all(|v| v.iter().all(|c| c.is_finite()));
         println!(
             "chain at 0.9 × critical ({:.4e} s): leapfrog energy error {h_err:.3e}; \
              ½mv² + U between {:.3} and {:.3} × its start",
-            w.dt,
+            w.dt(),
             e_min / e0,
             e_max / e0
         );
@@ -201,13 +204,13 @@ fn chain_above_critical_is_refused_with_both_numbers() {
     assert!(msg.contains(&format!("{crit:e}")), "{msg}");
     // The same on a built world: refused and nothing changes.
     let mut w = chain(TimeStep::default()).unwrap();
-    let dt = w.dt;
+    let dt = w.dt();
     assert!(matches!(
         w.set_time_step(TimeStep::Fixed(asked)),
         Err(DembondError::TimeStepTooLarge { .. })
     ));
-    assert_eq!(w.dt, dt);
-    assert_eq!(w.state.step, 0);
+    assert_eq!(w.dt(), dt);
+    assert_eq!(w.state().step, 0);
     // Exactly the critical step is accepted.
     assert!(chain(TimeStep::Fixed(crit)).is_ok());
 }
@@ -235,12 +238,12 @@ fn chain_forced_at_3x_critical_fails_as_non_finite() {
                 value,
             } => {
                 assert!(*particle < CHAIN);
-                assert_eq!(*step, w.state.step);
-                assert!(rel(*time_s, *step as f64 * w.dt) < 1e-9);
+                assert_eq!(*step, w.state().step);
+                assert!(rel(*time_s, *step as f64 * w.dt()) < 1e-9);
                 // Either a value overflowed, or positions grew past 1e154 m so the
                 // displacement since the last pair rebuild overflows when squared.
                 if *quantity == "squared displacement" {
-                    assert!(w.state.position[*particle].norm() > 1e150, "{value}");
+                    assert!(w.state().position[*particle].norm() > 1e150, "{value}");
                 } else {
                     assert!(
                         [
@@ -262,7 +265,11 @@ fn chain_forced_at_3x_critical_fails_as_non_finite() {
         }
         // The overflowing bond loads were not logged as failures (which would zero
         // their forces and hide the blow-up behind finite runaway particles).
-        assert!(w.bonds.broken.is_empty(), "{:?}", w.bonds.broken.first());
+        assert!(
+            w.bonds().broken.is_empty(),
+            "{:?}",
+            w.bonds().broken.first()
+        );
         // The world does not carry on silently: the next step fails too.
         assert!(w.step().is_err());
     });
@@ -301,8 +308,8 @@ fn chain_true_stability_limit_by_bisection() {
 // A fast head-on impact: the overlap reaches 10 % of the radius in a few steps.
 // ---------------------------------------------------------------------------------
 
-fn hertz(e: f64) -> ContactLaw {
-    ContactLaw::HertzMindlin(HertzMindlin {
+fn hertz(e: f64) -> ContactModel {
+    ContactModel::HertzMindlin(HertzMindlin {
         restitution: e,
         friction: 0.0,
         rolling_friction: 0.0,
@@ -358,14 +365,14 @@ fn fast_impact(e: f64, v: f64, skin: f64, safety: f64) -> FastImpact {
         contact_steps: 0,
         approach_steps: 0,
         rebuilds: 0,
-        dt: w.dt,
+        dt: w.dt(),
         crossed_centres: false,
     };
     let mut touched = false;
     for _ in 0..100_000 {
         w.step().unwrap();
-        let f = w.state.force[1].norm();
-        let d = w.state.position[1].x - w.state.position[0].x;
+        let f = w.state().force[1].norm();
+        let d = w.state().position[1].x - w.state().position[0].x;
         out.crossed_centres |= d <= 0.0;
         out.peak_force = out.peak_force.max(f);
         out.max_overlap = out.max_overlap.max(2.0 * R - d);
@@ -378,8 +385,8 @@ fn fast_impact(e: f64, v: f64, skin: f64, safety: f64) -> FastImpact {
             out.approach_steps += 1;
         }
     }
-    out.rebuilds = w.counters.pair_rebuilds;
-    out.restitution = (w.state.velocity[1].x - w.state.velocity[0].x) / v;
+    out.rebuilds = w.counters().pair_rebuilds;
+    out.restitution = (w.state().velocity[1].x - w.state().velocity[0].x) / v;
     out
 }
 
@@ -504,7 +511,7 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
         ] {
             b.plate(Plate::new(name, c, he, PlateMotion::Fixed, steel));
         }
-        b.law = ContactLaw::HertzMindlin(HertzMindlin {
+        b.law = ContactModel::HertzMindlin(HertzMindlin {
             restitution: 0.5,
             ..HertzMindlin::default()
         });
@@ -517,14 +524,19 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        let smallest = w.model.radius.iter().copied().fold(f64::INFINITY, f64::min);
-        let largest = w.model.radius.iter().copied().fold(0.0, f64::max);
+        let smallest = w
+            .model()
+            .radius
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let largest = w.model().radius.iter().copied().fold(0.0, f64::max);
         assert_eq!(largest / smallest, 10.0);
         // The step is set by the smallest spheres: at most half their Rayleigh step,
         // and the limiting particle is one of them.
-        assert!(w.dt <= 0.5 * rayleigh(r_min) * (1.0 + 1e-12));
-        assert_eq!(w.model.radius[w.critical.particle], r_min);
-        let steps_per_ms = (1e-3 / w.dt) as u64;
+        assert!(w.dt() <= 0.5 * rayleigh(r_min) * (1.0 + 1e-12));
+        assert_eq!(w.model().radius[w.critical().particle], r_min);
+        let steps_per_ms = (1e-3 / w.dt()) as u64;
         let mut ke_max = 0.0f64;
         let mut ke_at = Vec::new();
         // Mechanical energy KE + gravity + contact springs, sampled every ms: with
@@ -547,30 +559,31 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
         }
         // Largest overlap of a pair with a small sphere, relative to the small radius.
         let mut small_overlap = 0.0f64;
-        for &[i, j] in &w.contacts.pairs {
+        for &[i, j] in &w.contacts().pairs {
             let (i, j) = (i as usize, j as usize);
-            let d = (w.state.position[j] - w.state.position[i]).norm();
-            let rmin = w.model.radius[i].min(w.model.radius[j]);
-            small_overlap = small_overlap.max((w.model.radius[i] + w.model.radius[j] - d) / rmin);
+            let d = (w.state().position[j] - w.state().position[i]).norm();
+            let rmin = w.model().radius[i].min(w.model().radius[j]);
+            small_overlap =
+                small_overlap.max((w.model().radius[i] + w.model().radius[j] - d) / rmin);
         }
         let crit_now = w.critical_time_step();
         let finite = w
-            .state
+            .state()
             .position
             .iter()
-            .chain(&w.state.velocity)
+            .chain(&w.state().velocity)
             .all(|v| v.iter().all(|c| c.is_finite()));
         let inside = w
-            .state
+            .state()
             .position
             .iter()
-            .zip(&w.model.radius)
+            .zip(&w.model().radius)
             .all(|(x, r)| x.x > 0.0 && x.x < l && x.y > 0.0 && x.y < l && x.z > 0.5 * r);
         println!(
             "{n} spheres, radius ratio 10, dt {:.3e} s (Rayleigh of the smallest {:.3e} s); \
              critical now {:.3e} s ({}); largest overlap {:.2e} × smaller radius; \
              mechanical energy rise {rise:.2e} J; KE max {ke_max:.3e} J, by ms: {:?}",
-            w.dt,
+            w.dt(),
             rayleigh(r_min),
             crit_now.critical_s,
             crit_now.limit,
@@ -631,45 +644,45 @@ fn every_bond_of_a_block_breaks_in_one_step_and_forces_vanish() {
             tensile_strength_pa: 0.1e6,
             ..ParallelBond::default()
         });
-        b.law = ContactLaw::default();
+        b.law = ContactModel::default();
         b.effects = Effects {
             plates: false,
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        let n_bonds = w.bonds.len();
-        let v0 = w.state.velocity.clone();
+        let n_bonds = w.bonds().len();
+        let v0 = w.state().velocity.clone();
         assert!(n_bonds > 400, "{n_bonds} bonds");
-        assert!(rate * 2.0 * r * w.dt > 10.0 * 0.1e6 * 2.0 * r / 320e9);
+        assert!(rate * 2.0 * r * w.dt() > 10.0 * 0.1e6 * 2.0 * r / 320e9);
         let ke0 = w.energies().kinetic_j();
         w.run(2).unwrap();
-        let (tension, shear) = w.bonds.broken_counts();
-        let steps: Vec<u64> = w.bonds.broken.iter().map(|f| f.step).collect();
+        let (tension, shear) = w.bonds().broken_counts();
+        let steps: Vec<u64> = w.bonds().broken.iter().map(|f| f.step).collect();
         println!(
             "{} particles, {n_bonds} bonds: {tension} broke in tension, {shear} in shear, \
              at steps {:?}..{:?}; dt {:.3e} s",
             w.len(),
             steps.iter().min(),
             steps.iter().max(),
-            w.dt
+            w.dt()
         );
-        assert_eq!(w.bonds.broken.len(), n_bonds);
+        assert_eq!(w.bonds().broken.len(), n_bonds);
         assert_eq!((tension, shear), (n_bonds, 0));
         assert!(
-            w.bonds
+            w.bonds()
                 .broken
                 .iter()
                 .all(|f| f.mode == FailureMode::Tension)
         );
         assert!(steps.iter().all(|&s| s == 2));
-        assert!(w.bonds.is_empty());
-        for f in &w.bonds.broken {
+        assert!(w.bonds().is_empty());
+        for f in &w.bonds().broken {
             assert!(f.sigma_max_pa.is_finite() && f.sigma_max_pa >= 0.1e6);
         }
         // The first step saw unstretched bonds (zero load up to round-off), the second
         // failing ones, which apply nothing: velocities are the initial ones.
         let dv = w
-            .state
+            .state()
             .velocity
             .iter()
             .zip(&v0)
@@ -682,10 +695,10 @@ fn every_bond_of_a_block_breaks_in_one_step_and_forces_vanish() {
         assert!(rel(ke2, ke0) < 1e-12);
         for _ in 0..1000 {
             w.step().unwrap();
-            assert!(w.state.force.iter().all(|f| *f == Vec3::zeros()));
+            assert!(w.state().force.iter().all(|f| *f == Vec3::zeros()));
         }
         assert_eq!(w.energies().kinetic_j(), ke2);
-        assert_eq!(w.bonds.broken.len(), n_bonds);
+        assert_eq!(w.bonds().broken.len(), n_bonds);
     });
 }
 
@@ -713,40 +726,40 @@ fn block_torn_in_two_breaks_exactly_the_bonds_across_the_cut() {
         };
         let mut w = b.build().unwrap();
         let across = w
-            .bonds
+            .bonds()
             .pairs
             .iter()
             .filter(|[i, j]| (xs[*i as usize].x > cut) != (xs[*j as usize].x > cut))
             .count();
-        let n_bonds = w.bonds.len();
+        let n_bonds = w.bonds().len();
         w.run(2000).unwrap();
         let steps: std::collections::BTreeSet<u64> =
-            w.bonds.broken.iter().map(|f| f.step).collect();
+            w.bonds().broken.iter().map(|f| f.step).collect();
         println!(
             "{n_bonds} bonds, {across} across the cut; broken {} at steps {steps:?}",
-            w.bonds.broken.len()
+            w.bonds().broken.len()
         );
-        assert_eq!(w.bonds.broken.len(), across);
-        assert_eq!(w.bonds.len(), n_bonds - across);
+        assert_eq!(w.bonds().broken.len(), across);
+        assert_eq!(w.bonds().len(), n_bonds - across);
         assert!(*steps.last().unwrap() < 20);
-        for f in &w.bonds.broken {
+        for f in &w.bonds().broken {
             assert!((xs[f.particles[0] as usize].x > cut) != (xs[f.particles[1] as usize].x > cut));
         }
         let finite = w
-            .state
+            .state()
             .velocity
             .iter()
             .all(|v| v.iter().all(|c| c.is_finite()));
         assert!(finite);
         // Momentum is conserved exactly in form (pair forces are equal and opposite).
         let p: Vec3 = w
-            .state
+            .state()
             .velocity
             .iter()
-            .zip(&w.model.mass)
+            .zip(&w.model().mass)
             .map(|(v, m)| v * *m)
             .sum();
-        assert!(p.norm() < 1e-12 * w.model.mass[0] * v * xs.len() as f64);
+        assert!(p.norm() < 1e-12 * w.model().mass[0] * v * xs.len() as f64);
     });
 }
 
@@ -783,9 +796,9 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        assert_eq!(w.bonds.len(), n - 1);
-        let mass = w.model.mass[0];
-        let kn = w.bonds.props[0].kn_area;
+        assert_eq!(w.bonds().len(), n - 1);
+        let mass = w.model().mass[0];
+        let kn = w.bonds().props[0].kn_area;
         let c = Material::THESIS_CONCRETE;
         // Static closed form. Bond k (above particle k) carries the weight above it,
         // (n − 1 − k) m g, shared with the Hertz contact of the same touching pair:
@@ -811,8 +824,8 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
             .collect();
         let snapshot = |w: &World| {
             (
-                w.state.position.iter().map(|x| x.z).collect::<Vec<f64>>(),
-                w.bonds
+                w.state().position.iter().map(|x| x.z).collect::<Vec<f64>>(),
+                w.bonds()
                     .loads
                     .iter()
                     .map(|l| l.normal_force)
@@ -846,11 +859,11 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
             .zip(&f1)
             .map(|(a, b)| rel(*a, *b))
             .fold(0.0, f64::max);
-        let pot = |e: &dembond::world::Energies| {
+        let pot = |e: &dembond::engine::world::Energies| {
             e.gravity_potential_j + e.bond_strain_j + e.contact_strain_j
         };
         let lateral = w
-            .state
+            .state()
             .position
             .iter()
             .map(|x| x.x.hypot(x.y))
@@ -860,11 +873,11 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
              {total_compression:.3e} m), drift {z_drift:.2e} m; bond force error {f_err:.2e}, \
              drift {f_drift:.2e}; KE {:.2e} J; potential drift {:.2e} J; lateral {lateral:.1e} m; \
              plate reaction {:.6e} N (n m g {:.6e})",
-            w.state.step,
-            w.dt,
+            w.state().step,
+            w.dt(),
             e2.kinetic_j(),
             (pot(&e2) - pot(&e1)).abs(),
-            -w.plates[0].reaction.z,
+            -w.plates()[0].reaction.z,
             n as f64 * mass * g
         );
         // The bond force is k̄n A (d − d₀): one ulp of d (4.3e-19 m at 2 mm) is 2.2e-10 N,
@@ -873,7 +886,7 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
         // (measured 1e-8), bond forces within 5 ulps (measured 6.5e-7).
         assert!(z_err < 1e-3 * total_compression, "height error {z_err}");
         assert!(f_err < 1e-5, "bond force error {f_err}");
-        let reaction_err = rel(-w.plates[0].reaction.z, n as f64 * mass * g);
+        let reaction_err = rel(-w.plates()[0].reaction.z, n as f64 * mass * g);
         // The plate balances the (ulp-quantised) bond forces: measured 1.9e-8.
         assert!(reaction_err < 1e-6, "plate reaction error {reaction_err}");
         // And does not drift over the last 800 000 steps (measured: 1.7e-16 m, 7.4e-7).
@@ -912,7 +925,7 @@ fn rolling_sphere_stops_at_the_closed_form_rate_and_stays_stopped() {
             PlateMotion::Fixed,
             steel,
         ));
-        b.law = ContactLaw::HertzMindlin(HertzMindlin {
+        b.law = ContactModel::HertzMindlin(HertzMindlin {
             rolling_friction: mu_r,
             ..HertzMindlin::default()
         });
@@ -930,28 +943,28 @@ fn rolling_sphere_stops_at_the_closed_form_rate_and_stays_stopped() {
         let mut t_hi = None;
         let mut t_lo = None;
         let mut t_stop = None;
-        let n_total = (3.0 * t_stop_expected / w.dt) as u64;
+        let n_total = (3.0 * t_stop_expected / w.dt()) as u64;
         let mut omega = Vec::with_capacity(n_total as usize);
         let mut moment = Vec::with_capacity(n_total as usize);
         for _ in 0..n_total {
             w.step().unwrap();
-            let v = w.state.velocity[0].x;
-            let t = w.state.time_s;
+            let v = w.state().velocity[0].x;
+            let t = w.state().time_s;
             if t_hi.is_none() && v < 0.8 * v0 {
                 t_hi = Some(t);
             }
             if t_lo.is_none() && v < 0.2 * v0 {
                 t_lo = Some(t);
             }
-            if t_stop.is_none() && w.state.angular_velocity[0].y <= 0.0 {
+            if t_stop.is_none() && w.state().angular_velocity[0].y <= 0.0 {
                 t_stop = Some(t);
             }
-            omega.push(w.state.angular_velocity[0].y);
-            moment.push(w.plate_contacts.history[0].rolling.y);
+            omega.push(w.state().angular_velocity[0].y);
+            moment.push(w.plate_contacts().history[0].rolling.y);
         }
         let a = 0.6 * v0 / (t_lo.unwrap() - t_hi.unwrap());
         let t_stop = t_stop.expect("stopped");
-        let k_stop = (t_stop / w.dt) as usize;
+        let k_stop = (t_stop / w.dt()) as usize;
         // After the stop: sign changes of ω and of the rolling moment, and whether any
         // two come on consecutive steps (chatter).
         // (number, consecutive pairs, fewest steps between two).
@@ -971,15 +984,15 @@ fn rolling_sphere_stops_at_the_closed_form_rate_and_stays_stopped() {
         // the sphere about its contact point (I_r = 1.4 m R²), damped: ω changes sign
         // every half period π √(I_r / k_r), not every step.
         let k_r = 2.25 * 1.5 * mass * g / delta * mu_r * mu_r * R * R;
-        let half_period_steps = PI * (1.4 * mass * R * R / k_r).sqrt() / w.dt;
+        let half_period_steps = PI * (1.4 * mass * R * R / k_r).sqrt() / w.dt();
         let w_end = omega[omega.len() - 1000..]
             .iter()
             .map(|x| x.abs())
             .fold(0.0, f64::max);
         // What a constant torque −μ_r R F_n sign(ω) would leave: |ω| chattering at
         // μ_r R m g dt / (1.4 m R²) every step.
-        let chatter_scale = mu_r * R * mass * g * w.dt / (1.4 * mass * R * R);
-        let x_end = w.state.position[0].x;
+        let chatter_scale = mu_r * R * mass * g * w.dt() / (1.4 * mass * R * R);
+        let x_end = w.state().position[0].x;
         println!(
             "deceleration {a:.5} m/s² (closed form {a_expected:.5}); stop at {:.4} ms \
              (closed form {:.4}); after the stop ω changed sign {w_flips} times ({w_chatter} \
@@ -1027,7 +1040,7 @@ fn rigid_spin_of_a_bonded_pair_loads_only_the_centripetal_tension() {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        assert_eq!(w.bonds.len(), 1);
+        assert_eq!(w.bonds().len(), 1);
         // Start on the equilibrium orbit, leapfrog's own: with v at half steps a
         // circle of angle θ per step needs the centripetal acceleration
         // Ω² r, Ω² = 2 (1 − cos θ) / dt², and the half-step velocity along the chord,
@@ -1037,7 +1050,7 @@ fn rigid_spin_of_a_bonded_pair_loads_only_the_centripetal_tension() {
         // 15 % of the stretch here, and the bond then breathes, which is no longer a
         // rigid rotation.) The bond's tension k̄n A (d − d₀) balances m Ω² d / 2 (the
         // bond formed at d₀ = 2R).
-        let (mass, kn, dt) = (w.model.mass[0], w.bonds.props[0].kn_area, w.dt);
+        let (mass, kn, dt) = (w.model().mass[0], w.bonds().props[0].kn_area, w.dt());
         let theta = (omega0 * dt).asin();
         let big_omega2 = 2.0 * (1.0 - theta.cos()) / (dt * dt);
         let d0 = 2.0 * R;
@@ -1045,40 +1058,41 @@ fn rigid_spin_of_a_bonded_pair_loads_only_the_centripetal_tension() {
         let f_c = mass * big_omega2 * d / 2.0;
         for (k, s) in [-1.0, 1.0].into_iter().enumerate() {
             let r = n * (s * d / 2.0);
-            w.state.position[k] = c0 + r;
-            w.state.velocity[k] = (r * (1.0 - theta.cos()) + axis.cross(&r) * theta.sin()) / dt;
+            w.state_mut().position[k] = c0 + r;
+            w.state_mut().velocity[k] =
+                (r * (1.0 - theta.cos()) + axis.cross(&r) * theta.sin()) / dt;
         }
         let period = 2.0 * PI / omega0;
         let revolutions = 100.0;
-        let steps = (revolutions * period / w.dt) as u64;
+        let steps = (revolutions * period / w.dt()) as u64;
         let (mut fn_err, mut fs_max, mut mb_max, mut mt_max, mut d_err) =
             (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for _ in 0..steps {
             w.step().unwrap();
-            let l = &w.bonds.loads[0];
+            let l = &w.bonds().loads[0];
             fn_err = fn_err.max(rel(l.normal_force, f_c));
             fs_max = fs_max.max(l.shear_force.norm() / f_c);
             mb_max = mb_max.max(l.bend_moment.norm() / (f_c * R));
             mt_max = mt_max.max(l.twist_moment.abs() / (f_c * R));
-            let dist = (w.state.position[1] - w.state.position[0]).norm();
+            let dist = (w.state().position[1] - w.state().position[0]).norm();
             d_err = d_err.max(rel(dist, d));
         }
         let spin_err = w
-            .state
+            .state()
             .angular_velocity
             .iter()
             .map(|x| (x - omega).norm() / omega0)
             .fold(0.0, f64::max);
-        let axis_now = (w.state.position[1] - w.state.position[0]).normalize();
+        let axis_now = (w.state().position[1] - w.state().position[0]).normalize();
         println!(
             "{revolutions} revolutions at {omega0:.0e} rad/s in {steps} steps (ω dt {:.2e}): \
              centripetal tension {f_c:.3} N, normal force error {fn_err:.2e}; shear / F_c \
              {fs_max:.2e}; bending / (F_c R) {mb_max:.2e}; twist / (F_c R) {mt_max:.2e}; \
              distance error {d_err:.2e}; spin error {spin_err:.2e}; axis ⊥ ω to {:.1e}",
-            omega0 * w.dt,
+            omega0 * w.dt(),
             axis_now.dot(&axis).abs()
         );
-        assert!(w.bonds.broken.is_empty());
+        assert!(w.bonds().broken.is_empty());
         // Measured: 2.2e-10 (one ulp of d − d₀ is 2e-10 of the stretch), 3.8e-12, 0, 0,
         // 2.2e-14, 4.9e-15.
         assert!(fn_err < 1e-8, "normal force error {fn_err}");
@@ -1134,15 +1148,15 @@ fn nan_set_between_steps_fails_the_next_step_naming_it() {
             let mut w = chain(TimeStep::default()).unwrap();
             w.run(10).unwrap();
             match quantity {
-                "velocity" => w.state.velocity[k].y = f64::NAN,
-                "angular velocity" => w.state.angular_velocity[k].x = f64::NAN,
-                _ => w.state.position[k].z = f64::NAN,
+                "velocity" => w.state_mut().velocity[k].y = f64::NAN,
+                "angular velocity" => w.state_mut().angular_velocity[k].x = f64::NAN,
+                _ => w.state_mut().position[k].z = f64::NAN,
             }
-            let before = w.state.position.clone();
+            let before = w.state().position.clone();
             let err = w.step().expect_err("a NaN must fail the step");
             // Refused before anything ran: nothing was written.
-            assert_eq!(w.state.step, 10);
-            for (a, b) in w.state.position.iter().zip(&before) {
+            assert_eq!(w.state().step, 10);
+            for (a, b) in w.state().position.iter().zip(&before) {
                 assert!(a == b || a.iter().any(|c| c.is_nan()));
             }
             println!("{err}");

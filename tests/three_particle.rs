@@ -8,7 +8,7 @@
 //! thesis's values are printed beside ours, not asserted: see docs/three-particle.md
 //! for why they cannot agree.
 
-use dembond::experiments::three_particle::{self, THESIS_TABLE_7, psr_closed_form};
+use dembond::lab::three_particle::{self, THESIS_TABLE_7, psr_closed_form};
 use std::path::Path;
 
 #[test]

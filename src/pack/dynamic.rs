@@ -20,12 +20,12 @@
 use rand::RngExt;
 
 use super::{Domain, Method, PackError, PackSpec, Packing};
-use crate::contact::{ContactLaw, HertzMindlin};
-use crate::effects::Effects;
-use crate::model::Material;
-use crate::plates::{Plate, PlateMotion};
-use crate::state::Vec3;
-use crate::world::{ParticleSpec, TimeStep, WorldBuilder};
+use crate::engine::contact::{ContactModel, HertzMindlin};
+use crate::engine::effects::Effects;
+use crate::engine::model::Material;
+use crate::engine::plates::{Plate, PlateMotion};
+use crate::engine::state::Vec3;
+use crate::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
 
 /// Accelerated gravity of the deposition (m/s²).
 pub const DEPOSITION_GRAVITY_M_S2: f64 = 9810.0;
@@ -163,7 +163,7 @@ pub(crate) fn pack<R: rand::Rng + ?Sized>(
             }
         }
     }
-    b.law = ContactLaw::HertzMindlin(HertzMindlin {
+    b.law = ContactModel::HertzMindlin(HertzMindlin {
         restitution: 0.2,
         friction: 0.1,
         rolling_friction: 0.0,
@@ -183,32 +183,32 @@ pub(crate) fn pack<R: rand::Rng + ?Sized>(
         reason: e.to_string(),
     })?;
     let pe0: f64 = (0..n_free)
-        .map(|k| w.model.mass[k] * DEPOSITION_GRAVITY_M_S2 * w.state.position[k].z)
+        .map(|k| w.model().mass[k] * DEPOSITION_GRAVITY_M_S2 * w.state().position[k].z)
         .sum();
     // Fall time from the top of the column, ×8 for the settling, as a cap.
     let fall = (2.0 * top / DEPOSITION_GRAVITY_M_S2).sqrt();
-    let max_steps = ((8.0 * fall / w.dt) as u64).max(2000);
+    let max_steps = ((8.0 * fall / w.dt()) as u64).max(2000);
     let mut steps = 0u64;
     while steps < max_steps {
         w.run(500).map_err(|e| PackError::Invalid {
             field: "gravity deposition".into(),
-            value: format!("step {}", w.state.step),
+            value: format!("step {}", w.state().step),
             reason: e.to_string(),
         })?;
         steps += 500;
         let pe: f64 = (0..n_free)
-            .map(|k| w.model.mass[k] * DEPOSITION_GRAVITY_M_S2 * w.state.position[k].z)
+            .map(|k| w.model().mass[k] * DEPOSITION_GRAVITY_M_S2 * w.state().position[k].z)
             .sum();
         let ke = w.energies().kinetic_j();
-        if steps as f64 * w.dt > fall && ke < 1e-6 * (pe0 - pe).max(f64::MIN_POSITIVE) {
+        if steps as f64 * w.dt() > fall && ke < 1e-6 * (pe0 - pe).max(f64::MIN_POSITIVE) {
             break;
         }
     }
     let tol = spec.overlap_tolerance.max(1e-2);
     let mut out = Packing::default();
     for k in 0..n_free {
-        let x = w.state.position[k];
-        let r = w.model.radius[k];
+        let x = w.state().position[k];
+        let r = w.model().radius[k];
         if spec.domain.contains_sphere(&[x.x, x.y, x.z], r, tol * r) {
             out.centers.push([x.x, x.y, x.z]);
             out.radii.push(r);

@@ -28,7 +28,7 @@ mod rearrange;
 pub mod report;
 mod thin;
 
-pub mod cli;
+pub mod lattice;
 
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;

@@ -9,11 +9,11 @@
 
 use super::packing;
 use super::schema::*;
+use crate::engine::model::Material;
+use crate::engine::plates::{Plate, PlateMotion};
+use crate::engine::state::Vec3;
+use crate::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use crate::error::{DembondError, Problem, Result};
-use crate::model::Material;
-use crate::plates::{Plate, PlateMotion};
-use crate::state::Vec3;
-use crate::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use ron::extensions::Extensions;
 use std::collections::HashMap;
 use std::path::Path;
@@ -277,7 +277,7 @@ pub fn builder(
                 let m = material(&mut e, format!("{path}.material"), &f.material);
                 if e.len() == n_before {
                     let [nx, ny, nz] = f.cells;
-                    for (k, x) in crate::experiments::specimens::fcc_block(nx, ny, nz, f.radius_m)
+                    for (k, x) in crate::pack::lattice::fcc_block(nx, ny, nz, f.radius_m)
                         .into_iter()
                         .enumerate()
                     {

@@ -8,7 +8,7 @@
 //! Included: the schema ([`schema`]), parsing with file:line:column errors, overrides,
 //! the checks that list every problem with its field path and value ([`build`]), the
 //! step loop with stop conditions and recorded outputs ([`run`]). Not included: the
-//! physics (the [`crate::world::World`] does it) and particle generation
+//! physics (the [`crate::engine::world::World`] does it) and particle generation
 //! ([`crate::pack`]; see [`packing`]).
 //!
 //! ```no_run
@@ -72,7 +72,7 @@ pub fn run_scene_file_world(
 pub fn check_scene_file(
     path: &Path,
     overrides: &[(String, String)],
-) -> Result<crate::world::World> {
+) -> Result<crate::engine::world::World> {
     let scene = apply_overrides(load_scene(path)?, overrides)?;
     build_world(&scene, path.parent().unwrap_or(Path::new(".")))
 }

@@ -6,13 +6,13 @@
 //! with `particles.pvd` and `bonds.pvd`, and `summary.json` (the [`SceneReport`]).
 
 use super::schema::{Outputs, Scene, Stop};
-use crate::bond::parallel::bond_stresses;
-use crate::effects::PassCounters;
+use crate::engine::bond::parallel::bond_stresses;
+use crate::engine::effects::PassCounters;
+use crate::engine::world::{Energies, World};
 use crate::error::{DembondError, Result};
-use crate::output::csv::Field;
-use crate::output::vtk::{self, DataArray, Encoding, PvdCollection};
-use crate::output::{CsvLog, write_json};
-use crate::world::{Energies, World};
+use crate::io::csv::Field;
+use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
+use crate::io::{CsvLog, write_json};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -79,10 +79,10 @@ pub struct SceneRun {
 
 /// Largest max(σ/σ̄c, τ/τ̄c) over intact bonds.
 pub fn max_bond_stress_ratio(w: &World) -> f64 {
-    w.bonds
+    w.bonds()
         .props
         .iter()
-        .zip(&w.bonds.loads)
+        .zip(&w.bonds().loads)
         .map(|(p, l)| {
             let (s, t) = bond_stresses(p, l);
             (s / p.tensile_strength).max(t / p.shear_strength)
@@ -127,7 +127,7 @@ impl Recorders {
                 )
             })
             .transpose()?;
-        let plates = (o.plate_forces && !w.plates.is_empty())
+        let plates = (o.plate_forces && !w.plates().is_empty())
             .then(|| {
                 csv(
                     "plates.csv",
@@ -201,10 +201,10 @@ impl Recorders {
     }
 
     fn record(&mut self, w: &World, o: &Outputs) -> Result<()> {
-        let (step, t) = (w.state.step, w.state.time_s);
+        let (step, t) = (w.state().step, w.state().time_s);
         if let Some(log) = &mut self.particles {
             for &i in &o.particles {
-                let s = &w.state;
+                let s = &w.state();
                 let (x, v, om, f) = (
                     s.position[i],
                     s.velocity[i],
@@ -219,7 +219,7 @@ impl Recorders {
             }
         }
         if let Some(log) = &mut self.plates {
-            for (k, p) in w.plates.iter().enumerate() {
+            for (k, p) in w.plates().iter().enumerate() {
                 let (f, d) = (p.reaction, p.displacement);
                 log.append_fields(&[
                     step.into(),
@@ -239,19 +239,22 @@ impl Recorders {
             for &[i, j] in &o.pairs {
                 let (a, b) = (i.min(j) as u32, i.max(j) as u32);
                 let sign = if i < j { 1.0 } else { -1.0 };
-                let gap = (w.state.position[j] - w.state.position[i]).norm()
-                    - w.model.radius[i]
-                    - w.model.radius[j];
+                let gap = (w.state().position[j] - w.state().position[i]).norm()
+                    - w.model().radius[i]
+                    - w.model().radius[j];
                 let fc = w
-                    .contacts
+                    .contacts()
                     .pairs
                     .binary_search(&[a, b])
                     .ok()
-                    .map_or(crate::state::Vec3::zeros(), |k| w.contacts.out[k].force_j)
+                    .map_or(crate::engine::state::Vec3::zeros(), |k| {
+                        w.contacts().out[k].force_j
+                    })
                     * sign;
-                let bond = w.bonds.pairs.iter().position(|p| *p == [a, b]);
-                let fb =
-                    bond.map_or(crate::state::Vec3::zeros(), |k| w.bonds.out[k].force_j) * sign;
+                let bond = w.bonds().pairs.iter().position(|p| *p == [a, b]);
+                let fb = bond.map_or(crate::engine::state::Vec3::zeros(), |k| {
+                    w.bonds().out[k].force_j
+                }) * sign;
                 log.append_fields(&[
                     step.into(),
                     t.into(),
@@ -280,8 +283,8 @@ impl Recorders {
                 e.contact_strain_j.into(),
                 e.gravity_potential_j.into(),
                 e.plate_work_j.into(),
-                w.bonds.len().into(),
-                w.bonds.broken.len().into(),
+                w.bonds().len().into(),
+                w.bonds().broken.len().into(),
             ])
             .map_err(io("energies.csv"))?;
         }
@@ -292,22 +295,22 @@ impl Recorders {
         let Some((pp, bp)) = &mut self.vtk else {
             return Ok(());
         };
-        let step = w.state.step;
-        let pts: Vec<[f64; 3]> = w.state.position.iter().map(|x| [x.x, x.y, x.z]).collect();
-        let vel: Vec<[f64; 3]> = w.state.velocity.iter().map(|x| [x.x, x.y, x.z]).collect();
+        let step = w.state().step;
+        let pts: Vec<[f64; 3]> = w.state().position.iter().map(|x| [x.x, x.y, x.z]).collect();
+        let vel: Vec<[f64; 3]> = w.state().velocity.iter().map(|x| [x.x, x.y, x.z]).collect();
         let om: Vec<[f64; 3]> = w
-            .state
+            .state()
             .angular_velocity
             .iter()
             .map(|x| [x.x, x.y, x.z])
             .collect();
-        let coord: Vec<i32> = w.bonds.coordination().iter().map(|&c| c as i32).collect();
+        let coord: Vec<i32> = w.bonds().coordination().iter().map(|&c| c as i32).collect();
         let name = format!("vtk/particles_{step:08}.vtp");
         vtk::write_particles(
             self.dir.join(&name),
             &pts,
             &[
-                DataArray::f64("radius_m", &w.model.radius),
+                DataArray::f64("radius_m", &w.model().radius),
                 DataArray::vec3("velocity_m_s", &vel),
                 DataArray::vec3("angular_velocity_rad_s", &om),
                 DataArray::i32("bonds", &coord),
@@ -315,14 +318,14 @@ impl Recorders {
             Encoding::Base64,
         )
         .map_err(io("vtk frame"))?;
-        pp.push(w.state.time_s, &name)
+        pp.push(w.state().time_s, &name)
             .map_err(io("particles.pvd"))?;
         let bname = format!("vtk/bonds_{step:08}.vtp");
         let ratio: Vec<f64> = w
-            .bonds
+            .bonds()
             .props
             .iter()
-            .zip(&w.bonds.loads)
+            .zip(&w.bonds().loads)
             .map(|(p, l)| {
                 let (s, t) = bond_stresses(p, l);
                 (s / p.tensile_strength).max(t / p.shear_strength)
@@ -331,13 +334,13 @@ impl Recorders {
         vtk::write_bonds(
             self.dir.join(&bname),
             &pts,
-            &w.bonds.pairs,
+            &w.bonds().pairs,
             &[],
             &[DataArray::f64("stress_ratio", &ratio)],
             Encoding::Base64,
         )
         .map_err(io("vtk bonds frame"))?;
-        bp.push(w.state.time_s, &bname).map_err(io("bonds.pvd"))?;
+        bp.push(w.state().time_s, &bname).map_err(io("bonds.pvd"))?;
         self.files.push(self.dir.join(name));
         self.files.push(self.dir.join(bname));
         Ok(())
@@ -361,19 +364,19 @@ impl Recorders {
 
 /// Why to stop now, if at all.
 fn should_stop(w: &World, st: &Stop) -> Option<String> {
-    let s = &w.state;
+    let s = &w.state();
     if let Some(n) = st.steps
         && s.step >= n
     {
         return Some(format!("steps: {n}"));
     }
     if let Some(t) = st.time_s
-        && s.time_s >= t - 0.5 * w.dt
+        && s.time_s >= t - 0.5 * w.dt()
     {
         return Some(format!("time_s: {t:e}"));
     }
     if let Some(n) = st.bonds_broken_at_least
-        && w.bonds.broken.len() >= n
+        && w.bonds().broken.len() >= n
     {
         return Some(format!("bonds_broken_at_least: {n}"));
     }
@@ -402,7 +405,7 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         Some(d) => Some(Recorders::open(d, o, &world)?),
         None => None,
     };
-    let bonds_initial = world.bonds.len();
+    let bonds_initial = world.bonds().len();
     if let Some(r) = &mut rec {
         r.record(&world, o)?;
         if o.vtk_every_steps.is_some() {
@@ -416,7 +419,7 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         }
         world.step()?;
         if let Some(r) = &mut rec {
-            let k = world.state.step;
+            let k = world.state().step;
             if k.is_multiple_of(o.every_steps) {
                 r.record(&world, o)?;
             }
@@ -428,26 +431,26 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         }
     };
     let wall_s = t0.elapsed().as_secs_f64();
-    let k = world.state.step;
-    let (t, s) = world.bonds.broken_counts();
+    let k = world.state().step;
+    let (t, s) = world.bonds().broken_counts();
     let mut report = SceneReport {
         name: scene.name.clone(),
         stop_reason: reason,
         steps: k,
-        time_s: world.state.time_s,
-        dt_s: world.dt,
-        critical_dt_s: world.critical.critical_s,
-        critical_limit: world.critical.limit.clone(),
+        time_s: world.state().time_s,
+        dt_s: world.dt(),
+        critical_dt_s: world.critical().critical_s,
+        critical_limit: world.critical().limit.clone(),
         particles: world.len(),
         bonds_initial,
-        bonds_intact: world.bonds.len(),
+        bonds_intact: world.bonds().len(),
         bonds_broken_tension: t,
         bonds_broken_shear: s,
         max_bond_stress_ratio: max_bond_stress_ratio(&world),
         energies: world.energies(),
-        counters: world.counters,
+        counters: *world.counters(),
         plates: world
-            .plates
+            .plates()
             .iter()
             .map(|p| PlateReport {
                 name: p.name.clone(),

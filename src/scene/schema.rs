@@ -3,15 +3,15 @@
 //! Every struct and enum denies unknown fields, so a typo is an error with its line and
 //! column, never a silently ignored setting. Units are in the field names (`radius_m`,
 //! `young_modulus_pa`). The engine's own parameter types are used directly where they
-//! already are plain data with `deny_unknown_fields` ([`ContactLaw`], [`ParallelBond`],
+//! already are plain data with `deny_unknown_fields` ([`ContactModel`], [`ParallelBond`],
 //! [`Effects`]); the rest (materials with names, particles, plates, time step, stop
 //! conditions, outputs) are defined here and converted by [`super::build`].
 //!
 //! docs/scenes.md documents every field with a commented example.
 
-use crate::bond::ParallelBond;
-use crate::contact::ContactLaw;
-use crate::effects::Effects;
+use crate::engine::bond::ParallelBond;
+use crate::engine::contact::ContactModel;
+use crate::engine::effects::Effects;
 use serde::{Deserialize, Serialize};
 
 /// A whole scene.
@@ -32,7 +32,7 @@ pub struct Scene {
     pub plates: Vec<PlateDef>,
     /// Contact law (default Hertz–Mindlin with its defaults).
     #[serde(default)]
-    pub contact: ContactLaw,
+    pub contact: ContactModel,
     /// Parallel-bond law and formation rule (MAXGAP, bond-radius rule); none: no bonds.
     #[serde(default)]
     pub bond: Option<ParallelBond>,
@@ -194,7 +194,7 @@ pub struct PackingFileDef {
     pub origin_m: [f64; 3],
 }
 
-/// An FCC block (see [`crate::experiments::specimens::fcc_block`]).
+/// An FCC block (see [`crate::pack::lattice::fcc_block`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FccBlockDef {
@@ -242,7 +242,7 @@ fn default_plate_damping() -> f64 {
     0.2
 }
 
-/// How a plate moves (see [`crate::plates::PlateMotion`]).
+/// How a plate moves (see [`crate::engine::plates::PlateMotion`]).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum MotionDef {
@@ -291,7 +291,7 @@ pub enum TimeStepDef {
 impl Default for TimeStepDef {
     fn default() -> Self {
         TimeStepDef::Auto {
-            safety: crate::world::DEFAULT_SAFETY,
+            safety: crate::engine::world::DEFAULT_SAFETY,
         }
     }
 }

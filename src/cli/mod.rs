@@ -1,0 +1,580 @@
+//! The `dembond` command line: thin, it calls the experiments and scene runs.
+
+pub mod interrupt;
+pub mod pack;
+
+use crate::lab::cylinder::{self, CylinderTest};
+use crate::lab::cylinder_output::ProgressFn;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "dembond",
+    version,
+    about = "Discrete element method for bonded-particle materials"
+)]
+struct Cli {
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Uniaxial compression of the concrete cylinder (thesis chapters 5–6).
+    Cylinder(CylinderArgs),
+    /// Generate a packing.
+    Pack(crate::cli::pack::PackArgs),
+    /// Run a scene file (RON; see docs/scenes.md).
+    Run(RunArgs),
+    /// Calibrate bond parameters to target concrete properties (docs/calibration.md).
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// Cylinder preset whose test is calibrated (its bonds are the starting guess).
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Particle radius (mm).
+    #[arg(long)]
+    radius_mm: Option<f64>,
+    /// Loading rate (mm/ms).
+    #[arg(long)]
+    rate_mm_per_ms: Option<f64>,
+    /// Target uniaxial strength (MPa).
+    #[arg(long)]
+    strength_mpa: Option<f64>,
+    /// Target Young's modulus (GPa).
+    #[arg(long)]
+    young_gpa: Option<f64>,
+    /// Target Poisson's ratio.
+    #[arg(long)]
+    poisson: Option<f64>,
+    /// Target strain at peak.
+    #[arg(long)]
+    strain_at_peak: Option<f64>,
+    /// Multiply the starting bond modulus, strengths and particle modulus by this (to
+    /// start deliberately off).
+    #[arg(long, default_value_t = 1.0)]
+    start_scale: f64,
+    /// Starting k̄s/k̄n (default: the preset's).
+    #[arg(long)]
+    start_stiffness_ratio: Option<f64>,
+    /// Small calibration specimen height (mm).
+    #[arg(long, default_value_t = 40.0)]
+    small_height_mm: f64,
+    /// Small calibration specimen radius (mm).
+    #[arg(long, default_value_t = 12.5)]
+    small_radius_mm: f64,
+    /// Largest number of small-specimen trials per pass.
+    #[arg(long, default_value_t = 6)]
+    max_trials: usize,
+    /// Largest number of passes (each ends with a full-size run).
+    #[arg(long, default_value_t = 3)]
+    max_passes: usize,
+    /// Output folder (trials.jsonl, report.json); a calibration continues there.
+    #[arg(long, default_value = "out/calibrate")]
+    out: PathBuf,
+}
+
+fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
+    use crate::lab::calibrate::{Calibration, Targets, Tolerances, calibrate};
+    let mut t = CylinderTest::preset(&a.preset)?;
+    if let Some(r) = a.radius_mm {
+        t.particle_radius_m = r * 1e-3;
+    }
+    if let Some(v) = a.rate_mm_per_ms {
+        t.loading_rate_m_s = v;
+    }
+    t.bond.modulus_pa *= a.start_scale;
+    t.particle.young_modulus_pa *= a.start_scale;
+    t.bond.tensile_strength_pa *= a.start_scale;
+    t.bond.shear_strength_pa *= a.start_scale;
+    if let Some(r) = a.start_stiffness_ratio {
+        t.bond.stiffness_ratio = r;
+    }
+    t.validate()?;
+    let c = Calibration {
+        test: t,
+        targets: Targets {
+            strength_pa: a.strength_mpa.map(|v| v * 1e6),
+            young_modulus_pa: a.young_gpa.map(|v| v * 1e9),
+            poisson_ratio: a.poisson,
+            strain_at_peak: a.strain_at_peak,
+        },
+        tolerances: Tolerances::default(),
+        calibration_height_m: a.small_height_mm * 1e-3,
+        calibration_radius_m: a.small_radius_mm * 1e-3,
+        max_trials_per_pass: a.max_trials,
+        max_passes: a.max_passes,
+    };
+    let stop = crate::cli::interrupt::install();
+    let rep = calibrate(
+        &c,
+        &a.out,
+        &mut |tr| {
+            eprintln!(
+                "trial {:2} ({}, pass {}): G_b {:.1} GPa, E_p {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5} ({:.0} s)",
+                tr.index,
+                tr.specimen,
+                tr.pass,
+                tr.knobs.modulus_pa / 1e9,
+                tr.knobs.particle_modulus_pa / 1e9,
+                tr.knobs.stiffness_ratio,
+                tr.knobs.tensile_strength_pa / 1e9,
+                tr.knobs.shear_strength_pa / 1e9,
+                tr.measured.strength_pa / 1e6,
+                tr.measured.young_modulus_pa / 1e9,
+                tr.measured.poisson_ratio,
+                tr.measured.strain_at_peak,
+                tr.wall_s
+            );
+        },
+        &stop,
+    )?;
+    println!(
+        "{} trials in {:.0} s; verification: {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}; {}\n{}",
+        rep.trials.len(),
+        rep.wall_s,
+        rep.verification.strength_pa / 1e6,
+        rep.verification.young_modulus_pa / 1e9,
+        rep.verification.poisson_ratio,
+        rep.verification.strain_at_peak,
+        if rep.converged {
+            "within tolerance"
+        } else {
+            "NOT within tolerance"
+        },
+        rep.scene_snippet
+    );
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The scene file.
+    scene: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Field overrides, `path=value` (e.g. `stop.steps=100`).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    overrides: Vec<String>,
+    /// Only load and check the scene.
+    #[arg(long)]
+    check: bool,
+}
+
+fn run_scene(a: &RunArgs) -> crate::Result<()> {
+    let mut ov = Vec::new();
+    for o in &a.overrides {
+        let Some((k, v)) = o.split_once('=') else {
+            return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+                "--set",
+                o,
+                "expected PATH=VALUE",
+            )]));
+        };
+        ov.push((k.to_string(), v.to_string()));
+    }
+    crate::cli::interrupt::install();
+    if a.check {
+        let w = crate::scene::check_scene_file(&a.scene, &ov)?;
+        println!(
+            "{}: ok, {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
+            a.scene.display(),
+            w.len(),
+            w.bonds().len(),
+            w.dt(),
+            w.critical().critical_s
+        );
+        return Ok(());
+    }
+    let rep = crate::scene::run_scene_file(&a.scene, a.out.as_deref(), &ov)?;
+    println!("{}", serde_json::to_string_pretty(&rep).unwrap_or_default());
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct CylinderArgs {
+    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
+    /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Particle radius (mm).
+    #[arg(long)]
+    radius_mm: Option<f64>,
+    /// Loading rate of the top plate (mm/ms = m/s).
+    #[arg(long)]
+    rate_mm_per_ms: Option<f64>,
+    /// Specimen height (mm).
+    #[arg(long)]
+    height_mm: Option<f64>,
+    /// Specimen radius (mm).
+    #[arg(long)]
+    specimen_radius_mm: Option<f64>,
+    /// Packing solid fraction (default: the thesis's for the radius).
+    #[arg(long)]
+    density: Option<f64>,
+    /// Packing seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Several specimens: run the test once per seed (e.g. `--seeds 1,2,3`), each in
+    /// `--out`/seed-S, and write the mean and standard deviation of the results to
+    /// `--out`/seeds_summary.json.
+    #[arg(long, value_delimiter = ',', num_args = 1.., conflicts_with_all = ["seed", "resume"])]
+    seeds: Vec<u64>,
+    /// Fraction of the critical time step.
+    #[arg(long)]
+    safety: Option<f64>,
+    /// Density (mass) scaling factor.
+    #[arg(long)]
+    density_scale: Option<f64>,
+    /// Stop at this axial strain.
+    #[arg(long)]
+    max_strain: Option<f64>,
+    /// Stop once the stress has fallen below this fraction of the peak (default 0.7).
+    #[arg(long)]
+    stop_below_peak: Option<f64>,
+    /// Particle–plate friction coefficient (default 0.3, as the thesis; 0 for
+    /// lubricated plates).
+    #[arg(long)]
+    plate_friction: Option<f64>,
+    /// Particle–plate springs: hertz (with steel, the presets') or bond-equivalent
+    /// (linear, as stiff as one bond).
+    #[arg(long, value_enum)]
+    plate_springs: Option<PlateSpringsArg>,
+    /// Bond gap MAXGAP (mm): particle pairs closer than this at the start are bonded
+    /// (default 0.01, the thesis's Table 13).
+    #[arg(long)]
+    bond_gap_mm: Option<f64>,
+    /// Capped ends: bonds within this distance (mm) of either plate get
+    /// `--end-cap-strength` times the strength (default: no caps, as the thesis).
+    #[arg(long)]
+    end_caps_mm: Option<f64>,
+    /// Strength factor of the bonds in the end caps (with `--end-caps-mm`; default 2).
+    #[arg(long, requires = "end_caps_mm")]
+    end_cap_strength: Option<f64>,
+    /// VTK frames over the run.
+    #[arg(long)]
+    vtk_frames: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "out/cylinder")]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Continue the run in --out from its latest checkpoint (other options are ignored).
+    #[arg(long)]
+    resume: bool,
+    /// Checkpoint every N steps (0 = not by steps).
+    #[arg(long)]
+    checkpoint_every_steps: Option<u64>,
+    /// Checkpoint every M minutes of wall time (0 = not by time; default 10).
+    #[arg(long)]
+    checkpoint_every_minutes: Option<f64>,
+}
+
+/// `--plate-springs`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum PlateSpringsArg {
+    /// Hertz with the plate's material (steel).
+    Hertz,
+    /// Linear, as stiff as one bond.
+    BondEquivalent,
+}
+
+fn cylinder_test(a: &CylinderArgs) -> crate::Result<CylinderTest> {
+    let mut t = CylinderTest::preset(&a.preset)?;
+    if let Some(r) = a.radius_mm {
+        t.particle_radius_m = r * 1e-3;
+    }
+    if let Some(v) = a.rate_mm_per_ms {
+        t.loading_rate_m_s = v;
+    }
+    if let Some(h) = a.height_mm {
+        t.specimen_height_m = h * 1e-3;
+    }
+    if let Some(r) = a.specimen_radius_mm {
+        t.specimen_radius_m = r * 1e-3;
+    }
+    if a.density.is_some() {
+        t.packing_density = a.density;
+    }
+    if let Some(s) = a.seed {
+        t.seed = s;
+    }
+    if let Some(s) = a.safety {
+        t.time_step_safety = s;
+    }
+    if let Some(s) = a.density_scale {
+        t.density_scale = s;
+    }
+    if let Some(s) = a.max_strain {
+        t.max_strain = s;
+    }
+    if let Some(f) = a.stop_below_peak {
+        t.stop_below_peak = f;
+    }
+    if let Some(f) = a.plate_friction {
+        t.plate_contact.friction = f;
+    }
+    if let Some(p) = a.plate_springs {
+        t.plate_springs = match p {
+            PlateSpringsArg::Hertz => {
+                t.plate_contact.stiffness = crate::engine::contact::PlateStiffness::Law;
+                crate::lab::cylinder::PlateSprings::AsGiven
+            }
+            PlateSpringsArg::BondEquivalent => crate::lab::cylinder::PlateSprings::BondEquivalent,
+        };
+    }
+    if let Some(g) = a.bond_gap_mm {
+        t.bond.max_gap_m = g * 1e-3;
+    }
+    if let Some(mm) = a.end_caps_mm {
+        t.end_caps = Some(crate::lab::cylinder::EndCaps {
+            thickness_m: mm * 1e-3,
+            strength_factor: a.end_cap_strength.unwrap_or(2.0),
+        });
+    }
+    if let Some(f) = a.vtk_frames {
+        t.vtk_frames = f;
+    }
+    if let Some(n) = a.checkpoint_every_steps {
+        t.checkpoint_every_steps = n;
+    }
+    if let Some(m) = a.checkpoint_every_minutes {
+        t.checkpoint_every_minutes = m;
+    }
+    t.validate()?;
+    Ok(t)
+}
+
+fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
+    use crate::lab::cylinder_checkpoint;
+    crate::cli::interrupt::install();
+    if !a.seeds.is_empty() {
+        return run_cylinder_seeds(a);
+    }
+    let t = if a.resume {
+        cylinder_checkpoint::load(&a.out)?.1.progress.test
+    } else {
+        cylinder_test(a)?
+    };
+    run_one_cylinder(&t, &a.out, a.quiet, a.resume).map(|_| ())
+}
+
+/// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
+/// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
+fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
+    use crate::lab::cylinder::SeedStatistics;
+    let base = cylinder_test(a)?;
+    let mut done = Vec::new();
+    for &seed in &a.seeds {
+        let t = CylinderTest {
+            seed,
+            ..base.clone()
+        };
+        let dir = a.out.join(format!("seed-{seed}"));
+        let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
+        if out.summary.stop_reason == "interrupted" {
+            eprintln!(
+                "interrupted: seed {seed} left out of the statistics (resume it with --resume --out {})",
+                dir.display()
+            );
+            break;
+        }
+        done.push((seed, out.summary));
+    }
+    if done.is_empty() {
+        return Ok(());
+    }
+    let runs: Vec<(u64, &cylinder::Summary)> = done.iter().map(|(k, s)| (*k, s)).collect();
+    let st = SeedStatistics::of(&runs);
+    let path = a.out.join("seeds_summary.json");
+    let json = serde_json::to_string_pretty(&st)
+        .map_err(|e| crate::DembondError::Other(format!("seeds_summary.json: {e}")))?;
+    std::fs::write(&path, json)
+        .map_err(|e| crate::DembondError::Other(format!("{}: {e}", path.display())))?;
+    let line = |name: &str, m: &cylinder::MeanSd, scale: f64, digits: usize, unit: &str| {
+        let f = |v: f64| format!("{:.*}", digits, v * scale);
+        let all: Vec<String> = m.values.iter().map(|&v| f(v)).collect();
+        println!(
+            "{name}: {} ± {}{unit}  ({})",
+            f(m.mean),
+            f(m.sd),
+            all.join(", ")
+        );
+    };
+    println!(
+        "over seeds {:?} (mean ± sample standard deviation):",
+        st.seeds
+    );
+    line("peak stress", &st.peak_stress_pa, 1e-6, 2, " MPa");
+    line("strain at peak", &st.strain_at_peak, 1.0, 5, "");
+    line("Young's modulus", &st.young_modulus_pa, 1e-9, 2, " GPa");
+    line(
+        "Poisson's ratio (thesis gauge)",
+        &st.poisson_ratio,
+        1.0,
+        3,
+        "",
+    );
+    line(
+        "Poisson's ratio (surface fit)",
+        &st.poisson_ratio_surface,
+        1.0,
+        3,
+        "",
+    );
+    println!("statistics in {}", path.display());
+    Ok(())
+}
+
+/// Runs (or resumes) one test with its outputs in `out_dir`, with a progress bar unless
+/// `quiet`, and prints its summary and warnings.
+fn run_one_cylinder(
+    t: &CylinderTest,
+    out_dir: &std::path::Path,
+    quiet: bool,
+    resume: bool,
+) -> crate::Result<cylinder::Outcome> {
+    use crate::lab::cylinder_checkpoint;
+    eprintln!(
+        "cylinder{}: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
+        if resume { " (resumed)" } else { "" },
+        t.preset,
+        t.specimen_height_m * 1e3,
+        t.specimen_radius_m * 1e3,
+        t.particle_radius_m * 1e3,
+        t.loading_rate_m_s,
+        out_dir.display()
+    );
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new((t.max_strain * 1e6) as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} µε  {msg}  (left to max strain: {eta})",
+        )
+        .unwrap(),
+    );
+    let b2 = bar.clone();
+    let progress: ProgressFn = Box::new(move |r, peak| {
+        b2.set_position((r.axial_strain * 1e6).max(0.0) as u64);
+        b2.set_message(format!(
+            "σ {:.2} MPa (peak {:.2}), broken {} T / {} S",
+            r.stress_pa / 1e6,
+            peak / 1e6,
+            r.broken_tension,
+            r.broken_shear
+        ));
+    });
+    let out = if resume {
+        cylinder_checkpoint::resume(out_dir, Some(progress), &crate::cli::interrupt::install())
+    } else {
+        let specimen = cylinder::make_specimen(t)?;
+        eprintln!(
+            "packed {} particles, density {:.2} % in {:.1} s",
+            specimen.radii.len(),
+            100.0 * specimen.density,
+            specimen.wall_s
+        );
+        cylinder_checkpoint::run_in_dir(
+            t,
+            &specimen,
+            out_dir,
+            Some(progress),
+            &crate::cli::interrupt::install(),
+        )
+    };
+    bar.finish_and_clear();
+    let out = out?;
+    let s = &out.summary;
+    if s.time_step_above_critical {
+        eprintln!(
+            "warning: the time step {:.3e} s ended above the critical step {:.3e} s of the contacts that formed; rerun with a lower --safety",
+            s.dt_s, s.critical_dt_s
+        );
+    }
+    let peak_gap = 1.0 - s.bottom_plate_peak_stress_pa / s.peak_stress_pa;
+    // Measured (docs/validation.md): 3-8 % rms and peaks within 5 % at 0.3 mm/ms,
+    // where the tenfold slower rate moves the strength by about 1 %.
+    if s.plate_force_imbalance_rms > 0.1 || peak_gap.abs() > 0.05 {
+        eprintln!(
+            "warning: not quasi-static: the plates' stresses differ by {:.1} % (rms over the loading branch) and their peaks by {:.1} %; check the result at a slower --rate-mm-per-ms (docs/validation.md, quasi-static check)",
+            100.0 * s.plate_force_imbalance_rms,
+            100.0 * peak_gap
+        );
+    }
+    println!(
+        "{} particles, {} bonds, packing {:.2} %\n\
+         peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
+         broken bonds: {} tension, {} shear, {:.0} % within two diameters of a plate; stopped: {}\n\
+         {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
+         quasi-static check: KE/work at the peak {:.2e}; top and bottom plate stresses differ by {:.1} % rms before the peak, peaks {:.2} / {:.2} MPa\n\
+         outputs in {}",
+        s.particles,
+        s.bonds,
+        100.0 * s.packing_density,
+        s.peak_stress_pa / 1e6,
+        s.strain_at_peak,
+        s.young_modulus_pa / 1e9,
+        s.poisson_ratio,
+        s.poisson_ratio_surface,
+        s.broken_bonds_tension,
+        s.broken_bonds_shear,
+        100.0 * s.broken_bonds_near_plates_fraction,
+        s.stop_reason,
+        s.steps,
+        s.dt_s,
+        s.wall_s,
+        s.particle_steps_per_s,
+        s.kinetic_over_work_at_peak,
+        100.0 * s.plate_force_imbalance_rms,
+        s.peak_stress_pa / 1e6,
+        s.bottom_plate_peak_stress_pa / 1e6,
+        out_dir.display()
+    );
+    Ok(out)
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // The whole command runs on a worker of the pool: each pass's parallel loop then
+    // starts on the calling thread, instead of handing the work to the pool and
+    // sleeping until it comes back (two thread wake-ups per pass, measured at 7 % of
+    // a one-thread cylinder run).
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = cli.threads {
+        builder = builder.num_threads(n);
+    }
+    let pool = match builder.build() {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: --threads {:?}: {e}", cli.threads);
+            return ExitCode::FAILURE;
+        }
+    };
+    let r = pool.install(|| match &cli.command {
+        Command::Cylinder(a) => run_cylinder(a),
+        Command::Pack(a) => crate::cli::pack::run(a).map_err(crate::DembondError::Other),
+        Command::Run(a) => run_scene(a),
+        Command::Calibrate(a) => run_calibrate(a),
+    });
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

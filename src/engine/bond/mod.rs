@@ -1,0 +1,445 @@
+//! Bonds: the bond graph and its pass (model.md §3).
+//!
+//! Storage is dense (one entry per intact bond, arrays of particle indices, constant
+//! properties and evolving loads); the public lookups are keyed by rapier
+//! [`RigidBodyHandle`] pairs so a host application can ask which bonds a body has,
+//! whether a pair is bonded and which bonds broke.
+//!
+//! A bond law implements [`BondLaw`] (its update from the relative motion, its
+//! stresses and failure test, its strain energy and stiffness for the critical step);
+//! the pass is generic over it and [`crate::engine::kernels`] picks the instance.
+//!
+//! Included: the graph, formation by the MAXGAP rule ([`form`]), the per-step pass
+//! with failure detection, removal with a failure log. Not included: the law itself
+//! ([`parallel`]).
+
+pub mod form;
+pub mod parallel;
+
+pub use parallel::{BondLoad, BondProps, FailureMode};
+
+use crate::engine::contact::PairForce;
+use crate::engine::csr::Csr;
+use crate::engine::state::Vec3;
+use rapier3d::prelude::RigidBodyHandle;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+/// How the bond radius R̄ is chosen from the particle radii (thesis Fig. 2).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum BondRadiusRule {
+    /// R̄ = λ min(R_A, R_B) (the default, PFC's).
+    Min,
+    /// R̄ = λ (R_A + R_B) / 2.
+    ArithmeticMean,
+    /// R̄ = λ 2 R_A R_B / (R_A + R_B).
+    HarmonicMean,
+    /// R̄ = λ × this radius (m).
+    User(f64),
+}
+
+impl BondRadiusRule {
+    /// R̄ for radii `a`, `b` and multiplier `lambda`.
+    pub fn radius(&self, a: f64, b: f64, lambda: f64) -> f64 {
+        lambda
+            * match *self {
+                BondRadiusRule::Min => a.min(b),
+                BondRadiusRule::ArithmeticMean => 0.5 * (a + b),
+                BondRadiusRule::HarmonicMean => 2.0 * a * b / (a + b),
+                BondRadiusRule::User(r) => r,
+            }
+    }
+}
+
+/// Parallel-bond parameters (LS-DYNA's *DEFINE_DE_BOND; thesis Table 13 as defaults).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ParallelBond {
+    /// PBN, G_b (Pa): k̄n = G_b / (R_A + R_B). Thesis: 320 GPa.
+    pub modulus_pa: f64,
+    /// PBS, k̄s/k̄n. Thesis: 0.7.
+    pub stiffness_ratio: f64,
+    /// PBN_S, σ̄c (Pa). Thesis: 0.5 GPa.
+    pub tensile_strength_pa: f64,
+    /// PBS_S, τ̄c (Pa). Thesis: 0.25 GPa.
+    pub shear_strength_pa: f64,
+    /// SFA, λ: bond-radius multiplier. Thesis: 1.0.
+    pub radius_multiplier: f64,
+    /// Which radius λ multiplies.
+    pub radius_rule: BondRadiusRule,
+    /// MAXGAP, X̄ (m): pairs with gap ≤ X̄ at initialisation are bonded. Thesis: 0.01 mm.
+    pub max_gap_m: f64,
+}
+
+impl Default for ParallelBond {
+    fn default() -> Self {
+        ParallelBond {
+            modulus_pa: 320e9,
+            stiffness_ratio: 0.7,
+            tensile_strength_pa: 0.5e9,
+            shear_strength_pa: 0.25e9,
+            radius_multiplier: 1.0,
+            radius_rule: BondRadiusRule::Min,
+            max_gap_m: 1e-5,
+        }
+    }
+}
+
+impl ParallelBond {
+    /// Checks the parameters.
+    pub fn validate(&self, path: &str, errors: &mut Vec<crate::Problem>) {
+        crate::check_positive(errors, &format!("{path}.modulus_pa"), self.modulus_pa);
+        crate::check_non_negative(
+            errors,
+            &format!("{path}.stiffness_ratio"),
+            self.stiffness_ratio,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.tensile_strength_pa"),
+            self.tensile_strength_pa,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.shear_strength_pa"),
+            self.shear_strength_pa,
+        );
+        crate::check_positive(
+            errors,
+            &format!("{path}.radius_multiplier"),
+            self.radius_multiplier,
+        );
+        crate::check_non_negative(errors, &format!("{path}.max_gap_m"), self.max_gap_m);
+        if let BondRadiusRule::User(r) = self.radius_rule {
+            crate::check_positive(errors, &format!("{path}.radius_rule.User"), r);
+        }
+    }
+
+    /// Bond properties for particles of radii `ra`, `rb` at centre distance `d0`.
+    pub fn props(&self, ra: f64, rb: f64, d0: f64) -> BondProps {
+        BondProps::new(
+            self.modulus_pa,
+            self.stiffness_ratio,
+            self.radius_rule.radius(ra, rb, self.radius_multiplier),
+            ra + rb,
+            d0,
+            self.tensile_strength_pa,
+            self.shear_strength_pa,
+        )
+    }
+}
+
+/// A bond law: how one bond's load evolves and when it fails. The per-bond constants
+/// are [`BondProps`] (stiffnesses, rest length, strengths), the evolving load
+/// [`BondLoad`].
+pub trait BondLaw: Send + Sync + 'static {
+    /// Advances one bond by `dt`: updates its load and returns the force and torques
+    /// and whether it fails under the new load.
+    fn update(
+        p: &BondProps,
+        load: &mut BondLoad,
+        ends: &parallel::BondEnds,
+        dt: f64,
+    ) -> parallel::BondUpdate;
+    /// The largest tensile and shear stresses (Pa) of a bond under a load.
+    fn stresses(p: &BondProps, load: &BondLoad) -> (f64, f64);
+    /// The failure mode under stresses (σ, τ), if the bond fails.
+    fn failure(p: &BondProps, sigma: f64, tau: f64) -> Option<FailureMode>;
+    /// Elastic energy stored in the bond (J).
+    fn strain_energy(p: &BondProps, load: &BondLoad) -> f64;
+    /// The stiffnesses the critical step sees: (translational bound max(k_n, k_s),
+    /// shear k_s, rotational bound max(k_b, k_t)).
+    fn springs(p: &BondProps) -> (f64, f64, f64);
+}
+
+impl BondLaw for ParallelBond {
+    #[inline(always)]
+    fn update(
+        p: &BondProps,
+        load: &mut BondLoad,
+        ends: &parallel::BondEnds,
+        dt: f64,
+    ) -> parallel::BondUpdate {
+        parallel::update(p, load, ends, dt)
+    }
+    fn stresses(p: &BondProps, load: &BondLoad) -> (f64, f64) {
+        parallel::bond_stresses(p, load)
+    }
+    fn failure(p: &BondProps, sigma: f64, tau: f64) -> Option<FailureMode> {
+        parallel::failure(p, sigma, tau)
+    }
+    /// ½ (F̄n²/k̄nA + |F̄s|²/k̄sA + M̄n²/k̄sJ + |M̄s|²/k̄nI).
+    fn strain_energy(p: &BondProps, l: &BondLoad) -> f64 {
+        let safe_div = |a: f64, b: f64| if b == 0.0 { 0.0 } else { a / b };
+        0.5 * (l.normal_force.powi(2) / p.kn_area
+            + safe_div(l.shear_force.norm_squared(), p.ks_area)
+            + safe_div(l.twist_moment.powi(2), p.ks_polar)
+            + l.bend_moment.norm_squared() / p.kn_inertia)
+    }
+    fn springs(p: &BondProps) -> (f64, f64, f64) {
+        (
+            p.kn_area.max(p.ks_area),
+            p.ks_area,
+            p.kn_inertia.max(p.ks_polar),
+        )
+    }
+}
+
+/// A bond failure, as recorded.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BondFailure {
+    /// Step at which it failed.
+    pub step: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Contact point at failure (m).
+    pub position: [f64; 3],
+    /// Tensile or shear.
+    pub mode: FailureMode,
+    /// σ_max at failure (Pa).
+    pub sigma_max_pa: f64,
+    /// τ_max at failure (Pa).
+    pub tau_max_pa: f64,
+    /// The two particles (indices).
+    pub particles: [u32; 2],
+}
+
+/// The bond graph: dense storage of intact bonds and the failure log. The gather
+/// lists and handle lookups are derived (not saved in checkpoints).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct BondGraph {
+    /// Particle index pairs (a < b).
+    pub pairs: Vec<[u32; 2]>,
+    /// Constant properties per bond.
+    pub props: Vec<BondProps>,
+    /// Evolving load per bond.
+    pub loads: Vec<BondLoad>,
+    /// Result of the last pass per bond.
+    pub out: Vec<PairForce>,
+    /// Bonds that failed in the last pass (indices, ascending; empty between steps).
+    #[serde(skip)]
+    failed: Vec<u32>,
+    /// Gather lists.
+    #[serde(skip)]
+    pub csr: Csr,
+    /// Bonds that broke, in order.
+    pub broken: Vec<BondFailure>,
+    /// Handle of each particle (for the public, handle-keyed API).
+    #[serde(skip)]
+    pub handles: Vec<RigidBodyHandle>,
+    #[serde(skip)]
+    index_of_handle: HashMap<RigidBodyHandle, u32>,
+    #[serde(skip)]
+    n_particles: usize,
+}
+
+impl BondGraph {
+    /// An empty graph for `handles.len()` particles.
+    pub fn new(handles: Vec<RigidBodyHandle>) -> Self {
+        let index_of_handle = handles
+            .iter()
+            .enumerate()
+            .map(|(k, h)| (*h, k as u32))
+            .collect();
+        BondGraph {
+            n_particles: handles.len(),
+            handles,
+            index_of_handle,
+            ..Default::default()
+        }
+    }
+
+    /// Keys the graph by `handles` (one per particle) and rebuilds its gather lists.
+    pub(crate) fn attach(&mut self, handles: Vec<RigidBodyHandle>) {
+        self.index_of_handle = handles
+            .iter()
+            .enumerate()
+            .map(|(k, h)| (*h, k as u32))
+            .collect();
+        self.n_particles = handles.len();
+        self.handles = handles;
+        self.csr = Csr::build(
+            self.n_particles,
+            self.pairs.iter().map(|p| (p[0], Some(p[1]))),
+        );
+    }
+
+    /// Number of intact bonds.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// Whether there is no intact bond.
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+
+    /// Adds bonds (pairs sorted a < b, with their properties) and rebuilds the lists.
+    pub fn add(&mut self, bonds: Vec<([u32; 2], BondProps)>) {
+        for (p, props) in bonds {
+            self.pairs.push(p);
+            self.props.push(props);
+            self.loads.push(BondLoad::default());
+        }
+        self.rebuild();
+    }
+
+    fn rebuild(&mut self) {
+        self.out = vec![PairForce::default(); self.pairs.len()];
+        self.failed.clear();
+        self.csr = Csr::build(
+            self.n_particles,
+            self.pairs.iter().map(|p| (p[0], Some(p[1]))),
+        );
+    }
+
+    /// The bonds of the body `h`: the other body's handle and the bond index.
+    pub fn bonds_of(&self, h: RigidBodyHandle) -> Vec<(RigidBodyHandle, usize)> {
+        let Some(&k) = self.index_of_handle.get(&h) else {
+            return Vec::new();
+        };
+        self.csr
+            .of(k as usize)
+            .iter()
+            .map(|e| {
+                let b = (e >> 1) as usize;
+                let p = self.pairs[b];
+                let other = if e & 1 == 0 { p[1] } else { p[0] };
+                (self.handles[other as usize], b)
+            })
+            .collect()
+    }
+
+    /// Whether bodies `a` and `b` are bonded (intact bond).
+    pub fn is_bonded(&self, a: RigidBodyHandle, b: RigidBodyHandle) -> bool {
+        self.bonds_of(a).iter().any(|(o, _)| *o == b)
+    }
+
+    /// The failures, with the handles of both bodies.
+    pub fn broken_with_handles(&self) -> Vec<(RigidBodyHandle, RigidBodyHandle, BondFailure)> {
+        self.broken
+            .iter()
+            .map(|f| {
+                (
+                    self.handles[f.particles[0] as usize],
+                    self.handles[f.particles[1] as usize],
+                    *f,
+                )
+            })
+            .collect()
+    }
+
+    /// Number of failures of each mode: (tension, shear).
+    pub fn broken_counts(&self) -> (usize, usize) {
+        let t = self
+            .broken
+            .iter()
+            .filter(|f| f.mode == FailureMode::Tension)
+            .count();
+        (t, self.broken.len() - t)
+    }
+
+    /// The bond pass of law `B`: updates every bond, records failures (a failing bond
+    /// applies no force from this step on). Returns the number of bonds processed.
+    pub fn pass<B: BondLaw>(
+        &mut self,
+        position: &[Vec3],
+        velocity: &[Vec3],
+        angular_velocity: &[Vec3],
+        radius: &[f64],
+        dt: f64,
+    ) -> u64 {
+        let pairs = &self.pairs;
+        let props = &self.props;
+        // Failing bonds are collected in index order (rayon's collect keeps it), so
+        // the failure log is the same whatever the thread count.
+        self.failed = self
+            .out
+            .par_iter_mut()
+            .zip(self.loads.par_iter_mut())
+            .enumerate()
+            .with_min_len(512)
+            .filter_map(|(b, (o, load))| {
+                let [i, j] = pairs[b];
+                let (i, j) = (i as usize, j as usize);
+                let ends = parallel::BondEnds {
+                    x: [position[i], position[j]],
+                    v: [velocity[i], velocity[j]],
+                    w: [angular_velocity[i], angular_velocity[j]],
+                    r: [radius[i], radius[j]],
+                };
+                let p = &props[b];
+                let u = B::update(p, load, &ends, dt);
+                if u.failing {
+                    *o = PairForce::default();
+                    Some(b as u32)
+                } else {
+                    *o = u.out;
+                    None
+                }
+            })
+            .collect();
+        self.pairs.len() as u64
+    }
+
+    /// Removes the bonds that failed in the last pass, logging them with their mode
+    /// and stresses (from the load at failure) and the contact point. Returns how many.
+    pub fn remove_failed(
+        &mut self,
+        step: u64,
+        time_s: f64,
+        position: &[Vec3],
+        radius: &[f64],
+    ) -> usize {
+        if self.failed.is_empty() {
+            return 0;
+        }
+        let failed = std::mem::take(&mut self.failed);
+        for &b in &failed {
+            let b = b as usize;
+            let p = &self.props[b];
+            let (sigma, tau) = parallel::bond_stresses(p, &self.loads[b]);
+            let mode = parallel::failure(p, sigma, tau).unwrap_or(FailureMode::Tension);
+            let [i, j] = self.pairs[b];
+            let (xi, xj) = (position[i as usize], position[j as usize]);
+            let n = (xj - xi).normalize();
+            let d = (xj - xi).norm();
+            let ri = radius[i as usize];
+            let point = xi + n * (ri + 0.5 * (d - ri - radius[j as usize]));
+            self.broken.push(BondFailure {
+                step,
+                time_s,
+                position: [point.x, point.y, point.z],
+                mode,
+                sigma_max_pa: sigma,
+                tau_max_pa: tau,
+                particles: self.pairs[b],
+            });
+        }
+        let mut keep = 0;
+        let mut next = 0;
+        for b in 0..self.pairs.len() {
+            if next < failed.len() && failed[next] as usize == b {
+                next += 1;
+                continue;
+            }
+            self.pairs[keep] = self.pairs[b];
+            self.props[keep] = self.props[b];
+            self.loads[keep] = self.loads[b];
+            keep += 1;
+        }
+        self.pairs.truncate(keep);
+        self.props.truncate(keep);
+        self.loads.truncate(keep);
+        self.rebuild();
+        failed.len()
+    }
+
+    /// Number of intact bonds of each particle.
+    pub fn coordination(&self) -> Vec<u32> {
+        (0..self.n_particles)
+            .map(|k| self.csr.of(k).len() as u32)
+            .collect()
+    }
+}

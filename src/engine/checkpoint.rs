@@ -1,0 +1,385 @@
+//! Checkpoints: the complete state of a [`World`] (and of the run driving it) in one
+//! file, written atomically, read back into a world that continues bit for bit as one
+//! that never stopped.
+//!
+//! # File format (version [`FORMAT_VERSION`])
+//!
+//! ```text
+//! offset  size  field
+//!      0     8  magic  b"DEMBCKPT"
+//!      8     4  format version, u32 little-endian
+//!     12     8  payload length in bytes, u64 little-endian
+//!     20     4  CRC-32 (IEEE) of the payload, u32 little-endian
+//!     24     n  payload: postcard encoding of the envelope below
+//! ```
+//!
+//! The payload is `{ kind, engine_version, world, extra }`: `kind` names what wrote it
+//! (`"world"` for [`World::save_checkpoint`], `"cylinder"` for the compression run),
+//! `world` is the world's [`WorldData`], field for field (model, state, bonds with
+//! their loads and results, failure log, contact pairs with their histories and
+//! results, plates, law, effects, time step, skin, critical step, counters, the Verlet
+//! reference positions, plate work, external loads), and `extra`
+//! is the driver's own state, postcard-encoded on its own so that a plain
+//! [`World::load_checkpoint`] can read any checkpoint's world.
+//!
+//! Why postcard: a compact binary serde format with a documented, stable wire format
+//! (1.x), no `unsafe`, actively kept; floats are stored as their exact 8 bytes (NaN
+//! and −0 included), which a bit-for-bit resume needs and JSON/RON would not give
+//! (RON and JSON lose NaN/∞ and are ~3× larger). bincode was the other candidate; its
+//! maintenance stopped in 2025.
+//!
+//! What is not saved, and why it does not matter:
+//! - the pair source (rapier bodies, broad phase): it holds no history, and is rebuilt
+//!   from the saved positions; the saved candidate pairs and the saved Verlet reference
+//!   keep the next rebuild at the same step as in an uninterrupted run;
+//! - the gather lists (CSR): rebuilt from the pair lists, they are a pure function of
+//!   them;
+//! - the kernels and the law's pair properties: chosen and computed again from the
+//!   saved law, effects, materials and plates by [`World::assemble`], the function
+//!   every world is made by (a pure function of them, so the same bits);
+//! - [`World::timers`]: wall time, reset to zero.
+//!
+//! Every way a file can be wrong gives [`DembondError::Checkpoint`] naming the file and
+//! the problem: missing, shorter than its header or its stated length, longer, bad
+//! magic, another format version, checksum mismatch, a payload that does not decode or
+//! whose arrays disagree in length or index out of range, or another kind of run.
+
+use crate::engine::contact::PlateView;
+use crate::engine::pairs::{PairSource, RapierPairSource};
+use crate::engine::world::{World, WorldData};
+use crate::error::{DembondError, Result};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// First bytes of every checkpoint file.
+pub const MAGIC: [u8; 8] = *b"DEMBCKPT";
+/// The format version this build writes and reads. Bump it whenever the payload's
+/// layout changes (a field added, removed, reordered or retyped anywhere in it).
+pub const FORMAT_VERSION: u32 = 3;
+/// Length of the fixed header (magic, version, length, checksum).
+pub const HEADER_LEN: usize = 24;
+/// The `kind` of a checkpoint written by [`World::save_checkpoint`].
+pub const KIND_WORLD: &str = "world";
+
+#[derive(Serialize)]
+struct EnvelopeOut<'a> {
+    kind: &'a str,
+    engine_version: &'a str,
+    world: &'a WorldData,
+    extra: &'a [u8],
+}
+
+#[derive(Deserialize)]
+struct Envelope {
+    kind: String,
+    #[allow(dead_code)]
+    engine_version: String,
+    world: WorldData,
+    extra: Vec<u8>,
+}
+
+fn bad(path: &Path, problem: impl Into<String>) -> DembondError {
+    DembondError::Checkpoint {
+        path: path.to_path_buf(),
+        problem: problem.into(),
+    }
+}
+
+impl WorldData {
+    /// Checks that every array has its length and every index its range, so a decoded
+    /// but inconsistent payload is refused instead of panicking later in a pass.
+    fn check(&self) -> std::result::Result<(), String> {
+        let m = &self.model;
+        let s = &self.state;
+        let n = m.radius.len();
+        let nm = m.materials.len();
+        let np = self.plates.len();
+        let same = |name: &str, len: usize, want: usize| {
+            if len == want {
+                Ok(())
+            } else {
+                Err(format!("{name} has {len} entries, expected {want}"))
+            }
+        };
+        same("model.mass", m.mass.len(), n)?;
+        same("model.inv_mass", m.inv_mass.len(), n)?;
+        same("model.inertia", m.inertia.len(), n)?;
+        same("model.inv_inertia", m.inv_inertia.len(), n)?;
+        same("model.material", m.material.len(), n)?;
+        same("state.position", s.position.len(), n)?;
+        same("state.velocity", s.velocity.len(), n)?;
+        same("state.angular_velocity", s.angular_velocity.len(), n)?;
+        same("state.orientation", s.orientation.len(), n)?;
+        same("state.force", s.force.len(), n)?;
+        same("state.torque", s.torque.len(), n)?;
+        same("state.initial_position", s.initial_position.len(), n)?;
+        if let Some(k) = m.material.iter().position(|&k| k as usize >= nm) {
+            return Err(format!(
+                "particle {k} has material {} of {nm}",
+                m.material[k]
+            ));
+        }
+        if let Some(k) = self.plates.iter().position(|p| p.material as usize >= nm) {
+            return Err(format!("plate {k} has a material out of range"));
+        }
+        let nb = self.bonds.pairs.len();
+        same("bond_props", self.bonds.props.len(), nb)?;
+        same("bond_loads", self.bonds.loads.len(), nb)?;
+        same("bond_out", self.bonds.out.len(), nb)?;
+        let sphere_pairs_ok = |name: &str, pairs: &[[u32; 2]]| match pairs
+            .iter()
+            .position(|p| !(p[0] < p[1] && (p[1] as usize) < n))
+        {
+            None => Ok(()),
+            Some(k) => Err(format!(
+                "{name}[{k}] = {:?} is not a pair of 0..{n}",
+                pairs[k]
+            )),
+        };
+        sphere_pairs_ok("bond_pairs", &self.bonds.pairs)?;
+        sphere_pairs_ok("contact_pairs", &self.contacts.pairs)?;
+        // The stores merge histories of sorted, unique pair lists.
+        for (name, pairs) in [
+            ("contact_pairs", &self.contacts.pairs),
+            ("plate_pairs", &self.plate_contacts.pairs),
+        ] {
+            if let Some(k) = pairs.windows(2).position(|w| w[0] >= w[1]) {
+                return Err(format!("{name} is not sorted and unique at {}", k + 1));
+            }
+        }
+        // What the rapier pair source is rebuilt from must be finite (in f32 mm too).
+        let usable = |v: f64| v.is_finite() && v.abs() < 1e30;
+        if let Some(k) = (0..n).position(|k| {
+            !(s.position[k].iter().all(|&c| usable(c)) && usable(m.radius[k]) && m.radius[k] > 0.0)
+        }) {
+            return Err(format!(
+                "particle {k} has a non-finite position or a bad radius"
+            ));
+        }
+        if let Some(k) = self.plates.iter().position(|p| {
+            !(p.center
+                .iter()
+                .chain(p.half_extents.iter())
+                .all(|&c| usable(c)))
+        }) {
+            return Err(format!("plate {k} has a non-finite centre or extent"));
+        }
+        if let Some(k) = self
+            .bonds
+            .broken
+            .iter()
+            .position(|f| f.particles[0] as usize >= n || f.particles[1] as usize >= n)
+        {
+            return Err(format!("broken[{k}] names a particle out of range"));
+        }
+        let nc = self.contacts.pairs.len();
+        same("contact_history", self.contacts.history.len(), nc)?;
+        same("contact_out", self.contacts.out.len(), nc)?;
+        let npc = self.plate_contacts.pairs.len();
+        same("plate_history", self.plate_contacts.history.len(), npc)?;
+        same("plate_out", self.plate_contacts.out.len(), npc)?;
+        if let Some(k) = self
+            .plate_contacts
+            .pairs
+            .iter()
+            .position(|p| p[0] as usize >= n || p[1] as usize >= np)
+        {
+            return Err(format!(
+                "plate_pairs[{k}] = {:?} is not (particle, plate) of ({n}, {np})",
+                self.plate_contacts.pairs[k]
+            ));
+        }
+        same("reference", self.reference.len(), n)?;
+        same("plate_reference", self.plate_reference.len(), np)?;
+        Ok(())
+    }
+}
+
+/// Encodes a world and a driver's state as checkpoint bytes (header + payload).
+pub fn encode<T: Serialize>(w: &World, kind: &str, extra: &T) -> Result<Vec<u8>> {
+    let extra = postcard::to_stdvec(extra)
+        .map_err(|e| DembondError::Other(format!("encoding checkpoint state: {e}")))?;
+    let env = EnvelopeOut {
+        kind,
+        engine_version: env!("CARGO_PKG_VERSION"),
+        world: w.data(),
+        extra: &extra,
+    };
+    let payload = postcard::to_stdvec(&env)
+        .map_err(|e| DembondError::Other(format!("encoding checkpoint: {e}")))?;
+    let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    Ok(out)
+}
+
+/// Checks the header and checksum and returns the payload.
+fn payload<'b>(path: &Path, bytes: &'b [u8]) -> Result<&'b [u8]> {
+    if bytes.len() < HEADER_LEN {
+        return Err(bad(
+            path,
+            format!(
+                "truncated: {} bytes, shorter than the {HEADER_LEN}-byte header",
+                bytes.len()
+            ),
+        ));
+    }
+    if bytes[..8] != MAGIC {
+        return Err(bad(
+            path,
+            format!(
+                "not a dembond checkpoint (first bytes {:?}, expected {:?})",
+                String::from_utf8_lossy(&bytes[..8]),
+                String::from_utf8_lossy(&MAGIC)
+            ),
+        ));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version != FORMAT_VERSION {
+        return Err(bad(
+            path,
+            format!(
+                "format version {version}, this build of dembond {} reads version \
+                 {FORMAT_VERSION} only (resume it with the build that wrote it)",
+                env!("CARGO_PKG_VERSION")
+            ),
+        ));
+    }
+    let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
+    let have = (bytes.len() - HEADER_LEN) as u64;
+    if have < len {
+        return Err(bad(
+            path,
+            format!("truncated: the header announces {len} payload bytes, the file has {have}"),
+        ));
+    }
+    if have > len {
+        return Err(bad(
+            path,
+            format!(
+                "{} bytes after the announced {len}-byte payload (corrupt length or appended data)",
+                have - len
+            ),
+        ));
+    }
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    let body = &bytes[HEADER_LEN..];
+    let actual = crc32fast::hash(body);
+    if crc != actual {
+        return Err(bad(
+            path,
+            format!(
+                "checksum mismatch (stored {crc:08x}, computed {actual:08x}): the file is corrupt"
+            ),
+        ));
+    }
+    Ok(body)
+}
+
+/// Decodes checkpoint bytes read from `path` (named in errors): the world and the
+/// driver's state, still encoded. With `kind`, a checkpoint of another kind is refused.
+pub fn decode(
+    path: &Path,
+    bytes: &[u8],
+    kind: Option<&str>,
+    source: Option<Box<dyn PairSource>>,
+) -> Result<(World, Vec<u8>)> {
+    let body = payload(path, bytes)?;
+    let (env, rest): (Envelope, &[u8]) = postcard::take_from_bytes(body)
+        .map_err(|e| bad(path, format!("payload does not decode: {e}")))?;
+    if !rest.is_empty() {
+        return Err(bad(
+            path,
+            format!("{} bytes left after the payload", rest.len()),
+        ));
+    }
+    if let Some(k) = kind
+        && env.kind != k
+    {
+        return Err(bad(
+            path,
+            format!("a checkpoint of a {:?} run, expected a {k:?} one", env.kind),
+        ));
+    }
+    env.world
+        .check()
+        .map_err(|e| bad(path, format!("inconsistent world: {e}")))?;
+    let source: Box<dyn PairSource> = match source {
+        Some(s) => s,
+        None => {
+            let d = &env.world;
+            let views: Vec<PlateView> = d.plates.iter().map(|p| p.view()).collect();
+            Box::new(RapierPairSource::new(
+                &d.state.position,
+                &d.model.radius,
+                &views,
+            ))
+        }
+    };
+    Ok((World::assemble(env.world, source), env.extra))
+}
+
+/// Decodes a driver's state from the bytes [`decode`] returned.
+pub fn decode_extra<T: DeserializeOwned>(path: &Path, extra: &[u8]) -> Result<T> {
+    match postcard::take_from_bytes::<T>(extra) {
+        Ok((v, [])) => Ok(v),
+        Ok((_, rest)) => Err(bad(
+            path,
+            format!("{} bytes left after the run state", rest.len()),
+        )),
+        Err(e) => Err(bad(path, format!("run state does not decode: {e}"))),
+    }
+}
+
+/// Writes `bytes` to `path` atomically (temporary file, fsync, rename).
+fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    crate::atomic::write_atomic(path, bytes).map_err(|source| DembondError::Io {
+        context: format!("writing checkpoint {}", path.display()),
+        source,
+    })
+}
+
+fn read(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| bad(path, format!("cannot be read: {e}")))
+}
+
+/// Saves a world and a driver's state (`kind` names the driver) atomically.
+pub fn save_with<T: Serialize>(path: &Path, w: &World, kind: &str, extra: &T) -> Result<()> {
+    write(path, &encode(w, kind, extra)?)
+}
+
+/// Loads a checkpoint written by [`save_with`] with the same `kind`.
+pub fn load_with<T: DeserializeOwned>(path: &Path, kind: &str) -> Result<(World, T)> {
+    let (w, extra) = decode(path, &read(path)?, Some(kind), None)?;
+    Ok((w, decode_extra(path, &extra)?))
+}
+
+impl World {
+    /// Saves the complete state of the world to `path`, atomically (see
+    /// [`crate::engine::checkpoint`] for the format). A world loaded from it with
+    /// [`World::load_checkpoint`] continues bit for bit as this one.
+    pub fn save_checkpoint(&self, path: impl AsRef<Path>) -> Result<()> {
+        save_with(path.as_ref(), self, KIND_WORLD, &())
+    }
+
+    /// Loads a world from a checkpoint (of any kind: a run's checkpoint gives its
+    /// world), with a rapier pair source rebuilt from the saved positions.
+    pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
+        let path = path.as_ref();
+        Ok(decode(path, &read(path)?, None, None)?.0)
+    }
+
+    /// Like [`World::load_checkpoint`] with another pair source (one made for the same
+    /// particles and plates, as for [`crate::engine::world::WorldBuilder::build_with_source`]).
+    pub fn load_checkpoint_with_source(
+        path: impl AsRef<Path>,
+        source: Box<dyn PairSource>,
+    ) -> Result<World> {
+        let path = path.as_ref();
+        Ok(decode(path, &read(path)?, None, Some(source))?.0)
+    }
+}

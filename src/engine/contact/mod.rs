@@ -1,0 +1,768 @@
+//! Non-bonded contacts: sphere–sphere and sphere–plate (model.md §2).
+//!
+//! A contact law is one file: a type implementing [`SpringLaw`] (the per-pair
+//! arithmetic: elastic normal force and stiffnesses, how the dashpot and adhesion make
+//! the normal force, the strain energy) and [`ContactLaw`] (what a scene gives: its
+//! parameters, their validation, the effective properties of a pair of materials),
+//! plus one line in the registry [`contact_laws!`] below, which makes it a variant of
+//! [`ContactModel`] (the scene's `contact:` field) and gives it every kernel: sphere and
+//! plate passes, the critical step, energies, host coupling ([`crate::engine::kernels`]).
+//!
+//! The remaining slots of a contact are decided once per run: friction
+//! (Coulomb-limited tangential spring), rolling and twisting resistance
+//! (elastic–plastic spring–dashpots, [`rolling`]). The passes are generic over the law
+//! and const-generic over the slots, so an effect a scene does not ask for is not in
+//! the compiled loop at all.
+//!
+//! Conventions: in a pair (i, j) the normal n points from i to j; the relative velocity
+//! at the contact point is that of j relative to i; the stored force is the force on j
+//! (the force on i is its negative). For a sphere–plate pair the plate plays j.
+//!
+//! Included: the law traits and registry, the per-pair kernels, per-pair history
+//! (tangential, rolling and twisting springs) carried across pair-list rebuilds. Not
+//! included: finding the pairs ([`crate::engine::pairs`]), bonds
+//! ([`crate::engine::bond`]), choosing kernels ([`crate::engine::kernels`]).
+
+pub mod penalty;
+pub mod rolling;
+
+pub use penalty::{PenaltyPair, PlatePenalty};
+
+use crate::engine::csr::Csr;
+use crate::engine::model::Material;
+use crate::engine::state::Vec3;
+use rayon::prelude::*;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use std::fmt::Debug;
+
+/// The registry of contact laws: `Variant => module::Type` declares the law's module
+/// (`src/engine/contact/module.rs`) and makes `Type` the `ContactModel::Variant` a
+/// scene names. Adding a law is its file plus one line here.
+macro_rules! contact_laws {
+    ($($(#[$doc:meta])* $variant:ident => $module:ident :: $law:ident),* $(,)?) => {
+        $(pub mod $module; pub use $module::$law;)*
+
+        /// The contact law between particles, as a scene chooses it (one variant per
+        /// registered [`ContactLaw`], or none).
+        #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+        pub enum ContactModel {
+            $($(#[$doc])* $variant($law),)*
+            /// No contact forces between particles (nor with plates).
+            None,
+        }
+
+        impl ContactModel {
+            /// Calls `v` with the law's type and parameters (`None` for no law).
+            pub fn visit<V: LawVisitor>(&self, v: V) -> Option<V::Out> {
+                match self {
+                    $(ContactModel::$variant(l) => Some(v.visit(l)),)*
+                    ContactModel::None => None,
+                }
+            }
+
+            /// The name of the law (its variant), or `"None"`.
+            pub fn name(&self) -> &'static str {
+                match self {
+                    $(ContactModel::$variant(_) => stringify!($variant),)*
+                    ContactModel::None => "None",
+                }
+            }
+        }
+    };
+}
+
+contact_laws! {
+    /// Hertz–Mindlin with restitution-based damping (the default).
+    HertzMindlin => hertz_mindlin::HertzMindlin,
+    /// Linear spring–dashpot with LS-DYNA's NormK/ShearK/NDAMP/TDAMP parameters.
+    Linear => linear::LinearSpringDashpot,
+    /// Hertz–Mindlin with DMT adhesion (pull-off force 2π w R*).
+    Dmt => dmt::Dmt,
+}
+
+/// Something done with a law's concrete type: see [`ContactModel::visit`].
+pub trait LawVisitor {
+    /// What it returns.
+    type Out;
+    /// Does it for law `L` with parameters `law`.
+    fn visit<L: ContactLaw>(self, law: &L) -> Self::Out;
+}
+
+impl Default for ContactModel {
+    fn default() -> Self {
+        ContactModel::HertzMindlin(HertzMindlin::default())
+    }
+}
+
+struct Validate<'a>(&'a str, &'a mut Vec<crate::Problem>);
+impl LawVisitor for Validate<'_> {
+    type Out = ();
+    fn visit<L: ContactLaw>(self, law: &L) {
+        law.validate(&format!("{}.{}", self.0, L::NAME), self.1)
+    }
+}
+
+struct Slots;
+impl LawVisitor for Slots {
+    type Out = [f64; 3];
+    fn visit<L: ContactLaw>(self, law: &L) -> [f64; 3] {
+        let c = law.coefficients();
+        [c.friction, c.rolling_friction, c.twisting_friction]
+    }
+}
+
+impl ContactModel {
+    /// Sliding friction coefficient μ_s of the law (0 for `None`).
+    pub fn friction(&self) -> f64 {
+        self.visit(Slots).map_or(0.0, |c| c[0])
+    }
+    /// Rolling friction coefficient μ_r of the law.
+    pub fn rolling_friction(&self) -> f64 {
+        self.visit(Slots).map_or(0.0, |c| c[1])
+    }
+    /// Twisting friction coefficient μ_tw of the law.
+    pub fn twisting_friction(&self) -> f64 {
+        self.visit(Slots).map_or(0.0, |c| c[2])
+    }
+
+    /// Checks the parameters; `path` names the field in errors.
+    pub fn validate(&self, path: &str, errors: &mut Vec<crate::Problem>) {
+        self.visit(Validate(path, errors));
+    }
+}
+
+/// Dashpot factors and friction coefficients of a pair: the part every law's pair
+/// properties share, read by the common kernel (dashpots, Coulomb limit, rolling and
+/// twisting resistance).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PairCommon {
+    /// Normal dashpot c_n = cn_factor · √(S_n m*).
+    pub cn_factor: f64,
+    /// Tangential dashpot c_t = ct_factor · √(S_t m*).
+    pub ct_factor: f64,
+    /// Sliding friction μ_s.
+    pub friction: f64,
+    /// Rolling friction μ_r.
+    pub rolling_friction: f64,
+    /// Twisting friction μ_tw.
+    pub twisting_friction: f64,
+}
+
+impl PairCommon {
+    /// The same with a plate's friction and damping: μ_s from the plate, both
+    /// dashpots 2ζ (ζ the plate's damping ratio).
+    pub fn with_plate(self, plate: &PlateContact) -> Self {
+        PairCommon {
+            friction: plate.friction,
+            cn_factor: 2.0 * plate.damping_ratio,
+            ct_factor: 2.0 * plate.damping_ratio,
+            ..self
+        }
+    }
+}
+
+/// The spring part of a contact law: the per-pair arithmetic the passes inline.
+pub trait SpringLaw: Send + Sync + 'static {
+    /// Effective properties of one pair of materials (or a particle material and a
+    /// plate), computed once per run.
+    type Pair: Copy + Debug + Default + Send + Sync + 'static;
+
+    /// Dashpots and friction of a pair.
+    fn common(p: &Self::Pair) -> &PairCommon;
+
+    /// Returns `(elastic normal force F_ns (N), S_n (N/m), S_t (N/m))` for overlap
+    /// `delta` (m), effective radius `r_star` (m) and particle radii `r1`, `r2`
+    /// (`r2 = ∞` for a plate).
+    fn springs(p: &Self::Pair, delta: f64, r_star: f64, r1: f64, r2: f64) -> (f64, f64, f64);
+
+    /// The normal force on j (N, repulsion positive) from the elastic force and the
+    /// dashpot force `dashpot` = c_n v_n. Default: their difference clamped at zero (no
+    /// attraction at the end of an impact).
+    #[inline(always)]
+    fn normal_force(_p: &Self::Pair, elastic: f64, dashpot: f64, _r_star: f64) -> f64 {
+        (elastic - dashpot).max(0.0)
+    }
+
+    /// The normal load that limits friction, rolling and twisting (N), from the normal
+    /// force. Default: the normal force itself.
+    #[inline(always)]
+    fn friction_load(_p: &Self::Pair, normal_force: f64, _r_star: f64) -> f64 {
+        normal_force
+    }
+
+    /// Elastic energy stored in the normal spring at overlap `delta` (J): the integral
+    /// of the elastic normal force from 0 to δ.
+    fn strain_energy(p: &Self::Pair, delta: f64, r_star: f64, r1: f64, r2: f64) -> f64;
+}
+
+/// The three friction coefficients of a law.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrictionCoefficients {
+    /// μ_s.
+    pub friction: f64,
+    /// μ_r.
+    pub rolling_friction: f64,
+    /// μ_tw.
+    pub twisting_friction: f64,
+}
+
+/// A contact law as a scene gives it: parameters, their checks, and the pair
+/// properties they make.
+pub trait ContactLaw:
+    SpringLaw + Copy + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync
+{
+    /// The name errors use (the [`ContactModel`] variant).
+    const NAME: &'static str;
+    /// Whether the critical step also takes the Rayleigh bound of Hertzian contacts,
+    /// π R √(ρ/G) / (0.1631 ν + 0.8766).
+    const RAYLEIGH: bool = false;
+
+    /// Checks the parameters; `path` names the field in errors.
+    fn validate(&self, path: &str, errors: &mut Vec<crate::Problem>);
+
+    /// Friction coefficients.
+    fn coefficients(&self) -> FrictionCoefficients;
+
+    /// Properties of a pair of particle materials.
+    fn pair(&self, a: &Material, b: &Material) -> Self::Pair;
+
+    /// Properties of a particle of material `a` against a plate of material `b` whose
+    /// contact gives friction and damping ([`PairCommon::with_plate`]).
+    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> Self::Pair;
+}
+
+/// How particles touch a plate (thesis §5.3: friction FS = 0.3, viscous damping
+/// VDC = 20 % of critical).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlateContact {
+    /// Sliding friction coefficient between particle and plate.
+    pub friction: f64,
+    /// Viscous damping as a fraction ζ of critical, c = 2 ζ √(m S) for the normal and
+    /// tangential springs.
+    pub damping_ratio: f64,
+    /// The plate's contact stiffness.
+    pub stiffness: PlateStiffness,
+}
+
+impl Default for PlateContact {
+    fn default() -> Self {
+        PlateContact {
+            friction: 0.3,
+            damping_ratio: 0.2,
+            stiffness: PlateStiffness::Law,
+        }
+    }
+}
+
+/// The normal and tangential springs of particle–plate contacts.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum PlateStiffness {
+    /// The particle law with the plate's material (Hertz with R₂ → ∞, or the linear
+    /// law with K₂R₂ → ∞).
+    Law,
+    /// A linear penalty spring, as LS-DYNA's node-to-surface contact with a rigid
+    /// plate: F_n = k_n δ, tangential k_t, in N/m ([`PlatePenalty`]).
+    Linear {
+        /// Normal stiffness k_n (N/m).
+        normal_n_per_m: f64,
+        /// Tangential stiffness k_t (N/m).
+        tangential_n_per_m: f64,
+    },
+}
+
+/// What one contact pass did: the pairs it evaluated, those it found touching, and
+/// the touching pairs each compiled slot processed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PassCount {
+    /// Candidate pairs evaluated.
+    pub pairs: u64,
+    /// Pairs found touching (forces computed).
+    pub touching: u64,
+    /// Touching pairs that ran the friction slot.
+    pub friction: u64,
+    /// Touching pairs that ran the rolling slot.
+    pub rolling: u64,
+    /// Touching pairs that ran the twisting slot.
+    pub twisting: u64,
+}
+
+impl PassCount {
+    /// The count of a kernel compiled with these slots.
+    pub fn of<const FRICTION: bool, const ROLLING: bool, const TWISTING: bool>(
+        pairs: usize,
+        touching: u64,
+    ) -> Self {
+        PassCount {
+            pairs: pairs as u64,
+            touching,
+            friction: if FRICTION { touching } else { 0 },
+            rolling: if ROLLING { touching } else { 0 },
+            twisting: if TWISTING { touching } else { 0 },
+        }
+    }
+}
+
+/// History of one contact, carried across steps and pair-list rebuilds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ContactHistory {
+    /// Tangential spring force on j (N), kept in the current tangent plane.
+    pub tangential: Vec3,
+    /// Rolling-resistance spring moment on i (N·m).
+    pub rolling: Vec3,
+    /// Twisting-resistance spring moment on i about n (N·m).
+    pub twisting: f64,
+}
+
+/// One pair's result for the gather: force on j, torques on i and j.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PairForce {
+    /// Force on j (N); i receives the opposite.
+    pub force_j: Vec3,
+    /// Torque on i (N·m).
+    pub torque_i: Vec3,
+    /// Torque on j (N·m) (unused for plates).
+    pub torque_j: Vec3,
+}
+
+/// Which optional slots of the contact model are on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ContactSlots {
+    /// Coulomb-limited tangential spring.
+    pub friction: bool,
+    /// Rolling resistance.
+    pub rolling: bool,
+    /// Twisting resistance.
+    pub twisting: bool,
+}
+
+/// Per-particle inputs a contact pass reads.
+#[derive(Clone, Copy)]
+pub struct ParticleView<'a> {
+    /// Radius (m).
+    pub radius: &'a [f64],
+    /// Mass (kg).
+    pub mass: &'a [f64],
+    /// Rotational inertia (kg·m²).
+    pub inertia: &'a [f64],
+    /// Material index.
+    pub material: &'a [u16],
+    /// Position (m).
+    pub position: &'a [Vec3],
+    /// Velocity (m/s).
+    pub velocity: &'a [Vec3],
+    /// Angular velocity (rad/s).
+    pub angular_velocity: &'a [Vec3],
+}
+
+/// Sphere–sphere contacts: the candidate pairs, their history and results.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct ContactStore {
+    /// Candidate pairs (i < j), sorted.
+    pub pairs: Vec<[u32; 2]>,
+    /// History per pair.
+    pub history: Vec<ContactHistory>,
+    /// Result per pair, written by the pass.
+    pub out: Vec<PairForce>,
+    /// Gather lists (derived from the pairs: not saved).
+    #[serde(skip)]
+    pub csr: Csr,
+}
+
+impl ContactStore {
+    /// Rebuilds the gather lists from the pairs.
+    pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
+        self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], Some(p[1]))));
+    }
+
+    /// Replaces the candidate pairs (sorted, unique), keeping the history of pairs
+    /// present before and after.
+    pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
+        let history = carry_history(&self.pairs, &self.history, &new_pairs);
+        self.out = vec![PairForce::default(); new_pairs.len()];
+        self.csr = Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], Some(p[1]))));
+        self.pairs = new_pairs;
+        self.history = history;
+    }
+}
+
+/// Sphere–plate contacts: candidate (particle, plate) pairs, history and results.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct PlateContactStore {
+    /// Candidate pairs `[particle, plate]`, sorted.
+    pub pairs: Vec<[u32; 2]>,
+    /// History per pair.
+    pub history: Vec<ContactHistory>,
+    /// Result per pair: `force_j` is the force on the plate, `torque_i` the torque on
+    /// the particle.
+    pub out: Vec<PairForce>,
+    /// Gather lists (particle side only; derived from the pairs: not saved).
+    #[serde(skip)]
+    pub csr: Csr,
+}
+
+impl PlateContactStore {
+    /// Rebuilds the gather lists from the pairs.
+    pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
+        self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], None)));
+    }
+
+    /// Replaces the candidate pairs, keeping history as [`ContactStore::sync`].
+    pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
+        let history = carry_history(&self.pairs, &self.history, &new_pairs);
+        self.out = vec![PairForce::default(); new_pairs.len()];
+        self.csr = Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], None)));
+        self.pairs = new_pairs;
+        self.history = history;
+    }
+}
+
+/// Merges two sorted pair lists: history of surviving pairs is kept, new pairs start
+/// from zero.
+fn carry_history(
+    old: &[[u32; 2]],
+    old_hist: &[ContactHistory],
+    new: &[[u32; 2]],
+) -> Vec<ContactHistory> {
+    let mut out = vec![ContactHistory::default(); new.len()];
+    let mut k = 0;
+    for (slot, p) in out.iter_mut().zip(new) {
+        while k < old.len() && old[k] < *p {
+            k += 1;
+        }
+        if k < old.len() && old[k] == *p {
+            *slot = old_hist[k];
+        }
+    }
+    out
+}
+
+/// Relative kinematics of a touching pair.
+pub struct Touch {
+    /// Unit normal from i to j.
+    pub n: Vec3,
+    /// Overlap (m).
+    pub delta: f64,
+    /// Lever arms from the centres to the contact point.
+    pub ri: f64,
+    /// Lever arm of j.
+    pub rj: f64,
+    /// Velocity of j relative to i at the contact point.
+    pub vc: Vec3,
+}
+
+/// The law applied to one touching pair; returns the force on j and the moment on i
+/// from rolling/twisting resistance (the moment on j is its negative).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn pair_law<L: SpringLaw, const FRICTION: bool, const ROLLING: bool, const TWISTING: bool>(
+    p: &L::Pair,
+    t: &Touch,
+    r_star: f64,
+    r1: f64,
+    r2: f64,
+    m_star: f64,
+    rot_inertia: f64,
+    rel_spin: Vec3,
+    mean_spin_n: f64,
+    h: &mut ContactHistory,
+    dt: f64,
+) -> (Vec3, Vec3) {
+    let (fn_el, sn, st) = L::springs(p, t.delta, r_star, r1, r2);
+    let c = L::common(p);
+    let vn = t.vc.dot(&t.n);
+    let f_n = L::normal_force(p, fn_el, c.cn_factor * (sn * m_star).sqrt() * vn, r_star);
+    let load = L::friction_load(p, f_n, r_star);
+    let mut force = t.n * f_n;
+    if FRICTION {
+        let vt = t.vc - t.n * vn;
+        let mut s = rotate_into_plane(h.tangential, &t.n, mean_spin_n * dt);
+        s -= vt * (st * dt);
+        let mut f = s - vt * (c.ct_factor * (st * m_star).sqrt());
+        let limit = c.friction * load;
+        let norm = f.norm();
+        if norm > limit {
+            f *= if norm > 0.0 { limit / norm } else { 0.0 };
+            s = f;
+        }
+        h.tangential = s;
+        force += f;
+    }
+    let mut moment_i = Vec3::zeros();
+    if ROLLING {
+        moment_i += rolling::rolling_moment(
+            c.rolling_friction,
+            sn,
+            r_star,
+            load,
+            rot_inertia,
+            rel_spin,
+            &t.n,
+            mean_spin_n * dt,
+            &mut h.rolling,
+            dt,
+        );
+    }
+    if TWISTING {
+        moment_i += t.n
+            * rolling::twisting_moment(
+                c.twisting_friction,
+                st,
+                (r_star * t.delta).sqrt(),
+                load,
+                rot_inertia,
+                rel_spin.dot(&t.n),
+                &mut h.twisting,
+                dt,
+            );
+    }
+    (force, moment_i)
+}
+
+/// Projects a stored tangential vector onto the plane normal to `n`, keeping its
+/// length, then turns it by `spin_angle` about `n` (the pair's mean spin × dt), so it
+/// follows the contact plane (model.md §2a).
+#[inline(always)]
+pub fn rotate_into_plane(v: Vec3, n: &Vec3, spin_angle: f64) -> Vec3 {
+    let len2 = v.norm_squared();
+    if len2 == 0.0 {
+        return v;
+    }
+    let mut p = v - n * v.dot(n);
+    p += n.cross(&p) * spin_angle;
+    let plen2 = p.norm_squared();
+    if plen2 > 0.0 {
+        // √(len²/plen²) by one Newton step from 1: the projection shortens the vector
+        // by O(θ²) per step, so the error is O(θ⁴), far below round-off for the
+        // rotations of one time step; large turns fall back to the exact root.
+        let q = len2 / plen2;
+        let scale = if (q - 1.0).abs() < 1e-4 {
+            0.5 * (1.0 + q)
+        } else {
+            q.sqrt()
+        };
+        p *= scale;
+    }
+    p
+}
+
+/// The sphere–sphere pass: computes every candidate pair's result into `out`.
+/// Returns the number of pairs processed.
+pub fn sphere_pass<
+    L: SpringLaw,
+    const FRICTION: bool,
+    const ROLLING: bool,
+    const TWISTING: bool,
+>(
+    pv: &ParticleView,
+    pairs: &[[u32; 2]],
+    history: &mut [ContactHistory],
+    out: &mut [PairForce],
+    props: &[L::Pair],
+    n_materials: usize,
+    dt: f64,
+) -> PassCount {
+    let touching: u64 = out
+        .par_iter_mut()
+        .zip(history.par_iter_mut())
+        .zip(pairs.par_iter())
+        .with_min_len(512)
+        .map(|((o, h), pair)| {
+            let (i, j) = (pair[0] as usize, pair[1] as usize);
+            let d = pv.position[j] - pv.position[i];
+            let (ri0, rj0) = (pv.radius[i], pv.radius[j]);
+            let sum = ri0 + rj0;
+            let dist2 = d.norm_squared();
+            if dist2 >= sum * sum {
+                *h = ContactHistory::default();
+                *o = PairForce::default();
+                return 0;
+            }
+            let dist = dist2.sqrt();
+            let n = d / dist;
+            let delta = sum - dist;
+            let ri = ri0 - 0.5 * delta;
+            let rj = rj0 - 0.5 * delta;
+            let (wi, wj) = (pv.angular_velocity[i], pv.angular_velocity[j]);
+            let vc = pv.velocity[j] - pv.velocity[i] - (wi * ri + wj * rj).cross(&n);
+            let t = Touch {
+                n,
+                delta,
+                ri,
+                rj,
+                vc,
+            };
+            let (mi, mj) = (pv.mass[i], pv.mass[j]);
+            let m_star = mi * mj / (mi + mj);
+            let r_star = ri0 * rj0 / sum;
+            let p = &props[pv.material[i] as usize * n_materials + pv.material[j] as usize];
+            let rot_inertia = if ROLLING || TWISTING {
+                let a = pv.inertia[i] + mi * ri * ri;
+                let b = pv.inertia[j] + mj * rj * rj;
+                a * b / (a + b)
+            } else {
+                0.0
+            };
+            let (f, m_i) = pair_law::<L, FRICTION, ROLLING, TWISTING>(
+                p,
+                &t,
+                r_star,
+                ri0,
+                rj0,
+                m_star,
+                rot_inertia,
+                wi - wj,
+                0.5 * (wi + wj).dot(&n),
+                h,
+                dt,
+            );
+            let nxf = n.cross(&f);
+            *o = PairForce {
+                force_j: f,
+                torque_i: -nxf * t.ri + m_i,
+                torque_j: -nxf * t.rj - m_i,
+            };
+            1
+        })
+        .sum();
+    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), touching)
+}
+
+/// An axis-aligned rigid plate as the contact pass sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct PlateView {
+    /// Centre (m).
+    pub center: Vec3,
+    /// Half extents (m).
+    pub half_extents: Vec3,
+    /// Velocity (m/s).
+    pub velocity: Vec3,
+    /// Material index.
+    pub material: u16,
+}
+
+/// Gap geometry between a sphere centre and a box: the closest point of the box, the
+/// unit normal from the centre towards the box, and the distance from the centre to
+/// the box surface (negative inside).
+#[inline(always)]
+pub fn sphere_box(x: &Vec3, plate: &PlateView) -> (Vec3, f64) {
+    let rel = x - plate.center;
+    let h = plate.half_extents;
+    let q = Vec3::new(
+        rel.x.clamp(-h.x, h.x),
+        rel.y.clamp(-h.y, h.y),
+        rel.z.clamp(-h.z, h.z),
+    );
+    let d = q - rel;
+    let dist2 = d.norm_squared();
+    if dist2 > 0.0 {
+        let dist = dist2.sqrt();
+        return (d / dist, dist);
+    }
+    // Centre inside the box: leave through the nearest face.
+    let depth = h - rel.abs();
+    let axis = if depth.x <= depth.y && depth.x <= depth.z {
+        0
+    } else if depth.y <= depth.z {
+        1
+    } else {
+        2
+    };
+    let mut n = Vec3::zeros();
+    n[axis] = -rel[axis].signum();
+    (n, -depth[axis])
+}
+
+/// The sphere–plate pass. Plates whose `use_b` entry is true use law `B` with
+/// `props_b`, the others law `A` with `props_a` (both indexed
+/// `material × n_plates + plate`); with `MIXED` false every plate uses `A` and the
+/// per-pair choice is not compiled in.
+#[allow(clippy::too_many_arguments)]
+pub fn plate_pass<
+    A: SpringLaw,
+    B: SpringLaw,
+    const MIXED: bool,
+    const FRICTION: bool,
+    const ROLLING: bool,
+    const TWISTING: bool,
+>(
+    pv: &ParticleView,
+    plates: &[PlateView],
+    pairs: &[[u32; 2]],
+    history: &mut [ContactHistory],
+    out: &mut [PairForce],
+    props_a: &[A::Pair],
+    props_b: &[B::Pair],
+    use_b: &[bool],
+    dt: f64,
+) -> PassCount {
+    let n_plates = plates.len();
+    let touching: u64 = out
+        .par_iter_mut()
+        .zip(history.par_iter_mut())
+        .zip(pairs.par_iter())
+        .with_min_len(256)
+        .map(|((o, h), pair)| {
+            let (i, k) = (pair[0] as usize, pair[1] as usize);
+            let plate = &plates[k];
+            let r = pv.radius[i];
+            let (n, dist) = sphere_box(&pv.position[i], plate);
+            if dist >= r {
+                *h = ContactHistory::default();
+                *o = PairForce::default();
+                return 0;
+            }
+            let delta = r - dist;
+            let ri = dist.max(0.0);
+            let wi = pv.angular_velocity[i];
+            let vc = plate.velocity - pv.velocity[i] - (wi * ri).cross(&n);
+            let t = Touch {
+                n,
+                delta,
+                ri,
+                rj: 0.0,
+                vc,
+            };
+            let m = pv.mass[i];
+            let slot = pv.material[i] as usize * n_plates + k;
+            let rot_inertia = pv.inertia[i] + m * ri * ri;
+            let (f, m_i) = if MIXED && use_b[k] {
+                pair_law::<B, FRICTION, ROLLING, TWISTING>(
+                    &props_b[slot],
+                    &t,
+                    r,
+                    r,
+                    f64::INFINITY,
+                    m,
+                    rot_inertia,
+                    wi,
+                    0.0,
+                    h,
+                    dt,
+                )
+            } else {
+                pair_law::<A, FRICTION, ROLLING, TWISTING>(
+                    &props_a[slot],
+                    &t,
+                    r,
+                    r,
+                    f64::INFINITY,
+                    m,
+                    rot_inertia,
+                    wi,
+                    0.0,
+                    h,
+                    dt,
+                )
+            };
+            *o = PairForce {
+                force_j: f,
+                torque_i: -n.cross(&f) * ri + m_i,
+                torque_j: Vec3::zeros(),
+            };
+            1
+        })
+        .sum();
+    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), touching)
+}

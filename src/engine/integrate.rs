@@ -1,0 +1,194 @@
+//! Gathering per-pair results per particle, damping and central-difference
+//! integration (model.md §4).
+//!
+//! Leapfrog (central differences): v(t + dt/2) = v(t − dt/2) + dt F(t)/m,
+//! x(t + dt) = x(t) + dt v(t + dt/2); the same for ω with the sphere's isotropic
+//! inertia 2/5 m R² (no gyroscopic term for a sphere).
+//!
+//! Local (non-viscous) damping, Potyondy & Cundall 2004: each component of force and
+//! moment is reduced by α |F_i| sign(v_i). Viscous damping: F −= c m v with c in 1/s.
+
+use crate::engine::contact::PairForce;
+use crate::engine::csr::Csr;
+use crate::engine::state::Vec3;
+use nalgebra::{Quaternion, UnitQuaternion};
+use rayon::prelude::*;
+
+/// Sums, for every particle, the results of its pairs (bonds, contacts, plates) and
+/// gravity into `force` and `torque`. The order of the sum is fixed by the CSR lists.
+#[allow(clippy::too_many_arguments)]
+pub fn gather<const GRAVITY: bool>(
+    force: &mut [Vec3],
+    torque: &mut [Vec3],
+    mass: &[f64],
+    gravity: Vec3,
+    lists: &[(&Csr, &[PairForce])],
+    plate_list: Option<(&Csr, &[PairForce])>,
+) -> (u64, u64) {
+    force
+        .par_iter_mut()
+        .zip(torque.par_iter_mut())
+        .enumerate()
+        .with_min_len(1024)
+        .for_each(|(k, (f, t))| {
+            let mut fs = Vec3::zeros();
+            let mut ts = Vec3::zeros();
+            for (csr, out) in lists {
+                for &e in csr.of(k) {
+                    let o = &out[(e >> 1) as usize];
+                    if e & 1 == 0 {
+                        fs -= o.force_j;
+                        ts += o.torque_i;
+                    } else {
+                        fs += o.force_j;
+                        ts += o.torque_j;
+                    }
+                }
+            }
+            if let Some((csr, out)) = plate_list {
+                for &e in csr.of(k) {
+                    let o = &out[(e >> 1) as usize];
+                    fs -= o.force_j;
+                    ts += o.torque_i;
+                }
+            }
+            if GRAVITY {
+                fs += gravity * mass[k];
+            }
+            *f = fs;
+            *t = ts;
+        });
+    let n = force.len() as u64;
+    (n, if GRAVITY { n } else { 0 })
+}
+
+/// Local damping: F_i − α |F_i| sign(v_i) per component.
+#[inline(always)]
+fn local_damping(f: Vec3, v: &Vec3, alpha: f64) -> Vec3 {
+    Vec3::new(
+        f.x - alpha * f.x.abs() * sign(v.x),
+        f.y - alpha * f.y.abs() * sign(v.y),
+        f.z - alpha * f.z.abs() * sign(v.z),
+    )
+}
+
+#[inline(always)]
+fn sign(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Damping parameters.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Damping {
+    /// Local damping coefficient α.
+    pub local: f64,
+    /// Viscous damping c (1/s): F −= c m v, M −= c I ω.
+    pub viscous_per_s: f64,
+}
+
+/// What one integration did: particles integrated, and those whose rotation was
+/// integrated, locally damped, viscously damped (as the compiled kernel ran them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct IntegrateCount {
+    /// Particles integrated.
+    pub integrated: u64,
+    /// Particles whose rotation was integrated.
+    pub rotation: u64,
+    /// Particles locally damped.
+    pub local_damping: u64,
+    /// Particles viscously damped.
+    pub viscous_damping: u64,
+}
+
+/// Mutable per-particle arrays the integrator updates.
+pub struct Motion<'a> {
+    /// Positions (m).
+    pub position: &'a mut [Vec3],
+    /// Velocities (m/s).
+    pub velocity: &'a mut [Vec3],
+    /// Angular velocities (rad/s).
+    pub angular_velocity: &'a mut [Vec3],
+    /// Orientations.
+    pub orientation: &'a mut [UnitQuaternion<f64>],
+}
+
+/// One leapfrog step. Returns the largest squared displacement from `reference`
+/// (the positions at the last pair-list rebuild), or +∞ if any updated value is not
+/// finite, and what it did. `ROTATION` off leaves ω and orientation untouched.
+#[allow(clippy::too_many_arguments)]
+pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
+    m: Motion,
+    force: &[Vec3],
+    torque: &[Vec3],
+    inv_mass: &[f64],
+    inv_inertia: &[f64],
+    reference: &[Vec3],
+    damping: Damping,
+    dt: f64,
+) -> (f64, IntegrateCount) {
+    let n = m.position.len() as u64;
+    let max_d2 = m
+        .position
+        .par_iter_mut()
+        .zip(m.velocity.par_iter_mut())
+        .zip(m.angular_velocity.par_iter_mut())
+        .zip(m.orientation.par_iter_mut())
+        .enumerate()
+        .with_min_len(1024)
+        .map(|(k, (((x, v), w), q))| {
+            let im = inv_mass[k];
+            if im == 0.0 {
+                // A fixed particle keeps its prescribed velocities.
+                *x += *v * dt;
+                if ROTATION {
+                    let half = *w * (0.5 * dt);
+                    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+                    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+                }
+                return (*x - reference[k]).norm_squared();
+            }
+            let mut f = force[k];
+            if VISCOUS {
+                f -= *v * (damping.viscous_per_s / im);
+            }
+            if LOCAL {
+                f = local_damping(f, v, damping.local);
+            }
+            *v += f * (im * dt);
+            *x += *v * dt;
+            let mut finite = x.iter().chain(v.iter()).all(|c| c.is_finite());
+            if ROTATION {
+                let ii = inv_inertia[k];
+                let mut t = torque[k];
+                if VISCOUS {
+                    t -= *w * (damping.viscous_per_s / ii);
+                }
+                if LOCAL {
+                    t = local_damping(t, w, damping.local);
+                }
+                *w += t * (ii * dt);
+                let half = *w * (0.5 * dt);
+                let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+                *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+                finite &= w.iter().all(|c| c.is_finite());
+            }
+            if !finite {
+                return f64::INFINITY;
+            }
+            (*x - reference[k]).norm_squared()
+        })
+        .reduce(|| 0.0, f64::max);
+    let count = IntegrateCount {
+        integrated: n,
+        rotation: if ROTATION { n } else { 0 },
+        local_damping: if LOCAL { n } else { 0 },
+        viscous_damping: if VISCOUS { n } else { 0 },
+    };
+    (max_d2, count)
+}

@@ -1,0 +1,355 @@
+//! Building a [`World`]: [`WorldBuilder`] checks every input and lists every problem
+//! (with its path and value) before anything is built; [`TimeStep`] is the time-step
+//! rule; [`ParticleSpec`] one particle to create. Not here: the world itself
+//! ([`super`]), the step ([`super::step`]).
+
+use super::{World, WorldData};
+use crate::engine::bond::{BondGraph, ParallelBond, form};
+use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, PlateView};
+use crate::engine::effects::{Effects, PassCounters};
+use crate::engine::model::{Material, Model};
+use crate::engine::pairs::{PairSource, RapierPairSource};
+use crate::engine::plates::Plate;
+use crate::engine::state::{State, Vec3};
+use crate::engine::timestep::CriticalStep;
+use crate::error::{DembondError, Problem, Result};
+use serde::{Deserialize, Serialize};
+
+/// How the time step is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum TimeStep {
+    /// A fraction of the critical step (the default: 0.5).
+    Auto {
+        /// Safety factor in (0, 1].
+        safety: f64,
+    },
+    /// A given step (s); refused if above the critical step.
+    Fixed(f64),
+    /// A given step (s), not checked against the critical one (for stability studies;
+    /// a blow-up is still caught as a non-finite state).
+    Unchecked(f64),
+}
+
+impl Default for TimeStep {
+    fn default() -> Self {
+        TimeStep::Auto {
+            safety: DEFAULT_SAFETY,
+        }
+    }
+}
+
+/// Default fraction of the critical step.
+pub const DEFAULT_SAFETY: f64 = 0.5;
+
+/// One particle to create.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleSpec {
+    /// Centre (m).
+    pub position: Vec3,
+    /// Radius (m).
+    pub radius: f64,
+    /// Material index.
+    pub material: u16,
+    /// Initial velocity (m/s).
+    pub velocity: Vec3,
+    /// Initial angular velocity (rad/s).
+    pub angular_velocity: Vec3,
+    /// Kinematic: keeps its given velocity and angular velocity whatever the forces
+    /// (a fixed particle when both are zero).
+    pub fixed: bool,
+}
+
+impl ParticleSpec {
+    /// A particle at rest.
+    pub fn new(position: Vec3, radius: f64, material: u16) -> Self {
+        ParticleSpec {
+            position,
+            radius,
+            material,
+            velocity: Vec3::zeros(),
+            angular_velocity: Vec3::zeros(),
+            fixed: false,
+        }
+    }
+}
+
+/// Builds a [`World`], checking every input first.
+#[derive(Clone, Debug)]
+pub struct WorldBuilder {
+    /// Materials (particles and plates).
+    pub materials: Vec<Material>,
+    /// Particles.
+    pub particles: Vec<ParticleSpec>,
+    /// Plates.
+    pub plates: Vec<Plate>,
+    /// Contact law between particles (and, with the plate's material, with plates).
+    pub law: ContactModel,
+    /// Bond parameters (bonds form only if `effects.bonds`).
+    pub bond: Option<ParallelBond>,
+    /// Effects.
+    pub effects: Effects,
+    /// Time step rule.
+    pub time_step: TimeStep,
+    /// Verlet skin (m); `None`: 0.1 × the median radius (at least the bond MAXGAP).
+    pub skin_m: Option<f64>,
+    /// Largest initial overlap accepted, as a fraction of the smaller radius.
+    pub max_initial_overlap: f64,
+    /// Overlap at which Hertz contacts are linearised for the critical step, as a
+    /// fraction of the smaller radius.
+    pub reference_overlap: f64,
+}
+
+impl Default for WorldBuilder {
+    fn default() -> Self {
+        WorldBuilder {
+            materials: Vec::new(),
+            particles: Vec::new(),
+            plates: Vec::new(),
+            law: ContactModel::default(),
+            bond: None,
+            effects: Effects::default(),
+            time_step: TimeStep::default(),
+            skin_m: None,
+            max_initial_overlap: 0.02,
+            reference_overlap: 0.05,
+        }
+    }
+}
+
+impl WorldBuilder {
+    /// An empty builder.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds a material, returning its index.
+    pub fn material(&mut self, m: Material) -> u16 {
+        self.materials.push(m);
+        (self.materials.len() - 1) as u16
+    }
+
+    /// Adds a particle, returning its index.
+    pub fn particle(&mut self, p: ParticleSpec) -> usize {
+        self.particles.push(p);
+        self.particles.len() - 1
+    }
+
+    /// Adds a plate, returning its index.
+    pub fn plate(&mut self, p: Plate) -> usize {
+        self.plates.push(p);
+        self.plates.len() - 1
+    }
+
+    fn validate(&self) -> Vec<Problem> {
+        let mut e = Vec::new();
+        for (k, m) in self.materials.iter().enumerate() {
+            m.validate(&format!("materials[{k}]"), &mut e);
+        }
+        let nm = self.materials.len();
+        for (k, p) in self.particles.iter().enumerate() {
+            let path = format!("particles[{k}]");
+            crate::check_positive(&mut e, &format!("{path}.radius"), p.radius);
+            for (name, v) in [
+                ("position", &p.position),
+                ("velocity", &p.velocity),
+                ("angular_velocity", &p.angular_velocity),
+            ] {
+                for c in 0..3 {
+                    if !v[c].is_finite() {
+                        e.push(Problem::new(
+                            format!("{path}.{name}[{c}]"),
+                            v[c],
+                            "must be finite",
+                        ));
+                    }
+                }
+            }
+            if p.material as usize >= nm {
+                e.push(Problem::new(
+                    format!("{path}.material"),
+                    p.material,
+                    &format!("no such material ({nm} defined)"),
+                ));
+            }
+        }
+        for (k, p) in self.plates.iter().enumerate() {
+            let path = format!("plates[{k}]");
+            for c in 0..3 {
+                if !(p.half_extents[c].is_finite() && p.half_extents[c] > 0.0) {
+                    e.push(Problem::new(
+                        format!("{path}.half_extents[{c}]"),
+                        p.half_extents[c],
+                        "must be a finite number > 0",
+                    ));
+                }
+                if !p.center[c].is_finite() {
+                    e.push(Problem::new(
+                        format!("{path}.center[{c}]"),
+                        p.center[c],
+                        "must be finite",
+                    ));
+                }
+            }
+            if p.material as usize >= nm {
+                e.push(Problem::new(
+                    format!("{path}.material"),
+                    p.material,
+                    "no such material",
+                ));
+            }
+            crate::check_non_negative(
+                &mut e,
+                &format!("{path}.contact.friction"),
+                p.contact.friction,
+            );
+            crate::check_range(
+                &mut e,
+                &format!("{path}.contact.damping_ratio"),
+                p.contact.damping_ratio,
+                0.0,
+                1.0,
+            );
+        }
+        self.law.validate("contact", &mut e);
+        if let Some(b) = &self.bond {
+            b.validate("bond", &mut e);
+        }
+        self.effects.validate("effects", &mut e);
+        match self.time_step {
+            TimeStep::Auto { safety } => {
+                if !(safety.is_finite() && safety > 0.0 && safety <= 1.0) {
+                    e.push(Problem::new(
+                        "time_step.Auto.safety",
+                        safety,
+                        "must be in (0, 1]",
+                    ));
+                }
+            }
+            TimeStep::Fixed(dt) => crate::check_positive(&mut e, "time_step.Fixed", dt),
+            TimeStep::Unchecked(dt) => crate::check_positive(&mut e, "time_step.Unchecked", dt),
+        }
+        if let Some(s) = self.skin_m {
+            crate::check_positive(&mut e, "skin_m", s);
+        }
+        e
+    }
+
+    /// Checks everything, creates rapier bodies, finds the first pairs, forms bonds and
+    /// fixes the time step. Nothing is built if any input is wrong: every problem is
+    /// listed.
+    pub fn build(self) -> Result<World> {
+        let plate_views: Vec<PlateView> = self.plates.iter().map(|p| p.view()).collect();
+        let positions: Vec<Vec3> = self.particles.iter().map(|p| p.position).collect();
+        let radii: Vec<f64> = self.particles.iter().map(|p| p.radius).collect();
+        // Validated before rapier sees anything (a NaN or negative radius never
+        // reaches it): `build_with_source` checks again, at no cost worth counting.
+        let problems = self.validate();
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+        let source = RapierPairSource::new(&positions, &radii, &plate_views);
+        self.build_with_source(Box::new(source))
+    }
+
+    /// Like [`WorldBuilder::build`] with another pair source.
+    pub fn build_with_source(self, source: Box<dyn PairSource>) -> Result<World> {
+        let problems = self.validate();
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+        let mut model = Model {
+            materials: self.materials.clone(),
+            ..Default::default()
+        };
+        let mut state = State::default();
+        for p in &self.particles {
+            model.push_particle(p.radius, p.material, p.fixed);
+            state.push_particle(p.position, p.velocity, p.angular_velocity);
+        }
+        Self::finish(self, model, state, source)
+    }
+
+    fn finish(
+        b: WorldBuilder,
+        model: Model,
+        state: State,
+        mut source: Box<dyn PairSource>,
+    ) -> Result<World> {
+        let n = model.len();
+        let mut radii: Vec<f64> = model.radius.clone();
+        radii.sort_by(f64::total_cmp);
+        let median = radii.get(n / 2).copied().unwrap_or(1e-3);
+        let max_gap = b
+            .bond
+            .map_or(0.0, |p| if b.effects.bonds { p.max_gap_m } else { 0.0 });
+        let skin = b.skin_m.unwrap_or(0.1 * median).max(max_gap * 1.0001);
+        let plate_views: Vec<PlateView> = b.plates.iter().map(|p| p.view()).collect();
+        let cands = source.candidates(&state.position, &model.radius, &plate_views, skin);
+
+        // Initial overlaps.
+        let mut problems = Vec::new();
+        for &[i, j] in &cands.spheres {
+            let (i, j) = (i as usize, j as usize);
+            let d = (state.position[j] - state.position[i]).norm();
+            let overlap = model.radius[i] + model.radius[j] - d;
+            let rmin = model.radius[i].min(model.radius[j]);
+            if overlap > b.max_initial_overlap * rmin {
+                problems.push(Problem::new(
+                    format!("particles[{i}]/particles[{j}]"),
+                    format!("overlap {overlap:e} m"),
+                    &format!(
+                        "initial overlap above {} of the smaller radius",
+                        b.max_initial_overlap
+                    ),
+                ));
+                if problems.len() >= 20 {
+                    break;
+                }
+            }
+        }
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+
+        let mut bonds = BondGraph::new(source.particle_handles());
+        if b.effects.bonds
+            && let Some(params) = &b.bond
+        {
+            bonds.add(form::by_max_gap(
+                params,
+                &cands.spheres,
+                &state.position,
+                &model.radius,
+            ));
+        }
+        let data = WorldData {
+            reference: state.position.clone(),
+            plate_reference: b.plates.iter().map(|p| p.center).collect(),
+            model,
+            state,
+            bonds,
+            contacts: ContactStore::default(),
+            plate_contacts: PlateContactStore::default(),
+            plates: b.plates,
+            law: b.law,
+            effects: b.effects,
+            dt: f64::NAN,
+            skin_m: skin,
+            critical: CriticalStep {
+                critical_s: f64::NAN,
+                particle: 0,
+                limit: String::new(),
+            },
+            reference_overlap: b.reference_overlap,
+            counters: PassCounters::default(),
+            needs_rebuild: false,
+            plate_work_j: 0.0,
+            external_force: None,
+            external_torque: None,
+        };
+        let mut w = World::assemble(data, source);
+        w.apply_candidates(cands);
+        w.set_time_step(b.time_step)?;
+        Ok(w)
+    }
+}

@@ -1,0 +1,418 @@
+//! The world: model + state + bonds + contacts + plates + pair source, and the step.
+//!
+//! One step (model.md §1, design.md; [`step`]):
+//! 1. rebuild the candidate pairs if some particle or plate has moved more than half
+//!    the skin since the last rebuild (contact history is carried over);
+//! 2. bond pass, sphere–sphere contact pass, sphere–plate pass (those the scene
+//!    enables), each writing one result per pair;
+//! 3. gather per particle (fixed order), damping, leapfrog integration; plates move;
+//! 4. bonds that failed in this step are removed and logged.
+//!
+//! A world is [`WorldData`] (everything a checkpoint saves: constants, state, pair
+//! lists and histories, bonds, plates, the run's law and effects) plus what is derived
+//! from it in one place, [`World::assemble`]: the kernels with the law's pair
+//! properties, the gather lists and the rapier pair source. Its fields are private:
+//! the law and effects a world was built with cannot change under its kernels;
+//! [`World::rebuild`] makes a new world when a run must simulate something else.
+//!
+//! Build a world with [`WorldBuilder`] ([`builder`]); energies are in [`energy`].
+
+pub mod builder;
+pub mod energy;
+pub mod step;
+
+pub use builder::{DEFAULT_SAFETY, ParticleSpec, TimeStep, WorldBuilder};
+pub use energy::Energies;
+
+use crate::engine::bond::{BondGraph, ParallelBond, form};
+use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, PlateView};
+use crate::engine::effects::{Effects, PassCounters};
+use crate::engine::kernels::Kernels;
+use crate::engine::model::Model;
+use crate::engine::pairs::{Candidates, PairSource};
+use crate::engine::plates::Plate;
+use crate::engine::state::{State, Vec3};
+use crate::engine::timestep::{CriticalStep, StepInputs, critical_time_step};
+use crate::error::{DembondError, Result};
+use rapier3d::prelude::RigidBodyHandle;
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// Wall time spent in each stage.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageTimers {
+    /// Pair-list rebuilds (rapier pipeline + history merge).
+    pub pairs: Duration,
+    /// Bond pass.
+    pub bonds: Duration,
+    /// Contact passes (spheres and plates).
+    pub contacts: Duration,
+    /// Gather and integration.
+    pub integrate: Duration,
+    /// Bond removal.
+    pub failures: Duration,
+}
+
+/// Everything a world holds that is not derived: what a checkpoint saves, field for
+/// field (the order is the checkpoint's wire order: changing it is a format change,
+/// [`crate::engine::checkpoint::FORMAT_VERSION`]). Gather lists, kernels, pair
+/// properties and the pair source are rebuilt from it by [`World::assemble`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub(crate) struct WorldData {
+    pub(crate) model: Model,
+    pub(crate) state: State,
+    pub(crate) bonds: BondGraph,
+    pub(crate) contacts: ContactStore,
+    pub(crate) plate_contacts: PlateContactStore,
+    pub(crate) plates: Vec<Plate>,
+    pub(crate) law: ContactModel,
+    pub(crate) effects: Effects,
+    pub(crate) dt: f64,
+    pub(crate) skin_m: f64,
+    pub(crate) critical: CriticalStep,
+    pub(crate) counters: PassCounters,
+    pub(crate) reference: Vec<Vec3>,
+    pub(crate) plate_reference: Vec<Vec3>,
+    pub(crate) needs_rebuild: bool,
+    pub(crate) plate_work_j: f64,
+    pub(crate) reference_overlap: f64,
+    pub(crate) external_force: Option<Vec<Vec3>>,
+    pub(crate) external_torque: Option<Vec<Vec3>>,
+}
+
+/// A DEM world.
+pub struct World {
+    data: WorldData,
+    kernels: Kernels,
+    source: Box<dyn PairSource>,
+    timers: StageTimers,
+}
+
+impl World {
+    /// The one place a world is put together from its data: the kernels (with the
+    /// law's pair properties) chosen from the law, effects, materials and plates, the
+    /// bond graph's gather lists and handle lookups from the pair source's handles,
+    /// the contact stores' gather lists from their pairs.
+    pub(crate) fn assemble(mut data: WorldData, source: Box<dyn PairSource>) -> World {
+        let n = data.model.len();
+        data.bonds.attach(source.particle_handles());
+        data.contacts.rebuild_lists(n);
+        data.plate_contacts.rebuild_lists(n);
+        let kernels = Kernels::choose(
+            &data.law,
+            &data.effects,
+            &data.model.materials,
+            &data.plates,
+        );
+        World {
+            data,
+            kernels,
+            source,
+            timers: StageTimers::default(),
+        }
+    }
+
+    pub(crate) fn data(&self) -> &WorldData {
+        &self.data
+    }
+
+    /// Makes the world simulate another contact law and effects from its current state
+    /// (positions, velocities, bonds with their loads, contact histories, plates): the
+    /// explicit way to change what a run simulates; the kernels are chosen again and the
+    /// pair lists rebuilt. The time step is kept; call
+    /// [`World::set_time_step`] after if the change stiffens the model.
+    pub fn rebuild(&mut self, law: ContactModel, effects: Effects) -> Result<()> {
+        let mut problems = Vec::new();
+        law.validate("contact", &mut problems);
+        effects.validate("effects", &mut problems);
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+        self.data.law = law;
+        self.data.effects = effects;
+        self.choose_kernels();
+        self.rebuild_pairs();
+        Ok(())
+    }
+
+    fn choose_kernels(&mut self) {
+        self.kernels = Kernels::choose(
+            &self.data.law,
+            &self.data.effects,
+            &self.data.model.materials,
+            &self.data.plates,
+        );
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.data.model.len()
+    }
+
+    /// Whether the world has no particle.
+    pub fn is_empty(&self) -> bool {
+        self.data.model.is_empty()
+    }
+
+    /// Rapier handle of each particle's body.
+    pub fn handles(&self) -> &[RigidBodyHandle] {
+        &self.data.bonds.handles
+    }
+
+    /// Constants per particle and the materials.
+    pub fn model(&self) -> &Model {
+        &self.data.model
+    }
+
+    /// The evolving state.
+    pub fn state(&self) -> &State {
+        &self.data.state
+    }
+
+    /// The evolving state, to set positions or velocities between steps (a
+    /// non-finite value is refused by the next step, naming it).
+    pub fn state_mut(&mut self) -> &mut State {
+        &mut self.data.state
+    }
+
+    /// The bond graph.
+    pub fn bonds(&self) -> &crate::engine::bond::BondGraph {
+        &self.data.bonds
+    }
+
+    /// Gives bond `bond` tensile strength σ̄c and shear strength τ̄c (Pa); the
+    /// stiffnesses, and so the time step, are unchanged.
+    pub fn set_bond_strengths(&mut self, bond: usize, tensile_pa: f64, shear_pa: f64) {
+        let p = &mut self.data.bonds.props[bond];
+        *p = p.with_strengths(tensile_pa, shear_pa);
+    }
+
+    /// Sphere–sphere candidate pairs, their histories and last results.
+    pub fn contacts(&self) -> &ContactStore {
+        &self.data.contacts
+    }
+
+    /// Sphere–plate candidate pairs, their histories and last results.
+    pub fn plate_contacts(&self) -> &PlateContactStore {
+        &self.data.plate_contacts
+    }
+
+    /// The plates.
+    pub fn plates(&self) -> &[Plate] {
+        &self.data.plates
+    }
+
+    /// The contact law the kernels were chosen for.
+    pub fn law(&self) -> &ContactModel {
+        &self.data.law
+    }
+
+    /// The effects the kernels were chosen for.
+    pub fn effects(&self) -> &Effects {
+        &self.data.effects
+    }
+
+    /// Time step (s).
+    pub fn dt(&self) -> f64 {
+        self.data.dt
+    }
+
+    /// Verlet skin (m).
+    pub fn skin_m(&self) -> f64 {
+        self.data.skin_m
+    }
+
+    /// The lowest critical step seen: at build, then at every pair-list rebuild.
+    pub fn critical(&self) -> &CriticalStep {
+        &self.data.critical
+    }
+
+    /// Items processed per pass since the world was built.
+    pub fn counters(&self) -> &PassCounters {
+        &self.data.counters
+    }
+
+    /// Wall time per stage since the world was built or loaded.
+    pub fn timers(&self) -> &StageTimers {
+        &self.timers
+    }
+
+    /// Sets the stage timers back to zero.
+    pub fn reset_timers(&mut self) {
+        self.timers = StageTimers::default();
+    }
+
+    /// Work done by the plates on the particles since the start (J).
+    pub fn plate_work_j(&self) -> f64 {
+        self.data.plate_work_j
+    }
+
+    /// External forces (N) and torques (N·m) per particle added after the gather
+    /// (e.g. contacts with a host application's bodies, [`crate::embed`]); `None`
+    /// (the default) costs nothing.
+    pub fn set_external_loads(&mut self, force: Option<Vec<Vec3>>, torque: Option<Vec<Vec3>>) {
+        self.data.external_force = force;
+        self.data.external_torque = torque;
+    }
+
+    /// The external forces and torques, taken out of the world (left `None`).
+    pub fn take_external_loads(&mut self) -> (Option<Vec<Vec3>>, Option<Vec<Vec3>>) {
+        (
+            self.data.external_force.take(),
+            self.data.external_torque.take(),
+        )
+    }
+
+    /// Sets the time step without checking it (the host coupling's substeps, which are
+    /// never above the checked step).
+    pub(crate) fn set_dt_unchecked(&mut self, dt: f64) {
+        self.data.dt = dt;
+    }
+
+    /// Replaces the pair source by one listing the same particles under other handles
+    /// (an embedding's host bodies): the bond graph is keyed by its handles from now on.
+    pub(crate) fn rekey(&mut self, source: Box<dyn PairSource>) {
+        self.data.bonds.attach(source.particle_handles());
+        self.source = source;
+    }
+
+    /// The chosen kernels.
+    pub(crate) fn kernels(&self) -> &Kernels {
+        &self.kernels
+    }
+
+    fn apply_candidates(&mut self, c: Candidates) {
+        let n = self.data.model.len();
+        self.data.contacts.sync(n, c.spheres);
+        self.data.plate_contacts.sync(
+            n,
+            if self.data.effects.plates {
+                c.plates
+            } else {
+                Vec::new()
+            },
+        );
+        self.data
+            .reference
+            .copy_from_slice(&self.data.state.position);
+        for (r, p) in self.data.plate_reference.iter_mut().zip(&self.data.plates) {
+            *r = p.center;
+        }
+        self.data.counters.pair_rebuilds += 1;
+    }
+
+    /// The critical time step of the world as it is now (bonds, candidate contacts).
+    pub fn critical_time_step(&self) -> CriticalStep {
+        critical_time_step(&StepInputs {
+            model: &self.data.model,
+            position: &self.data.state.position,
+            bonds: &self.data.bonds,
+            contacts: self.kernels.contacts.as_deref(),
+            sphere_pairs: &self.data.contacts.pairs,
+            plate_pairs: &self.data.plate_contacts.pairs,
+            reference_overlap: self.data.reference_overlap,
+        })
+    }
+
+    /// Sets the time step by a rule, from the critical step of the world as it is now;
+    /// a fixed step above the critical one is refused (and nothing changes).
+    pub fn set_time_step(&mut self, rule: TimeStep) -> Result<()> {
+        let critical = self.critical_time_step();
+        let dt = match rule {
+            TimeStep::Auto { safety } => {
+                if critical.critical_s.is_finite() {
+                    safety * critical.critical_s
+                } else {
+                    return Err(DembondError::Other(
+                        "no spring in the model: give a fixed time step".into(),
+                    ));
+                }
+            }
+            TimeStep::Fixed(dt) => {
+                if dt > critical.critical_s {
+                    return Err(DembondError::TimeStepTooLarge {
+                        requested_s: dt,
+                        critical_s: critical.critical_s,
+                        particle: critical.particle,
+                        limit: critical.limit.clone(),
+                    });
+                }
+                dt
+            }
+            TimeStep::Unchecked(dt) => dt,
+        };
+        self.data.dt = dt;
+        self.data.critical = critical;
+        Ok(())
+    }
+
+    /// Forms parallel bonds by the MAXGAP rule among the current candidate pairs (the
+    /// pair list is rebuilt first, with a skin of at least MAXGAP). Pairs already
+    /// bonded are skipped. Returns the number of new bonds. The time step is not
+    /// changed: call [`World::set_time_step`] after, since bonds stiffen the model.
+    pub fn form_bonds(&mut self, params: &ParallelBond) -> usize {
+        if self.data.skin_m < params.max_gap_m {
+            self.data.skin_m = params.max_gap_m * 1.0001;
+        }
+        self.rebuild_pairs();
+        let existing: std::collections::HashSet<[u32; 2]> =
+            self.data.bonds.pairs.iter().copied().collect();
+        let candidates: Vec<[u32; 2]> = self
+            .contacts()
+            .pairs
+            .iter()
+            .copied()
+            .filter(|p| !existing.contains(p))
+            .collect();
+        let new = form::by_max_gap(
+            params,
+            &candidates,
+            &self.data.state.position,
+            &self.data.model.radius,
+        );
+        let n = new.len();
+        self.data.bonds.add(new);
+        if !self.data.effects.bonds {
+            self.data.effects.bonds = true;
+            self.choose_kernels();
+        }
+        n
+    }
+
+    /// Bonds particles `i` and `j` (whatever their gap) at their current distance,
+    /// turning bonds on if they were off. The time step is not changed: call
+    /// [`World::set_time_step`] after, since a bond stiffens the model.
+    pub fn add_bond(&mut self, i: usize, j: usize, params: &ParallelBond) {
+        let (i, j) = (i.min(j), i.max(j));
+        let s = &self.data.state;
+        let r = &self.data.model.radius;
+        let d0 = (s.position[j] - s.position[i]).norm();
+        let props = params.props(r[i], r[j], d0);
+        self.data.bonds.add(vec![([i as u32, j as u32], props)]);
+        if !self.data.effects.bonds {
+            self.data.effects.bonds = true;
+            self.choose_kernels();
+        }
+    }
+
+    /// Rebuilds the candidate pairs now.
+    pub fn rebuild_pairs(&mut self) {
+        let t0 = Instant::now();
+        let views: Vec<PlateView> = self.data.plates.iter().map(|p| p.view()).collect();
+        let c = self.source.candidates(
+            &self.data.state.position,
+            &self.data.model.radius,
+            &views,
+            self.data.skin_m,
+        );
+        self.apply_candidates(c);
+        // Contacts that formed since the build can lower the critical step: keep the
+        // lowest seen, so a run can tell (and report) when its step went above it.
+        let critical = self.critical_time_step();
+        if critical.critical_s < self.data.critical.critical_s {
+            self.data.critical = critical;
+        }
+        self.data.needs_rebuild = false;
+        self.timers.pairs += t0.elapsed();
+    }
+}

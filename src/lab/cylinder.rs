@@ -1,0 +1,1051 @@
+//! Uniaxial compression of a concrete cylinder between two rigid plates
+//! (thesis chapters 5–6; model.md §5).
+//!
+//! The specimen (80 mm × 25 mm radius by default) is packed at the thesis's density
+//! for the particle radius, bonded by MAXGAP and squeezed between two steel plates
+//! 80 × 80 × 5 mm: the bottom plate is fixed, the top plate moves down at the loading
+//! rate. Stress is the top plate's reaction over the initial cross-section, strain
+//! the plate displacement over the initial height (eqs. 29–30); the lateral gauge of
+//! [`crate::lab::measure`] gives the radial and volumetric strains and Poisson's ratio.
+//!
+//! Stop rule: once past the peak, with bonds broken (at least 10 and 0.2 % of them, so
+//! that the dips of the first stress waves do not count), the run stops when the
+//! stress has fallen below `stop_below_peak` × peak (default 0.7) — well into
+//! softening — or at `max_strain`.
+
+use crate::engine::bond::ParallelBond;
+use crate::engine::contact::{ContactModel, HertzMindlin, PlateContact};
+use crate::engine::effects::Effects;
+use crate::engine::model::Material;
+use crate::engine::plates::{Plate, PlateMotion};
+use crate::engine::state::Vec3;
+use crate::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use crate::error::{DembondError, Result};
+use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The thesis's packing density of the 80 × 25 mm cylinder against particle radius
+/// (Table 16): radius (m), solid fraction.
+pub const THESIS_DENSITY: [(f64, f64); 4] = [
+    (0.5e-3, 0.537),
+    (0.75e-3, 0.528),
+    (1.0e-3, 0.520),
+    (1.25e-3, 0.514),
+];
+
+/// The thesis's packing density for a radius, interpolated linearly in Table 16 and
+/// held constant outside it.
+pub fn thesis_density(radius_m: f64) -> f64 {
+    let t = &THESIS_DENSITY;
+    if radius_m <= t[0].0 {
+        return t[0].1;
+    }
+    for k in 1..t.len() {
+        if radius_m <= t[k].0 {
+            let f = (radius_m - t[k - 1].0) / (t[k].0 - t[k - 1].0);
+            return t[k - 1].1 + f * (t[k].1 - t[k - 1].1);
+        }
+    }
+    t[t.len() - 1].1
+}
+
+/// Linear penalty springs for the plates, as stiff as one bond between two particles
+/// of radius `r`: k_n = k̄n A = G_b / (2r) · π (λ r)², k_t = (k̄s/k̄n) k_n
+/// ([`PlateSprings::BondEquivalent`]; the presets use Hertz with steel).
+///
+/// Why offer it: a concrete sphere (E = 17 GPa) pressed on steel by its share of a
+/// 40 MPa load sinks δ = (F / (4/3 E* √R))^{2/3} ≈ 0.05 mm, which over two plate
+/// faces is a strain of about 0.003 on a 30 mm specimen — as large as the material's
+/// own strain at peak. LS-DYNA's node-to-surface penalty contact with a rigid plate is
+/// stiff; the thesis's strain at peak (0.0028) is the bonded network's.
+pub fn plate_penalty(bond: &ParallelBond, r: f64) -> crate::engine::contact::PlateStiffness {
+    let rbar = bond.radius_rule.radius(r, r, bond.radius_multiplier);
+    let kn = bond.modulus_pa / (2.0 * r) * std::f64::consts::PI * rbar * rbar;
+    crate::engine::contact::PlateStiffness::Linear {
+        normal_n_per_m: kn,
+        tangential_n_per_m: bond.stiffness_ratio * kn,
+    }
+}
+
+/// Which springs the plates use in a compression test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PlateSprings {
+    /// Linear penalty springs as stiff as one bond ([`plate_penalty`]).
+    BondEquivalent,
+    /// `plate_contact.stiffness` as given (Hertz with steel in every preset).
+    AsGiven,
+}
+
+/// Stronger bonds in a layer at each end of the specimen: a capped specimen, as a
+/// laboratory caps a cylinder's ends so they are not its weakest planes.
+///
+/// Why: against a flat plate a particle has neighbours on one side only, so the end
+/// layers of a packing have fewer bonds per particle than its core (measured on the
+/// default specimen: 2.8 against 3.7–4.2 in the bottom and top tenths) and fail
+/// first. Scaling σ̄c and τ̄c of the bonds there by `strength_factor` tests whether
+/// the core then fails in the thesis's cones. Stiffness is left as it is.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EndCaps {
+    /// Thickness of each cap from the plate's face (m): bonds whose midpoint lies
+    /// this close to a face at the start are in a cap.
+    pub thickness_m: f64,
+    /// Factor on the tensile and shear strengths of the bonds in the caps.
+    pub strength_factor: f64,
+}
+
+/// Everything that defines a compression test. SI units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CylinderTest {
+    /// Preset name this test came from (for reports).
+    pub preset: String,
+    /// Specimen radius (m). Thesis: 25 mm.
+    pub specimen_radius_m: f64,
+    /// Specimen height (m). Thesis: 80 mm.
+    pub specimen_height_m: f64,
+    /// Particle radius (m), mono-disperse. Thesis: 0.5–1.25 mm, reference 0.75 mm.
+    pub particle_radius_m: f64,
+    /// Packing solid fraction; `None`: the thesis's value for the radius (Table 16).
+    pub packing_density: Option<f64>,
+    /// Packing seed.
+    pub seed: u64,
+    /// Top plate speed (m/s). Thesis: 0.03 mm/ms = 0.03 m/s.
+    pub loading_rate_m_s: f64,
+    /// Particle material (Table 11).
+    pub particle: Material,
+    /// Plate material (§5.3, steel).
+    pub plate: Material,
+    /// Particle–particle contact law (Table 12 friction and rolling friction).
+    pub contact: ContactModel,
+    /// Particle–plate friction and damping (FS 0.3, VDC 20 %).
+    pub plate_contact: PlateContact,
+    /// Particle–plate springs.
+    pub plate_springs: PlateSprings,
+    /// Stronger bonds at both ends (`None`: every bond as `bond` says, the thesis's).
+    pub end_caps: Option<EndCaps>,
+    /// Bond parameters (Table 13).
+    pub bond: ParallelBond,
+    /// Local damping α (Table 13: 0.2).
+    pub local_damping: f64,
+    /// Fraction of the critical time step.
+    pub time_step_safety: f64,
+    /// Density scaling: particle masses × this factor (1 = none); raises the critical
+    /// step by √factor at the price of inertia effects.
+    pub density_scale: f64,
+    /// Verlet skin as a fraction of the particle radius.
+    pub skin_over_radius: f64,
+    /// Stop once past the peak when stress < this × peak.
+    pub stop_below_peak: f64,
+    /// Stop at this axial strain in any case.
+    pub max_strain: f64,
+    /// Axial strain between records.
+    pub record_strain: f64,
+    /// VTK frames to write over the run (0 = none).
+    pub vtk_frames: usize,
+    /// Write a checkpoint every this many steps (0 = not by steps). Only observers that
+    /// keep files write checkpoints ([`Observer::checkpoint`]).
+    pub checkpoint_every_steps: u64,
+    /// Write a checkpoint every this many minutes of wall time (0 = not by time).
+    pub checkpoint_every_minutes: f64,
+}
+
+impl Default for CylinderTest {
+    fn default() -> Self {
+        Self::preset("default").expect("default preset")
+    }
+}
+
+/// Preset names.
+pub const PRESETS: [&str; 3] = ["default", "paper", "quick"];
+
+impl CylinderTest {
+    /// The thesis's test with particles of radius `r` (m) at loading rate `v` (m/s).
+    pub fn thesis(r: f64, v: f64) -> Self {
+        CylinderTest {
+            preset: "thesis".into(),
+            specimen_radius_m: 25e-3,
+            specimen_height_m: 80e-3,
+            particle_radius_m: r,
+            packing_density: None,
+            seed: 1,
+            loading_rate_m_s: v,
+            particle: Material::THESIS_CONCRETE,
+            plate: Material::STEEL,
+            contact: ContactModel::HertzMindlin(HertzMindlin {
+                restitution: 0.5,
+                friction: 0.41,
+                rolling_friction: 0.001,
+                twisting_friction: 0.0,
+            }),
+            plate_contact: PlateContact {
+                friction: 0.3,
+                damping_ratio: 0.2,
+                stiffness: crate::engine::contact::PlateStiffness::Law,
+            },
+            plate_springs: PlateSprings::AsGiven,
+            end_caps: None,
+            bond: ParallelBond::default(),
+            local_damping: 0.2,
+            time_step_safety: crate::engine::world::DEFAULT_SAFETY,
+            density_scale: 1.0,
+            skin_over_radius: 0.1,
+            stop_below_peak: 0.7,
+            max_strain: 0.01,
+            record_strain: 1e-5,
+            vtk_frames: 0,
+            checkpoint_every_steps: 0,
+            checkpoint_every_minutes: 10.0,
+        }
+    }
+
+    /// A named preset: `paper` (radius 0.75 mm at 0.03 m/s, as the thesis),
+    /// `default` (radius 1.25 mm at 0.3 m/s: minutes on 2 cores), `quick` (a 40 × 12.5 mm
+    /// cylinder of 1.25 mm particles at 1 m/s, for tests).
+    pub fn preset(name: &str) -> Result<Self> {
+        let mut t = match name {
+            "paper" => Self::thesis(0.75e-3, 0.03),
+            "default" => Self::thesis(1.25e-3, 0.3),
+            "quick" => {
+                let mut t = Self::thesis(1.25e-3, 1.0);
+                t.specimen_radius_m = 12.5e-3;
+                t.specimen_height_m = 40e-3;
+                t.record_strain = 2e-5;
+                t.max_strain = 0.02;
+                t
+            }
+            other => {
+                return Err(DembondError::Invalid(vec![crate::Problem::new(
+                    "preset",
+                    other,
+                    &format!("unknown preset; one of {PRESETS:?}"),
+                )]));
+            }
+        };
+        t.preset = name.to_string();
+        Ok(t)
+    }
+}
+
+impl CylinderTest {
+    /// Checks every field; all problems are listed.
+    pub fn validate(&self) -> Result<()> {
+        let mut e = Vec::new();
+        let pos =
+            |e: &mut Vec<crate::Problem>, name: &str, v: f64| crate::check_positive(e, name, v);
+        pos(&mut e, "specimen_radius_m", self.specimen_radius_m);
+        pos(&mut e, "specimen_height_m", self.specimen_height_m);
+        pos(&mut e, "particle_radius_m", self.particle_radius_m);
+        pos(&mut e, "loading_rate_m_s", self.loading_rate_m_s);
+        pos(&mut e, "density_scale", self.density_scale);
+        pos(&mut e, "skin_over_radius", self.skin_over_radius);
+        pos(&mut e, "max_strain", self.max_strain);
+        pos(&mut e, "record_strain", self.record_strain);
+        crate::check_non_negative(
+            &mut e,
+            "checkpoint_every_minutes",
+            self.checkpoint_every_minutes,
+        );
+        crate::check_range(&mut e, "time_step_safety", self.time_step_safety, 1e-6, 1.0);
+        crate::check_range(&mut e, "stop_below_peak", self.stop_below_peak, 0.0, 1.0);
+        crate::check_range(&mut e, "local_damping", self.local_damping, 0.0, 1.0);
+        crate::check_non_negative(
+            &mut e,
+            "plate_contact.friction",
+            self.plate_contact.friction,
+        );
+        crate::check_range(
+            &mut e,
+            "plate_contact.damping_ratio",
+            self.plate_contact.damping_ratio,
+            0.0,
+            1.0,
+        );
+        if let Some(c) = &self.end_caps {
+            pos(&mut e, "end_caps.thickness_m", c.thickness_m);
+            pos(&mut e, "end_caps.strength_factor", c.strength_factor);
+            if c.thickness_m.is_finite() && 2.0 * c.thickness_m >= self.specimen_height_m {
+                e.push(crate::Problem::new(
+                    "end_caps.thickness_m",
+                    c.thickness_m,
+                    "two caps would fill the specimen (need less than half its height)",
+                ));
+            }
+        }
+        if let Some(d) = self.packing_density {
+            crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
+        }
+        if self.particle_radius_m.is_finite()
+            && self.particle_radius_m * 4.0 > self.specimen_radius_m.min(self.specimen_height_m)
+        {
+            e.push(crate::Problem::new(
+                "particle_radius_m",
+                self.particle_radius_m,
+                "too large for the specimen (need at least 4 radii across)",
+            ));
+        }
+        self.particle.validate("particle", &mut e);
+        self.plate.validate("plate", &mut e);
+        self.contact.validate("contact", &mut e);
+        self.bond.validate("bond", &mut e);
+        if e.is_empty() {
+            Ok(())
+        } else {
+            Err(DembondError::Invalid(e))
+        }
+    }
+}
+
+/// Packs the specimen of a test: mono-disperse spheres in the cylinder by collective
+/// rearrangement at the test's density (the thesis's for the radius by default).
+///
+/// Why not the constructive method: it fills upwards from a flat base, so its top
+/// face is rough by most of a radius (measured: particle tops from 29.2 to 30.0 mm on
+/// a 30 mm specimen of 1 mm spheres); the top plate then meets one particle first and
+/// the whole load goes through it. Rearrangement presses spheres against every wall,
+/// so both ends are flat (tops within 0.012 mm of the plate), like a ground specimen.
+pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
+    use crate::pack::{Domain, Method, PackSpec, SizeDistribution};
+    let t0 = Instant::now();
+    let domain = Domain::Cylinder {
+        radius_m: t.specimen_radius_m,
+        height_m: t.specimen_height_m,
+    };
+    let mut spec = PackSpec::new(
+        domain.clone(),
+        SizeDistribution::Mono {
+            radius_m: t.particle_radius_m,
+        },
+        Method::Rearrange,
+    );
+    spec.seed = t.seed;
+    spec.target_density = Some(
+        t.packing_density
+            .unwrap_or_else(|| thesis_density(t.particle_radius_m)),
+    );
+    spec.bond_gap_m = t.bond.max_gap_m;
+    let p = crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
+    let density = p.solid_volume_m3() / domain.volume_m3();
+    // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame).
+    Ok(Specimen {
+        centers: p.centers,
+        radii: p.radii,
+        density,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// One record of the stress–strain series.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Axial strain ε = δ / L₀ (compression positive).
+    pub axial_strain: f64,
+    /// Stress σ = F_top / A₀ (Pa, compression positive).
+    pub stress_pa: f64,
+    /// Stress from the bottom plate's reaction (Pa).
+    pub stress_bottom_pa: f64,
+    /// Radial strain of the thesis's gauge (expansion positive).
+    pub radial_strain: f64,
+    /// Axial strain of the gauge's top and bottom particles.
+    pub gauge_axial_strain: f64,
+    /// Radial strain of the surface fit.
+    pub radial_strain_surface: f64,
+    /// Volumetric strain ε_h − 2 ε_r (compaction positive).
+    pub volumetric_strain: f64,
+    /// Bonds broken in tension so far.
+    pub broken_tension: usize,
+    /// Bonds broken in shear so far.
+    pub broken_shear: usize,
+    /// Kinetic energy (J).
+    pub kinetic_energy_j: f64,
+    /// Work done by the plates on the specimen (J).
+    pub plate_work_j: f64,
+}
+
+/// What a compression test found.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Summary {
+    /// Preset and parameters.
+    pub test: Option<CylinderTest>,
+    /// Particles.
+    pub particles: usize,
+    /// Bonds formed.
+    pub bonds: usize,
+    /// Packing solid fraction reached.
+    pub packing_density: f64,
+    /// Mean bonds per particle.
+    pub mean_bond_coordination: f64,
+    /// Peak stress (Pa).
+    pub peak_stress_pa: f64,
+    /// Axial strain at the peak.
+    pub strain_at_peak: f64,
+    /// Secant Young's modulus at 40 % of the peak (Pa).
+    pub young_modulus_pa: f64,
+    /// Poisson's ratio by the thesis's gauge (eqs. 31–34) at 40 % of the peak.
+    pub poisson_ratio: f64,
+    /// Poisson's ratio of the surface fit, slope of ε_r against ε_h up to 40 % of peak.
+    pub poisson_ratio_surface: f64,
+    /// Bonds broken in tension.
+    pub broken_bonds_tension: usize,
+    /// Bonds broken in shear.
+    pub broken_bonds_shear: usize,
+    /// Largest kinetic energy before the peak (J).
+    pub max_kinetic_energy_before_peak_j: f64,
+    /// Kinetic energy over plate work at the peak: ≪ 1 means quasi-static.
+    pub kinetic_over_work_at_peak: f64,
+    /// (σ_top − σ_bottom) / σ_top at the instant of the peak. Not a quasi-static
+    /// measure on its own: the plate nearer the layer that starts to fail feels the
+    /// drop first, a wave transit time (L/c ≈ 30 µs on the 80 mm specimen) before the
+    /// other, so this is large when failure starts at the bottom and small when it
+    /// starts at the top (measured: 15.8 % and 0.6 % for the default specimen and
+    /// the same specimen upside down). Use [`Summary::plate_force_imbalance_rms`] and
+    /// [`Summary::bottom_plate_peak_stress_pa`].
+    pub plate_force_imbalance_at_peak: f64,
+    /// Root mean square of (σ_top − σ_bottom) / σ_top over the loading branch, the
+    /// records before the peak between 20 % and 90 % of the peak stress: the stress
+    /// waves' share of the load, 0 in equilibrium. The quasi-static check on forces
+    /// (a small kinetic energy does not imply it is small).
+    pub plate_force_imbalance_rms: f64,
+    /// The bottom (fixed) plate's largest stress up to the top plate's peak (Pa): the
+    /// strength as the other plate measures it.
+    pub bottom_plate_peak_stress_pa: f64,
+    /// Time step (s).
+    pub dt_s: f64,
+    /// Lowest critical time step seen during the run (s).
+    pub critical_dt_s: f64,
+    /// Whether the time step ended above that critical step (new contacts stiffened
+    /// the model): results are then suspect; rerun with a lower safety factor.
+    pub time_step_above_critical: bool,
+    /// Steps run.
+    pub steps: u64,
+    /// Wall time of the packing (s).
+    pub packing_wall_s: f64,
+    /// Wall time of the loading (s).
+    pub wall_s: f64,
+    /// Particle-steps per second of the loading.
+    pub particle_steps_per_s: f64,
+    /// Worker threads of the pool the run ended in (a resumed run may have used
+    /// others before; the results do not depend on it).
+    pub threads: usize,
+    /// Why the run stopped.
+    pub stop_reason: String,
+    /// Specimen height at the start of loading, L₀ (m).
+    pub initial_height_m: f64,
+    /// Wall time per stage of the loading (s): pair rebuilds, bonds, contacts,
+    /// gather + integration, bond removal.
+    pub stage_wall_s: StageSeconds,
+    /// Broken bonds in ten equal slices of the initial height, bottom to top, by
+    /// the height of the failure point ([`crack_distribution`]).
+    pub broken_bonds_by_height: [usize; 10],
+    /// Share of the broken bonds that failed within two particle diameters of a
+    /// plate's initial face: near 1, the damage is confined to the end layers; the
+    /// share of the specimen's height that band covers is its value for damage spread
+    /// evenly.
+    pub broken_bonds_near_plates_fraction: f64,
+    /// Bonds per particle at the start of loading, in the same ten slices of the
+    /// height (by the initial positions; every bond formed, broken or not, counted
+    /// at both its particles' slices): how much weaker the layers at the plates are.
+    pub bond_coordination_by_height: [f64; 10],
+}
+
+impl Record {
+    /// (σ_top − σ_bottom) / σ_top: the share of the driven plate's force the fixed one
+    /// did not feel at this instant (NaN while the top plate carries nothing).
+    pub fn plate_force_imbalance(&self) -> f64 {
+        if self.stress_pa > 0.0 {
+            (self.stress_pa - self.stress_bottom_pa) / self.stress_pa
+        } else {
+            f64::NAN
+        }
+    }
+}
+
+/// Which tenth of the height `l0_m` above `z0_m` holds `z_m` (0 = bottom; points
+/// outside fall in the end tenths).
+fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
+    (((z_m - z0_m) / l0_m * 10.0).floor().max(0.0) as usize).min(9)
+}
+
+/// Bonds per particle in ten slices of the initial height above `z0_m`, by initial
+/// positions, over every bond formed (intact and broken).
+fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
+    let x0 = &w.state().initial_position;
+    let slice = |k: usize| tenth_of_height(x0[k].z, z0_m, l0_m);
+    let mut particles = [0usize; 10];
+    for k in 0..w.len() {
+        particles[slice(k)] += 1;
+    }
+    let mut ends = [0usize; 10];
+    let pairs = w
+        .bonds()
+        .pairs
+        .iter()
+        .chain(w.bonds().broken.iter().map(|f| &f.particles));
+    for &[a, b] in pairs {
+        ends[slice(a as usize)] += 1;
+        ends[slice(b as usize)] += 1;
+    }
+    std::array::from_fn(|s| {
+        if particles[s] > 0 {
+            ends[s] as f64 / particles[s] as f64
+        } else {
+            f64::NAN
+        }
+    })
+}
+
+/// Where the bonds broke along the axis: counts in ten equal slices of the initial
+/// height `l0_m` above the bottom plate's face `z0_m` (points outside fall in the end
+/// slices), and the share within 4 radii (two diameters) of either initial face.
+pub fn crack_distribution(
+    broken: &[crate::engine::bond::BondFailure],
+    z0_m: f64,
+    l0_m: f64,
+    particle_radius_m: f64,
+) -> ([usize; 10], f64) {
+    let mut hist = [0usize; 10];
+    let mut near = 0usize;
+    for f in broken {
+        hist[tenth_of_height(f.position[2], z0_m, l0_m)] += 1;
+        let band = 4.0 * particle_radius_m;
+        let z = f.position[2] - z0_m;
+        if z < band || z > l0_m - band {
+            near += 1;
+        }
+    }
+    let share = if broken.is_empty() {
+        f64::NAN
+    } else {
+        near as f64 / broken.len() as f64
+    };
+    (hist, share)
+}
+
+/// Root mean square of (σ_top − σ_bottom) / σ_top over the records of `pre` (the
+/// loading branch) whose top stress lies between 20 % and 90 % of `peak_pa`; NaN
+/// when none does.
+pub fn plate_force_imbalance_rms(pre: &[Record], peak_pa: f64) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for r in pre {
+        if r.stress_pa > 0.2 * peak_pa && r.stress_pa < 0.9 * peak_pa {
+            let d = r.plate_force_imbalance();
+            sum += d * d;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (sum / n as f64).sqrt()
+    }
+}
+
+/// One result over several specimens: the values, their mean and sample standard
+/// deviation (NaN below two values).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct MeanSd {
+    /// The values, one per specimen.
+    pub values: Vec<f64>,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation, √(Σ (x − mean)² / (n − 1)).
+    pub sd: f64,
+}
+
+impl MeanSd {
+    /// Mean and sample standard deviation of `values`.
+    pub fn of(values: Vec<f64>) -> Self {
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let sd = if values.len() < 2 {
+            f64::NAN
+        } else {
+            (values.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        };
+        MeanSd { values, mean, sd }
+    }
+}
+
+/// A test's results over several specimens (packing seeds): a bonded packing past its
+/// linear range is chaotic, so one specimen is one sample (measured on the default
+/// preset: ±13 % in strength between seeds; docs/validation.md).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SeedStatistics {
+    /// The seeds, in the order of the values.
+    pub seeds: Vec<u64>,
+    /// Peak stress (Pa).
+    pub peak_stress_pa: MeanSd,
+    /// Strain at the peak.
+    pub strain_at_peak: MeanSd,
+    /// Secant Young's modulus at 40 % of the peak (Pa).
+    pub young_modulus_pa: MeanSd,
+    /// Poisson's ratio, the thesis's gauge.
+    pub poisson_ratio: MeanSd,
+    /// Poisson's ratio, the surface fit.
+    pub poisson_ratio_surface: MeanSd,
+}
+
+impl SeedStatistics {
+    /// The statistics of the runs `(seed, summary)`.
+    pub fn of(runs: &[(u64, &Summary)]) -> Self {
+        let col = |f: fn(&Summary) -> f64| MeanSd::of(runs.iter().map(|(_, s)| f(s)).collect());
+        SeedStatistics {
+            seeds: runs.iter().map(|(k, _)| *k).collect(),
+            peak_stress_pa: col(|s| s.peak_stress_pa),
+            strain_at_peak: col(|s| s.strain_at_peak),
+            young_modulus_pa: col(|s| s.young_modulus_pa),
+            poisson_ratio: col(|s| s.poisson_ratio),
+            poisson_ratio_surface: col(|s| s.poisson_ratio_surface),
+        }
+    }
+}
+
+/// Wall time per stage (s).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    /// Pair-list rebuilds (rapier).
+    pub pairs: f64,
+    /// Bond pass.
+    pub bonds: f64,
+    /// Contact passes.
+    pub contacts: f64,
+    /// Gather and integration.
+    pub integrate: f64,
+    /// Bond removal.
+    pub failures: f64,
+}
+
+/// A specimen: sphere centres and radii (m), and the solid fraction.
+#[derive(Clone, Debug, Default)]
+pub struct Specimen {
+    /// Centres (m).
+    pub centers: Vec<[f64; 3]>,
+    /// Radii (m).
+    pub radii: Vec<f64>,
+    /// Solid fraction of the cylinder.
+    pub density: f64,
+    /// Wall time to make it (s).
+    pub wall_s: f64,
+}
+
+impl Specimen {
+    /// Lowest sphere bottom and highest sphere top (m): where the plates' faces go.
+    pub fn z_range(&self) -> (f64, f64) {
+        let mut zmin = f64::INFINITY;
+        let mut zmax = f64::NEG_INFINITY;
+        for (c, &r) in self.centers.iter().zip(&self.radii) {
+            zmin = zmin.min(c[2] - r);
+            zmax = zmax.max(c[2] + r);
+        }
+        (zmin, zmax)
+    }
+}
+
+/// The bottom plate's face (m): the base of the specimen, z of the initial height's
+/// origin. The bottom plate is fixed, so this holds for the whole run.
+pub fn bottom_face_z(w: &World) -> f64 {
+    w.plates()[0].center.z + w.plates()[0].half_extents.z
+}
+
+/// Builds the world of a test from a specimen: plates touching the highest and
+/// lowest particles.
+pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
+    let mut b = WorldBuilder::new();
+    let mut particle = t.particle;
+    particle.density_kg_m3 *= t.density_scale;
+    let m = b.material(particle);
+    let steel = b.material(t.plate);
+    for (c, &r) in s.centers.iter().zip(&s.radii) {
+        b.particle(ParticleSpec::new(Vec3::from(*c), r, m));
+    }
+    let (zmin, zmax) = s.z_range();
+    let half = Vec3::new(40e-3, 40e-3, 2.5e-3);
+    let mut plate_contact = t.plate_contact;
+    if t.plate_springs == PlateSprings::BondEquivalent {
+        plate_contact.stiffness = plate_penalty(&t.bond, t.particle_radius_m);
+    }
+    let mut bottom = Plate::new(
+        "bottom",
+        Vec3::new(0.0, 0.0, zmin - half.z),
+        half,
+        PlateMotion::Fixed,
+        steel,
+    );
+    bottom.contact = plate_contact;
+    let mut top = Plate::new(
+        "top",
+        Vec3::new(0.0, 0.0, zmax + half.z),
+        half,
+        PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]),
+        steel,
+    );
+    top.contact = plate_contact;
+    b.plate(bottom);
+    b.plate(top);
+    b.law = t.contact;
+    b.bond = Some(t.bond);
+    b.effects = Effects {
+        gravity: None,
+        rotation: true,
+        friction: true,
+        rolling_resistance: t.contact.rolling_friction() > 0.0,
+        twisting_resistance: t.contact.twisting_friction() > 0.0,
+        bonds: true,
+        local_damping: Some(t.local_damping),
+        viscous_damping_per_s: None,
+        plates: true,
+    };
+    b.time_step = TimeStep::Auto {
+        safety: t.time_step_safety,
+    };
+    b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
+    let mut w = b.build()?;
+    if let Some(c) = &t.end_caps {
+        strengthen_end_caps(&mut w, c, zmin, zmax);
+    }
+    Ok((w, zmax - zmin))
+}
+
+/// Scales σ̄c and τ̄c of every bond whose midpoint lies within `c.thickness_m` of
+/// the faces at `zmin_m` and `zmax_m` (the plates' faces) by `c.strength_factor`.
+pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64) {
+    for b in 0..w.bonds().len() {
+        let x = &w.state().position;
+        let pair = w.bonds().pairs[b];
+        let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z);
+        if z - zmin_m < c.thickness_m || zmax_m - z < c.thickness_m {
+            let props = w.bonds().props[b];
+            w.set_bond_strengths(
+                b,
+                props.tensile_strength * c.strength_factor,
+                props.shear_strength * c.strength_factor,
+            );
+        }
+    }
+}
+
+/// Observer of a running test (progress bars, outputs).
+pub trait Observer {
+    /// Whether the driver asks the run to stop (polled after each record).
+    fn stop_requested(&self) -> bool {
+        false
+    }
+    /// Called after each record.
+    fn record(&mut self, _w: &World, _r: &Record, _peak_pa: f64) -> Result<()> {
+        Ok(())
+    }
+    /// Called when a VTK frame is due.
+    fn frame(&mut self, _w: &World, _r: &Record) -> Result<()> {
+        Ok(())
+    }
+    /// Called when a checkpoint is due (by [`CylinderTest::checkpoint_every_steps`] or
+    /// [`CylinderTest::checkpoint_every_minutes`], on an interrupt, and once at the
+    /// end with [`RunProgress::stopped`] set): `w` and `p` are everything needed to go
+    /// on. Observers without files ignore it.
+    fn checkpoint(&mut self, _w: &World, _p: &RunProgress) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// The state of a compression run between two steps, apart from the world: with the
+/// world, everything [`continue_run`] needs to go on as if it had never stopped.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunProgress {
+    /// The test.
+    pub test: CylinderTest,
+    /// Steps of the loading run so far.
+    pub step: u64,
+    /// Records so far (every one was handed to the observer).
+    pub records: Vec<Record>,
+    /// Peak stress so far (Pa).
+    pub peak: f64,
+    /// Index of the peak record.
+    pub peak_idx: usize,
+    /// Largest kinetic energy up to the peak (J).
+    pub max_ke_before_peak: f64,
+    /// Steps between records.
+    pub steps_per_record: u64,
+    /// Steps to the maximum strain.
+    pub max_steps: u64,
+    /// Steps between VTK frames (`u64::MAX`: none).
+    pub frame_every: u64,
+    /// Initial specimen height L₀ (m).
+    pub l0: f64,
+    /// Initial cross-section A₀ (m²).
+    pub area: f64,
+    /// The lateral gauge.
+    pub gauge: LateralGauge,
+    /// Solid fraction of the specimen.
+    pub packing_density: f64,
+    /// Wall time of the packing (s).
+    pub packing_wall_s: f64,
+    /// Wall time of the loading before the current session (s).
+    pub wall_s: f64,
+    /// Why the run stopped, once it has (`None` while it can go on).
+    pub stopped: Option<String>,
+}
+
+impl Observer for () {}
+
+/// A run that writes nothing and stops when the flag is set.
+impl Observer for crate::lab::StopFlag {
+    fn stop_requested(&self) -> bool {
+        self.requested()
+    }
+}
+
+/// The result of a run.
+pub struct Outcome {
+    /// The records.
+    pub records: Vec<Record>,
+    /// The summary.
+    pub summary: Summary,
+    /// The world at the end.
+    pub world: World,
+    /// The gauge.
+    pub gauge: LateralGauge,
+}
+
+/// Runs a test on a specimen to the stop rule.
+pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Outcome> {
+    let (w, p) = start(t, s)?;
+    continue_run(w, p, obs)
+}
+
+/// Builds the world of a test and the state of a run that has not taken a step yet.
+pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
+    let (w, l0) = build_world(t, s)?;
+    let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
+    let z0 = bottom_face_z(&w);
+    let gauge = LateralGauge::new(
+        &w.state().position,
+        &w.model().radius,
+        t.specimen_radius_m,
+        z0,
+        z0 + l0,
+    );
+    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt())
+        .ceil()
+        .max(1.0) as u64;
+    let max_steps = ((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1;
+    let frame_every = if t.vtk_frames > 0 {
+        (max_steps / t.vtk_frames as u64).max(1)
+    } else {
+        u64::MAX
+    };
+    let p = RunProgress {
+        test: t.clone(),
+        step: 0,
+        records: Vec::new(),
+        peak: 0.0,
+        peak_idx: 0,
+        max_ke_before_peak: 0.0,
+        steps_per_record,
+        max_steps,
+        frame_every,
+        l0,
+        area,
+        gauge,
+        packing_density: s.density,
+        packing_wall_s: s.wall_s,
+        wall_s: 0.0,
+        stopped: None,
+    };
+    Ok((w, p))
+}
+
+/// Runs to the stop rule from where `p` left off (a fresh [`start`] or a checkpoint):
+/// the records, frames and final state are those of an uninterrupted run.
+pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) -> Result<Outcome> {
+    if let Some(why) = &p.stopped {
+        return Err(DembondError::Other(format!(
+            "the run has already stopped ({why}): nothing to continue"
+        )));
+    }
+    let t = p.test.clone();
+    let (l0, area) = (p.l0, p.area);
+    let mut stop_reason = String::from("max strain reached");
+    let t0 = Instant::now();
+    let ckpt_every = std::time::Duration::from_secs_f64(t.checkpoint_every_minutes * 60.0);
+    let mut last_ckpt = Instant::now();
+    // A resumed run, or one that wrote a checkpoint, marks its last one as stopped.
+    let mut checkpointed = p.step > 0;
+    let record = |w: &World, gauge: &LateralGauge| -> Record {
+        let top = &w.plates()[1];
+        let bottom = &w.plates()[0];
+        let (er, eh, es) = gauge.strains(&w.state().position);
+        let (bt, bs) = w.bonds().broken_counts();
+        let e = w.energies();
+        Record {
+            time_s: w.state().time_s,
+            axial_strain: -top.displacement.z / l0,
+            stress_pa: top.reaction.z / area,
+            stress_bottom_pa: -bottom.reaction.z / area,
+            radial_strain: er,
+            gauge_axial_strain: eh,
+            radial_strain_surface: es,
+            volumetric_strain: eh - 2.0 * er,
+            broken_tension: bt,
+            broken_shear: bs,
+            kinetic_energy_j: e.kinetic_j(),
+            plate_work_j: e.plate_work_j,
+        }
+    };
+    while p.step < p.max_steps {
+        w.step()?;
+        p.step += 1;
+        let mut interrupted = false;
+        if p.step.is_multiple_of(p.steps_per_record) {
+            let r = record(&w, &p.gauge);
+            if r.stress_pa > p.peak {
+                p.peak = r.stress_pa;
+                p.peak_idx = p.records.len();
+                p.max_ke_before_peak = p.max_ke_before_peak.max(r.kinetic_energy_j);
+            }
+            p.records.push(r);
+            obs.record(&w, &r, p.peak)?;
+            // A peak of a bonded material comes with broken bonds: the dips of the
+            // first stress waves (none broken) do not count.
+            let broken = r.broken_tension + r.broken_shear;
+            let min_broken = 10.max(w.bonds().len() / 500);
+            if broken >= min_broken
+                && p.records.len() > p.peak_idx + 1
+                && r.stress_pa < t.stop_below_peak * p.peak
+            {
+                stop_reason = format!("stress fell below {} × peak", t.stop_below_peak);
+                break;
+            }
+            interrupted = obs.stop_requested();
+        }
+        if p.step.is_multiple_of(p.frame_every) {
+            let r = record(&w, &p.gauge);
+            obs.frame(&w, &r)?;
+        }
+        let due = (t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps))
+            || (t.checkpoint_every_minutes > 0.0 && last_ckpt.elapsed() >= ckpt_every);
+        if due || interrupted {
+            let before = p.wall_s;
+            p.wall_s = before + t0.elapsed().as_secs_f64();
+            obs.checkpoint(&w, &p)?;
+            p.wall_s = before;
+            last_ckpt = Instant::now();
+            checkpointed = true;
+        }
+        if interrupted {
+            stop_reason = "interrupted".into();
+            break;
+        }
+    }
+    let wall = p.wall_s + t0.elapsed().as_secs_f64();
+    if checkpointed && stop_reason != "interrupted" {
+        // The last checkpoint says the run is over, so it is not resumed past its end.
+        p.wall_s = wall;
+        p.stopped = Some(stop_reason.clone());
+        obs.checkpoint(&w, &p)?;
+    }
+    let s = Specimen {
+        density: p.packing_density,
+        wall_s: p.packing_wall_s,
+        ..Default::default()
+    };
+    let mut summary = summarize(
+        &t,
+        &s,
+        &w,
+        &p.records,
+        p.peak_idx,
+        p.max_ke_before_peak,
+        wall,
+        stop_reason,
+    );
+    summary.initial_height_m = l0;
+    let z0 = bottom_face_z(&w);
+    let (hist, near) = crack_distribution(&w.bonds().broken, z0, l0, t.particle_radius_m);
+    summary.broken_bonds_by_height = hist;
+    summary.broken_bonds_near_plates_fraction = near;
+    summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
+    let tm = w.timers();
+    summary.stage_wall_s = StageSeconds {
+        pairs: tm.pairs.as_secs_f64(),
+        bonds: tm.bonds.as_secs_f64(),
+        contacts: tm.contacts.as_secs_f64(),
+        integrate: tm.integrate.as_secs_f64(),
+        failures: tm.failures.as_secs_f64(),
+    };
+    Ok(Outcome {
+        records: p.records,
+        summary,
+        world: w,
+        gauge: p.gauge,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn summarize(
+    t: &CylinderTest,
+    s: &Specimen,
+    w: &World,
+    records: &[Record],
+    peak_idx: usize,
+    max_ke: f64,
+    wall: f64,
+    stop_reason: String,
+) -> Summary {
+    let mut sm = Summary {
+        test: Some(t.clone()),
+        particles: w.len(),
+        bonds: w.bonds().len() + w.bonds().broken.len(),
+        packing_density: s.density,
+        dt_s: w.dt(),
+        critical_dt_s: w.critical().critical_s,
+        time_step_above_critical: w.dt() > w.critical().critical_s,
+        steps: w.state().step,
+        packing_wall_s: s.wall_s,
+        wall_s: wall,
+        particle_steps_per_s: w.len() as f64 * w.state().step as f64 / wall,
+        threads: rayon::current_num_threads(),
+        stop_reason,
+        max_kinetic_energy_before_peak_j: max_ke,
+        ..Default::default()
+    };
+    sm.mean_bond_coordination = 2.0 * sm.bonds as f64 / w.len().max(1) as f64;
+    let (bt, bs) = w.bonds().broken_counts();
+    sm.broken_bonds_tension = bt;
+    sm.broken_bonds_shear = bs;
+    if records.is_empty() {
+        return sm;
+    }
+    let p = &records[peak_idx];
+    sm.peak_stress_pa = p.stress_pa;
+    sm.strain_at_peak = p.axial_strain;
+    sm.plate_force_imbalance_at_peak = p.plate_force_imbalance();
+    let pre = &records[..=peak_idx];
+    sm.bottom_plate_peak_stress_pa = pre.iter().map(|r| r.stress_bottom_pa).fold(0.0, f64::max);
+    sm.plate_force_imbalance_rms = plate_force_imbalance_rms(pre, p.stress_pa);
+    sm.kinetic_over_work_at_peak = if p.plate_work_j > 0.0 {
+        p.kinetic_energy_j / p.plate_work_j
+    } else {
+        f64::NAN
+    };
+    let stress: Vec<f64> = pre.iter().map(|r| r.stress_pa).collect();
+    let s40 = 0.4 * p.stress_pa;
+    let col = |f: fn(&Record) -> f64| pre.iter().map(f).collect::<Vec<f64>>();
+    let strain = col(|r| r.axial_strain);
+    let er = col(|r| r.radial_strain);
+    let eh = col(|r| r.gauge_axial_strain);
+    let es = col(|r| r.radial_strain_surface);
+    if let Some(e40) = at_first_crossing(&stress, &strain, s40) {
+        sm.young_modulus_pa = s40 / e40;
+    }
+    if let (Some(r40), Some(h40)) = (
+        at_first_crossing(&stress, &er, s40),
+        at_first_crossing(&stress, &eh, s40),
+    ) {
+        sm.poisson_ratio = r40 / h40;
+        sm.poisson_ratio_surface = slope_through_origin(&eh, &es, h40).unwrap_or(f64::NAN);
+    }
+    sm
+}

@@ -1,0 +1,371 @@
+//! Outputs of a compression test: the stress–strain CSV (written as the run goes),
+//! VTK frames, and at the end the summary JSON, plots and crack-pattern pictures.
+//!
+//! Files in the output folder:
+//! - `stress_strain.csv`: one record per line (see [`HEADER`]), rewritten atomically
+//!   after each batch of records (never torn; see [`super::cylinder_checkpoint`]);
+//! - `checkpoint.bin`: the latest checkpoint ([`super::cylinder_checkpoint`]);
+//! - `summary.json`: [`super::cylinder::Summary`];
+//! - `stress_strain.{png,svg}`, `volumetric_strain.{png,svg}`, `broken_bonds.{png,svg}`;
+//! - `section_axial_displacement.{png,svg}`, `section_lateral_displacement.{png,svg}`:
+//!   the particles of a vertical mid-section (|y| < one radius) coloured by displacement
+//!   (the thesis's Figures 28–35);
+//! - `broken_bonds_section.{png,svg}` (the mid-slab) and `broken_bonds_projection.{png,svg}`
+//!   (every broken bond projected on the x–z plane), coloured by mode;
+//! - `vtk/particles_NNNN.vtp`, `vtk/bonds_NNNN.vtp` and `particles.pvd`, `bonds.pvd`.
+
+use super::cylinder::{Observer, Outcome, Record, RunProgress};
+use super::cylinder_checkpoint::{self as ckpt, WholeCsv};
+use crate::engine::bond::FailureMode;
+use crate::engine::world::World;
+use crate::error::{DembondError, Result};
+use crate::io::plot::{
+    BondPicture, Colormap, Disc, LegendPos, LineChart, SectionPicture, Segment, Series,
+};
+use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
+use crate::io::write_json;
+use std::path::{Path, PathBuf};
+
+/// Columns of `stress_strain.csv`.
+pub const HEADER: [&str; 12] = [
+    "time_s",
+    "axial_strain",
+    "stress_pa",
+    "stress_bottom_pa",
+    "radial_strain",
+    "gauge_axial_strain",
+    "radial_strain_surface",
+    "volumetric_strain",
+    "broken_tension",
+    "broken_shear",
+    "kinetic_energy_j",
+    "plate_work_j",
+];
+
+fn io(context: &str, path: &Path) -> impl FnOnce(std::io::Error) -> DembondError {
+    let context = format!("{context} {}", path.display());
+    move |source| DembondError::Io { context, source }
+}
+
+/// A progress callback: the record and the peak stress so far (Pa).
+pub type ProgressFn = Box<dyn FnMut(&Record, f64)>;
+
+/// Writes a test's outputs into a folder while it runs.
+pub struct FileObserver {
+    dir: PathBuf,
+    csv: WholeCsv,
+    frame: usize,
+    particles_pvd: PvdCollection,
+    bonds_pvd: PvdCollection,
+    /// Progress callback after each record (strain, stress, broken, peak).
+    pub progress: Option<ProgressFn>,
+    /// Stop request polled after each record.
+    pub stop: crate::lab::StopFlag,
+}
+
+impl FileObserver {
+    /// Creates the folder and the CSV (a checkpoint left by an earlier run is removed).
+    pub fn create(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating", dir))?;
+        let stale = dir.join(ckpt::CHECKPOINT_FILE);
+        if stale.exists() {
+            std::fs::remove_file(&stale).map_err(io("removing", &stale))?;
+        }
+        let csv_path = dir.join("stress_strain.csv");
+        let csv = WholeCsv::create(&csv_path, &HEADER, 50).map_err(io("creating", &csv_path))?;
+        let particles_pvd =
+            PvdCollection::create(dir.join("particles.pvd")).map_err(io("creating", dir))?;
+        let bonds_pvd =
+            PvdCollection::create(dir.join("bonds.pvd")).map_err(io("creating", dir))?;
+        Ok(FileObserver {
+            dir: dir.to_path_buf(),
+            csv,
+            frame: 0,
+            particles_pvd,
+            bonds_pvd,
+            progress: None,
+            stop: crate::lab::StopFlag::new(),
+        })
+    }
+
+    /// Reopens the outputs of a run for resuming from a checkpoint taken at time
+    /// `time_s` after `records` and `frames` VTK frames: the CSV is rewritten with
+    /// exactly those records, the PVD collections keep the frames up to `time_s` (there
+    /// must be `frames` of them), and leftovers of killed atomic writes are removed.
+    pub fn reopen(dir: &Path, records: &[Record], frames: u64, time_s: f64) -> Result<Self> {
+        ckpt::remove_stale_temporaries(dir);
+        ckpt::remove_stale_temporaries(&dir.join("vtk"));
+        std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating", dir))?;
+        let csv_path = dir.join("stress_strain.csv");
+        let rows: Vec<[f64; 12]> = records.iter().map(record_values).collect();
+        let csv = WholeCsv::with_records(&csv_path, &HEADER, 50, rows.iter().map(|r| &r[..]))
+            .map_err(io("rewriting", &csv_path))?;
+        let pvd = |name: &str| -> Result<PvdCollection> {
+            let p = dir.join(name);
+            let mut c = PvdCollection::load(&p).map_err(io("reading", &p))?;
+            c.retain_until(time_s).map_err(io("rewriting", &p))?;
+            if c.entries().len() as u64 != frames {
+                return Err(DembondError::Other(format!(
+                    "{}: {} frames up to t = {time_s:e} s, the checkpoint wrote {frames}",
+                    p.display(),
+                    c.entries().len()
+                )));
+            }
+            Ok(c)
+        };
+        let particles_pvd = pvd("particles.pvd")?;
+        let bonds_pvd = pvd("bonds.pvd")?;
+        Ok(FileObserver {
+            dir: dir.to_path_buf(),
+            csv,
+            frame: frames as usize,
+            particles_pvd,
+            bonds_pvd,
+            progress: None,
+            stop: crate::lab::StopFlag::new(),
+        })
+    }
+
+    /// Flushes the CSV.
+    pub fn flush(&mut self) -> Result<()> {
+        let p = self.dir.join("stress_strain.csv");
+        self.csv.flush().map_err(io("writing", &p))
+    }
+}
+
+/// The record as CSV values, in [`HEADER`] order.
+pub fn record_values(r: &Record) -> [f64; 12] {
+    [
+        r.time_s,
+        r.axial_strain,
+        r.stress_pa,
+        r.stress_bottom_pa,
+        r.radial_strain,
+        r.gauge_axial_strain,
+        r.radial_strain_surface,
+        r.volumetric_strain,
+        r.broken_tension as f64,
+        r.broken_shear as f64,
+        r.kinetic_energy_j,
+        r.plate_work_j,
+    ]
+}
+
+impl Observer for FileObserver {
+    fn stop_requested(&self) -> bool {
+        self.stop.requested()
+    }
+    fn record(&mut self, _w: &World, r: &Record, peak: f64) -> Result<()> {
+        let p = self.dir.join("stress_strain.csv");
+        self.csv
+            .append(&record_values(r))
+            .map_err(io("writing", &p))?;
+        if let Some(f) = self.progress.as_mut() {
+            f(r, peak);
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, w: &World, r: &Record) -> Result<()> {
+        let name_p = format!("vtk/particles_{:04}.vtp", self.frame);
+        let name_b = format!("vtk/bonds_{:04}.vtp", self.frame);
+        write_vtk_frame(w, &self.dir.join(&name_p), &self.dir.join(&name_b))?;
+        self.particles_pvd
+            .push(r.time_s, &name_p)
+            .map_err(io("writing", &self.dir))?;
+        self.bonds_pvd
+            .push(r.time_s, &name_b)
+            .map_err(io("writing", &self.dir))?;
+        self.frame += 1;
+        Ok(())
+    }
+
+    fn checkpoint(&mut self, w: &World, p: &RunProgress) -> Result<()> {
+        ckpt::observer_checkpoint(&self.dir, &mut self.csv, self.frame as u64, w, p)
+    }
+}
+
+/// Writes one VTK frame: particles with radius, displacement, velocity and broken-bond
+/// count; bonds as lines, intact (state 0) and broken (1 tension, 2 shear).
+pub fn write_vtk_frame(w: &World, particles: &Path, bonds: &Path) -> Result<()> {
+    let s = &w.state();
+    let points: Vec<[f64; 3]> = s.position.iter().map(|x| [x.x, x.y, x.z]).collect();
+    let disp: Vec<[f64; 3]> = s
+        .position
+        .iter()
+        .zip(&s.initial_position)
+        .map(|(x, x0)| [x.x - x0.x, x.y - x0.y, x.z - x0.z])
+        .collect();
+    let vel: Vec<[f64; 3]> = s.velocity.iter().map(|v| [v.x, v.y, v.z]).collect();
+    let mut broken_count = vec![0i32; w.len()];
+    for f in &w.bonds().broken {
+        broken_count[f.particles[0] as usize] += 1;
+        broken_count[f.particles[1] as usize] += 1;
+    }
+    vtk::write_particles(
+        particles,
+        &points,
+        &[
+            DataArray::f64("radius", &w.model().radius),
+            DataArray::vec3("displacement", &disp),
+            DataArray::vec3("velocity", &vel),
+            DataArray::i32("broken_bonds", &broken_count),
+        ],
+        Encoding::Base64,
+    )
+    .map_err(io("writing", particles))?;
+    let mut pairs: Vec<[u32; 2]> = w.bonds().pairs.clone();
+    let mut state = vec![0i32; pairs.len()];
+    for f in &w.bonds().broken {
+        pairs.push(f.particles);
+        state.push(match f.mode {
+            FailureMode::Tension => 1,
+            FailureMode::Shear => 2,
+        });
+    }
+    vtk::write_bonds(
+        bonds,
+        &points,
+        &pairs,
+        &[],
+        &[DataArray::i32("state", &state)],
+        Encoding::Base64,
+    )
+    .map_err(io("writing", bonds))?;
+    Ok(())
+}
+
+/// Writes the summary, plots and crack pictures of a finished test.
+pub fn write_final(dir: &Path, out: &Outcome) -> Result<()> {
+    let p = dir.join("summary.json");
+    write_json(&p, &out.summary).map_err(io("writing", &p))?;
+    let rec = &out.records;
+    let pts = |f: fn(&Record) -> (f64, f64)| rec.iter().map(f).collect::<Vec<_>>();
+    let save = |name: &str, r: std::io::Result<[PathBuf; 2]>| {
+        r.map(|_| ()).map_err(io("writing", &dir.join(name)))
+    };
+    let chart = LineChart::new("Stress–strain", "axial strain [µε]", "stress [MPa]")
+        .with(Series::line(
+            "top plate",
+            pts(|r| (r.axial_strain * 1e6, r.stress_pa / 1e6)),
+        ))
+        .with(Series::line(
+            "bottom plate",
+            pts(|r| (r.axial_strain * 1e6, r.stress_bottom_pa / 1e6)),
+        ));
+    save("stress_strain", chart.save(dir.join("stress_strain")))?;
+    let mut chart = LineChart::new("Volumetric strain", "axial strain [µε]", "strain [µε]")
+        .with(Series::line(
+            "volumetric (compaction +)",
+            pts(|r| (r.axial_strain * 1e6, r.volumetric_strain * 1e6)),
+        ))
+        .with(Series::line(
+            "radial, thesis gauge",
+            pts(|r| (r.axial_strain * 1e6, r.radial_strain * 1e6)),
+        ))
+        .with(Series::line(
+            "radial, surface fit",
+            pts(|r| (r.axial_strain * 1e6, r.radial_strain_surface * 1e6)),
+        ));
+    chart.legend = LegendPos::UpperLeft;
+    save(
+        "volumetric_strain",
+        chart.save(dir.join("volumetric_strain")),
+    )?;
+    let mut chart = LineChart::new("Broken bonds", "axial strain [µε]", "bonds broken")
+        .with(Series::line(
+            "tension",
+            pts(|r| (r.axial_strain * 1e6, r.broken_tension as f64)),
+        ))
+        .with(Series::line(
+            "shear",
+            pts(|r| (r.axial_strain * 1e6, r.broken_shear as f64)),
+        ));
+    chart.legend = LegendPos::UpperLeft;
+    save("broken_bonds", chart.save(dir.join("broken_bonds")))?;
+    write_crack_pictures(dir, &out.world)
+}
+
+/// The mid-section pictures (thesis Figures 28–35) and the broken-bond pictures.
+pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
+    let s = &w.state();
+    let r_mean = w.model().radius.iter().sum::<f64>() / w.len().max(1) as f64;
+    let slab: Vec<usize> = (0..w.len())
+        .filter(|&k| s.position[k].y.abs() < r_mean)
+        .collect();
+    let discs: Vec<Disc> = slab
+        .iter()
+        .map(|&k| Disc {
+            x: s.position[k].x * 1e3,
+            y: s.position[k].z * 1e3,
+            r: w.model().radius[k] * 1e3,
+        })
+        .collect();
+    let save = |name: &str, r: std::io::Result<[PathBuf; 2]>| {
+        r.map(|_| ()).map_err(io("writing", &dir.join(name)))
+    };
+    let axial: Vec<f64> = slab
+        .iter()
+        .map(|&k| (s.position[k].z - s.initial_position[k].z) * 1e3)
+        .collect();
+    let pic = SectionPicture::new(
+        "Mid-section: axial displacement",
+        discs.clone(),
+        axial,
+        Colormap::Viridis,
+        "axial displacement [mm], 1st–99th percentile",
+    )
+    .labels("x [mm]", "z [mm]");
+    save(
+        "section_axial_displacement",
+        pic.save(dir.join("section_axial_displacement")),
+    )?;
+    let lateral: Vec<f64> = slab
+        .iter()
+        .map(|&k| (s.position[k].x - s.initial_position[k].x) * 1e3)
+        .collect();
+    let pic = SectionPicture::new(
+        "Mid-section: lateral (x) displacement",
+        discs.clone(),
+        lateral,
+        Colormap::Diverging,
+        "lateral displacement [mm], 1st–99th percentile",
+    )
+    .labels("x [mm]", "z [mm]");
+    save(
+        "section_lateral_displacement",
+        pic.save(dir.join("section_lateral_displacement")),
+    )?;
+    let seg = |f: &crate::engine::bond::BondFailure| {
+        let a = s.position[f.particles[0] as usize];
+        let b = s.position[f.particles[1] as usize];
+        Segment {
+            a: (a.x * 1e3, a.z * 1e3),
+            b: (b.x * 1e3, b.z * 1e3),
+            category: match f.mode {
+                FailureMode::Tension => 0,
+                FailureMode::Shear => 1,
+            },
+        }
+    };
+    let in_slab: Vec<Segment> = w
+        .bonds()
+        .broken
+        .iter()
+        .filter(|f| f.position[1].abs() < 2.0 * r_mean)
+        .map(seg)
+        .collect();
+    let pic = BondPicture::new("Broken bonds, mid-slab |y| < 2 r", discs.clone(), in_slab)
+        .labels("x [mm]", "z [mm]");
+    save(
+        "broken_bonds_section",
+        pic.save(dir.join("broken_bonds_section")),
+    )?;
+    let all: Vec<Segment> = w.bonds().broken.iter().map(seg).collect();
+    let pic = BondPicture::new("Broken bonds, all, projected on x–z", discs, all)
+        .labels("x [mm]", "z [mm]");
+    save(
+        "broken_bonds_projection",
+        pic.save(dir.join("broken_bonds_projection")),
+    )
+}
