@@ -333,41 +333,35 @@ fn push_text(out: &mut String, s: &str) {
 /// Reads a CSV file of numbers as this module writes it: returns the header and the
 /// complete records (a torn last line without `\n` is ignored). Fails with
 /// `InvalidData` on a field that is not a number or a record of the wrong length.
-/// Quoted fields are not supported here.
+/// Parsed with the `csv` crate (quoted fields in the header are read as such).
 pub fn read_records(path: impl AsRef<Path>) -> io::Result<(Vec<String>, Vec<Vec<f64>>)> {
     let text = fs::read_to_string(path.as_ref())?;
     let bad = |m: String| io::Error::new(io::ErrorKind::InvalidData, m);
-    let mut lines = text.split_inclusive('\n');
-    let header_line = lines
-        .next()
-        .filter(|l| l.ends_with('\n'))
-        .ok_or_else(|| bad("no complete header line".into()))?;
-    let header: Vec<String> = header_line
-        .trim_end_matches('\n')
-        .split(',')
+    // Only complete lines: a run killed mid-write leaves a torn last one.
+    let complete = match text.rfind('\n') {
+        Some(k) => &text[..=k],
+        None => return Err(bad("no complete header line".into())),
+    };
+    let mut reader = ::csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(complete.as_bytes());
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(format!("header: {e}")))?
+        .iter()
         .map(str::to_owned)
         .collect();
     let mut records = Vec::new();
-    for (i, line) in lines.enumerate() {
-        if !line.ends_with('\n') {
-            break;
-        }
-        let rec = line
-            .trim_end_matches('\n')
-            .split(',')
+    for (i, rec) in reader.records().enumerate() {
+        let rec = rec.map_err(|e| bad(format!("record {i}: {e}")))?;
+        let values = rec
+            .iter()
             .map(|f| {
                 f.parse::<f64>()
                     .map_err(|e| bad(format!("record {i}: field {f:?}: {e}")))
             })
             .collect::<io::Result<Vec<f64>>>()?;
-        if rec.len() != header.len() {
-            return Err(bad(format!(
-                "record {i} has {} fields, header has {}",
-                rec.len(),
-                header.len()
-            )));
-        }
-        records.push(rec);
+        records.push(values);
     }
     Ok((header, records))
 }

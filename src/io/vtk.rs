@@ -31,6 +31,7 @@
 //!
 //! Not here: reading VTK files, unstructured grids, compression, appended data.
 
+use base64::Engine as _;
 use std::fmt::Write as _;
 use std::fs;
 use std::io;
@@ -260,7 +261,7 @@ impl Xml {
                 let mut bytes = Vec::with_capacity(8 + data.byte_len());
                 bytes.extend_from_slice(&(data.byte_len() as u64).to_le_bytes());
                 data.extend_le(&mut bytes);
-                base64_encode(&bytes, &mut self.out);
+                base64::engine::general_purpose::STANDARD.encode_string(&bytes, &mut self.out);
             }
         }
         self.out.push_str("\n        </DataArray>\n");
@@ -311,54 +312,8 @@ impl Num<'_> {
     }
 }
 
-const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-
-/// Standard base64 (RFC 4648 alphabet, `=` padding), appended to `out`.
-fn base64_encode(bytes: &[u8], out: &mut String) {
-    out.reserve(bytes.len().div_ceil(3) * 4);
-    for chunk in bytes.chunks(3) {
-        let b = [
-            chunk[0],
-            *chunk.get(1).unwrap_or(&0),
-            *chunk.get(2).unwrap_or(&0),
-        ];
-        let n = (u32::from(b[0]) << 16) | (u32::from(b[1]) << 8) | u32::from(b[2]);
-        out.push(B64[(n >> 18) as usize & 63] as char);
-        out.push(B64[(n >> 12) as usize & 63] as char);
-        out.push(if chunk.len() > 1 {
-            B64[(n >> 6) as usize & 63] as char
-        } else {
-            '='
-        });
-        out.push(if chunk.len() > 2 {
-            B64[n as usize & 63] as char
-        } else {
-            '='
-        });
-    }
-}
-
 fn escape(s: &str) -> String {
-    let mut o = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => o.push_str("&amp;"),
-            '<' => o.push_str("&lt;"),
-            '>' => o.push_str("&gt;"),
-            '"' => o.push_str("&quot;"),
-            '\'' => o.push_str("&apos;"),
-            c => o.push(c),
-        }
-    }
-    o
-}
-
-fn unescape(s: &str) -> String {
-    s.replace("&lt;", "<")
-        .replace("&gt;", ">")
-        .replace("&quot;", "\"")
-        .replace("&apos;", "'")
-        .replace("&amp;", "&")
+    quick_xml::escape::escape(s).into_owned()
 }
 
 /// One frame of a collection.
@@ -399,20 +354,38 @@ impl PvdCollection {
             return Err(bad("not a complete VTK collection file"));
         }
         let mut entries = Vec::new();
-        for line in text
-            .lines()
-            .filter(|l| l.trim_start().starts_with("<DataSet"))
-        {
-            let time = attr(line, "timestep")
-                .and_then(|t| t.parse().ok())
-                .ok_or_else(|| bad("DataSet without a valid timestep"))?;
-            let part = attr(line, "part")
-                .map(|p| p.parse().map_err(|_| bad("DataSet with an invalid part")))
-                .transpose()?
-                .unwrap_or(0);
-            let file = attr(line, "file")
-                .map(|f| unescape(&f))
-                .ok_or_else(|| bad("DataSet without a file"))?;
+        let mut reader = quick_xml::Reader::from_str(&text);
+        loop {
+            let event = reader
+                .read_event()
+                .map_err(|e| bad(&format!("not well-formed XML: {e}")))?;
+            let e = match event {
+                quick_xml::events::Event::Empty(e) | quick_xml::events::Event::Start(e) => e,
+                quick_xml::events::Event::Eof => break,
+                _ => continue,
+            };
+            if e.name().as_ref() != "DataSet" {
+                continue;
+            }
+            let (mut time, mut part, mut file) = (None, 0u32, None);
+            for a in e.attributes() {
+                let a = a.map_err(|e| bad(&format!("bad DataSet attribute: {e}")))?;
+                let value = a
+                    .normalized_value(quick_xml::XmlVersion::Implicit1_0)
+                    .map_err(|e| bad(&format!("bad DataSet attribute: {e}")))?;
+                match a.key.as_ref() {
+                    "timestep" => time = value.parse::<f64>().ok(),
+                    "part" => {
+                        part = value
+                            .parse()
+                            .map_err(|_| bad("DataSet with an invalid part"))?
+                    }
+                    "file" => file = Some(value.into_owned()),
+                    _ => {}
+                }
+            }
+            let time = time.ok_or_else(|| bad("DataSet without a valid timestep"))?;
+            let file = file.ok_or_else(|| bad("DataSet without a file"))?;
             entries.push(PvdEntry { time, part, file });
         }
         Ok(Self { path, entries })
@@ -478,31 +451,9 @@ impl PvdCollection {
     }
 }
 
-fn attr(line: &str, name: &str) -> Option<String> {
-    let key = format!(" {name}=\"");
-    let start = line.find(&key)? + key.len();
-    let len = line[start..].find('"')?;
-    Some(line[start..start + len].to_owned())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn base64_matches_known_vectors() {
-        for (i, o) in [
-            ("", ""),
-            ("f", "Zg=="),
-            ("fo", "Zm8="),
-            ("foo", "Zm9v"),
-            ("foobar", "Zm9vYmFy"),
-        ] {
-            let mut s = String::new();
-            base64_encode(i.as_bytes(), &mut s);
-            assert_eq!(s, o);
-        }
-    }
 
     #[test]
     fn mismatched_lengths_and_bad_indices_are_rejected() {

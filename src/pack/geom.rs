@@ -6,39 +6,19 @@
 //! placement is an intersection of three such surfaces (Feng, Han & Owen 2003, §3,
 //! "closed-form" solutions), with at most two points, four for the cylinder.
 
+/// A point as the packer stores it.
 pub(crate) type V3 = [f64; 3];
+/// The same as nalgebra's vector, for the algebra.
+type Vec3 = nalgebra::Vector3<f64>;
 
 #[inline]
-pub(crate) fn sub(a: &V3, b: &V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+fn v(a: &V3) -> Vec3 {
+    Vec3::from(*a)
 }
-#[inline]
-pub(crate) fn add(a: &V3, b: &V3) -> V3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-#[inline]
-pub(crate) fn scale(a: &V3, s: f64) -> V3 {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-#[inline]
-pub(crate) fn dot(a: &V3, b: &V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-#[inline]
-pub(crate) fn cross(a: &V3, b: &V3) -> V3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-#[inline]
-pub(crate) fn norm2(a: &V3) -> f64 {
-    dot(a, a)
-}
+
 #[inline]
 pub(crate) fn dist2(a: &V3, b: &V3) -> f64 {
-    norm2(&sub(a, b))
+    (v(a) - v(b)).norm_squared()
 }
 
 /// Up to four solutions.
@@ -50,9 +30,9 @@ pub(crate) struct Sols {
 
 impl Sols {
     #[inline]
-    fn push(&mut self, p: V3) {
+    fn push(&mut self, p: Vec3) {
         if self.n < 4 && p.iter().all(|x| x.is_finite()) {
-            self.p[self.n] = p;
+            self.p[self.n] = p.into();
             self.n += 1;
         }
     }
@@ -77,98 +57,98 @@ fn root(disc: f64, scale2: f64) -> Option<f64> {
 
 /// Points at distance `ra`, `rb`, `rc` from `a`, `b`, `c` (trilateration).
 pub(crate) fn sss(a: &V3, ra: f64, b: &V3, rb: f64, c: &V3, rc: f64) -> Sols {
+    let (a, b, c) = (v(a), v(b), v(c));
     let mut s = Sols::default();
-    let ab = sub(b, a);
-    let d2 = norm2(&ab);
+    let ab = b - a;
+    let d2 = ab.norm_squared();
     if d2 == 0.0 {
         return s;
     }
     let d = d2.sqrt();
-    let ex = scale(&ab, 1.0 / d);
-    let ac = sub(c, a);
-    let i = dot(&ex, &ac);
-    let t = sub(&ac, &scale(&ex, i));
-    let j2 = norm2(&t);
+    let ex = ab * (1.0 / d);
+    let ac = c - a;
+    let i = ex.dot(&ac);
+    let t = ac - ex * i;
+    let j2 = t.norm_squared();
     if j2 <= 1e-24 * d2 {
         return s; // collinear centres
     }
     let j = j2.sqrt();
-    let ey = scale(&t, 1.0 / j);
-    let ez = cross(&ex, &ey);
+    let ey = t * (1.0 / j);
+    let ez = ex.cross(&ey);
     let x = (ra * ra - rb * rb + d2) / (2.0 * d);
     let y = (ra * ra - rc * rc + i * i + j2 - 2.0 * i * x) / (2.0 * j);
     let Some(z) = root(ra * ra - x * x - y * y, ra * ra) else {
         return s;
     };
-    let base = add(a, &add(&scale(&ex, x), &scale(&ey, y)));
-    s.push(add(&base, &scale(&ez, z)));
+    let base = a + (ex * x + ey * y);
+    s.push(base + ez * z);
     if z > 0.0 {
-        s.push(sub(&base, &scale(&ez, z)));
+        s.push(base - ez * z);
     }
     s
 }
 
 /// Points in the plane `n · x = h` (n unit) at distance `ra` from `a` and `rb` from `b`.
 pub(crate) fn ssp(a: &V3, ra: f64, b: &V3, rb: f64, n: &V3, h: f64) -> Sols {
+    let (a, b, n) = (v(a), v(b), v(n));
     let mut s = Sols::default();
-    let da = dot(n, a) - h;
-    let db = dot(n, b) - h;
+    let da = n.dot(&a) - h;
+    let db = n.dot(&b) - h;
     let (Some(pa), Some(pb)) = (
         root(ra * ra - da * da, ra * ra),
         root(rb * rb - db * db, rb * rb),
     ) else {
         return s;
     };
-    let a2 = sub(a, &scale(n, da));
-    let b2 = sub(b, &scale(n, db));
-    circle_circle(&a2, pa, &b2, pb, n, &mut s);
+    let a2 = a - n * da;
+    let b2 = b - n * db;
+    circle_circle(&a2, pa, &b2, pb, &n, &mut s);
     s
 }
 
 /// Two circles in a common plane with unit normal `n`.
-fn circle_circle(a: &V3, ra: f64, b: &V3, rb: f64, n: &V3, s: &mut Sols) {
-    let ab = sub(b, a);
-    let d2 = norm2(&ab);
+fn circle_circle(a: &Vec3, ra: f64, b: &Vec3, rb: f64, n: &Vec3, s: &mut Sols) {
+    let ab = b - a;
+    let d2 = ab.norm_squared();
     if d2 == 0.0 {
         return;
     }
     let d = d2.sqrt();
-    let e = scale(&ab, 1.0 / d);
+    let e = ab * (1.0 / d);
     let x = (ra * ra - rb * rb + d2) / (2.0 * d);
     let Some(y) = root(ra * ra - x * x, ra * ra) else {
         return;
     };
-    let f = cross(n, &e);
-    let base = add(a, &scale(&e, x));
-    s.push(add(&base, &scale(&f, y)));
+    let f = n.cross(&e);
+    let base = a + e * x;
+    s.push(base + f * y);
     if y > 0.0 {
-        s.push(sub(&base, &scale(&f, y)));
+        s.push(base - f * y);
     }
 }
 
 /// Points on the planes `n1 · x = h1`, `n2 · x = h2` (unit normals) at distance `ra`
 /// from `a`.
 pub(crate) fn spp(a: &V3, ra: f64, n1: &V3, h1: f64, n2: &V3, h2: f64) -> Sols {
+    let (a, n1, n2) = (v(a), v(n1), v(n2));
     let mut s = Sols::default();
-    let u = cross(n1, n2);
-    let u2 = norm2(&u);
+    let u = n1.cross(&n2);
+    let u2 = u.norm_squared();
     if u2 < 1e-12 {
         return s; // parallel planes
     }
-    let c12 = dot(n1, n2);
-    let p = scale(
-        &add(&scale(n1, h1 - h2 * c12), &scale(n2, h2 - h1 * c12)),
-        1.0 / u2,
-    );
-    let u = scale(&u, 1.0 / u2.sqrt());
-    let w = sub(a, &p);
-    let t0 = dot(&u, &w);
-    let Some(q) = root(ra * ra - norm2(&w) + t0 * t0, ra * ra) else {
+    let c12 = n1.dot(&n2);
+    let p = (n1 * (h1 - h2 * c12) + n2 * (h2 - h1 * c12)) * (1.0 / u2);
+    let u = u * (1.0 / u2.sqrt());
+    let w = a - p;
+    let t0 = u.dot(&w);
+    let Some(q) = root(ra * ra - w.norm_squared() + t0 * t0, ra * ra) else {
         return s;
     };
-    s.push(add(&p, &scale(&u, t0 + q)));
+    s.push(p + u * (t0 + q));
     if q > 0.0 {
-        s.push(add(&p, &scale(&u, t0 - q)));
+        s.push(p + u * (t0 - q));
     }
     s
 }
@@ -181,8 +161,15 @@ pub(crate) fn spc(a: &V3, ra: f64, h: f64, rc: f64) -> Sols {
     let Some(pa) = root(ra * ra - dz * dz, ra * ra) else {
         return s;
     };
-    let z = [0.0, 0.0, 1.0];
-    circle_circle(&[0.0, 0.0, h], rc, &[a[0], a[1], h], pa, &z, &mut s);
+    let z = Vec3::new(0.0, 0.0, 1.0);
+    circle_circle(
+        &Vec3::new(0.0, 0.0, h),
+        rc,
+        &Vec3::new(a[0], a[1], h),
+        pa,
+        &z,
+        &mut s,
+    );
     s
 }
 
@@ -190,14 +177,15 @@ pub(crate) fn spc(a: &V3, ra: f64, h: f64, rc: f64) -> Sols {
 /// of the two spheres against the cylinder, found numerically (sign changes of
 /// `x² + y² − rc²` at 96 angles, then bisection to machine precision).
 pub(crate) fn ssc(a: &V3, ra: f64, b: &V3, rb: f64, rc: f64) -> Sols {
+    let (a, b) = (v(a), v(b));
     let mut s = Sols::default();
-    let ab = sub(b, a);
-    let d2 = norm2(&ab);
+    let ab = b - a;
+    let d2 = ab.norm_squared();
     if d2 == 0.0 {
         return s;
     }
     let d = d2.sqrt();
-    let e = scale(&ab, 1.0 / d);
+    let e = ab * (1.0 / d);
     let x = (ra * ra - rb * rb + d2) / (2.0 * d);
     let Some(rho) = root(ra * ra - x * x, ra * ra) else {
         return s;
@@ -205,19 +193,19 @@ pub(crate) fn ssc(a: &V3, ra: f64, b: &V3, rb: f64, rc: f64) -> Sols {
     if rho == 0.0 {
         return s;
     }
-    let m = add(a, &scale(&e, x));
+    let m = a + e * x;
     // Basis perpendicular to e.
     let t = if e[0].abs() < 0.9 {
-        [1.0, 0.0, 0.0]
+        Vec3::new(1.0, 0.0, 0.0)
     } else {
-        [0.0, 1.0, 0.0]
+        Vec3::new(0.0, 1.0, 0.0)
     };
-    let u = cross(&e, &t);
-    let u = scale(&u, 1.0 / norm2(&u).sqrt());
-    let v = cross(&e, &u);
-    let pt = |th: f64| -> V3 {
+    let u = e.cross(&t);
+    let u = u * (1.0 / u.norm_squared().sqrt());
+    let v = e.cross(&u);
+    let pt = |th: f64| -> Vec3 {
         let (sn, cs) = th.sin_cos();
-        add(&m, &add(&scale(&u, rho * cs), &scale(&v, rho * sn)))
+        m + (u * (rho * cs) + v * (rho * sn))
     };
     let g = |th: f64| -> f64 {
         let p = pt(th);
