@@ -1,5 +1,7 @@
-//! The rapier embedding (dembond::embed): momentum across the coupling, a host body
-//! held up by a bonded slab, handles after bonds break.
+//! The rapier embedding (dembond::embed): one body per particle in the host's set
+//! whose handles key the bonds, momentum across the coupling, a host body held up by
+//! a bonded slab, handles after bonds break, a bad material refused before the host's
+//! sets are touched.
 use dembond::engine::effects::Effects;
 
 use dembond::embed::{DemMaterial, DemMaterialBuilder};
@@ -53,6 +55,53 @@ fn slab(
         }
     }
     b.build(&mut host.bodies, &mut host.colliders).unwrap()
+}
+
+#[test]
+fn each_particle_is_one_host_body_and_its_handle_keys_the_bonds() {
+    let mut host = PhysicsWorld::new();
+    let r = 0.005;
+    let mat = slab(&mut host, 2, 2, r, 1.0, 1e12, -1.0, [0.0; 3]);
+    let n = mat.len();
+    // Nothing but the particles' bodies and colliders in the host's sets: no second
+    // rapier world behind them.
+    assert_eq!(host.bodies.len(), n);
+    assert_eq!(host.colliders.len(), n);
+    assert_eq!(mat.world().handles(), mat.handles());
+    let bonds = mat.world().bonds();
+    assert!(!bonds.is_empty());
+    for (k, &h) in mat.handles().iter().enumerate() {
+        assert!(host.bodies.get(h).is_some());
+        // The bond graph answers in the host's handles directly.
+        let via_graph = bonds.bonds_of(h);
+        assert_eq!(via_graph, mat.bonds_of(h));
+        assert_eq!(via_graph.len(), bonds.coordination()[k] as usize);
+        for (other, _) in via_graph {
+            assert!(mat.is_particle(other));
+        }
+    }
+}
+
+#[test]
+fn a_bad_material_is_refused_before_the_host_is_touched() {
+    let mut host = PhysicsWorld::new();
+    let mut b = DemMaterialBuilder::new(1.0);
+    let m = b.material(Material {
+        poisson_ratio: 0.7,
+        ..soft()
+    });
+    b.particle(Vec3::zeros(), 0.005, m);
+    let err = b
+        .build(&mut host.bodies, &mut host.colliders)
+        .err()
+        .expect("ν = 0.7 is refused")
+        .to_string();
+    assert!(
+        err.contains("poisson_ratio") && err.contains("0.7"),
+        "{err}"
+    );
+    assert_eq!(host.bodies.len(), 0);
+    assert_eq!(host.colliders.len(), 0);
 }
 
 #[test]

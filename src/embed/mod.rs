@@ -352,6 +352,14 @@ struct HostCollider<'a> {
     material: u16,
 }
 
+/// Where one substep's particle–host forces are summed.
+struct HostLoads<'a> {
+    particle_force: &'a mut [Vec3],
+    particle_torque: &'a mut [Vec3],
+    body_force: &'a mut [Vec3],
+    body_torque: &'a mut [Vec3],
+}
+
 struct HostBody {
     handle: RigidBodyHandle,
     dynamic: bool,
@@ -686,7 +694,91 @@ impl DemMaterial {
         let dt = host_dt / n as f64;
         let broken0 = self.world.bonds().broken.len();
 
-        // The host's coupled colliders and their bodies.
+        let (mut hbodies, hcols) = self.coupled_colliders(bodies, colliders);
+        // Dynamic bodies' inverse inertia is applied through rapier's own tensor.
+        let inv_inertia: Vec<_> = hbodies
+            .iter()
+            .map(|b| {
+                bodies[b.handle]
+                    .mass_properties()
+                    .effective_world_inv_inertia
+            })
+            .collect();
+
+        self.world.set_dt_unchecked(dt);
+        let nparts = self.world.len();
+        let (ext_f, ext_t) = self.world.take_external_loads();
+        let mut ext_f = ext_f.unwrap_or_default();
+        let mut ext_t = ext_t.unwrap_or_default();
+        ext_f.resize(nparts, Vec3::zeros());
+        ext_t.resize(nparts, Vec3::zeros());
+        let mut result = Ok(());
+        let mut near: Vec<u32> = Vec::new();
+        for s in 0..n {
+            if !hcols.is_empty() {
+                self.broad
+                    .update(&self.world.state().position, &self.world.model().radius, u);
+            }
+            ext_f.iter_mut().for_each(|f| *f = Vec3::zeros());
+            ext_t.iter_mut().for_each(|t| *t = Vec3::zeros());
+            let mut body_f = vec![Vec3::zeros(); hbodies.len()];
+            let mut body_t = vec![Vec3::zeros(); hbodies.len()];
+            let last = s + 1 == n;
+            if last {
+                self.contacts.clear();
+            }
+            if !hcols.is_empty() {
+                self.host_forces(
+                    &hbodies,
+                    &hcols,
+                    HostLoads {
+                        particle_force: &mut ext_f,
+                        particle_torque: &mut ext_t,
+                        body_force: &mut body_f,
+                        body_torque: &mut body_t,
+                    },
+                    dt,
+                    last,
+                    &mut near,
+                );
+            }
+            self.world.set_external_loads(
+                Some(std::mem::take(&mut ext_f)),
+                Some(std::mem::take(&mut ext_t)),
+            );
+            let r = self.world.step();
+            let (f, t) = self.world.take_external_loads();
+            ext_f = f.unwrap_or_default();
+            ext_t = t.unwrap_or_default();
+            if let Err(e) = r {
+                result = Err(e);
+                break;
+            }
+            self.advance_bodies(&mut hbodies, &body_f, &body_t, &inv_inertia, dt);
+        }
+        self.world.set_external_loads(Some(ext_f), Some(ext_t));
+        self.world.set_dt_unchecked(dem_dt);
+        self.last_host_dt = host_dt;
+
+        self.apply_impulses(bodies, &hbodies, host_dt);
+        self.sync_particle_bodies(bodies);
+        result?;
+        Ok(StepReport {
+            substeps: n,
+            substep_s: dt,
+            bonds_broken: self.world.bonds().broken.len() - broken0,
+            host_contacts: self.contacts.len(),
+        })
+    }
+
+    /// The host's colliders the particles couple with (group filter, no sensors, not
+    /// the particles' own), and their bodies with pose and velocity in metres.
+    fn coupled_colliders<'c>(
+        &mut self,
+        bodies: &RigidBodySet,
+        colliders: &'c ColliderSet,
+    ) -> (Vec<HostBody>, Vec<HostCollider<'c>>) {
+        let u = self.units_per_m;
         let probe = InteractionGroups::new(self.dem_group, Group::ALL, InteractionTestMode::And);
         let mut hbodies: Vec<HostBody> = Vec::new();
         let mut body_slot: HashMap<RigidBodyHandle, usize> = HashMap::new();
@@ -737,185 +829,175 @@ impl DemMaterial {
                 material: self.collider_material.get(&ch).copied().unwrap_or(0),
             });
         }
-        // Dynamic bodies' inverse inertia is applied through rapier's own tensor.
-        let inv_inertia: Vec<_> = hbodies
-            .iter()
-            .map(|b| {
-                bodies[b.handle]
-                    .mass_properties()
-                    .effective_world_inv_inertia
-            })
-            .collect();
+        (hbodies, hcols)
+    }
 
-        self.world.set_dt_unchecked(dt);
-        let nparts = self.world.len();
-        let (ext_f, ext_t) = self.world.take_external_loads();
-        let mut ext_f = ext_f.unwrap_or_default();
-        let mut ext_t = ext_t.unwrap_or_default();
-        ext_f.resize(nparts, Vec3::zeros());
-        ext_t.resize(nparts, Vec3::zeros());
-        let mut result = Ok(());
-        let mut near: Vec<u32> = Vec::new();
-        for s in 0..n {
-            if !hcols.is_empty() {
-                self.broad
-                    .update(&self.world.state().position, &self.world.model().radius, u);
-            }
-            ext_f.iter_mut().for_each(|f| *f = Vec3::zeros());
-            ext_t.iter_mut().for_each(|t| *t = Vec3::zeros());
-            let mut body_f = vec![Vec3::zeros(); hbodies.len()];
-            let mut body_t = vec![Vec3::zeros(); hbodies.len()];
-            let last = s + 1 == n;
-            if last {
-                self.contacts.clear();
-            }
-            if let Some(kernel) = &self.host
-                && !hcols.is_empty()
-            {
-                // Only the contacts of this substep keep their history: the map is
-                // refilled each substep, reusing last substep's allocation.
-                let mut history = std::mem::take(&mut self.spare_history);
-                history.clear();
-                let st = self.world.state();
-                let m = self.world.model();
-                for c in &hcols {
-                    let (pose, bstate) = match c.body {
-                        Some(b) => (hbodies[b].pose.mul(&c.local), Some(&hbodies[b])),
-                        None => (c.local, None),
+    /// One substep's particle–host contacts: for each coupled collider, the particles
+    /// the broad phase puts in its box, tested exactly; the forces go to `loads`, the
+    /// histories carry over, and on the `last` substep the contacts are recorded.
+    #[allow(clippy::too_many_arguments)]
+    fn host_forces(
+        &mut self,
+        hbodies: &[HostBody],
+        hcols: &[HostCollider<'_>],
+        loads: HostLoads<'_>,
+        dt: f64,
+        last: bool,
+        near: &mut Vec<u32>,
+    ) {
+        let u = self.units_per_m;
+        let HostLoads {
+            particle_force: ext_f,
+            particle_torque: ext_t,
+            body_force: body_f,
+            body_torque: body_t,
+        } = loads;
+        if let Some(kernel) = &self.host {
+            // Only the contacts of this substep keep their history: the map is
+            // refilled each substep, reusing last substep's allocation.
+            let mut history = std::mem::take(&mut self.spare_history);
+            history.clear();
+            let st = self.world.state();
+            let m = self.world.model();
+            for c in hcols {
+                let (pose, bstate) = match c.body {
+                    Some(b) => (hbodies[b].pose.mul(&c.local), Some(&hbodies[b])),
+                    None => (c.local, None),
+                };
+                let pose32 = pose.to_f32(u);
+                let aabb = c.shape.compute_aabb(&pose32);
+                let qinv = pose.q.inverse();
+                // The particles whose boxes the collider's box meets, in index
+                // order (so each body's force sums in the same order as a scan).
+                near.clear();
+                near.extend(self.broad.bvh.intersect_aabb(&aabb));
+                near.sort_unstable();
+                for &i in near.iter() {
+                    let i = i as usize;
+                    let x = st.position[i];
+                    let r = m.radius[i];
+                    let xl = qinv * (x - pose.t) * u;
+                    let Ok(Some(ct)) = contact(
+                        &Pose::IDENTITY,
+                        c.shape,
+                        &Pose::from_translation(narrow(&xl)),
+                        &Ball::new((r * u) as f32),
+                        0.0,
+                    ) else {
+                        continue;
                     };
-                    let pose32 = pose.to_f32(u);
-                    let aabb = c.shape.compute_aabb(&pose32);
-                    let qinv = pose.q.inverse();
-                    // The particles whose boxes the collider's box meets, in index
-                    // order (so each body's force sums in the same order as a scan).
-                    near.clear();
-                    near.extend(self.broad.bvh.intersect_aabb(&aabb));
-                    near.sort_unstable();
-                    for &i in near.iter() {
-                        let i = i as usize;
-                        let x = st.position[i];
-                        let r = m.radius[i];
-                        let xl = qinv * (x - pose.t) * u;
-                        let Ok(Some(ct)) = contact(
-                            &Pose::IDENTITY,
-                            c.shape,
-                            &Pose::from_translation(narrow(&xl)),
-                            &Ball::new((r * u) as f32),
-                            0.0,
-                        ) else {
-                            continue;
-                        };
-                        if ct.dist >= 0.0 {
-                            continue;
-                        }
-                        let delta = -(ct.dist as f64) / u;
-                        // normal1 points out of the host shape towards the ball.
-                        let n_ij = -(pose.q * widen(ct.normal1)).normalize();
-                        let ri = (r - delta).max(0.0);
-                        let pc = x + n_ij * ri;
-                        let (vb, wb, mass_b, com) = match bstate {
-                            Some(b) => (
-                                b.v + b.w.cross(&(pc - b.com)),
-                                b.w,
-                                if b.dynamic { b.mass } else { f64::INFINITY },
-                                b.com,
-                            ),
-                            None => (Vec3::zeros(), Vec3::zeros(), f64::INFINITY, pc),
-                        };
-                        let wi = st.angular_velocity[i];
-                        let vc = vb - st.velocity[i] - (wi * ri).cross(&n_ij);
-                        let mi = m.mass[i];
-                        let m_star = if mass_b.is_finite() && mass_b > 0.0 {
-                            mi * mass_b / (mi + mass_b)
-                        } else {
-                            mi
-                        };
-                        let (r_star, r2) = match c.ball_radius_m {
-                            Some(rb) => (r * rb / (r + rb), rb),
-                            None => (r, f64::INFINITY),
-                        };
-                        let key = (i as u32, c.handle);
-                        let mut h = self.history.get(&key).copied().unwrap_or_default();
-                        let touch = Touch {
-                            n: n_ij,
-                            delta,
-                            ri,
-                            rj: 0.0,
-                            vc,
-                        };
-                        let (f, m_i) = kernel.eval(
-                            m.material[i],
-                            c.material,
-                            &touch,
-                            r_star,
-                            r,
-                            r2,
-                            m_star,
-                            m.inertia[i] + mi * ri * ri,
-                            wi - wb,
-                            0.5 * (wi + wb).dot(&n_ij),
-                            &mut h,
-                            dt,
-                        );
-                        history.insert(key, h);
-                        ext_f[i] -= f;
-                        ext_t[i] += -n_ij.cross(&f) * ri + m_i;
-                        if let Some(b) = c.body {
-                            body_f[b] += f;
-                            body_t[b] += (pc - com).cross(&f) - m_i;
-                        }
-                        if last {
-                            self.contacts.push(HostContact {
-                                particle: self.handles[i],
-                                collider: c.handle,
-                                body: c.body.map(|b| hbodies[b].handle),
-                                point: pc * u,
-                                normal: n_ij,
-                                overlap: delta * u,
-                                force_on_body: f * u,
-                            });
-                        }
+                    if ct.dist >= 0.0 {
+                        continue;
+                    }
+                    let delta = -(ct.dist as f64) / u;
+                    // normal1 points out of the host shape towards the ball.
+                    let n_ij = -(pose.q * widen(ct.normal1)).normalize();
+                    let ri = (r - delta).max(0.0);
+                    let pc = x + n_ij * ri;
+                    let (vb, wb, mass_b, com) = match bstate {
+                        Some(b) => (
+                            b.v + b.w.cross(&(pc - b.com)),
+                            b.w,
+                            if b.dynamic { b.mass } else { f64::INFINITY },
+                            b.com,
+                        ),
+                        None => (Vec3::zeros(), Vec3::zeros(), f64::INFINITY, pc),
+                    };
+                    let wi = st.angular_velocity[i];
+                    let vc = vb - st.velocity[i] - (wi * ri).cross(&n_ij);
+                    let mi = m.mass[i];
+                    let m_star = if mass_b.is_finite() && mass_b > 0.0 {
+                        mi * mass_b / (mi + mass_b)
+                    } else {
+                        mi
+                    };
+                    let (r_star, r2) = match c.ball_radius_m {
+                        Some(rb) => (r * rb / (r + rb), rb),
+                        None => (r, f64::INFINITY),
+                    };
+                    let key = (i as u32, c.handle);
+                    let mut h = self.history.get(&key).copied().unwrap_or_default();
+                    let touch = Touch {
+                        n: n_ij,
+                        delta,
+                        ri,
+                        rj: 0.0,
+                        vc,
+                    };
+                    let (f, m_i) = kernel.eval(
+                        m.material[i],
+                        c.material,
+                        &touch,
+                        r_star,
+                        r,
+                        r2,
+                        m_star,
+                        m.inertia[i] + mi * ri * ri,
+                        wi - wb,
+                        0.5 * (wi + wb).dot(&n_ij),
+                        &mut h,
+                        dt,
+                    );
+                    history.insert(key, h);
+                    ext_f[i] -= f;
+                    ext_t[i] += -n_ij.cross(&f) * ri + m_i;
+                    if let Some(b) = c.body {
+                        body_f[b] += f;
+                        body_t[b] += (pc - com).cross(&f) - m_i;
+                    }
+                    if last {
+                        self.contacts.push(HostContact {
+                            particle: self.handles[i],
+                            collider: c.handle,
+                            body: c.body.map(|b| hbodies[b].handle),
+                            point: pc * u,
+                            normal: n_ij,
+                            overlap: delta * u,
+                            force_on_body: f * u,
+                        });
                     }
                 }
-                self.spare_history = std::mem::replace(&mut self.history, history);
             }
-            self.world.set_external_loads(
-                Some(std::mem::take(&mut ext_f)),
-                Some(std::mem::take(&mut ext_t)),
-            );
-            let r = self.world.step();
-            let (f, t) = self.world.take_external_loads();
-            ext_f = f.unwrap_or_default();
-            ext_t = t.unwrap_or_default();
-            if let Err(e) = r {
-                result = Err(e);
-                break;
-            }
-            // Host bodies move on.
-            for (k, b) in hbodies.iter_mut().enumerate() {
-                b.impulse += body_f[k] * dt;
-                b.torque_impulse += body_t[k] * dt;
-                if self.sub_cycle && b.dynamic && b.mass > 0.0 {
-                    b.v += (body_f[k] / b.mass + self.host_gravity) * dt;
-                    let dl = narrow(&(body_t[k] * (dt * u * u)));
-                    b.w += widen(inv_inertia[k] * dl);
-                }
-                let dx = b.v * dt;
-                let dq = UnitQuaternion::from_scaled_axis(b.w * dt);
-                let arm = b.pose.t - b.com;
-                b.com += dx;
-                b.pose.t = b.com + dq * arm;
-                b.pose.q = dq * b.pose.q;
-            }
+            self.spare_history = std::mem::replace(&mut self.history, history);
         }
-        self.world.set_external_loads(Some(ext_f), Some(ext_t));
-        self.world.set_dt_unchecked(dem_dt);
-        self.last_host_dt = host_dt;
+    }
 
-        // Impulses to the host's bodies.
+    /// Moves the host bodies on by one substep (with the impulses received so far and
+    /// the host gravity when sub-cycling).
+    fn advance_bodies(
+        &self,
+        hbodies: &mut [HostBody],
+        body_f: &[Vec3],
+        body_t: &[Vec3],
+        inv_inertia: &[rapier3d::math::AngularInertia],
+        dt: f64,
+    ) {
+        let u = self.units_per_m;
+        for (k, b) in hbodies.iter_mut().enumerate() {
+            b.impulse += body_f[k] * dt;
+            b.torque_impulse += body_t[k] * dt;
+            if self.sub_cycle && b.dynamic && b.mass > 0.0 {
+                b.v += (body_f[k] / b.mass + self.host_gravity) * dt;
+                let dl = narrow(&(body_t[k] * (dt * u * u)));
+                b.w += widen(inv_inertia[k] * dl);
+            }
+            let dx = b.v * dt;
+            let dq = UnitQuaternion::from_scaled_axis(b.w * dt);
+            let arm = b.pose.t - b.com;
+            b.com += dx;
+            b.pose.t = b.com + dq * arm;
+            b.pose.q = dq * b.pose.q;
+        }
+    }
+
+    /// Applies the impulses of the step to the host's dynamic bodies (placing a
+    /// sub-cycled body so that rapier's step ends where the substeps took it) and
+    /// records them.
+    fn apply_impulses(&mut self, bodies: &mut RigidBodySet, hbodies: &[HostBody], host_dt: f64) {
+        let u = self.units_per_m;
         self.impulses.clear();
         let mut placed = HashMap::new();
-        for b in &hbodies {
+        for b in hbodies {
             if b.impulse == Vec3::zeros() && b.torque_impulse == Vec3::zeros() {
                 continue;
             }
@@ -964,7 +1046,11 @@ impl DemMaterial {
             });
         }
         self.placed = placed;
-        // The particles' bodies follow dembond.
+    }
+
+    /// Sets the particles' bodies' next kinematic poses to dembond's state.
+    fn sync_particle_bodies(&self, bodies: &mut RigidBodySet) {
+        let u = self.units_per_m;
         for (k, h) in self.handles.iter().enumerate() {
             if let Some(rb) = bodies.get_mut(*h) {
                 rb.set_next_kinematic_position(to_pose(
@@ -974,12 +1060,5 @@ impl DemMaterial {
                 ));
             }
         }
-        result?;
-        Ok(StepReport {
-            substeps: n,
-            substep_s: dt,
-            bonds_broken: self.world.bonds().broken.len() - broken0,
-            host_contacts: self.contacts.len(),
-        })
     }
 }
