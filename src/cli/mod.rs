@@ -36,17 +36,41 @@ enum Command {
     Calibrate(CalibrateArgs),
 }
 
+/// The preset a cylinder test starts from and the two options every command that
+/// runs one takes.
 #[derive(clap::Args)]
-struct CalibrateArgs {
-    /// Cylinder preset whose test is calibrated (its bonds are the starting guess).
+struct PresetArgs {
+    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
+    /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
     #[arg(long, default_value = "default")]
     preset: String,
     /// Particle radius (mm).
     #[arg(long)]
     radius_mm: Option<f64>,
-    /// Loading rate (mm/ms).
+    /// Loading rate of the top plate (mm/ms = m/s).
     #[arg(long)]
     rate_mm_per_ms: Option<f64>,
+}
+
+impl PresetArgs {
+    /// The preset's test with the particle radius and loading rate given.
+    fn test(&self) -> crate::Result<CylinderTest> {
+        let mut t = CylinderTest::preset(&self.preset)?;
+        if let Some(r) = self.radius_mm {
+            t.particle_radius_m = r * 1e-3;
+        }
+        if let Some(v) = self.rate_mm_per_ms {
+            t.loading_rate_m_s = v;
+        }
+        Ok(t)
+    }
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// The cylinder test calibrated (its bonds are the starting guess).
+    #[command(flatten)]
+    preset: PresetArgs,
     /// Target uniaxial strength (MPa).
     #[arg(long)]
     strength_mpa: Option<f64>,
@@ -85,13 +109,7 @@ struct CalibrateArgs {
 
 fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
     use crate::lab::calibrate::{Calibration, Targets, Tolerances, calibrate};
-    let mut t = CylinderTest::preset(&a.preset)?;
-    if let Some(r) = a.radius_mm {
-        t.particle_radius_m = r * 1e-3;
-    }
-    if let Some(v) = a.rate_mm_per_ms {
-        t.loading_rate_m_s = v;
-    }
+    let mut t = a.preset.test()?;
     t.bond.modulus_pa *= a.start_scale;
     t.particle.young_modulus_pa *= a.start_scale;
     t.bond.tensile_strength_pa *= a.start_scale;
@@ -203,16 +221,8 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
 
 #[derive(clap::Args)]
 struct CylinderArgs {
-    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
-    /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
-    #[arg(long, default_value = "default")]
-    preset: String,
-    /// Particle radius (mm).
-    #[arg(long)]
-    radius_mm: Option<f64>,
-    /// Loading rate of the top plate (mm/ms = m/s).
-    #[arg(long)]
-    rate_mm_per_ms: Option<f64>,
+    #[command(flatten)]
+    preset: PresetArgs,
     /// Specimen height (mm).
     #[arg(long)]
     height_mm: Option<f64>,
@@ -291,13 +301,7 @@ enum PlateSpringsArg {
 }
 
 fn cylinder_test(a: &CylinderArgs) -> crate::Result<CylinderTest> {
-    let mut t = CylinderTest::preset(&a.preset)?;
-    if let Some(r) = a.radius_mm {
-        t.particle_radius_m = r * 1e-3;
-    }
-    if let Some(v) = a.rate_mm_per_ms {
-        t.loading_rate_m_s = v;
-    }
+    let mut t = a.preset.test()?;
     if let Some(h) = a.height_mm {
         t.specimen_height_m = h * 1e-3;
     }
