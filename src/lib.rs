@@ -33,7 +33,8 @@
 //!
 //! Layers (each depends only on those before it; `docs/architecture.md` has one line
 //! per module):
-//! - [`error`], [`atomic`]: problems naming field and value; whole-file writes.
+//! - [`error`], [`atomic`], [`stop`]: problems naming field and value; whole-file
+//!   writes; a run's stop request.
 //! - [`engine`]: the core — model and state (struct-of-arrays), contact and bond laws,
 //!   pair source (rapier), passes, kernel table, stepper, critical step, checkpoints.
 //!   Always compiled; needs nothing of what follows.
@@ -49,6 +50,7 @@ pub mod embed;
 pub mod engine;
 pub mod error;
 pub mod prelude;
+pub mod stop;
 
 #[cfg(feature = "cli")]
 pub mod cli;

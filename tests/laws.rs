@@ -89,6 +89,10 @@ fn dmt_pull_off_force_is_two_pi_w_r_star() {
     assert!(compressive_seen, "the contact starts in compression");
     assert!(separated_at.is_some(), "the pair separated");
     let rel = (-most_tensile - pull_off) / pull_off;
+    eprintln!(
+        "DMT pull-off: largest tension {:.6e} N, 2π w R* {pull_off:.6e} N ({rel:+.1e})",
+        -most_tensile
+    );
     assert!(
         rel.abs() < 5e-3,
         "largest tension {:.6e} N against 2π w R* = {pull_off:.6e} N ({:+.3e})",
@@ -196,6 +200,7 @@ fn plate(name: &str, z: f64, stiffness: PlateStiffness, steel: u16) -> Plate {
         friction: 0.0,
         damping_ratio: 0.0,
         stiffness,
+        ..PlateContact::default()
     };
     p
 }

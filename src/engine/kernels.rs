@@ -189,9 +189,25 @@ impl<L: ContactLaw> LawKernels<L> {
         }
         let mut plate_props = Vec::with_capacity(nm * np);
         let mut penalty_props = Vec::with_capacity(nm * np);
+        // A rigid plate's material enters the pair as E₂ = ∞ (E* and G* of the
+        // particle alone); the plate's own material otherwise.
+        let plate_materials: Vec<Material> = plates
+            .iter()
+            .map(|p| {
+                let m = materials[p.material as usize];
+                if p.contact.rigid {
+                    Material {
+                        young_modulus_pa: f64::INFINITY,
+                        ..m
+                    }
+                } else {
+                    m
+                }
+            })
+            .collect();
         for a in materials {
-            for p in plates {
-                let lp = law.plate_pair(a, &materials[p.material as usize], &p.contact);
+            for (p, pm) in plates.iter().zip(&plate_materials) {
+                let lp = law.plate_pair(a, pm, &p.contact);
                 plate_props.push(lp);
                 penalty_props.push(match p.contact.stiffness {
                     PlateStiffness::Linear {
@@ -200,7 +216,10 @@ impl<L: ContactLaw> LawKernels<L> {
                     } => PenaltyPair {
                         normal_n_per_m,
                         tangential_n_per_m,
-                        common: *L::common(&lp),
+                        // A restitution asked of a penalty plate is the linear
+                        // spring's exact dashpot, not the particle law's.
+                        common: L::common(&lp)
+                            .with_plate(&p.contact, PlatePenalty::restitution_factor),
                     },
                     PlateStiffness::Law => PenaltyPair::default(),
                 });

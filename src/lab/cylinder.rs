@@ -183,6 +183,7 @@ impl CylinderTest {
                 friction: 0.3,
                 damping_ratio: 0.2,
                 stiffness: crate::engine::contact::PlateStiffness::Law,
+                ..PlateContact::default()
             },
             plate_springs: PlateSprings::AsGiven,
             end_caps: None,

@@ -24,6 +24,7 @@ pub mod dynamic;
 pub(crate) mod geom;
 pub(crate) mod grid;
 mod io;
+pub use io::{CSV_HEADER, CSV_HEADER_MOTION, CSV_HEADER_VELOCITY, PackingMotion, read_csv_motion};
 mod rearrange;
 pub mod report;
 mod thin;

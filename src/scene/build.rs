@@ -7,6 +7,7 @@
 //! a fixed time step above the critical one), and builds nothing unless the list is
 //! empty.
 
+use super::groups;
 use super::packing;
 use super::schema::*;
 use crate::engine::model::Material;
@@ -236,8 +237,18 @@ pub fn builder(
     // Particles.
     let mut specs: Vec<ParticleSpec> = Vec::new();
     let mut paths: Vec<String> = Vec::new();
+    let mut tags: Vec<Option<String>> = Vec::new();
     let n_before = e.len();
     for (s, src) in scene.particles.iter().enumerate() {
+        if let ParticleSource::Explicit(list) = src {
+            tags.extend(list.iter().map(|p| p.tag.clone()));
+        }
+        let source_tag = match src {
+            ParticleSource::Explicit(_) => None,
+            ParticleSource::Packing(b) => b.tag.clone(),
+            ParticleSource::PackingFile(f) => f.tag.clone(),
+            ParticleSource::FccBlock(f) => f.tag.clone(),
+        };
         match src {
             ParticleSource::Explicit(list) => {
                 for (k, p) in list.iter().enumerate() {
@@ -293,12 +304,17 @@ pub fn builder(
                 let m = material(&mut e, format!("{path}.material"), &f.material);
                 check_finite3(&mut e, &format!("{path}.origin_m"), &f.origin_m);
                 match packing::read_csv(&base_dir.join(&f.path)) {
-                    Ok((c, r)) => {
-                        for (k, (c, r)) in c.into_iter().zip(r).enumerate() {
+                    Ok((p, vel, ang)) => {
+                        for (k, (c, r)) in p.centers.into_iter().zip(p.radii).enumerate() {
                             let pp = format!("{path}[{k}]");
-                            crate::check_positive(&mut e, &format!("{pp}.r_m"), r);
-                            check_finite3(&mut e, &format!("{pp}.position_m"), &c);
-                            specs.push(ParticleSpec::new(v3(c) + v3(f.origin_m), r, m));
+                            let mut s = ParticleSpec::new(v3(c) + v3(f.origin_m), r, m);
+                            if let Some(v) = &vel {
+                                s.velocity = v3(v[k]);
+                            }
+                            if let Some(w) = &ang {
+                                s.angular_velocity = v3(w[k]);
+                            }
+                            specs.push(s);
                             paths.push(pp);
                         }
                     }
@@ -320,12 +336,67 @@ pub fn builder(
                 }
             }
         }
+        // Every particle of a generated source carries the source's tag.
+        tags.resize(specs.len(), source_tag);
     }
     if scene.particles.is_empty() {
         e.push(Problem::new("particles", "[]", "no particle source"));
     }
     sound &= e.len() == n_before;
     let n = specs.len();
+
+    // Groups, then fixtures (kinematic velocities) and loads on them.
+    let n_before = e.len();
+    let groups = groups::resolve(&scene.groups, &specs, &tags, &mut e);
+    let members = |e: &mut Vec<Problem>, path: String, name: &str| -> Vec<usize> {
+        match groups.get(name) {
+            Some(m) => m.clone(),
+            None => {
+                let mut known: Vec<&String> = groups.keys().collect();
+                known.sort();
+                e.push(Problem::new(
+                    path,
+                    format!("\"{name}\""),
+                    &format!("no such group (defined: {known:?})"),
+                ));
+                Vec::new()
+            }
+        }
+    };
+    for (k, f) in scene.fixtures.iter().enumerate() {
+        let path = format!("fixtures[{k}]");
+        check_finite3(&mut e, &format!("{path}.velocity_m_s"), &f.velocity_m_s);
+        check_finite3(
+            &mut e,
+            &format!("{path}.angular_velocity_rad_s"),
+            &f.angular_velocity_rad_s,
+        );
+        for i in members(&mut e, format!("{path}.group"), &f.group) {
+            let s = &mut specs[i];
+            s.fixed = true;
+            s.velocity = v3(f.velocity_m_s);
+            s.angular_velocity = v3(f.angular_velocity_rad_s);
+        }
+    }
+    let mut external_force = None;
+    let mut external_torque = None;
+    for (k, l) in scene.loads.iter().enumerate() {
+        let path = format!("loads[{k}]");
+        check_finite3(&mut e, &format!("{path}.force_n"), &l.force_n);
+        check_finite3(&mut e, &format!("{path}.torque_n_m"), &l.torque_n_m);
+        let m = members(&mut e, format!("{path}.group"), &l.group);
+        let f = external_force.get_or_insert_with(|| vec![Vec3::zeros(); n]);
+        for &i in &m {
+            f[i] += v3(l.force_n);
+        }
+        if l.torque_n_m != [0.0; 3] {
+            let t = external_torque.get_or_insert_with(|| vec![Vec3::zeros(); n]);
+            for &i in &m {
+                t[i] += v3(l.torque_n_m);
+            }
+        }
+    }
+    sound &= e.len() == n_before;
 
     // Plates.
     let n_before = e.len();
@@ -337,13 +408,25 @@ pub fn builder(
             crate::check_positive(&mut e, &format!("{path}.half_extents_m[{c}]"), *h);
         }
         crate::check_non_negative(&mut e, &format!("{path}.friction"), p.friction);
-        crate::check_range(
-            &mut e,
-            &format!("{path}.damping_ratio"),
-            p.damping_ratio,
-            0.0,
-            1.0,
-        );
+        if let Some(z) = p.damping_ratio {
+            crate::check_range(&mut e, &format!("{path}.damping_ratio"), z, 0.0, 1.0);
+        }
+        if let Some(r) = p.restitution {
+            if !(r.is_finite() && r > 0.0 && r <= 1.0) {
+                e.push(Problem::new(
+                    format!("{path}.restitution"),
+                    r,
+                    "must be in (0, 1]",
+                ));
+            }
+            if let Some(z) = p.damping_ratio {
+                e.push(Problem::new(
+                    format!("{path}.damping_ratio"),
+                    z,
+                    "give damping_ratio or restitution, not both",
+                ));
+            }
+        }
         let m = material(&mut e, format!("{path}.material"), &p.material);
         let motion = match p.motion {
             MotionDef::Fixed => PlateMotion::Fixed,
@@ -388,7 +471,13 @@ pub fn builder(
         };
         let mut plate = Plate::new(&p.name, v3(p.center_m), v3(p.half_extents_m), motion, m);
         plate.contact.friction = p.friction;
-        plate.contact.damping_ratio = p.damping_ratio;
+        plate.contact.damping_ratio = p.damping_ratio.unwrap_or(if p.restitution.is_some() {
+            0.0
+        } else {
+            DEFAULT_PLATE_DAMPING_RATIO
+        });
+        plate.contact.restitution = p.restitution;
+        plate.contact.rigid = p.rigid;
         plates.push(plate);
     }
     sound &= e.len() == n_before;
@@ -501,6 +590,8 @@ pub fn builder(
         time_step,
         skin_m: scene.skin_m,
         max_initial_overlap: scene.max_initial_overlap,
+        external_force,
+        external_torque,
         ..WorldBuilder::default()
     });
     (b, paths, e)

@@ -23,12 +23,15 @@
 //! ```
 
 pub mod build;
+pub mod groups;
 pub mod packing;
 pub mod run;
 pub mod schema;
 
 pub use build::{apply_overrides, build_world, load_scene, parse_scene};
-pub use run::{SceneReport, SceneRun, max_bond_stress_ratio, run_world};
+pub use run::{
+    Progress, RunHooks, SceneReport, SceneRun, max_bond_stress_ratio, run_world, run_world_with,
+};
 pub use schema::Scene;
 
 use crate::error::Result;

@@ -87,42 +87,8 @@ pub fn validate_block(block: &PackingBlock, path: &str, e: &mut Vec<crate::Probl
     }
 }
 
-/// Reads a packing CSV: header `x_m,y_m,z_m,r_m`, then one particle per line.
-/// Errors name the file and line.
-pub fn read_csv(path: &Path) -> Result<Packed, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut lines = text.lines().enumerate();
-    let header = lines
-        .next()
-        .map(|(_, l)| l.trim().to_string())
-        .unwrap_or_default();
-    let cols: Vec<&str> = header.split(',').map(str::trim).collect();
-    if cols != ["x_m", "y_m", "z_m", "r_m"] {
-        return Err(format!(
-            "{}:1: header must be `x_m,y_m,z_m,r_m`, found `{header}`",
-            path.display()
-        ));
-    }
-    let (mut centers, mut radii) = (Vec::new(), Vec::new());
-    for (k, line) in lines {
-        let line = line.trim();
-        if line.is_empty() {
-            continue;
-        }
-        let v: Result<Vec<f64>, _> = line.split(',').map(|s| s.trim().parse::<f64>()).collect();
-        match v {
-            Ok(v) if v.len() == 4 => {
-                centers.push([v[0], v[1], v[2]]);
-                radii.push(v[3]);
-            }
-            _ => {
-                return Err(format!(
-                    "{}:{}: expected 4 numbers, found `{line}`",
-                    path.display(),
-                    k + 1
-                ));
-            }
-        }
-    }
-    Ok((centers, radii))
+/// Reads a packing file (`x_m,y_m,z_m,r_m`, optionally with velocity and angular
+/// velocity columns; `#` lines and blank lines skipped: [`crate::pack::read_csv_motion`]).
+pub fn read_csv(path: &Path) -> Result<crate::pack::PackingMotion, String> {
+    crate::pack::read_csv_motion(path).map_err(|e| e.to_string())
 }

@@ -54,8 +54,56 @@ pub struct SceneReport {
     pub plates: Vec<PlateReport>,
     /// Wall time of the step loop (s).
     pub wall_s: f64,
+    /// Wall time per stage of the step loop (s).
+    pub stage_wall_s: StageSeconds,
+    /// Sphere–sphere pairs touching (overlap > 0) at the end.
+    pub touching_contacts: usize,
+    /// Sphere–plate pairs touching at the end.
+    pub touching_plate_contacts: usize,
+    /// Centre of mass of all particles at the end (m).
+    pub centre_of_mass_m: [f64; 3],
     /// Files written.
     pub files: Vec<PathBuf>,
+}
+
+/// Wall time per stage (s), from [`World::timers`].
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageSeconds {
+    /// Pair-list rebuilds.
+    pub pairs: f64,
+    /// Bond pass.
+    pub bonds: f64,
+    /// Contact passes.
+    pub contacts: f64,
+    /// Gather and integration.
+    pub integrate: f64,
+    /// Bond removal.
+    pub failures: f64,
+}
+
+/// What a running scene reports to its driver (about every two seconds).
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Steps taken.
+    pub step: u64,
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// Fraction of the run done, where the stop condition has a time or step count.
+    pub fraction: Option<f64>,
+    /// Kinetic energy (J).
+    pub kinetic_energy_j: f64,
+    /// Particle-steps per second of wall time since the start.
+    pub particle_steps_per_s: f64,
+}
+
+/// What drives a run besides the scene: a progress callback and a stop request.
+#[derive(Default)]
+pub struct RunHooks<'a> {
+    /// Called about every two seconds of wall time.
+    pub progress: Option<&'a mut dyn FnMut(&Progress)>,
+    /// Polled every step: when set, the run stops with `stop_reason` "interrupted" and
+    /// writes its outputs as at any other stop.
+    pub stop: Option<&'a crate::stop::StopFlag>,
 }
 
 /// A plate at the end of a run.
@@ -75,6 +123,48 @@ pub struct SceneRun {
     pub report: SceneReport,
     /// The world after the last step.
     pub world: World,
+}
+
+/// Sphere pairs with overlap > 0 now.
+pub fn touching_contacts(w: &World) -> usize {
+    let (x, r) = (&w.state().position, &w.model().radius);
+    w.contacts()
+        .pairs
+        .iter()
+        .filter(|&&[i, j]| {
+            let (i, j) = (i as usize, j as usize);
+            (x[j] - x[i]).norm() < r[i] + r[j]
+        })
+        .count()
+}
+
+/// Sphere–plate pairs with overlap > 0 now.
+pub fn touching_plate_contacts(w: &World) -> usize {
+    let (x, r) = (&w.state().position, &w.model().radius);
+    w.plate_contacts()
+        .pairs
+        .iter()
+        .filter(|&&[i, k]| {
+            let (_, d) =
+                crate::engine::contact::sphere_box(&x[i as usize], &w.plates()[k as usize].view());
+            d < r[i as usize]
+        })
+        .count()
+}
+
+/// Mass-weighted centre of all particles (m), summed in index order.
+pub fn centre_of_mass(w: &World) -> [f64; 3] {
+    let (x, m) = (&w.state().position, &w.model().mass);
+    let total: f64 = m.iter().sum();
+    let s = x
+        .iter()
+        .zip(m)
+        .fold(crate::engine::state::Vec3::zeros(), |a, (x, m)| a + x * *m);
+    if total > 0.0 {
+        (s / total).into()
+    } else {
+        [0.0; 3]
+    }
 }
 
 /// Largest max(σ/σ̄c, τ/τ̄c) over intact bonds.
@@ -399,7 +489,27 @@ fn should_stop(w: &World, st: &Stop) -> Option<String> {
 }
 
 /// Runs a checked scene's world to its stop condition, recording into `out_dir`.
-pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Result<SceneRun> {
+pub fn run_world(scene: &Scene, world: World, out_dir: Option<&Path>) -> Result<SceneRun> {
+    run_world_with(scene, world, out_dir, RunHooks::default())
+}
+
+/// The fraction of the run done by the stop condition's time or step count.
+fn fraction_done(w: &World, stop: &Stop) -> Option<f64> {
+    let by_time = stop.time_s.map(|t| w.state().time_s / t);
+    let by_steps = stop.steps.map(|n| w.state().step as f64 / n as f64);
+    match (by_time, by_steps) {
+        (Some(a), Some(b)) => Some(a.max(b).min(1.0)),
+        (a, b) => a.or(b).map(|f| f.min(1.0)),
+    }
+}
+
+/// Like [`run_world`], with a progress callback and a stop request.
+pub fn run_world_with(
+    scene: &Scene,
+    mut world: World,
+    out_dir: Option<&Path>,
+    mut hooks: RunHooks<'_>,
+) -> Result<SceneRun> {
     let o = &scene.outputs;
     let mut rec = match out_dir {
         Some(d) => Some(Recorders::open(d, o, &world)?),
@@ -413,9 +523,28 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
         }
     }
     let t0 = Instant::now();
+    let mut last_progress = t0;
+    let step0 = world.state().step;
     let reason = loop {
         if let Some(reason) = should_stop(&world, &scene.stop) {
             break reason;
+        }
+        if hooks.stop.is_some_and(|s| s.requested()) {
+            break "interrupted".to_string();
+        }
+        if let Some(f) = hooks.progress.as_mut()
+            && world.state().step.is_multiple_of(64)
+            && last_progress.elapsed().as_secs_f64() >= 2.0
+        {
+            last_progress = Instant::now();
+            let done = (world.state().step - step0) as f64 * world.len() as f64;
+            f(&Progress {
+                step: world.state().step,
+                time_s: world.state().time_s,
+                fraction: fraction_done(&world, &scene.stop),
+                kinetic_energy_j: world.energies().kinetic_j(),
+                particle_steps_per_s: done / t0.elapsed().as_secs_f64().max(1e-9),
+            });
         }
         world.step()?;
         if let Some(r) = &mut rec {
@@ -459,6 +588,19 @@ pub fn run_world(scene: &Scene, mut world: World, out_dir: Option<&Path>) -> Res
             })
             .collect(),
         wall_s,
+        stage_wall_s: {
+            let tm = world.timers();
+            StageSeconds {
+                pairs: tm.pairs.as_secs_f64(),
+                bonds: tm.bonds.as_secs_f64(),
+                contacts: tm.contacts.as_secs_f64(),
+                integrate: tm.integrate.as_secs_f64(),
+                failures: tm.failures.as_secs_f64(),
+            }
+        },
+        touching_contacts: touching_contacts(&world),
+        touching_plate_contacts: touching_plate_contacts(&world),
+        centre_of_mass_m: centre_of_mass(&world),
         files: Vec::new(),
     };
     if let Some(r) = &mut rec {

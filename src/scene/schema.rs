@@ -48,6 +48,16 @@ pub struct Scene {
     /// Largest initial overlap accepted, as a fraction of the smaller radius.
     #[serde(default = "default_max_overlap")]
     pub max_initial_overlap: f64,
+    /// Named sets of particles (by index, region or tag) for loads and fixtures; the
+    /// group `all` is always defined.
+    #[serde(default)]
+    pub groups: Vec<GroupDef>,
+    /// Constant forces and torques on groups.
+    #[serde(default)]
+    pub loads: Vec<LoadDef>,
+    /// Groups whose velocities are prescribed (a clamp with zero velocities).
+    #[serde(default)]
+    pub fixtures: Vec<FixtureDef>,
     /// When to stop.
     pub stop: Stop,
     /// What to record.
@@ -110,6 +120,83 @@ pub struct ParticleDef {
     /// Kinematic: keeps its velocities whatever the forces.
     #[serde(default)]
     pub fixed: bool,
+    /// A tag groups can select (`Tag("…")`).
+    #[serde(default)]
+    pub tag: Option<String>,
+}
+
+/// A named set of particles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroupDef {
+    /// Name loads, fixtures and outputs use (`all` is taken).
+    pub name: String,
+    /// Which particles.
+    pub select: Selection,
+}
+
+/// How a group selects its particles (centres at the start of the run).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Selection {
+    /// Particle indices `from..to` (`to` excluded), counted through the sources.
+    Range {
+        /// First index.
+        from: usize,
+        /// One past the last index.
+        to: usize,
+    },
+    /// These particle indices.
+    Indices(Vec<usize>),
+    /// Centres inside an axis-aligned box.
+    Box {
+        /// Lowest corner (m).
+        min_m: [f64; 3],
+        /// Highest corner (m).
+        max_m: [f64; 3],
+    },
+    /// Centres inside a cylinder along a coordinate axis.
+    Cylinder {
+        /// Centre of the cylinder (m).
+        center_m: [f64; 3],
+        /// Axis: 0 (x), 1 (y) or 2 (z).
+        axis: usize,
+        /// Radius (m).
+        radius_m: f64,
+        /// Half its length along the axis (m).
+        half_length_m: f64,
+    },
+    /// Particles of the sources (or explicit particles) carrying this tag.
+    Tag(String),
+}
+
+/// A constant force and torque on every particle of a group.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadDef {
+    /// Group name.
+    pub group: String,
+    /// Force on each particle of the group (N).
+    #[serde(default = "zero3")]
+    pub force_n: [f64; 3],
+    /// Torque on each particle of the group (N·m).
+    #[serde(default = "zero3")]
+    pub torque_n_m: [f64; 3],
+}
+
+/// Prescribed velocities: the group's particles are kinematic (they keep these
+/// velocities whatever the forces); zero velocities clamp them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FixtureDef {
+    /// Group name.
+    pub group: String,
+    /// Velocity (m/s).
+    #[serde(default = "zero3")]
+    pub velocity_m_s: [f64; 3],
+    /// Angular velocity (rad/s).
+    #[serde(default = "zero3")]
+    pub angular_velocity_rad_s: [f64; 3],
 }
 
 /// A packing to generate (the packing generator's `PackSpec`, in scene form).
@@ -133,6 +220,9 @@ pub struct PackingBlock {
     /// Offset added to every generated centre (m).
     #[serde(default = "zero3")]
     pub origin_m: [f64; 3],
+    /// A tag groups can select (`Tag("…")`) for every particle of this source.
+    #[serde(default)]
+    pub tag: Option<String>,
 }
 
 /// Packing domain. A cylinder stands on z = 0 with its axis on z.
@@ -192,6 +282,9 @@ pub struct PackingFileDef {
     /// Offset added to every centre (m).
     #[serde(default = "zero3")]
     pub origin_m: [f64; 3],
+    /// A tag groups can select (`Tag("…")`) for every particle of this source.
+    #[serde(default)]
+    pub tag: Option<String>,
 }
 
 /// An FCC block (see [`crate::pack::lattice::fcc_block`]).
@@ -210,6 +303,9 @@ pub struct FccBlockDef {
     /// Initial velocity of every particle (m/s).
     #[serde(default = "zero3")]
     pub velocity_m_s: [f64; 3],
+    /// A tag groups can select (`Tag("…")`) for every particle of this source.
+    #[serde(default)]
+    pub tag: Option<String>,
 }
 
 /// A rigid plate or wall.
@@ -230,17 +326,28 @@ pub struct PlateDef {
     /// Particle–plate sliding friction (thesis §5.3: 0.3).
     #[serde(default = "default_plate_friction")]
     pub friction: f64,
-    /// Particle–plate viscous damping, fraction of critical (thesis: 0.2).
-    #[serde(default = "default_plate_damping")]
-    pub damping_ratio: f64,
+    /// Particle–plate viscous damping, fraction ζ of critical (c = 2ζ√(m S));
+    /// default 0.2 (thesis §5.3) unless `restitution` is given. Give one or the other.
+    #[serde(default)]
+    pub damping_ratio: Option<f64>,
+    /// Coefficient of restitution of a normal impact on the plate, in (0, 1]: the
+    /// dashpot is the contact law's exact one for it, as between particles
+    /// ([`crate::engine::contact::PlateContact::restitution`]).
+    #[serde(default)]
+    pub restitution: Option<f64>,
+    /// Rigid: the contact stiffness is the particle's alone (E* = E/(1 − ν²)), the
+    /// limit of an infinitely stiff plate; otherwise the plate's material counts
+    /// ([`crate::engine::contact::PlateContact::rigid`]).
+    #[serde(default)]
+    pub rigid: bool,
 }
 
 fn default_plate_friction() -> f64 {
     0.3
 }
-fn default_plate_damping() -> f64 {
-    0.2
-}
+
+/// The plate damping ratio when a scene gives neither it nor a restitution.
+pub const DEFAULT_PLATE_DAMPING_RATIO: f64 = 0.2;
 
 /// How a plate moves (see [`crate::engine::plates::PlateMotion`]).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -18,7 +18,7 @@
 //! With plates (R₂ → ∞) R* = R of the particle and the same w.
 
 use super::hertz_mindlin::{HertzPair, hertz_springs, hertz_strain_energy};
-use super::{ContactLaw, FrictionCoefficients, HertzMindlin, PlateContact, SpringLaw};
+use super::{ContactLaw, FrictionCoefficients, HertzMindlin, SpringLaw};
 use crate::engine::model::Material;
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +64,10 @@ impl SpringLaw for Dmt {
         &p.hertz.common
     }
     #[inline(always)]
+    fn common_mut(p: &mut DmtPair) -> &mut super::PairCommon {
+        &mut p.hertz.common
+    }
+    #[inline(always)]
     fn springs(p: &DmtPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
         hertz_springs(&p.hertz, delta, r_star)
     }
@@ -77,6 +81,10 @@ impl SpringLaw for Dmt {
     }
     fn strain_energy(p: &DmtPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> f64 {
         hertz_strain_energy(&p.hertz, delta, r_star) - p.adhesion_per_radius * r_star * delta
+    }
+    /// Hertz–Mindlin's (exact without adhesion; adhesion takes more energy).
+    fn restitution_factor(e: f64) -> f64 {
+        super::hertz_mindlin::damping_factor(e)
     }
 }
 
@@ -97,12 +105,6 @@ impl ContactLaw for Dmt {
     fn pair(&self, a: &Material, b: &Material) -> DmtPair {
         DmtPair {
             hertz: self.hertz.pair(a, b),
-            adhesion_per_radius: 2.0 * std::f64::consts::PI * self.work_of_adhesion_j_m2,
-        }
-    }
-    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> DmtPair {
-        DmtPair {
-            hertz: self.hertz.plate_pair(a, b, plate),
             adhesion_per_radius: 2.0 * std::f64::consts::PI * self.work_of_adhesion_j_m2,
         }
     }

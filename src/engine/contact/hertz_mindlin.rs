@@ -12,7 +12,7 @@
 //!
 //! The normal force is clamped at zero (no attraction at the end of an impact).
 
-use super::{ContactLaw, FrictionCoefficients, PairCommon, PlateContact, SpringLaw};
+use super::{ContactLaw, FrictionCoefficients, PairCommon, SpringLaw};
 use crate::engine::model::{Material, effective_shear_modulus, effective_young_modulus};
 use serde::{Deserialize, Serialize};
 
@@ -195,11 +195,18 @@ impl SpringLaw for HertzMindlin {
         &p.common
     }
     #[inline(always)]
+    fn common_mut(p: &mut HertzPair) -> &mut PairCommon {
+        &mut p.common
+    }
+    #[inline(always)]
     fn springs(p: &HertzPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
         hertz_springs(p, delta, r_star)
     }
     fn strain_energy(p: &HertzPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> f64 {
         hertz_strain_energy(p, delta, r_star)
+    }
+    fn restitution_factor(e: f64) -> f64 {
+        damping_factor(e)
     }
 }
 
@@ -218,13 +225,6 @@ impl ContactLaw for HertzMindlin {
     }
     fn pair(&self, a: &Material, b: &Material) -> HertzPair {
         HertzPair::new(self, a, b)
-    }
-    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> HertzPair {
-        let p = HertzPair::new(self, a, b);
-        HertzPair {
-            common: p.common.with_plate(plate),
-            ..p
-        }
     }
 }
 

@@ -9,7 +9,7 @@
 //! This reading of the LS-DYNA fields is the usual one; it is not confirmed from
 //! LS-DYNA's manual here.
 
-use super::{ContactLaw, FrictionCoefficients, PairCommon, PlateContact, SpringLaw};
+use super::{ContactLaw, FrictionCoefficients, PairCommon, SpringLaw};
 use crate::engine::model::Material;
 use serde::{Deserialize, Serialize};
 
@@ -130,6 +130,10 @@ impl SpringLaw for LinearSpringDashpot {
         &p.common
     }
     #[inline(always)]
+    fn common_mut(p: &mut LinearPair) -> &mut PairCommon {
+        &mut p.common
+    }
+    #[inline(always)]
     fn springs(p: &LinearPair, delta: f64, _r_star: f64, r1: f64, r2: f64) -> (f64, f64, f64) {
         let kn = normal_stiffness(p, r1, r2);
         (kn * delta, kn, p.shear_k * kn)
@@ -138,6 +142,63 @@ impl SpringLaw for LinearSpringDashpot {
     fn strain_energy(p: &LinearPair, delta: f64, _r_star: f64, r1: f64, r2: f64) -> f64 {
         0.5 * normal_stiffness(p, r1, r2) * delta * delta
     }
+    fn restitution_factor(e: f64) -> f64 {
+        damping_factor(e)
+    }
+}
+
+/// Restitution of a linear spring–dashpot impact with c = `factor` · √(k m*) and the
+/// normal force clamped at zero. In units where k = m* = 1 and the approach speed is
+/// 1: x'' = −max(x + factor · x', 0), x(0) = 0, x'(0) = 1, integrated by RK4 until the
+/// force vanishes on unloading. With the clamp that is before x returns to 0, so the
+/// textbook e = exp(−πζ/√(1 − ζ²)) (ζ = factor / 2) holds only for small ζ; Schwager &
+/// Pöschel, "Coefficient of restitution and linear–dashpot model revisited", Granular
+/// Matter 9, 2007, give the clamped closed form.
+pub fn restitution_of_factor(factor: f64) -> f64 {
+    let acc = |x: f64, v: f64| -(x + factor * v).max(0.0);
+    let h = 1e-4;
+    let (mut x, mut v) = (0.0f64, 1.0f64);
+    for _ in 0..2_000_000 {
+        let (k1x, k1v) = (v, acc(x, v));
+        let (k2x, k2v) = (v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v));
+        let (k3x, k3v) = (v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v));
+        let (k4x, k4v) = (v + h * k3v, acc(x + h * k3x, v + h * k3v));
+        x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        if v < 0.0 && (x <= 0.0 || acc(x, v) == 0.0) {
+            break;
+        }
+    }
+    -v
+}
+
+/// The dashpot factor, c = factor · √(k m*), that gives a linear spring–dashpot impact
+/// restitution `e` exactly with the force clamped at zero (bisection on
+/// [`restitution_of_factor`]; remembered per `e`).
+pub fn damping_factor(restitution: f64) -> f64 {
+    if restitution >= 1.0 {
+        return 0.0;
+    }
+    static CACHE: std::sync::Mutex<Vec<(u64, f64)>> = std::sync::Mutex::new(Vec::new());
+    let key = restitution.to_bits();
+    if let Some(&(_, f)) = CACHE.lock().unwrap().iter().find(|(k, _)| *k == key) {
+        return f;
+    }
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    while restitution_of_factor(hi) > restitution && hi < 1e3 {
+        hi *= 2.0;
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if restitution_of_factor(mid) > restitution {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let f = 0.5 * (lo + hi);
+    CACHE.lock().unwrap().push((key, f));
+    f
 }
 
 impl ContactLaw for LinearSpringDashpot {
@@ -154,12 +215,5 @@ impl ContactLaw for LinearSpringDashpot {
     }
     fn pair(&self, a: &Material, b: &Material) -> LinearPair {
         LinearPair::new(self, a, b)
-    }
-    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> LinearPair {
-        let p = LinearPair::new(self, a, b);
-        LinearPair {
-            common: p.common.with_plate(plate),
-            ..p
-        }
     }
 }

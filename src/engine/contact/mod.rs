@@ -150,13 +150,18 @@ pub struct PairCommon {
 }
 
 impl PairCommon {
-    /// The same with a plate's friction and damping: μ_s from the plate, both
-    /// dashpots 2ζ (ζ the plate's damping ratio).
-    pub fn with_plate(self, plate: &PlateContact) -> Self {
+    /// The same with a plate's friction and damping: μ_s from the plate; both
+    /// dashpot factors `restitution_factor(e)` when the plate gives a restitution e
+    /// (the law's exact dashpot for it), else 2ζ (ζ the plate's damping ratio).
+    pub fn with_plate(self, plate: &PlateContact, restitution_factor: fn(f64) -> f64) -> Self {
+        let f = match plate.restitution {
+            Some(e) => restitution_factor(e),
+            None => 2.0 * plate.damping_ratio,
+        };
         PairCommon {
             friction: plate.friction,
-            cn_factor: 2.0 * plate.damping_ratio,
-            ct_factor: 2.0 * plate.damping_ratio,
+            cn_factor: f,
+            ct_factor: f,
             ..self
         }
     }
@@ -170,6 +175,9 @@ pub trait SpringLaw: Send + Sync + 'static {
 
     /// Dashpots and friction of a pair.
     fn common(p: &Self::Pair) -> &PairCommon;
+
+    /// The same, to change (a plate's friction and damping).
+    fn common_mut(p: &mut Self::Pair) -> &mut PairCommon;
 
     /// Returns `(elastic normal force F_ns (N), S_n (N/m), S_t (N/m))` for overlap
     /// `delta` (m), effective radius `r_star` (m) and particle radii `r1`, `r2`
@@ -194,6 +202,10 @@ pub trait SpringLaw: Send + Sync + 'static {
     /// Elastic energy stored in the normal spring at overlap `delta` (J): the integral
     /// of the elastic normal force from 0 to δ.
     fn strain_energy(p: &Self::Pair, delta: f64, r_star: f64, r1: f64, r2: f64) -> f64;
+
+    /// The dashpot factor (c = factor · √(S_n m*)) that gives a normal impact the
+    /// restitution `e` exactly with this law's spring and the force clamped at zero.
+    fn restitution_factor(e: f64) -> f64;
 }
 
 /// The three friction coefficients of a law.
@@ -228,8 +240,14 @@ pub trait ContactLaw:
     fn pair(&self, a: &Material, b: &Material) -> Self::Pair;
 
     /// Properties of a particle of material `a` against a plate of material `b` whose
-    /// contact gives friction and damping ([`PairCommon::with_plate`]).
-    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> Self::Pair;
+    /// contact gives friction and damping ([`PairCommon::with_plate`]). Default: the
+    /// pair of the two materials with the plate's friction and damping.
+    fn plate_pair(&self, a: &Material, b: &Material, plate: &PlateContact) -> Self::Pair {
+        let mut p = self.pair(a, b);
+        let c = Self::common_mut(&mut p);
+        *c = c.with_plate(plate, Self::restitution_factor);
+        p
+    }
 }
 
 /// How particles touch a plate (thesis §5.3: friction FS = 0.3, viscous damping
@@ -240,8 +258,21 @@ pub struct PlateContact {
     /// Sliding friction coefficient between particle and plate.
     pub friction: f64,
     /// Viscous damping as a fraction ζ of critical, c = 2 ζ √(m S) for the normal and
-    /// tangential springs.
+    /// tangential springs; not used when `restitution` is given.
     pub damping_ratio: f64,
+    /// Coefficient of restitution e of a normal impact on the plate, in (0, 1]: the
+    /// dashpot is then the law's exact one for e (for Hertz the same as between
+    /// particles, [`crate::engine::contact::hertz_mindlin::damping_factor`]; for
+    /// linear springs [`crate::engine::contact::linear::damping_factor`]), for both the
+    /// normal and the tangential spring. `None`: `damping_ratio` is the dashpot.
+    pub restitution: Option<f64>,
+    /// A rigid plate: its contact stiffness is the particle's alone, the limit of a
+    /// plate modulus E₂ → ∞ in 1/E* = (1 − ν₁²)/E₁ + (1 − ν₂²)/E₂ and
+    /// 1/G* = 2(2 − ν₁)(1 + ν₁)/E₁ + 2(2 − ν₂)(1 + ν₂)/E₂, so E* = E₁/(1 − ν₁²) and
+    /// G* = E₁/(2(2 − ν₁)(1 + ν₁)). (The linear law already takes K₂R₂ → ∞ for every
+    /// plate; a penalty plate has its own springs.) Not rigid: the plate's material
+    /// enters E* and G* as a second body's.
+    pub rigid: bool,
     /// The plate's contact stiffness.
     pub stiffness: PlateStiffness,
 }
@@ -251,6 +282,8 @@ impl Default for PlateContact {
         PlateContact {
             friction: 0.3,
             damping_ratio: 0.2,
+            restitution: None,
+            rigid: false,
             stiffness: PlateStiffness::Law,
         }
     }

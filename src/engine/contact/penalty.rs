@@ -30,6 +30,10 @@ impl SpringLaw for PlatePenalty {
         &p.common
     }
     #[inline(always)]
+    fn common_mut(p: &mut PenaltyPair) -> &mut PairCommon {
+        &mut p.common
+    }
+    #[inline(always)]
     fn springs(p: &PenaltyPair, delta: f64, _r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
         (
             p.normal_n_per_m * delta,
@@ -40,5 +44,8 @@ impl SpringLaw for PlatePenalty {
     /// ½ k_n δ².
     fn strain_energy(p: &PenaltyPair, delta: f64, _r_star: f64, _r1: f64, _r2: f64) -> f64 {
         0.5 * p.normal_n_per_m * delta * delta
+    }
+    fn restitution_factor(e: f64) -> f64 {
+        super::linear::damping_factor(e)
     }
 }

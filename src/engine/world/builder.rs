@@ -97,6 +97,11 @@ pub struct WorldBuilder {
     /// Overlap at which Hertz contacts are linearised for the critical step, as a
     /// fraction of the smaller radius.
     pub reference_overlap: f64,
+    /// A constant force (N) on each particle, added after the gather every step
+    /// (`None`: none, at no cost). One entry per particle.
+    pub external_force: Option<Vec<Vec3>>,
+    /// A constant torque (N·m) on each particle, as `external_force`.
+    pub external_torque: Option<Vec<Vec3>>,
 }
 
 impl Default for WorldBuilder {
@@ -112,6 +117,8 @@ impl Default for WorldBuilder {
             skin_m: None,
             max_initial_overlap: 0.02,
             reference_overlap: 0.05,
+            external_force: None,
+            external_torque: None,
         }
     }
 }
@@ -209,6 +216,15 @@ impl WorldBuilder {
                 0.0,
                 1.0,
             );
+            if let Some(r) = p.contact.restitution
+                && !(r.is_finite() && r > 0.0 && r <= 1.0)
+            {
+                e.push(Problem::new(
+                    format!("{path}.contact.restitution"),
+                    r,
+                    "must be in (0, 1]",
+                ));
+            }
         }
         self.law.validate("contact", &mut e);
         if let Some(b) = &self.bond {
@@ -230,6 +246,26 @@ impl WorldBuilder {
         }
         if let Some(s) = self.skin_m {
             crate::check_positive(&mut e, "skin_m", s);
+        }
+        for (name, loads) in [
+            ("external_force", &self.external_force),
+            ("external_torque", &self.external_torque),
+        ] {
+            let Some(loads) = loads else { continue };
+            if loads.len() != self.particles.len() {
+                e.push(Problem::new(
+                    name,
+                    format!("{} entries", loads.len()),
+                    &format!("needs one per particle ({})", self.particles.len()),
+                ));
+            }
+            if let Some(k) = loads.iter().position(|f| !f.iter().all(|c| c.is_finite())) {
+                e.push(Problem::new(
+                    format!("{name}[{k}]"),
+                    format!("{:?}", loads[k].as_slice()),
+                    "must be finite",
+                ));
+            }
         }
         e
     }
@@ -344,8 +380,8 @@ impl WorldBuilder {
             counters: PassCounters::default(),
             needs_rebuild: false,
             plate_work_j: 0.0,
-            external_force: None,
-            external_torque: None,
+            external_force: b.external_force,
+            external_torque: b.external_torque,
         };
         let mut w = World::assemble(data, source);
         w.apply_candidates(cands);
