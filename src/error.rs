@@ -118,10 +118,23 @@ pub enum DembondError {
         /// What is wrong with it.
         problem: String,
     },
+    /// A run stopped on request (a signal, a stop flag) with its outputs, and where it
+    /// has one its checkpoint, written: what stopped and how to continue. The command
+    /// line exits with status 3 for it.
+    #[error("interrupted: {0}")]
+    Interrupted(String),
     /// Anything else, described.
     #[error("{0}")]
     Other(String),
 }
+
+/// Exit status of a command that finished.
+pub const EXIT_FINISHED: u8 = 0;
+/// Exit status of a command that failed: bad input (nothing ran) or an error.
+pub const EXIT_FAILED: u8 = 1;
+/// Exit status of a run stopped by SIGINT, SIGTERM or SIGHUP with its outputs (and
+/// checkpoint, where the command keeps one) written.
+pub const EXIT_INTERRUPTED: u8 = 3;
 
 fn list(p: &[Problem]) -> String {
     p.iter()

@@ -201,7 +201,7 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         };
         ov.push((k.to_string(), v.to_string()));
     }
-    crate::cli::interrupt::install();
+    let stop = crate::cli::interrupt::install();
     if a.check {
         let w = crate::scene::check_scene_file(&a.scene, &ov)?;
         println!(
@@ -214,8 +214,45 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         );
         return Ok(());
     }
-    let rep = crate::scene::run_scene_file(&a.scene, a.out.as_deref(), &ov)?;
-    println!("{}", serde_json::to_string_pretty(&rep).unwrap_or_default());
+    let scene = crate::scene::apply_overrides(crate::scene::load_scene(&a.scene)?, &ov)?;
+    let base = a.scene.parent().unwrap_or(std::path::Path::new("."));
+    let world = crate::scene::build_world(&scene, base)?;
+    eprintln!(
+        "{}: {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
+        a.scene.display(),
+        world.len(),
+        world.bonds().len(),
+        world.dt(),
+        world.critical().critical_s
+    );
+    let mut progress = |p: &crate::scene::Progress| {
+        let done = p
+            .fraction
+            .map_or(String::new(), |f| format!(" ({:.1} %)", 100.0 * f));
+        eprintln!(
+            "t {:.4e} s, step {}{done}, kinetic energy {:.3e} J, {:.3e} particle-steps/s",
+            p.time_s, p.step, p.kinetic_energy_j, p.particle_steps_per_s
+        );
+    };
+    let hooks = crate::scene::RunHooks {
+        progress: Some(&mut progress),
+        stop: Some(&stop),
+    };
+    let run = crate::scene::run_world_with(&scene, world, a.out.as_deref(), hooks)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&run.report).unwrap_or_default()
+    );
+    if run.report.stop_reason == "interrupted" {
+        return Err(crate::DembondError::Interrupted(format!(
+            "{} stopped at step {}{}",
+            a.scene.display(),
+            run.report.steps,
+            a.out
+                .as_ref()
+                .map_or(String::new(), |d| format!(", outputs in {}", d.display()))
+        )));
+    }
     Ok(())
 }
 
@@ -371,7 +408,11 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
     } else {
         cylinder_test(a)?
     };
-    run_one_cylinder(&t, &a.out, a.quiet, a.resume).map(|_| ())
+    let out = run_one_cylinder(&t, &a.out, a.quiet, a.resume)?;
+    if out.summary.stop_reason == "interrupted" {
+        return Err(interrupted_cylinder(&out, &a.out));
+    }
+    Ok(())
 }
 
 /// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
@@ -380,6 +421,7 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
     use crate::lab::cylinder::SeedStatistics;
     let base = cylinder_test(a)?;
     let mut done = Vec::new();
+    let mut interrupted = None;
     for &seed in &a.seeds {
         let t = CylinderTest {
             seed,
@@ -388,16 +430,16 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
         let dir = a.out.join(format!("seed-{seed}"));
         let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
         if out.summary.stop_reason == "interrupted" {
-            eprintln!(
-                "interrupted: seed {seed} left out of the statistics (resume it with --resume --out {})",
+            interrupted = Some(crate::DembondError::Interrupted(format!(
+                "seed {seed} left out of the statistics (resume it with --resume --out {})",
                 dir.display()
-            );
+            )));
             break;
         }
         done.push((seed, out.summary));
     }
     if done.is_empty() {
-        return Ok(());
+        return interrupted.map_or(Ok(()), Err);
     }
     let runs: Vec<(u64, &cylinder::Summary)> = done.iter().map(|(k, s)| (*k, s)).collect();
     let st = SeedStatistics::of(&runs);
@@ -438,11 +480,24 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
         "",
     );
     println!("statistics in {}", path.display());
-    Ok(())
+    interrupted.map_or(Ok(()), Err)
 }
 
 /// Runs (or resumes) one test with its outputs in `out_dir`, with a progress bar unless
 /// `quiet`, and prints its summary and warnings.
+/// The error of an interrupted cylinder run: where it stopped and how to go on.
+fn interrupted_cylinder(out: &cylinder::Outcome, dir: &std::path::Path) -> crate::DembondError {
+    let s = &out.summary;
+    crate::DembondError::Interrupted(format!(
+        "cylinder stopped at step {} ({} records); outputs so far and a checkpoint in {}: \
+         continue with `dembond cylinder --resume --out {}`",
+        s.steps,
+        out.records.len(),
+        dir.display(),
+        dir.display()
+    ))
+}
+
 fn run_one_cylinder(
     t: &CylinderTest,
     out_dir: &std::path::Path,
@@ -503,6 +558,10 @@ fn run_one_cylinder(
     bar.finish_and_clear();
     let out = out?;
     let s = &out.summary;
+    if s.stop_reason == "interrupted" {
+        // No peak, modulus or plate check for a run that has not finished.
+        return Ok(out);
+    }
     if s.time_step_above_critical {
         eprintln!(
             "warning: the time step {:.3e} s ended above the critical step {:.3e} s of the contacts that formed; rerun with a lower --safety",
@@ -575,10 +634,14 @@ pub fn main() -> ExitCode {
         Command::Calibrate(a) => run_calibrate(a),
     });
     match r {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::from(crate::error::EXIT_FINISHED),
+        Err(e @ crate::DembondError::Interrupted(_)) => {
+            eprintln!("{e}");
+            ExitCode::from(crate::error::EXIT_INTERRUPTED)
+        }
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(crate::error::EXIT_FAILED)
         }
     }
 }

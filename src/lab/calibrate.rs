@@ -334,8 +334,8 @@ pub fn calibrate(
             .count();
         for _ in done_in_pass..c.max_trials_per_pass {
             if stop.requested() {
-                return Err(DembondError::Other(
-                    "calibration interrupted; run it again to continue".into(),
+                return Err(DembondError::Interrupted(
+                    "calibration: run it again in the same folder to continue".into(),
                 ));
             }
             let (m, wall) = run_trial(&with_knobs(&small, &knobs), stop)?;
