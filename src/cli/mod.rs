@@ -2,6 +2,9 @@
 
 pub mod interrupt;
 pub mod pack;
+pub mod run_folder;
+
+use run_folder::RunFolder;
 
 use crate::lab::cylinder::{self, CylinderTest};
 use crate::lab::cylinder_output::ProgressFn;
@@ -133,6 +136,9 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         max_passes: a.max_passes,
     };
     let stop = crate::cli::interrupt::install();
+    // A calibration continues its own trial log in --out: the folder is locked, not
+    // refused for holding one.
+    let _folder = RunFolder::claim(&a.out, "--out", true, false)?;
     let rep = calibrate(
         &c,
         &a.out,
@@ -187,6 +193,9 @@ struct RunArgs {
     /// Only load and check the scene.
     #[arg(long)]
     check: bool,
+    /// Replace the results of a previous run in --out.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 fn run_scene(a: &RunArgs) -> crate::Result<()> {
@@ -217,6 +226,10 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
     let scene = crate::scene::apply_overrides(crate::scene::load_scene(&a.scene)?, &ov)?;
     let base = a.scene.parent().unwrap_or(std::path::Path::new("."));
     let world = crate::scene::build_world(&scene, base)?;
+    let _folder = match &a.out {
+        Some(d) => Some(RunFolder::claim(d, "--out", false, a.overwrite)?),
+        None => None,
+    };
     eprintln!(
         "{}: {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
         a.scene.display(),
@@ -320,6 +333,10 @@ struct CylinderArgs {
     /// Continue the run in --out from its latest checkpoint (other options are ignored).
     #[arg(long)]
     resume: bool,
+    /// Replace the results of a previous run in --out (without it, a folder holding a
+    /// checkpoint or a summary is refused).
+    #[arg(long)]
+    overwrite: bool,
     /// Checkpoint every N steps (0 = not by steps).
     #[arg(long)]
     checkpoint_every_steps: Option<u64>,
@@ -403,10 +420,16 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
     if !a.seeds.is_empty() {
         return run_cylinder_seeds(a);
     }
+    // Options are checked before the folder is claimed, the folder before any work.
     let t = if a.resume {
-        cylinder_checkpoint::load(&a.out)?.1.progress.test
+        None
     } else {
-        cylinder_test(a)?
+        Some(cylinder_test(a)?)
+    };
+    let _folder = RunFolder::claim(&a.out, "--out", a.resume, a.overwrite)?;
+    let t = match t {
+        Some(t) => t,
+        None => cylinder_checkpoint::load(&a.out)?.1.progress.test,
     };
     let out = run_one_cylinder(&t, &a.out, a.quiet, a.resume)?;
     if out.summary.stop_reason == "interrupted" {
@@ -420,6 +443,7 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
 fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
     use crate::lab::cylinder::SeedStatistics;
     let base = cylinder_test(a)?;
+    let _root = RunFolder::claim(&a.out, "--out", false, a.overwrite)?;
     let mut done = Vec::new();
     let mut interrupted = None;
     for &seed in &a.seeds {
@@ -428,6 +452,7 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
             ..base.clone()
         };
         let dir = a.out.join(format!("seed-{seed}"));
+        let _folder = RunFolder::claim(&dir, "--out", false, a.overwrite)?;
         let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
         if out.summary.stop_reason == "interrupted" {
             interrupted = Some(crate::DembondError::Interrupted(format!(
