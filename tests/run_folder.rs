@@ -113,3 +113,68 @@ fn a_folder_in_use_is_refused_with_its_holder_and_a_stale_lock_is_taken_over() {
     );
     assert!(dir.path().join("summary.json").exists());
 }
+
+fn calibrate(args: &[&str], out: &Path) -> (Option<i32>, String) {
+    let mut all = vec!["calibrate", "--preset", "quick"];
+    all.extend_from_slice(args);
+    let o = dembond(&all, out);
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// `calibrate` checks every input before its first trial (a trial is 20 s or more):
+/// these come back at once, naming the field and the value, and touch no folder.
+#[test]
+fn calibrate_refuses_bad_inputs_before_any_trial() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("cal");
+    for (args, field, value) in [
+        (
+            &["--strength-mpa=-5"][..],
+            "targets.strength_pa",
+            "-5000000",
+        ),
+        (&["--poisson", "0.7"][..], "targets.poisson_ratio", "0.7"),
+        (
+            &["--strength-mpa", "40", "--max-trials", "0"][..],
+            "max_trials_per_pass",
+            "0",
+        ),
+        (&[][..], "targets", "none"),
+    ] {
+        let t0 = std::time::Instant::now();
+        let (code, stderr) = calibrate(args, &out);
+        assert_eq!(code, Some(1), "{args:?}: {stderr}");
+        assert!(
+            stderr.contains(field) && stderr.contains(value),
+            "{args:?}: {stderr}"
+        );
+        assert!(t0.elapsed().as_secs() < 10, "{args:?} started a trial");
+        assert!(!out.exists(), "{args:?} created the folder");
+    }
+}
+
+/// A trial log belongs to the targets it was started for.
+#[test]
+fn a_calibration_log_is_not_continued_towards_other_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("targets.json"),
+        r#"{"strength_pa": 47560000.0, "young_modulus_pa": null, "poisson_ratio": null, "strain_at_peak": null}"#,
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("trials.jsonl"), "").unwrap();
+    let (code, stderr) = calibrate(&["--strength-mpa", "40"], dir.path());
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(
+        stderr.contains("belongs to the targets") && stderr.contains("47560000"),
+        "{stderr}"
+    );
+    // A log without its targets is refused too: they are unknown.
+    std::fs::remove_file(dir.path().join("targets.json")).unwrap();
+    let (code, stderr) = calibrate(&["--strength-mpa", "40"], dir.path());
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("targets are unknown"), "{stderr}");
+}

@@ -135,9 +135,16 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         max_trials_per_pass: a.max_trials,
         max_passes: a.max_passes,
     };
+    // Every input checked before the folder is touched or a trial starts (the
+    // option for each field: --strength-mpa, --young-gpa, --poisson, --strain-at-peak,
+    // --small-height-mm, --small-radius-mm, --max-trials, --max-passes).
+    let problems = c.validate();
+    if !problems.is_empty() {
+        return Err(crate::DembondError::Invalid(problems));
+    }
     let stop = crate::cli::interrupt::install();
     // A calibration continues its own trial log in --out: the folder is locked, not
-    // refused for holding one.
+    // refused for holding one (calibrate refuses a log of other targets).
     let _folder = RunFolder::claim(&a.out, "--out", true, false)?;
     let rep = calibrate(
         &c,

@@ -150,6 +150,70 @@ pub struct Calibration {
     pub max_passes: usize,
 }
 
+impl Calibration {
+    /// Every problem of the inputs, each naming its field and value: targets in range
+    /// (strength, modulus, strain at peak > 0; ν in (0, 0.5)), tolerances > 0, trial and
+    /// pass counts ≥ 1, a small specimen of positive size, and the test itself.
+    pub fn validate(&self) -> Vec<crate::Problem> {
+        let mut e = Vec::new();
+        let t = &self.targets;
+        if *t == Targets::default() {
+            e.push(crate::Problem::new(
+                "targets",
+                "none",
+                "give at least one target",
+            ));
+        }
+        for (path, v) in [
+            ("targets.strength_pa", t.strength_pa),
+            ("targets.young_modulus_pa", t.young_modulus_pa),
+            ("targets.strain_at_peak", t.strain_at_peak),
+        ] {
+            if let Some(v) = v {
+                crate::check_positive(&mut e, path, v);
+            }
+        }
+        if let Some(nu) = t.poisson_ratio
+            && !(nu.is_finite() && nu > 0.0 && nu < 0.5)
+        {
+            e.push(crate::Problem::new(
+                "targets.poisson_ratio",
+                nu,
+                "must be in (0, 0.5)",
+            ));
+        }
+        let tol = &self.tolerances;
+        for (path, v) in [
+            ("tolerances.strength", tol.strength),
+            ("tolerances.young_modulus", tol.young_modulus),
+            ("tolerances.poisson_ratio", tol.poisson_ratio),
+            ("tolerances.strain_at_peak", tol.strain_at_peak),
+        ] {
+            crate::check_positive(&mut e, path, v);
+        }
+        crate::check_positive(&mut e, "calibration_height_m", self.calibration_height_m);
+        crate::check_positive(&mut e, "calibration_radius_m", self.calibration_radius_m);
+        for (path, v) in [
+            ("max_trials_per_pass", self.max_trials_per_pass),
+            ("max_passes", self.max_passes),
+        ] {
+            if v == 0 {
+                e.push(crate::Problem::new(path, v, "must be at least 1"));
+            }
+        }
+        if let Err(DembondError::Invalid(ps)) = self.test.validate() {
+            e.extend(ps.into_iter().map(|mut p| {
+                p.path = format!("test.{}", p.path);
+                p
+            }));
+        }
+        e
+    }
+}
+
+/// The targets a trial log in `dir` belongs to (`targets.json` beside `trials.jsonl`).
+pub const TARGETS_FILE: &str = "targets.json";
+
 /// The result.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
@@ -257,18 +321,52 @@ pub fn calibrate(
     progress: &mut dyn FnMut(&Trial),
     stop: &crate::lab::StopFlag,
 ) -> Result<Report> {
-    if c.targets == Targets::default() {
-        return Err(DembondError::Invalid(vec![crate::Problem::new(
-            "targets",
-            "none",
-            "give at least one target",
-        )]));
+    let problems = c.validate();
+    if !problems.is_empty() {
+        return Err(DembondError::Invalid(problems));
     }
     std::fs::create_dir_all(dir).map_err(|source| DembondError::Io {
         context: format!("creating {}", dir.display()),
         source,
     })?;
     let log_path = dir.join("trials.jsonl");
+    // A trial log belongs to one set of targets: continuing it towards others would
+    // aim trial 2 at numbers trial 1 never knew.
+    let targets_path = dir.join(TARGETS_FILE);
+    let asked = serde_json::to_value(c.targets)
+        .map_err(|e| DembondError::Other(format!("{TARGETS_FILE}: {e}")))?;
+    match std::fs::read_to_string(&targets_path) {
+        Ok(text) => {
+            let logged: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| DembondError::Other(format!("{}: {e}", targets_path.display())))?;
+            if logged != asked {
+                return Err(DembondError::Invalid(vec![crate::Problem::new(
+                    "targets",
+                    asked,
+                    &format!(
+                        "the trial log in {} belongs to the targets {logged}: continue it \
+                         with those, or calibrate to these in another folder",
+                        dir.display()
+                    ),
+                )]));
+            }
+        }
+        Err(_) if log_path.exists() => {
+            return Err(DembondError::Invalid(vec![crate::Problem::new(
+                "targets",
+                asked,
+                &format!(
+                    "{} has a trial log without {TARGETS_FILE}: its targets are unknown; \
+                     calibrate in another folder",
+                    dir.display()
+                ),
+            )]));
+        }
+        Err(_) => write_json(&targets_path, &c.targets).map_err(|source| DembondError::Io {
+            context: format!("writing {}", targets_path.display()),
+            source,
+        })?,
+    }
     let mut trials = read_trials(&log_path)?;
     let t_start = Instant::now();
     let mut small = c.test.clone();
