@@ -19,7 +19,7 @@ use crate::engine::effects::Effects;
 use crate::engine::model::Material;
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::state::Vec3;
-use crate::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
+use crate::engine::world::{ParticleSpec, StageSeconds, TimeStep, World, WorldBuilder};
 use crate::error::{DembondError, Result};
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
 use serde::{Deserialize, Serialize};
@@ -604,21 +604,6 @@ impl SeedStatistics {
     }
 }
 
-/// Wall time per stage (s).
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct StageSeconds {
-    /// Pair-list rebuilds (rapier).
-    pub pairs: f64,
-    /// Bond pass.
-    pub bonds: f64,
-    /// Contact passes.
-    pub contacts: f64,
-    /// Gather and integration.
-    pub integrate: f64,
-    /// Bond removal.
-    pub failures: f64,
-}
-
 /// A specimen: sphere centres and radii (m), and the solid fraction.
 #[derive(Clone, Debug, Default)]
 pub struct Specimen {
@@ -968,14 +953,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
     summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
-    let tm = w.timers();
-    summary.stage_wall_s = StageSeconds {
-        pairs: tm.pairs.as_secs_f64(),
-        bonds: tm.bonds.as_secs_f64(),
-        contacts: tm.contacts.as_secs_f64(),
-        integrate: tm.integrate.as_secs_f64(),
-        failures: tm.failures.as_secs_f64(),
-    };
+    summary.stage_wall_s = w.timers().seconds();
     Ok(Outcome {
         records: p.records,
         summary,

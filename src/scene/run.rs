@@ -8,7 +8,7 @@
 use super::schema::{Outputs, Scene, Stop};
 use crate::engine::bond::parallel::bond_stresses;
 use crate::engine::effects::PassCounters;
-use crate::engine::world::{Energies, World};
+use crate::engine::world::{Energies, StageSeconds, World};
 use crate::error::{DembondError, Result};
 use crate::io::csv::Field;
 use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
@@ -64,21 +64,6 @@ pub struct SceneReport {
     pub centre_of_mass_m: [f64; 3],
     /// Files written.
     pub files: Vec<PathBuf>,
-}
-
-/// Wall time per stage (s), from [`World::timers`].
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct StageSeconds {
-    /// Pair-list rebuilds.
-    pub pairs: f64,
-    /// Bond pass.
-    pub bonds: f64,
-    /// Contact passes.
-    pub contacts: f64,
-    /// Gather and integration.
-    pub integrate: f64,
-    /// Bond removal.
-    pub failures: f64,
 }
 
 /// What a running scene reports to its driver (about every two seconds).
@@ -588,16 +573,7 @@ pub fn run_world_with(
             })
             .collect(),
         wall_s,
-        stage_wall_s: {
-            let tm = world.timers();
-            StageSeconds {
-                pairs: tm.pairs.as_secs_f64(),
-                bonds: tm.bonds.as_secs_f64(),
-                contacts: tm.contacts.as_secs_f64(),
-                integrate: tm.integrate.as_secs_f64(),
-                failures: tm.failures.as_secs_f64(),
-            }
-        },
+        stage_wall_s: world.timers().seconds(),
         touching_contacts: touching_contacts(&world),
         touching_plate_contacts: touching_plate_contacts(&world),
         centre_of_mass_m: centre_of_mass(&world),

@@ -91,57 +91,18 @@ pub fn restitution_of_factor(factor: f64) -> f64 {
         let f = xp.powf(1.5) + c * xp.powf(0.25) * v;
         -f.max(0.0)
     };
-    let h = 2e-4;
-    let (mut x, mut v) = (0.0f64, 1.0f64);
-    for _ in 0..200_000 {
-        let (k1x, k1v) = (v, acc(x, v));
-        let (k2x, k2v) = (v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v));
-        let (k3x, k3v) = (v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v));
-        let (k4x, k4v) = (v + h * k3v, acc(x + h * k3x, v + h * k3v));
-        x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-        if v < 0.0 && (x <= 0.0 || acc(x, v) == 0.0) {
-            break;
-        }
-    }
-    -v
+    super::impact::rebound_speed(acc, 2e-4, 200_000)
 }
 
 /// The dashpot factor, c = factor · √(S_n m*), that gives restitution `e` exactly for
-/// a Hertz impact (bisection on [`restitution_of_factor`]). Departure from model.md's
-/// 2 √(5/6) β form ([`damping_factor_tsuji`]), which misses e by up to a third.
+/// a Hertz impact (bisection on [`restitution_of_factor`], remembered per `e`).
+/// Departure from model.md's 2 √(5/6) β form ([`damping_factor_tsuji`]), which misses
+/// e by up to a third.
 pub fn damping_factor(restitution: f64) -> f64 {
-    if restitution >= 1.0 {
-        return 0.0;
-    }
-    // The bisection integrates ~40 impacts: remember results per restitution.
-    static CACHE: std::sync::Mutex<Vec<(u64, f64)>> = std::sync::Mutex::new(Vec::new());
-    let key = restitution.to_bits();
-    if let Some(&(_, f)) = CACHE.lock().unwrap().iter().find(|(k, _)| *k == key) {
-        return f;
-    }
-    let f = solve_damping_factor(restitution);
-    CACHE.lock().unwrap().push((key, f));
-    f
-}
-
-fn solve_damping_factor(restitution: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    while restitution_of_factor(hi) > restitution {
-        hi *= 2.0;
-        if hi > 1e3 {
-            return hi;
-        }
-    }
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if restitution_of_factor(mid) > restitution {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    0.5 * (lo + hi)
+    static MEMO: super::impact::FactorMemo = std::sync::Mutex::new(Vec::new());
+    super::impact::memoized(&MEMO, restitution, |e| {
+        super::impact::solve_factor(e, restitution_of_factor)
+    })
 }
 
 /// Effective properties of a Hertz–Mindlin pair.

@@ -155,52 +155,18 @@ impl SpringLaw for LinearSpringDashpot {
 /// Pöschel, "Coefficient of restitution and linear–dashpot model revisited", Granular
 /// Matter 9, 2007, give the clamped closed form.
 pub fn restitution_of_factor(factor: f64) -> f64 {
-    let acc = |x: f64, v: f64| -(x + factor * v).max(0.0);
-    let h = 1e-4;
-    let (mut x, mut v) = (0.0f64, 1.0f64);
-    for _ in 0..2_000_000 {
-        let (k1x, k1v) = (v, acc(x, v));
-        let (k2x, k2v) = (v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v));
-        let (k3x, k3v) = (v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v));
-        let (k4x, k4v) = (v + h * k3v, acc(x + h * k3x, v + h * k3v));
-        x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
-        v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-        if v < 0.0 && (x <= 0.0 || acc(x, v) == 0.0) {
-            break;
-        }
-    }
-    -v
+    super::impact::rebound_speed(|x, v| -(x + factor * v).max(0.0), 1e-4, 2_000_000)
 }
 
 /// The dashpot factor, c = factor · √(k m*), that gives a linear spring–dashpot impact
 /// restitution `e` exactly with the force clamped at zero (bisection on
 /// [`restitution_of_factor`]; remembered per `e`).
 pub fn damping_factor(restitution: f64) -> f64 {
-    if restitution >= 1.0 {
-        return 0.0;
-    }
-    static CACHE: std::sync::Mutex<Vec<(u64, f64)>> = std::sync::Mutex::new(Vec::new());
-    let key = restitution.to_bits();
-    if let Some(&(_, f)) = CACHE.lock().unwrap().iter().find(|(k, _)| *k == key) {
-        return f;
-    }
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    while restitution_of_factor(hi) > restitution && hi < 1e3 {
-        hi *= 2.0;
-    }
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if restitution_of_factor(mid) > restitution {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let f = 0.5 * (lo + hi);
-    CACHE.lock().unwrap().push((key, f));
-    f
+    static MEMO: super::impact::FactorMemo = std::sync::Mutex::new(Vec::new());
+    super::impact::memoized(&MEMO, restitution, |e| {
+        super::impact::solve_factor(e, restitution_of_factor)
+    })
 }
-
 impl ContactLaw for LinearSpringDashpot {
     const NAME: &'static str = "Linear";
     fn validate(&self, path: &str, errors: &mut Vec<crate::Problem>) {

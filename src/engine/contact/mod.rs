@@ -23,6 +23,7 @@
 //! included: finding the pairs ([`crate::engine::pairs`]), bonds
 //! ([`crate::engine::bond`]), choosing kernels ([`crate::engine::kernels`]).
 
+pub mod impact;
 pub mod penalty;
 pub mod rolling;
 

@@ -53,6 +53,34 @@ pub struct StageTimers {
     pub failures: Duration,
 }
 
+/// Wall time per stage in seconds, as summaries report it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// Pair-list rebuilds (rapier).
+    pub pairs: f64,
+    /// Bond pass.
+    pub bonds: f64,
+    /// Contact passes.
+    pub contacts: f64,
+    /// Gather and integration.
+    pub integrate: f64,
+    /// Bond removal.
+    pub failures: f64,
+}
+
+impl StageTimers {
+    /// The same in seconds.
+    pub fn seconds(&self) -> StageSeconds {
+        StageSeconds {
+            pairs: self.pairs.as_secs_f64(),
+            bonds: self.bonds.as_secs_f64(),
+            contacts: self.contacts.as_secs_f64(),
+            integrate: self.integrate.as_secs_f64(),
+            failures: self.failures.as_secs_f64(),
+        }
+    }
+}
+
 /// Everything a world holds that is not derived: what a checkpoint saves, field for
 /// field (the order is the checkpoint's wire order: changing it is a format change,
 /// [`crate::engine::checkpoint::FORMAT_VERSION`]). Gather lists, kernels, pair
