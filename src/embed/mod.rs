@@ -236,10 +236,8 @@ impl DemMaterialBuilder {
             contacts: Vec::new(),
             impulses: Vec::new(),
             last_host_dt: 0.0,
-            max_radius: 0.0,
             placed: HashMap::new(),
         };
-        m.max_radius = m.world.model().radius.iter().copied().fold(0.0, f64::max);
         m.broad.margin_m = m.world.skin_m();
         m.world
             .set_external_loads(Some(vec![Vec3::zeros(); n]), Some(vec![Vec3::zeros(); n]));
@@ -395,7 +393,6 @@ pub struct DemMaterial {
     contacts: Vec<HostContact>,
     impulses: Vec<BodyImpulse>,
     last_host_dt: f64,
-    max_radius: f64,
     placed: HashMap<RigidBodyHandle, Placed>,
 }
 

@@ -39,6 +39,17 @@ pub struct Candidates {
     pub plates: Vec<[u32; 2]>,
 }
 
+impl Candidates {
+    /// The same lists sorted and without repeats, as a source must hand them out.
+    pub fn sorted(mut self) -> Self {
+        self.spheres.sort_unstable();
+        self.spheres.dedup();
+        self.plates.sort_unstable();
+        self.plates.dedup();
+        self
+    }
+}
+
 /// A source of candidate pairs: everything closer than the skin must be listed.
 pub trait PairSource: Send {
     /// Candidate pairs for the current positions: every sphere–sphere pair with gap
@@ -186,11 +197,7 @@ impl PairSource for RapierPairSource {
                 (true, true) => {}
             }
         }
-        out.spheres.sort_unstable();
-        out.spheres.dedup();
-        out.plates.sort_unstable();
-        out.plates.dedup();
-        out
+        out.sorted()
     }
 
     fn particle_handles(&self) -> Vec<RigidBodyHandle> {
@@ -281,11 +288,7 @@ impl PairSource for BvhPairSource {
                 }
             }
         }
-        out.spheres.sort_unstable();
-        out.spheres.dedup();
-        out.plates.sort_unstable();
-        out.plates.dedup();
-        out
+        out.sorted()
     }
 
     fn particle_handles(&self) -> Vec<RigidBodyHandle> {

@@ -237,17 +237,9 @@ pub struct BondGraph {
 impl BondGraph {
     /// An empty graph for `handles.len()` particles.
     pub fn new(handles: Vec<RigidBodyHandle>) -> Self {
-        let index_of_handle = handles
-            .iter()
-            .enumerate()
-            .map(|(k, h)| (*h, k as u32))
-            .collect();
-        BondGraph {
-            n_particles: handles.len(),
-            handles,
-            index_of_handle,
-            ..Default::default()
-        }
+        let mut g = BondGraph::default();
+        g.attach(handles);
+        g
     }
 
     /// Keys the graph by `handles` (one per particle) and rebuilds its gather lists.
@@ -259,6 +251,10 @@ impl BondGraph {
             .collect();
         self.n_particles = handles.len();
         self.handles = handles;
+        self.rebuild_lists();
+    }
+
+    fn rebuild_lists(&mut self) {
         self.csr = Csr::build(
             self.n_particles,
             self.pairs.iter().map(|p| (p[0], Some(p[1]))),
@@ -288,10 +284,7 @@ impl BondGraph {
     fn rebuild(&mut self) {
         self.out = vec![PairForce::default(); self.pairs.len()];
         self.failed.clear();
-        self.csr = Csr::build(
-            self.n_particles,
-            self.pairs.iter().map(|p| (p[0], Some(p[1]))),
-        );
+        self.rebuild_lists();
     }
 
     /// The bonds of the body `h`: the other body's handle and the bond index.

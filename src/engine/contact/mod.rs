@@ -415,9 +415,9 @@ impl ContactStore {
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
         let history = carry_history(&self.pairs, &self.history, &new_pairs);
         self.out = vec![PairForce::default(); new_pairs.len()];
-        self.csr = Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], Some(p[1]))));
         self.pairs = new_pairs;
         self.history = history;
+        self.rebuild_lists(n_particles);
     }
 }
 
@@ -446,9 +446,9 @@ impl PlateContactStore {
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
         let history = carry_history(&self.pairs, &self.history, &new_pairs);
         self.out = vec![PairForce::default(); new_pairs.len()];
-        self.csr = Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], None)));
         self.pairs = new_pairs;
         self.history = history;
+        self.rebuild_lists(n_particles);
     }
 }
 

@@ -66,7 +66,8 @@ impl World {
         if k.contacts.is_some() {
             lists.push((&data.contacts.csr, &data.contacts.out));
         }
-        let plate_list = (k.contacts.is_some() && k.plates)
+        let plate_list = k
+            .plates
             .then(|| (&data.plate_contacts.csr, &data.plate_contacts.out[..]));
         let (n, gravity) = (k.gather)(
             &mut data.state.force,
