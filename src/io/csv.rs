@@ -84,6 +84,8 @@ impl<'a> From<&'a str> for Field<'a> {
 pub struct CsvLog {
     file: File,
     path: PathBuf,
+    /// Bytes of the file known to end at a complete record.
+    complete_len: u64,
     columns: usize,
     buf: String,
     pending: usize,
@@ -103,7 +105,13 @@ impl CsvLog {
         push_header(&mut line, header);
         crate::atomic::write_atomic(&path, line.as_bytes())?;
         let file = OpenOptions::new().append(true).open(&path)?;
-        Ok(Self::from_parts(file, path, header.len(), 0))
+        Ok(Self::from_parts(
+            file,
+            path,
+            header.len(),
+            0,
+            line.len() as u64,
+        ))
     }
 
     /// Reopens a log written by this module, keeping its header and exactly its first
@@ -166,13 +174,21 @@ impl CsvLog {
             path.to_path_buf(),
             header.len(),
             kept,
+            end as u64,
         ))
     }
 
-    fn from_parts(file: File, path: PathBuf, columns: usize, records: u64) -> Self {
+    fn from_parts(
+        file: File,
+        path: PathBuf,
+        columns: usize,
+        records: u64,
+        complete_len: u64,
+    ) -> Self {
         Self {
             file,
             path,
+            complete_len,
             columns,
             buf: String::new(),
             pending: 0,
@@ -255,16 +271,42 @@ impl CsvLog {
         Ok(())
     }
 
-    /// Writes the pending records with one `write_all`. On error the pending records
-    /// are dropped from memory (the file may then end with a torn line; reopen cuts it).
+    /// Writes the pending records with one `write_all`. On error (a full disk, a
+    /// quota) the pending records are dropped from memory and the file is cut back to
+    /// its last complete record, so it never ends in a cut number; the error names the
+    /// file and how many records it holds.
     pub fn flush_batch(&mut self) -> io::Result<()> {
         if self.pending == 0 {
             return Ok(());
         }
         let r = self.file.write_all(self.buf.as_bytes());
+        let written = self.buf.len() as u64;
+        let lost = self.pending as u64;
         self.buf.clear();
         self.pending = 0;
-        r
+        match r {
+            Ok(()) => {
+                self.complete_len += written;
+                Ok(())
+            }
+            Err(e) => {
+                // Shrinking a file needs no space: this works on a full disk.
+                let cut = self.file.set_len(self.complete_len);
+                self.records -= lost;
+                Err(io::Error::new(
+                    e.kind(),
+                    format!(
+                        "{}: {e}; the file keeps its header and first {} complete records{}",
+                        self.path.display(),
+                        self.records,
+                        match cut {
+                            Ok(()) => String::new(),
+                            Err(c) => format!(" (cutting off the torn record failed: {c})"),
+                        }
+                    ),
+                ))
+            }
+        }
     }
 
     /// Flushes the batch and asks the kernel to put the data on disk (`sync_data`).
