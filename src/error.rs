@@ -123,6 +123,21 @@ pub enum DembondError {
     /// line exits with status 3 for it.
     #[error("interrupted: {0}")]
     Interrupted(String),
+    /// A physics sanity check failed during a run ([`crate::engine::sanity`]): which
+    /// check, where, what was seen, and how to turn it off.
+    #[error("physics check {check} failed at step {step} (t = {time_s:e} s): {message}; if this is intended, allow it with {switch}")]
+    PhysicsCheck {
+        /// The check ([`crate::engine::sanity::Allow::name`]).
+        check: &'static str,
+        /// Step at which it failed.
+        step: u64,
+        /// Simulated time (s).
+        time_s: f64,
+        /// What was seen, with the numbers.
+        message: String,
+        /// How to turn the check off.
+        switch: String,
+    },
     /// Anything else, described.
     #[error("{0}")]
     Other(String),

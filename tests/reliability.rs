@@ -86,3 +86,160 @@ fn a_full_disk_fails_the_run_and_leaves_complete_records() {
         }
     }
 }
+
+fn write_scene(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+/// A glass sphere above a steel wall, at `z_m`, moving down at `v_m_s`.
+fn sphere_on_wall(z_m: f64, v_m_s: f64, time_s: f64) -> String {
+    format!(
+        r#"Scene(
+    name: "sphere_on_wall",
+    materials: [
+        (name: "glass", density_kg_m3: 2500, young_modulus_pa: 6.3e10, poisson_ratio: 0.2),
+        (name: "steel", density_kg_m3: 7830, young_modulus_pa: 200e9, poisson_ratio: 0.3),
+    ],
+    particles: [Explicit([(position_m: (0, 0, {z_m:e}), radius_m: 1e-3, material: "glass",
+                           velocity_m_s: (0, 0, {v:e}))])],
+    plates: [(name: "wall", center_m: (0, 0, -1e-3), half_extents_m: (5e-3, 5e-3, 1e-3),
+              material: "steel")],
+    effects: (friction: false, bonds: false, rotation: false),
+    time_step: Auto(safety: 0.5),
+    stop: (time_s: {time_s:e}),
+)"#,
+        v = -v_m_s
+    )
+}
+
+/// A sphere starting half inside a plate is refused at `--check` (it passed on
+/// 8004f45 and the run threw it out at 555 m/s), naming the pair and the overlap;
+/// `--allow start-overlap` lets it through.
+#[test]
+fn a_sphere_half_inside_a_plate_is_refused_at_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "s.ron", &sphere_on_wall(0.5e-3, 0.0, 1e-5));
+    let o = dembond(&["run", &scene, "--check"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("/plates[0] (`wall`)") && stderr.contains("overlap 5e-4 m"),
+        "{stderr}"
+    );
+    let o = dembond(&["run", &scene, "--check", "--allow", "start-overlap"]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    // Just touching is fine.
+    let scene = write_scene(dir.path(), "t.ron", &sphere_on_wall(1e-3, 0.0, 1e-5));
+    let o = dembond(&["run", &scene, "--check"]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A 10⁴ m/s impact moves the sphere farther per step than half the skin and 5 % of
+/// its radius: the run fails naming the check and its switch, instead of tunnelling
+/// through the plate and exiting 0 (on 8004f45 it ended at z = −1.1 m).
+#[test]
+fn a_particle_faster_than_the_skin_per_step_is_an_error_not_a_tunnel() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "s.ron", &sphere_on_wall(3e-3, 1e4, 1e-6));
+    let o = dembond(&["run", &scene]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("physics check fast_particles")
+            && stderr.contains("--allow fast-particles"),
+        "{stderr}"
+    );
+    // Allowed, it runs (and what it gives is the user's to judge).
+    let o = dembond(&["run", &scene, "--allow", "fast-particles,energy-growth"]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    // At 5 m/s (0.3 % of the radius per step) the same scene runs clean.
+    let scene = write_scene(dir.path(), "t.ron", &sphere_on_wall(1.2e-3, 5.0, 1e-4));
+    let o = dembond(&["run", &scene]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The bonded beam at `Unchecked` 3 × its critical step: on 8004f45 it broke 213
+/// bonds in 26 steps without a word; now the blow-up is named within a few steps.
+#[test]
+fn an_unstable_bonded_run_is_named_a_blow_up() {
+    use dembond::scene::{build_world, load_scene, run_world};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/bonded_beam.ron");
+    let base = path.parent().unwrap();
+    let mut scene = load_scene(&path).unwrap();
+    let critical = build_world(&scene, base).unwrap().critical().critical_s;
+    scene.time_step = dembond::scene::schema::TimeStepDef::Unchecked {
+        dt_s: 3.0 * critical,
+    };
+    scene.stop.steps = Some(2000);
+    let w = build_world(&scene, base).unwrap();
+    match run_world(&scene, w, None) {
+        Err(dembond::DembondError::PhysicsCheck { check, step, .. }) => {
+            assert!(
+                ["energy_growth", "fast_particles"].contains(&check),
+                "{check}"
+            );
+            assert!(step <= 26, "{check} only at step {step}");
+        }
+        Err(other) => panic!("another error: {other}"),
+        Ok(r) => panic!(
+            "ran on: {} steps, {} bonds broken",
+            r.report.steps,
+            r.report.bonds_broken_tension + r.report.bonds_broken_shear
+        ),
+    }
+}
+
+/// Contacts formed during a run can lower the critical step below the step in use
+/// (a small sphere hitting a large one, here 1000 × lighter): an error by default,
+/// a warning in the summary when allowed.
+#[test]
+fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() {
+    use dembond::engine::sanity::{Allow, Sanity};
+    use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
+    use dembond::engine::{effects::Effects, model::Material, state::Vec3};
+    let build = |allow: Vec<Allow>| {
+        let mut b = WorldBuilder::new();
+        let m = b.material(Material::THESIS_CONCRETE);
+        // Two large spheres touching (they set the critical step at build) ...
+        b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
+        b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
+        // ... and a small one coming at the first at 0.5 m/s.
+        let mut p = ParticleSpec::new(Vec3::new(0.0, 0.0, 1.3e-3), 1e-4, m);
+        p.velocity = Vec3::new(0.0, 0.0, -0.5);
+        b.particle(p);
+        b.effects = Effects {
+            bonds: false,
+            plates: false,
+            ..Effects::default()
+        };
+        b.time_step = TimeStep::Auto { safety: 0.9 };
+        b.sanity = Sanity {
+            allow,
+            ..Sanity::default()
+        };
+        b.build().unwrap()
+    };
+    let mut w = build(Vec::new());
+    let dt0 = w.dt();
+    let err = (0..200_000).find_map(|_| w.step().err()).expect("an error");
+    match err {
+        dembond::DembondError::PhysicsCheck { check, message, .. } => {
+            assert_eq!(check, "above_critical", "{message}");
+            assert!(message.contains(&format!("{dt0:e}")), "{message}");
+        }
+        other => panic!("{other}"),
+    }
+    let mut w = build(vec![Allow::AboveCritical]);
+    for _ in 0..20_000 {
+        if w.step().is_err() {
+            break;
+        }
+    }
+    assert!(
+        w.warnings().iter().any(|m| m.contains("above the critical step")),
+        "{:?}",
+        w.warnings()
+    );
+}

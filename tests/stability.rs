@@ -18,6 +18,7 @@ use dembond::engine::effects::Effects;
 use dembond::engine::model::{Material, effective_young_modulus};
 use dembond::engine::plates::{Plate, PlateMotion};
 use dembond::engine::state::Vec3;
+use dembond::engine::sanity::Allow;
 use dembond::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use dembond::pack::lattice::{SplitMix64, fcc_block};
 use std::f64::consts::PI;
@@ -219,7 +220,30 @@ fn chain_above_critical_is_refused_with_both_numbers() {
 fn chain_forced_at_3x_critical_fails_as_non_finite() {
     serial(|| {
         let crit = chain_critical();
+        // By default the sanity checks name the blow-up within a few steps, long
+        // before anything overflows (the fast-particle or the energy check).
         let mut w = chain(TimeStep::Unchecked(3.0 * crit)).unwrap();
+        let mut err = None;
+        for _ in 0..100_000 {
+            if let Err(e) = w.step() {
+                err = Some(e);
+                break;
+            }
+        }
+        match err.expect("a blow-up at 3 × critical") {
+            DembondError::PhysicsCheck { check, step, .. } => {
+                assert!(["fast_particles", "energy_growth"].contains(&check));
+                assert!(step < 20, "{check} at step {step}");
+            }
+            other => panic!("wrong error {other:?}"),
+        }
+        // With both checks turned off the blow-up runs on to a non-finite value.
+        let mut w = chain(TimeStep::Unchecked(3.0 * crit)).unwrap();
+        w.set_sanity(dembond::engine::sanity::Sanity {
+            allow: vec![Allow::FastParticles, Allow::EnergyGrowth],
+            ..Default::default()
+        })
+        .unwrap();
         let mut err = None;
         for _ in 0..100_000 {
             if let Err(e) = w.step() {
@@ -524,6 +548,13 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
+        // The contacts that form lower the critical step below the step in use (see
+        // the end): allowed here, and then a warning.
+        w.set_sanity(dembond::engine::sanity::Sanity {
+            allow: vec![Allow::AboveCritical],
+            ..Default::default()
+        })
+        .unwrap();
         let smallest = w
             .model()
             .radius
@@ -607,6 +638,11 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
         assert!(
             ke_last < 1e-2 * ke_max,
             "final KE {ke_last} of max {ke_max}"
+        );
+        assert!(
+            w.warnings().iter().any(|m| m.contains("above the critical step")),
+            "{:?}",
+            w.warnings()
         );
         // Not asserted, reported: once contacts exist the Gershgorin bound computed
         // from them (`crit_now`) falls to 0.7–1.0 × the step in use (measured 7.0e-8 to

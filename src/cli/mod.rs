@@ -53,6 +53,44 @@ struct PresetArgs {
     /// Loading rate of the top plate (mm/ms = m/s).
     #[arg(long)]
     rate_mm_per_ms: Option<f64>,
+    /// Physics checks to turn off (docs/reliability.md), comma-separated; an allowed
+    /// above-critical step becomes a warning in the summary.
+    #[arg(long, value_enum, value_delimiter = ',')]
+    allow: Vec<AllowArg>,
+}
+
+/// `--allow`: the physics sanity checks ([`crate::engine::sanity::Allow`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum AllowArg {
+    /// Start-up overlaps deeper than the accepted fraction of the radius.
+    StartOverlap,
+    /// A particle moving more than half the skin and 5 % of its radius in one step.
+    FastParticles,
+    /// Kinetic energy growing past the energy put in (an unstable integration).
+    EnergyGrowth,
+    /// A time step above the critical step of contacts formed during the run.
+    AboveCritical,
+}
+
+impl AllowArg {
+    fn check(self) -> crate::engine::sanity::Allow {
+        use crate::engine::sanity::Allow;
+        match self {
+            AllowArg::StartOverlap => Allow::StartOverlap,
+            AllowArg::FastParticles => Allow::FastParticles,
+            AllowArg::EnergyGrowth => Allow::EnergyGrowth,
+            AllowArg::AboveCritical => Allow::AboveCritical,
+        }
+    }
+}
+
+/// Adds the `--allow` checks to `allow`, each once.
+fn add_allowed(allow: &mut Vec<crate::engine::sanity::Allow>, args: &[AllowArg]) {
+    for a in args {
+        if !allow.contains(&a.check()) {
+            allow.push(a.check());
+        }
+    }
 }
 
 impl PresetArgs {
@@ -65,6 +103,7 @@ impl PresetArgs {
         if let Some(v) = self.rate_mm_per_ms {
             t.loading_rate_m_s = v;
         }
+        add_allowed(&mut t.checks.allow, &self.allow);
         Ok(t)
     }
 }
@@ -203,6 +242,10 @@ struct RunArgs {
     /// Replace the results of a previous run in --out.
     #[arg(long)]
     overwrite: bool,
+    /// Physics checks to turn off, added to the scene's `checks.allow`
+    /// (docs/reliability.md).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    allow: Vec<AllowArg>,
 }
 
 fn run_scene(a: &RunArgs) -> crate::Result<()> {
@@ -218,8 +261,11 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         ov.push((k.to_string(), v.to_string()));
     }
     let stop = crate::cli::interrupt::install();
+    let mut scene = crate::scene::apply_overrides(crate::scene::load_scene(&a.scene)?, &ov)?;
+    add_allowed(&mut scene.checks.allow, &a.allow);
+    let base = a.scene.parent().unwrap_or(std::path::Path::new("."));
     if a.check {
-        let w = crate::scene::check_scene_file(&a.scene, &ov)?;
+        let w = crate::scene::build_world(&scene, base)?;
         println!(
             "{}: ok, {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
             a.scene.display(),
@@ -230,8 +276,6 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         );
         return Ok(());
     }
-    let scene = crate::scene::apply_overrides(crate::scene::load_scene(&a.scene)?, &ov)?;
-    let base = a.scene.parent().unwrap_or(std::path::Path::new("."));
     let world = crate::scene::build_world(&scene, base)?;
     let _folder = match &a.out {
         Some(d) => Some(RunFolder::claim(d, "--out", false, a.overwrite)?),

@@ -149,6 +149,8 @@ pub struct CylinderTest {
     pub checkpoint_every_steps: u64,
     /// Write a checkpoint every this many minutes of wall time (0 = not by time).
     pub checkpoint_every_minutes: f64,
+    /// Physics sanity checks (all on by default; [`crate::engine::sanity`]).
+    pub checks: crate::engine::sanity::Sanity,
 }
 
 impl Default for CylinderTest {
@@ -198,6 +200,7 @@ impl CylinderTest {
             vtk_frames: 0,
             checkpoint_every_steps: 0,
             checkpoint_every_minutes: 10.0,
+            checks: crate::engine::sanity::Sanity::default(),
         }
     }
 
@@ -420,6 +423,9 @@ pub struct Summary {
     /// Whether the time step ended above that critical step (new contacts stiffened
     /// the model): results are then suspect; rerun with a lower safety factor.
     pub time_step_above_critical: bool,
+    /// Warnings of the sanity checks allowed to pass (`--allow`), in order.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Steps run.
     pub steps: u64,
     /// Wall time of the packing (s).
@@ -688,6 +694,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         safety: t.time_step_safety,
     };
     b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
+    b.sanity = t.checks.clone();
     let mut w = b.build()?;
     if let Some(c) = &t.end_caps {
         strengthen_end_caps(&mut w, c, zmin, zmax);
@@ -981,6 +988,7 @@ fn summarize(
         dt_s: w.dt(),
         critical_dt_s: w.critical().critical_s,
         time_step_above_critical: w.dt() > w.critical().critical_s,
+        warnings: w.warnings().to_vec(),
         steps: w.state().step,
         packing_wall_s: s.wall_s,
         wall_s: wall,

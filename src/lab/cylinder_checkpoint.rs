@@ -102,7 +102,9 @@ pub fn run_in_dir(
 /// outputs in `dir` hold less than the checkpoint says was written.
 pub fn resume(dir: &Path, progress: Option<ProgressFn>, stop: &StopFlag) -> Result<Outcome> {
     let path = dir.join(CHECKPOINT_FILE);
-    let (w, saved) = load(dir)?;
+    let (mut w, saved) = load(dir)?;
+    // Sanity checks are the run's options, not part of the world's checkpoint.
+    w.set_sanity(saved.progress.test.checks.clone())?;
     if let Some(why) = &saved.progress.stopped {
         return Err(DembondError::Checkpoint {
             path,

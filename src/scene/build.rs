@@ -513,6 +513,16 @@ pub fn builder(
         crate::check_positive(&mut e, "skin_m", s);
     }
     crate::check_non_negative(&mut e, "max_initial_overlap", scene.max_initial_overlap);
+    scene.checks.validate("checks", &mut e);
+    if scene.checks.allows(crate::engine::sanity::Allow::StartOverlap)
+        && scene.max_initial_overlap != default_max_overlap()
+    {
+        e.push(Problem::new(
+            "max_initial_overlap",
+            scene.max_initial_overlap,
+            "has no effect with `checks: (allow: [start_overlap])`: give one or the other",
+        ));
+    }
     sound &= e.len() == n_before;
 
     // Stop and outputs: the scene's own.
@@ -590,6 +600,7 @@ pub fn builder(
         time_step,
         skin_m: scene.skin_m,
         max_initial_overlap: scene.max_initial_overlap,
+        sanity: scene.checks.clone(),
         external_force,
         external_torque,
         ..WorldBuilder::default()

@@ -24,6 +24,8 @@ pub struct SceneReport {
     pub name: String,
     /// Which stop condition ended the run.
     pub stop_reason: String,
+    /// Warnings of the sanity checks allowed to pass (`checks.allow`), in order.
+    pub warnings: Vec<String>,
     /// Steps taken.
     pub steps: u64,
     /// Simulated time (s).
@@ -550,6 +552,7 @@ pub fn run_world_with(
     let mut report = SceneReport {
         name: scene.name.clone(),
         stop_reason: reason,
+        warnings: world.warnings().to_vec(),
         steps: k,
         time_s: world.state().time_s,
         dt_s: world.dt(),

@@ -48,6 +48,10 @@ pub struct Scene {
     /// Largest initial overlap accepted, as a fraction of the smaller radius.
     #[serde(default = "default_max_overlap")]
     pub max_initial_overlap: f64,
+    /// Physics sanity checks (all on by default; docs/reliability.md): e.g.
+    /// `checks: (allow: [above_critical], energy_growth_factor: 2)`.
+    #[serde(default)]
+    pub checks: crate::engine::sanity::Sanity,
     /// Named sets of particles (by index, region or tag) for loads and fixtures; the
     /// group `all` is always defined.
     #[serde(default)]
@@ -65,7 +69,7 @@ pub struct Scene {
     pub outputs: Outputs,
 }
 
-fn default_max_overlap() -> f64 {
+pub(crate) fn default_max_overlap() -> f64 {
     0.02
 }
 

@@ -5,7 +5,10 @@
 
 use super::{World, WorldData};
 use crate::engine::bond::{BondGraph, ParallelBond, form};
-use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, PlateView};
+use crate::engine::contact::{
+    ContactModel, ContactStore, PlateContactStore, PlateView, sphere_box,
+};
+use crate::engine::sanity::{Allow, Sanity};
 use crate::engine::effects::{Effects, PassCounters};
 use crate::engine::model::{Material, Model};
 use crate::engine::pairs::{PairSource, RapierPairSource};
@@ -92,8 +95,12 @@ pub struct WorldBuilder {
     pub time_step: TimeStep,
     /// Verlet skin (m); `None`: 0.1 × the median radius (at least the bond MAXGAP).
     pub skin_m: Option<f64>,
-    /// Largest initial overlap accepted, as a fraction of the smaller radius.
+    /// Largest initial overlap accepted, sphere–sphere and sphere–plate, as a fraction
+    /// of the smaller radius (of the sphere's own against a plate): a sanity check
+    /// ([`crate::engine::sanity`]), off with `Allow::StartOverlap` in `sanity`.
     pub max_initial_overlap: f64,
+    /// The physics sanity checks the world runs (default: all on).
+    pub sanity: Sanity,
     /// Overlap at which Hertz contacts are linearised for the critical step, as a
     /// fraction of the smaller radius.
     pub reference_overlap: f64,
@@ -116,6 +123,7 @@ impl Default for WorldBuilder {
             time_step: TimeStep::default(),
             skin_m: None,
             max_initial_overlap: 0.02,
+            sanity: Sanity::default(),
             reference_overlap: 0.05,
             external_force: None,
             external_torque: None,
@@ -343,7 +351,26 @@ impl WorldBuilder {
                 }
             }
         }
-        if !problems.is_empty() {
+        for &[i, k] in &cands.plates {
+            if problems.len() >= 20 {
+                break;
+            }
+            let i = i as usize;
+            let plate = &b.plates[k as usize];
+            let (_, dist) = sphere_box(&state.position[i], &plate.view());
+            let overlap = model.radius[i] - dist;
+            if overlap > b.max_initial_overlap * model.radius[i] {
+                problems.push(Problem::new(
+                    format!("particles[{i}]/plates[{k}] (`{}`)", plate.name),
+                    format!("overlap {overlap:e} m"),
+                    &format!(
+                        "initial overlap above {} of the sphere's radius: it would start with the force of a deeply compressed spring",
+                        b.max_initial_overlap
+                    ),
+                ));
+            }
+        }
+        if !problems.is_empty() && !b.sanity.allows(Allow::StartOverlap) {
             return Err(DembondError::Invalid(problems));
         }
 
@@ -384,6 +411,7 @@ impl WorldBuilder {
             external_torque: b.external_torque,
         };
         let mut w = World::assemble(data, source);
+        w.set_sanity(b.sanity)?;
         w.apply_candidates(cands);
         w.set_time_step(b.time_step)?;
         Ok(w)

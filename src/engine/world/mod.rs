@@ -31,6 +31,7 @@ use crate::engine::kernels::Kernels;
 use crate::engine::model::Model;
 use crate::engine::pairs::{Candidates, PairSource};
 use crate::engine::plates::Plate;
+use crate::engine::sanity::{EnergyWatch, Sanity};
 use crate::engine::state::{State, Vec3};
 use crate::engine::timestep::{CriticalStep, StepInputs, critical_time_step};
 use crate::error::{DembondError, Result};
@@ -114,6 +115,16 @@ pub struct World {
     kernels: Kernels,
     source: Box<dyn PairSource>,
     timers: StageTimers,
+    /// The sanity checks it runs ([`crate::engine::sanity`]); not part of the
+    /// checkpoint: a loaded world runs the defaults until told otherwise.
+    sanity: Sanity,
+    watch: EnergyWatch,
+    /// Particles with a prescribed motion (zero inverse mass), whose work on the rest
+    /// the energy check counts.
+    fixed: Vec<u32>,
+    /// The step was set by `TimeStep::Unchecked`: above the critical step is asked for.
+    dt_unchecked: bool,
+    warnings: Vec<String>,
 }
 
 impl World {
@@ -132,12 +143,42 @@ impl World {
             &data.model.materials,
             &data.plates,
         );
+        let fixed = (0..n as u32)
+            .filter(|&k| data.model.inv_mass[k as usize] == 0.0)
+            .collect();
         World {
             data,
             kernels,
             source,
             timers: StageTimers::default(),
+            sanity: Sanity::default(),
+            watch: EnergyWatch::default(),
+            fixed,
+            dt_unchecked: false,
+            warnings: Vec::new(),
         }
+    }
+
+    /// The sanity checks this world runs.
+    pub fn sanity(&self) -> &Sanity {
+        &self.sanity
+    }
+
+    /// Sets the sanity checks (thresholds checked; nothing changes on a problem).
+    pub fn set_sanity(&mut self, sanity: Sanity) -> Result<()> {
+        let mut problems = Vec::new();
+        sanity.validate("checks", &mut problems);
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+        self.sanity = sanity;
+        Ok(())
+    }
+
+    /// Warnings of checks that were allowed to pass (e.g. the time step above the
+    /// critical step of contacts formed during the run), in the order they arose.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     pub(crate) fn data(&self) -> &WorldData {
@@ -369,6 +410,7 @@ impl World {
             }
             TimeStep::Unchecked(dt) => dt,
         };
+        self.dt_unchecked = matches!(rule, TimeStep::Unchecked(_));
         self.data.dt = dt;
         self.data.critical = critical;
         Ok(())

@@ -8,6 +8,7 @@ use crate::engine::contact::{PairForce, ParticleView, PlateView};
 use crate::engine::csr::Csr;
 use crate::engine::integrate::{Damping, Motion};
 use crate::engine::plates::gather_reactions;
+use crate::engine::sanity::{self, Allow, EnergyBaseline, EnergyWatch, Sanity};
 use crate::engine::state::Vec3;
 use crate::error::{DembondError, Result};
 use std::time::Instant;
@@ -16,8 +17,13 @@ impl World {
     /// Advances the world by one time step.
     pub fn step(&mut self) -> Result<()> {
         self.check_inputs()?;
+        let watch_energy = !self.sanity.allows(Allow::EnergyGrowth);
+        if watch_energy && self.watch.baseline.is_none() {
+            self.take_energy_baseline();
+        }
         if self.data.needs_rebuild {
             self.rebuild_pairs();
+            self.check_critical_step()?;
         }
         let dt = self.data.dt;
         let t0 = Instant::now();
@@ -109,12 +115,17 @@ impl World {
             dt,
         );
         data.counters.add_integration(&done);
+        if watch_energy {
+            self.watch.work_in_j += self.work_of_fixed_and_loads(dt);
+        }
         let mut plate_moved2: f64 = 0.0;
+        let mut plate_step2: f64 = 0.0;
         for (p, r) in self.data.plates.iter_mut().zip(&self.data.plate_reference) {
             let before = p.center;
             p.advance(dt);
             self.data.plate_work_j -= p.reaction.dot(&(p.center - before));
             plate_moved2 = plate_moved2.max((p.center - r).norm_squared());
+            plate_step2 = plate_step2.max((p.center - before).norm_squared());
         }
         let t3 = Instant::now();
         self.data.state.step += 1;
@@ -137,7 +148,195 @@ impl World {
         }
         let half = 0.5 * self.data.skin_m;
         self.data.needs_rebuild = max_d2 > half * half || plate_moved2 > half * half;
+        if self.data.needs_rebuild && !self.sanity.allows(Allow::FastParticles) {
+            self.check_step_displacement(plate_step2)?;
+        }
+        if watch_energy
+            && self
+                .data
+                .state
+                .step
+                .is_multiple_of(sanity::ENERGY_CHECK_EVERY_STEPS)
+        {
+            self.check_energy_growth()?;
+        }
         Ok(())
+    }
+
+    /// The energy the growth check compares against, from now on.
+    fn take_energy_baseline(&mut self) {
+        let e = self.energies();
+        self.watch = EnergyWatch {
+            baseline: Some(EnergyBaseline {
+                stored_j: e.kinetic_j() + e.bond_strain_j + e.contact_strain_j,
+                gravity_potential_j: e.gravity_potential_j,
+                plate_work_j: e.plate_work_j,
+            }),
+            work_in_j: 0.0,
+        };
+    }
+
+    /// Work done in this step on the free particles by external loads, F·v dt, and by
+    /// the particles with a prescribed motion through their contacts and bonds,
+    /// −(F − m g)·v dt − T·ω dt (F holds what the others exert on them, and gravity).
+    fn work_of_fixed_and_loads(&self, dt: f64) -> f64 {
+        let d = &self.data;
+        let s = &d.state;
+        let mut w = 0.0;
+        if let Some(ext) = &d.external_force {
+            for (k, f) in ext.iter().enumerate() {
+                if d.model.inv_mass[k] != 0.0 {
+                    w += f.dot(&s.velocity[k]) * dt;
+                }
+            }
+        }
+        if let Some(ext) = &d.external_torque {
+            for (k, t) in ext.iter().enumerate() {
+                if d.model.inv_mass[k] != 0.0 {
+                    w += t.dot(&s.angular_velocity[k]) * dt;
+                }
+            }
+        }
+        if !self.fixed.is_empty() {
+            let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
+            for &k in &self.fixed {
+                let k = k as usize;
+                let mut f = s.force[k] - g * d.model.mass[k];
+                if let Some(ext) = &d.external_force {
+                    f -= ext[k];
+                }
+                let mut t = s.torque[k];
+                if let Some(ext) = &d.external_torque {
+                    t -= ext[k];
+                }
+                w -= f.dot(&s.velocity[k]) * dt;
+                if d.effects.rotation {
+                    w -= t.dot(&s.angular_velocity[k]) * dt;
+                }
+            }
+        }
+        w
+    }
+
+    /// Kinetic energy against all the energy available since the baseline.
+    fn check_energy_growth(&self) -> Result<()> {
+        let Some(b) = self.watch.baseline else {
+            return Ok(());
+        };
+        let d = &self.data;
+        let (m, s) = (&d.model, &d.state);
+        let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
+        let (mut kinetic, mut potential) = (0.0, 0.0);
+        for k in 0..m.len() {
+            if m.inv_mass[k] == 0.0 {
+                continue;
+            }
+            kinetic += 0.5 * m.mass[k] * s.velocity[k].norm_squared();
+            if d.effects.rotation {
+                kinetic += 0.5 * m.inertia[k] * s.angular_velocity[k].norm_squared();
+            }
+            potential -= m.mass[k] * g.dot(&s.position[k]);
+        }
+        let terms = [
+            b.stored_j,
+            b.gravity_potential_j - potential,
+            d.plate_work_j - b.plate_work_j,
+            self.watch.work_in_j,
+        ];
+        let available: f64 = terms.iter().sum();
+        let limit = self.sanity.energy_growth_factor * available.max(0.0);
+        // Near rest the terms nearly cancel and the leapfrog's bookkeeping (forces at
+        // whole steps, velocities at half steps) leaves round-off of their size: a
+        // tolerance of 5 % of their magnitudes keeps that from counting, where a
+        // blow-up grows by orders of magnitude past all of them.
+        let floor = 0.05 * terms.iter().map(|t| t.abs()).sum::<f64>() + 1e-300;
+        if kinetic > limit + floor || !kinetic.is_finite() {
+            return Err(DembondError::PhysicsCheck {
+                check: Allow::EnergyGrowth.name(),
+                step: s.step,
+                time_s: s.time_s,
+                message: format!(
+                    "kinetic energy {kinetic:e} J is {:.3e} times the energy available ({available:e} J: the kinetic and elastic energy at the run's first step, the gravity potential released and the work of plates, fixed particles and loads since); the integration is unstable (time step {:e} s, critical {:e} s)",
+                    kinetic / available.max(f64::MIN_POSITIVE),
+                    d.dt,
+                    d.critical.critical_s
+                ),
+                switch: Sanity::switch(Allow::EnergyGrowth),
+            });
+        }
+        Ok(())
+    }
+
+    /// A particle that moved more than half the skin and more than
+    /// [`sanity::FAST_STEP_FRACTION_OF_RADIUS`] of its radius in this step, or a plate
+    /// that moved more than half the skin.
+    fn check_step_displacement(&self, plate_step2: f64) -> Result<()> {
+        let d = &self.data;
+        let half = 0.5 * d.skin_m;
+        let dt = d.dt;
+        // The largest ratio of this step's displacement to the particle's allowance.
+        let mut worst = (1.0f64, None);
+        for (k, (v, r)) in d.state.velocity.iter().zip(&d.model.radius).enumerate() {
+            let allowed = half.max(sanity::FAST_STEP_FRACTION_OF_RADIUS * r);
+            let ratio = v.norm() * dt / allowed;
+            if ratio > worst.0 {
+                worst = (ratio, Some(k));
+            }
+        }
+        let what = if let Some(k) = worst.1 {
+            let v = d.state.velocity[k].norm();
+            format!(
+                "particle {k} (radius {:e} m) moved {:e} m in one step (speed {v:e} m/s × dt {dt:e} s), more than half the skin ({half:e} m) and {} of its radius",
+                d.model.radius[k],
+                v * dt,
+                sanity::FAST_STEP_FRACTION_OF_RADIUS
+            )
+        } else if plate_step2.sqrt() > half {
+            format!(
+                "a plate moved {:e} m in one step, more than half the skin ({half:e} m)",
+                plate_step2.sqrt()
+            )
+        } else {
+            return Ok(());
+        };
+        Err(DembondError::PhysicsCheck {
+            check: Allow::FastParticles.name(),
+            step: d.state.step,
+            time_s: d.state.time_s,
+            message: format!(
+                "{what}: between two force evaluations it can pass through a plate or another sphere; use a smaller time step"
+            ),
+            switch: Sanity::switch(Allow::FastParticles),
+        })
+    }
+
+    /// After a rebuild: the time step against the critical step, which contacts
+    /// formed since the build may have lowered.
+    fn check_critical_step(&mut self) -> Result<()> {
+        let (dt, c) = (self.data.dt, &self.data.critical);
+        if dt <= c.critical_s || self.dt_unchecked {
+            return Ok(());
+        }
+        let message = format!(
+            "the time step {dt:e} s is above the critical step {:e} s of the contacts now present (limited by particle {}, {})",
+            c.critical_s, c.particle, c.limit
+        );
+        if self.sanity.allows(Allow::AboveCritical) {
+            if self.warnings.len() < 16 {
+                let w = format!("step {}: {message}", self.data.state.step);
+                self.warnings.push(w);
+            }
+            // One warning per new low, not per rebuild.
+            self.dt_unchecked = true;
+            return Ok(());
+        }
+        Err(DembondError::PhysicsCheck {
+            check: Allow::AboveCritical.name(),
+            step: self.data.state.step,
+            time_s: self.data.state.time_s,
+            message: format!("{message}; rerun with a lower safety factor"),
+            switch: Sanity::switch(Allow::AboveCritical),
+        })
     }
 
     /// Runs `n` steps.
