@@ -125,7 +125,9 @@ pub enum DembondError {
     Interrupted(String),
     /// A physics sanity check failed during a run ([`crate::engine::sanity`]): which
     /// check, where, what was seen, and how to turn it off.
-    #[error("physics check {check} failed at step {step} (t = {time_s:e} s): {message}; if this is intended, allow it with {switch}")]
+    #[error(
+        "physics check {check} failed at step {step} (t = {time_s:e} s): {message}; if this is intended, allow it with {switch}"
+    )]
     PhysicsCheck {
         /// The check ([`crate::engine::sanity::Allow::name`]).
         check: &'static str,

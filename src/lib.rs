@@ -49,6 +49,7 @@ pub mod atomic;
 pub mod embed;
 pub mod engine;
 pub mod error;
+pub mod limits;
 pub mod prelude;
 pub mod stop;
 

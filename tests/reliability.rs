@@ -129,11 +129,21 @@ fn a_sphere_half_inside_a_plate_is_refused_at_check() {
         "{stderr}"
     );
     let o = dembond(&["run", &scene, "--check", "--allow", "start-overlap"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // Just touching is fine.
     let scene = write_scene(dir.path(), "t.ron", &sphere_on_wall(1e-3, 0.0, 1e-5));
     let o = dembond(&["run", &scene, "--check"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 /// A 10⁴ m/s impact moves the sphere farther per step than half the skin and 5 % of
@@ -153,11 +163,21 @@ fn a_particle_faster_than_the_skin_per_step_is_an_error_not_a_tunnel() {
     );
     // Allowed, it runs (and what it gives is the user's to judge).
     let o = dembond(&["run", &scene, "--allow", "fast-particles,energy-growth"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // At 5 m/s (0.3 % of the radius per step) the same scene runs clean.
     let scene = write_scene(dir.path(), "t.ron", &sphere_on_wall(1.2e-3, 5.0, 1e-4));
     let o = dembond(&["run", &scene]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 /// The bonded beam at `Unchecked` 3 × its critical step: on 8004f45 it broke 213
@@ -238,8 +258,97 @@ fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() 
         }
     }
     assert!(
-        w.warnings().iter().any(|m| m.contains("above the critical step")),
+        w.warnings()
+            .iter()
+            .any(|m| m.contains("above the critical step")),
         "{:?}",
         w.warnings()
     );
+}
+
+/// Requests whose size is wrong by orders of magnitude are refused before anything is
+/// allocated or run, naming the estimate, the limit and the option that raises it (on
+/// 8004f45: an allocation abort with status 134, or a hang).
+#[test]
+fn oversized_requests_are_refused_before_allocation() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| dir.path().join(name).to_string_lossy().into_owned();
+    for (args, expect) in [
+        (
+            vec!["cylinder", "--radius-mm", "0.01", "--out", &out("a")],
+            "--max-particles",
+        ),
+        (
+            vec!["cylinder", "--height-mm=1e308", "--out", &out("b")],
+            "--max-particles",
+        ),
+        (
+            vec!["--threads", "100000000", "cylinder", "--out", &out("c")],
+            "--threads",
+        ),
+        (
+            vec![
+                "cylinder",
+                "--preset",
+                "quick",
+                "--vtk-frames",
+                "100000000000",
+                "--out",
+                &out("d"),
+            ],
+            "--max-frames",
+        ),
+        (
+            vec![
+                "cylinder",
+                "--preset",
+                "quick",
+                "--density-scale",
+                "1e-9",
+                "--out",
+                &out("e"),
+            ],
+            "--max-steps",
+        ),
+        (
+            vec!["pack", "--radius-mm", "0.01", "--out", &out("f.csv")],
+            "--max-particles",
+        ),
+    ] {
+        let t0 = std::time::Instant::now();
+        let o = dembond(&args);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(expect), "{args:?}: {stderr}");
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "{args:?} took {:?}",
+            t0.elapsed()
+        );
+    }
+    // A block of 2³² cells, and a material so stiff the step is 1e-156 s.
+    let scene = write_scene(
+        dir.path(),
+        "block.ron",
+        r#"Scene(name: "b", materials: [(name: "m", density_kg_m3: 2500, young_modulus_pa: 1e9, poisson_ratio: 0.2)],
+           particles: [FccBlock(cells: (65536, 65536, 1), radius_m: 1e-3, material: "m")],
+           stop: (steps: 10))"#,
+    );
+    let o = dembond(&["run", &scene, "--check"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("particles[0].FccBlock.cells") && stderr.contains("--max-particles"),
+        "{stderr}"
+    );
+    let scene = write_scene(
+        dir.path(),
+        "stiff.ron",
+        &sphere_on_wall(1.5e-3, 1.0, 1e-3).replace("6.3e10", "1e308"),
+    );
+    let o = dembond(&["run", &scene, "--out", &out("g")]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("--max-steps"), "{stderr}");
+    assert!(!dir.path().join("g/particles.csv").exists());
 }

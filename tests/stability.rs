@@ -17,8 +17,8 @@ use dembond::engine::contact::{ContactModel, HertzMindlin};
 use dembond::engine::effects::Effects;
 use dembond::engine::model::{Material, effective_young_modulus};
 use dembond::engine::plates::{Plate, PlateMotion};
-use dembond::engine::state::Vec3;
 use dembond::engine::sanity::Allow;
+use dembond::engine::state::Vec3;
 use dembond::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use dembond::pack::lattice::{SplitMix64, fcc_block};
 use std::f64::consts::PI;
@@ -640,7 +640,9 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             "final KE {ke_last} of max {ke_max}"
         );
         assert!(
-            w.warnings().iter().any(|m| m.contains("above the critical step")),
+            w.warnings()
+                .iter()
+                .any(|m| m.contains("above the critical step")),
             "{:?}",
             w.warnings()
         );

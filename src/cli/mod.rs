@@ -20,9 +20,21 @@ use std::process::ExitCode;
     about = "Discrete element method for bonded-particle materials"
 )]
 struct Cli {
-    /// Worker threads (default: all cores).
+    /// Worker threads (default: all cores; at most 256 or 4 per core).
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Refuse packings, scenes and tests estimated above this many particles.
+    #[arg(long, global = true, default_value_t = crate::limits::DEFAULT.max_particles)]
+    max_particles: f64,
+    /// Refuse runs estimated to need more steps than this to reach their stop rule.
+    #[arg(long, global = true, default_value_t = crate::limits::DEFAULT.max_steps)]
+    max_steps: f64,
+    /// Refuse runs whose outputs are estimated above this many GB.
+    #[arg(long, global = true, default_value_t = crate::limits::DEFAULT.max_output_bytes / 1e9)]
+    max_output_gb: f64,
+    /// Refuse runs that would write more VTK frames than this.
+    #[arg(long, global = true, default_value_t = crate::limits::DEFAULT.max_frames)]
+    max_frames: f64,
     #[command(subcommand)]
     command: Command,
 }
@@ -688,6 +700,37 @@ fn run_one_cylinder(
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    let mut bad = Vec::new();
+    for (name, v) in [
+        ("--max-particles", cli.max_particles),
+        ("--max-steps", cli.max_steps),
+        ("--max-output-gb", cli.max_output_gb),
+        ("--max-frames", cli.max_frames),
+    ] {
+        crate::check_positive(&mut bad, name, v);
+    }
+    if let Some(n) = cli.threads
+        && n > crate::limits::max_threads()
+    {
+        bad.push(crate::Problem::new(
+            "--threads",
+            n,
+            &format!(
+                "above the maximum of {} (256 or 4 per core, whichever is more)",
+                crate::limits::max_threads()
+            ),
+        ));
+    }
+    if !bad.is_empty() {
+        eprintln!("error: {}", crate::DembondError::Invalid(bad));
+        return ExitCode::from(crate::error::EXIT_FAILED);
+    }
+    crate::limits::set(crate::limits::Limits {
+        max_particles: cli.max_particles,
+        max_steps: cli.max_steps,
+        max_output_bytes: cli.max_output_gb * 1e9,
+        max_frames: cli.max_frames,
+    });
     // The whole command runs on a worker of the pool: each pass's parallel loop then
     // starts on the calling thread, instead of handing the work to the pool and
     // sleeping until it comes back (two thread wake-ups per pass, measured at 7 % of

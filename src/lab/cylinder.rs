@@ -293,6 +293,28 @@ impl CylinderTest {
         self.plate.validate("plate", &mut e);
         self.contact.validate("contact", &mut e);
         self.bond.validate("bond", &mut e);
+        self.checks.validate("checks", &mut e);
+        // Limits on what can be estimated before packing: the particle count (a
+        // 0.01 mm radius aborted the allocation) and the frames.
+        let limits = crate::limits::current();
+        if e.is_empty() {
+            let n = self.packing_density.unwrap_or(0.74)
+                * std::f64::consts::PI
+                * self.specimen_radius_m.powi(2)
+                * self.specimen_height_m
+                / (4.0 / 3.0 * std::f64::consts::PI * self.particle_radius_m.powi(3));
+            for r in [
+                limits.check_particles(
+                    "specimen_radius_m, specimen_height_m, particle_radius_m (particle count)",
+                    n,
+                ),
+                limits.check_frames("vtk_frames", self.vtk_frames as f64),
+            ] {
+                if let Err(DembondError::Invalid(p)) = r {
+                    e.extend(p);
+                }
+            }
+        }
         if e.is_empty() {
             Ok(())
         } else {
@@ -823,7 +845,20 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt())
         .ceil()
         .max(1.0) as u64;
-    let max_steps = ((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1;
+    let max_steps_f = (t.max_strain * l0 / t.loading_rate_m_s) / w.dt();
+    // Limits on the estimates, before the first step (`--density-scale 1e-9` hung).
+    let limits = crate::limits::current();
+    limits.check_steps(
+        "steps to max_strain (max_strain × height / rate / dt)",
+        max_steps_f,
+    )?;
+    let records = max_steps_f / steps_per_record as f64;
+    let frames = (t.vtk_frames as f64).min(max_steps_f);
+    limits.check_output(
+        "outputs (stress_strain.csv records and VTK frames)",
+        records * 400.0 + frames * w.len() as f64 * 300.0,
+    )?;
+    let max_steps = max_steps_f.ceil() as u64 + 1;
     let frame_every = if t.vtk_frames > 0 {
         (max_steps / t.vtk_frames as u64).max(1)
     } else {

@@ -228,6 +228,19 @@ impl PackSpec {
                 reason: format!("must be in (0, {MAX_DENSITY}]"),
             });
         }
+        // The particle count, before anything is allocated (a radius of 0.01 mm or a
+        // height of 1e308 mm aborted or hung).
+        let n = self.target_density.unwrap_or(MAX_DENSITY) * self.domain.volume_m3()
+            / self.distribution.sampler().mean_volume_m3();
+        if let Err(crate::DembondError::Invalid(p)) =
+            crate::limits::current().check_particles("domain and distribution (particle count)", n)
+        {
+            return Err(PackError::Invalid {
+                field: p[0].path.clone(),
+                value: p[0].value.clone(),
+                reason: p[0].message.clone(),
+            });
+        }
         if !(self.bond_gap_m.is_finite() && self.bond_gap_m >= 0.0) {
             return Err(PackError::Invalid {
                 field: "bond_gap_m".into(),

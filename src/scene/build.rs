@@ -286,8 +286,15 @@ pub fn builder(
                     ));
                 }
                 let m = material(&mut e, format!("{path}.material"), &f.material);
+                let [nx, ny, nz] = f.cells;
+                // Four spheres per cell, before allocating (2³² cells aborted).
+                let count = 4.0 * nx as f64 * ny as f64 * nz as f64;
+                if let Err(DembondError::Invalid(p)) = crate::limits::current()
+                    .check_particles(&format!("{path}.cells"), count + specs.len() as f64)
+                {
+                    e.extend(p);
+                }
                 if e.len() == n_before {
-                    let [nx, ny, nz] = f.cells;
                     for (k, x) in crate::pack::lattice::fcc_block(nx, ny, nz, f.radius_m)
                         .into_iter()
                         .enumerate()
@@ -514,7 +521,9 @@ pub fn builder(
     }
     crate::check_non_negative(&mut e, "max_initial_overlap", scene.max_initial_overlap);
     scene.checks.validate("checks", &mut e);
-    if scene.checks.allows(crate::engine::sanity::Allow::StartOverlap)
+    if scene
+        .checks
+        .allows(crate::engine::sanity::Allow::StartOverlap)
         && scene.max_initial_overlap != default_max_overlap()
     {
         e.push(Problem::new(

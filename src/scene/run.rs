@@ -490,6 +490,48 @@ fn fraction_done(w: &World, stop: &Stop) -> Option<f64> {
     }
 }
 
+/// The run's steps, output bytes and frames, estimated from the stop rule and the time
+/// step, against [`crate::limits`] (E = 1e308 gave a step of 5e-156 s and wrote 4.4 GB
+/// of CSV in a minute).
+fn check_limits(scene: &Scene, w: &World, writes: bool) -> Result<()> {
+    let st = &scene.stop;
+    let by_time = st.time_s.map(|t| t / w.dt());
+    let by_steps = st.steps.map(|n| n as f64);
+    let steps = match (by_time, by_steps) {
+        (Some(a), Some(b)) => a.min(b),
+        (a, b) => a.or(b).unwrap_or(0.0),
+    };
+    let limits = crate::limits::current();
+    limits.check_steps(
+        &format!(
+            "stop (time_s / dt = {:?} / {:e} s, steps = {:?})",
+            st.time_s,
+            w.dt(),
+            st.steps
+        ),
+        steps,
+    )?;
+    if !writes {
+        return Ok(());
+    }
+    let o = &scene.outputs;
+    let rows_per_record = o.particles.len() as f64
+        + if o.plate_forces {
+            w.plates().len() as f64
+        } else {
+            0.0
+        }
+        + o.pairs.len() as f64
+        + if o.energies { 1.0 } else { 0.0 };
+    let records = steps / o.every_steps as f64 + 2.0;
+    let frames = o.vtk_every_steps.map_or(0.0, |v| steps / v as f64 + 2.0);
+    limits.check_frames("outputs.vtk_every_steps (frames over the run)", frames)?;
+    limits.check_output(
+        "outputs (CSV rows and VTK frames over the run)",
+        records * rows_per_record * 250.0 + frames * w.len() as f64 * 300.0,
+    )
+}
+
 /// Like [`run_world`], with a progress callback and a stop request.
 pub fn run_world_with(
     scene: &Scene,
@@ -498,6 +540,7 @@ pub fn run_world_with(
     mut hooks: RunHooks<'_>,
 ) -> Result<SceneRun> {
     let o = &scene.outputs;
+    check_limits(scene, &world, out_dir.is_some())?;
     let mut rec = match out_dir {
         Some(d) => Some(Recorders::open(d, o, &world)?),
         None => None,

@@ -8,11 +8,11 @@ use crate::engine::bond::{BondGraph, ParallelBond, form};
 use crate::engine::contact::{
     ContactModel, ContactStore, PlateContactStore, PlateView, sphere_box,
 };
-use crate::engine::sanity::{Allow, Sanity};
 use crate::engine::effects::{Effects, PassCounters};
 use crate::engine::model::{Material, Model};
 use crate::engine::pairs::{PairSource, RapierPairSource};
 use crate::engine::plates::Plate;
+use crate::engine::sanity::{Allow, Sanity};
 use crate::engine::state::{State, Vec3};
 use crate::engine::timestep::CriticalStep;
 use crate::error::{DembondError, Problem, Result};
