@@ -352,3 +352,109 @@ fn oversized_requests_are_refused_before_allocation() {
     assert!(stderr.contains("--max-steps"), "{stderr}");
     assert!(!dir.path().join("g/particles.csv").exists());
 }
+
+/// A quick cylinder in `dir` stopped by SIGTERM after a few records: a checkpoint to
+/// resume from.
+fn interrupted_quick_cylinder(dir: &Path, extra: &[&str]) {
+    let child = Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(["cylinder", "--preset", "quick", "--quiet", "--out"])
+        .arg(dir)
+        .args(extra)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = dir.join("stress_strain.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 3 {
+        assert!(t0.elapsed().as_secs() < 120, "the run did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    assert!(dir.join("checkpoint.bin").exists() && dir.join("manifest.json").exists());
+}
+
+/// `--resume` checks the checkpoint against the folder's manifest and the options
+/// given with it: a checkpoint copied in from another run, one without a manifest, and
+/// a changed option are each refused naming the field (on 8004f45 all three resumed
+/// without a word); `--accept-mismatch` goes on with the checkpoint's options and
+/// records what it accepted.
+#[test]
+fn resume_refuses_foreign_checkpoints_and_changed_options() {
+    let root = tempfile::tempdir().unwrap();
+    let a = root.path().join("a");
+    interrupted_quick_cylinder(&a, &[]);
+    let resume = |dir: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "cylinder",
+            "--resume",
+            "--quiet",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        dembond(&args)
+    };
+    // A changed option.
+    let o = resume(&a, &["--radius-mm", "1.0"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("option changed with --resume: particle_radius_m = 0.001 given, 0.00125 in the checkpoint"),
+        "{stderr}"
+    );
+    // A checkpoint alone, copied into a folder without a manifest.
+    let b = root.path().join("b");
+    std::fs::create_dir_all(&b).unwrap();
+    for e in std::fs::read_dir(&a).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() && e.file_name() != "manifest.json" {
+            std::fs::copy(e.path(), b.join(e.file_name())).unwrap();
+        }
+    }
+    let o = resume(&b, &[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("no manifest.json"), "{stderr}");
+    // Copied over another run's folder (another radius).
+    let c = root.path().join("c");
+    interrupted_quick_cylinder(&c, &["--radius-mm", "1.1"]);
+    std::fs::copy(a.join("checkpoint.bin"), c.join("checkpoint.bin")).unwrap();
+    let o = resume(&c, &[]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("checkpoint.bin is not this folder's run: particle_radius_m = 0.00125 in the checkpoint, 0.0011 in manifest.json"),
+        "{stderr}"
+    );
+    // Accepted explicitly: it runs, and the manifest says what was accepted.
+    let o = resume(&b, &["--accept-mismatch"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("manifest.json")).unwrap()).unwrap();
+    let accepted = m["resumes"][0]["accepted"][0].as_str().unwrap();
+    assert!(accepted.contains("no manifest.json"), "{accepted}");
+    // The folder's own run resumes cleanly and records it.
+    let o = resume(&a, &[]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["command"], "cylinder");
+    assert_eq!(m["options"]["particle_radius_m"], 0.00125);
+    assert!(m["resumes"][0]["accepted"].as_array().unwrap().is_empty());
+}

@@ -1,9 +1,11 @@
 //! The `dembond` command line: thin, it calls the experiments and scene runs.
 
 pub mod interrupt;
+pub mod manifest;
 pub mod pack;
 pub mod run_folder;
 
+use manifest::Manifest;
 use run_folder::RunFolder;
 
 use crate::lab::cylinder::{self, CylinderTest};
@@ -57,8 +59,9 @@ enum Command {
 struct PresetArgs {
     /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
     /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
-    #[arg(long, default_value = "default")]
-    preset: String,
+    /// [default: default]
+    #[arg(long)]
+    preset: Option<String>,
     /// Particle radius (mm).
     #[arg(long)]
     radius_mm: Option<f64>,
@@ -108,7 +111,13 @@ fn add_allowed(allow: &mut Vec<crate::engine::sanity::Allow>, args: &[AllowArg])
 impl PresetArgs {
     /// The preset's test with the particle radius and loading rate given.
     fn test(&self) -> crate::Result<CylinderTest> {
-        let mut t = CylinderTest::preset(&self.preset)?;
+        let mut t = CylinderTest::preset(self.preset.as_deref().unwrap_or("default"))?;
+        self.apply(&mut t);
+        Ok(t)
+    }
+
+    /// Applies the options given (other than the preset) to `t`.
+    fn apply(&self, t: &mut CylinderTest) {
         if let Some(r) = self.radius_mm {
             t.particle_radius_m = r * 1e-3;
         }
@@ -116,7 +125,6 @@ impl PresetArgs {
             t.loading_rate_m_s = v;
         }
         add_allowed(&mut t.checks.allow, &self.allow);
-        Ok(t)
     }
 }
 
@@ -197,6 +205,9 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
     // A calibration continues its own trial log in --out: the folder is locked, not
     // refused for holding one (calibrate refuses a log of other targets).
     let _folder = RunFolder::claim(&a.out, "--out", true, false)?;
+    if Manifest::read(&a.out)?.is_none() {
+        Manifest::new("calibrate", &c, Vec::new())?.write(&a.out)?;
+    }
     let rep = calibrate(
         &c,
         &a.out,
@@ -290,7 +301,17 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
     }
     let world = crate::scene::build_world(&scene, base)?;
     let _folder = match &a.out {
-        Some(d) => Some(RunFolder::claim(d, "--out", false, a.overwrite)?),
+        Some(d) => {
+            let f = RunFolder::claim(d, "--out", false, a.overwrite)?;
+            let mut inputs = vec![manifest::InputFile::of(&a.scene)?];
+            for src in &scene.particles {
+                if let crate::scene::schema::ParticleSource::PackingFile(p) = src {
+                    inputs.push(manifest::InputFile::of(&base.join(&p.path))?);
+                }
+            }
+            Manifest::new("run", &scene, inputs)?.write(d)?;
+            Some(f)
+        }
         None => None,
     };
     eprintln!(
@@ -393,9 +414,15 @@ struct CylinderArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
-    /// Continue the run in --out from its latest checkpoint (other options are ignored).
+    /// Continue the run in --out from its latest checkpoint. The checkpoint must be the
+    /// folder's run (manifest.json) and other options must not change its test.
     #[arg(long)]
     resume: bool,
+    /// With --resume: continue even if the checkpoint is not the folder's run or options
+    /// differ (the checkpoint's options are used; the mismatch is recorded in
+    /// manifest.json).
+    #[arg(long, requires = "resume")]
+    accept_mismatch: bool,
     /// Replace the results of a previous run in --out (without it, a folder holding a
     /// checkpoint or a summary is refused).
     #[arg(long)]
@@ -419,6 +446,13 @@ enum PlateSpringsArg {
 
 fn cylinder_test(a: &CylinderArgs) -> crate::Result<CylinderTest> {
     let mut t = a.preset.test()?;
+    apply_cylinder_args(a, &mut t);
+    t.validate()?;
+    Ok(t)
+}
+
+/// Applies the cylinder options given (other than those of [`PresetArgs`]) to `t`.
+fn apply_cylinder_args(a: &CylinderArgs, t: &mut CylinderTest) {
     if let Some(h) = a.height_mm {
         t.specimen_height_m = h * 1e-3;
     }
@@ -473,8 +507,27 @@ fn cylinder_test(a: &CylinderArgs) -> crate::Result<CylinderTest> {
     if let Some(m) = a.checkpoint_every_minutes {
         t.checkpoint_every_minutes = m;
     }
-    t.validate()?;
-    Ok(t)
+}
+
+/// `--resume`: the checkpoint must be the folder's run, and options given with it must
+/// not change its test ([`manifest::check_resume`]).
+fn check_cylinder_resume(a: &CylinderArgs) -> crate::Result<()> {
+    let (w, saved) = crate::lab::cylinder_checkpoint::load(&a.out)?;
+    let ck = saved.progress.test;
+    let mut given = ck.clone();
+    if let Some(p) = &a.preset.preset {
+        given.preset = p.clone();
+    }
+    a.preset.apply(&mut given);
+    apply_cylinder_args(a, &mut given);
+    manifest::check_resume(
+        &a.out,
+        "cylinder",
+        &ck,
+        &given,
+        w.state().step,
+        a.accept_mismatch,
+    )
 }
 
 fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
@@ -491,8 +544,14 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
     };
     let _folder = RunFolder::claim(&a.out, "--out", a.resume, a.overwrite)?;
     let t = match t {
-        Some(t) => t,
-        None => cylinder_checkpoint::load(&a.out)?.1.progress.test,
+        Some(t) => {
+            Manifest::new("cylinder", &t, Vec::new())?.write(&a.out)?;
+            t
+        }
+        None => {
+            check_cylinder_resume(a)?;
+            cylinder_checkpoint::load(&a.out)?.1.progress.test
+        }
     };
     let out = run_one_cylinder(&t, &a.out, a.quiet, a.resume)?;
     if out.summary.stop_reason == "interrupted" {
@@ -516,6 +575,7 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
         };
         let dir = a.out.join(format!("seed-{seed}"));
         let _folder = RunFolder::claim(&dir, "--out", false, a.overwrite)?;
+        Manifest::new("cylinder", &t, Vec::new())?.write(&dir)?;
         let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
         if out.summary.stop_reason == "interrupted" {
             interrupted = Some(crate::DembondError::Interrupted(format!(
