@@ -458,3 +458,95 @@ fn resume_refuses_foreign_checkpoints_and_changed_options() {
     assert_eq!(m["options"]["particle_radius_m"], 0.00125);
     assert!(m["resumes"][0]["accepted"].as_array().unwrap().is_empty());
 }
+
+/// The smaller items of the list 10, each refused or fixed.
+#[test]
+fn small_input_items_of_list_10() {
+    let dir = tempfile::tempdir().unwrap();
+    // `--radius-range-mm MIN,MAX` as docs/packing.md writes it.
+    let o = dembond(&[
+        "pack",
+        "--shape",
+        "box",
+        "--box-mm",
+        "3,3,3",
+        "--radius-range-mm",
+        "0.2,0.4",
+        "--method",
+        "rearrange",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // An output that cannot be written is found before packing (161k particles).
+    let t0 = std::time::Instant::now();
+    let o = dembond(&[
+        "pack",
+        "--radius-mm",
+        "0.5",
+        "--out",
+        "/nonexistent-dir/p.csv",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("/nonexistent-dir"), "{stderr}");
+    assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
+    // The same seed twice.
+    let out = dir.path().join("seeds");
+    let o = dembond(&[
+        "cylinder",
+        "--preset",
+        "quick",
+        "--seeds",
+        "1,1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("seed 1 is given twice"), "{stderr}");
+    assert!(!out.exists());
+    // Rolling resistance without rotation.
+    let scene = write_scene(
+        dir.path(),
+        "r.ron",
+        &sphere_on_wall(1.5e-3, 1.0, 1e-4).replace(
+            "rotation: false",
+            "rotation: false, rolling_resistance: true",
+        ),
+    );
+    let o = dembond(&["run", &scene, "--check"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("effects.rolling_resistance") && stderr.contains("rotation: true"),
+        "{stderr}"
+    );
+    // A run in which no bond broke prints no "NaN %".
+    let out = dir.path().join("c");
+    let o = dembond(&[
+        "cylinder",
+        "--preset",
+        "quick",
+        "--quiet",
+        "--max-strain",
+        "0.0001",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("broken bonds: 0 tension, 0 shear;"),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("NaN"), "{stdout}");
+}

@@ -564,6 +564,17 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
 /// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
 fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
     use crate::lab::cylinder::SeedStatistics;
+    for (k, s) in a.seeds.iter().enumerate() {
+        if a.seeds[..k].contains(s) {
+            return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+                "--seeds",
+                format!("{:?}", a.seeds),
+                &format!(
+                    "seed {s} is given twice: the same seed gives the same specimen, and would count twice in the statistics"
+                ),
+            )]));
+        }
+    }
     let base = cylinder_test(a)?;
     let _root = RunFolder::claim(&a.out, "--out", false, a.overwrite)?;
     let mut done = Vec::new();
@@ -729,7 +740,7 @@ fn run_one_cylinder(
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
-         broken bonds: {} tension, {} shear, {:.0} % within two diameters of a plate; stopped: {}\n\
+         broken bonds: {} tension, {} shear{}; stopped: {}\n\
          {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
          quasi-static check: KE/work at the peak {:.2e}; top and bottom plate stresses differ by {:.1} % rms before the peak, peaks {:.2} / {:.2} MPa\n\
          outputs in {}",
@@ -743,7 +754,14 @@ fn run_one_cylinder(
         s.poisson_ratio_surface,
         s.broken_bonds_tension,
         s.broken_bonds_shear,
-        100.0 * s.broken_bonds_near_plates_fraction,
+        if s.broken_bonds_tension + s.broken_bonds_shear > 0 {
+            format!(
+                ", {:.0} % within two diameters of a plate",
+                100.0 * s.broken_bonds_near_plates_fraction
+            )
+        } else {
+            String::new()
+        },
         s.stop_reason,
         s.steps,
         s.dt_s,

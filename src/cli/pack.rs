@@ -45,12 +45,7 @@ pub struct PackArgs {
     #[arg(long, conflicts_with_all = ["radius_range_mm", "distribution"])]
     pub radius_mm: Option<f64>,
     /// Uniform particle radius range MIN,MAX (mm), by number.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        num_args = 2,
-        conflicts_with = "distribution"
-    )]
+    #[arg(long, value_delimiter = ',', conflicts_with = "distribution")]
     pub radius_range_mm: Option<Vec<f64>>,
     /// A size distribution in RON, SI units, e.g.
     /// `LogNormal(median_radius_m: 5e-4, sigma_ln: 0.2, min_radius_m: 3e-4, max_radius_m: 8e-4, basis: Volume)`.
@@ -138,6 +133,23 @@ impl PackArgs {
 /// Run `dembond pack`: generate, print the report (text or `--json`), write `--out`.
 pub fn run(args: &PackArgs) -> Result<(), String> {
     let spec = args.spec()?;
+    // The output's folder is checked before packing (at 161k particles the packing
+    // takes 13 s to find out it cannot be written).
+    if let Some(path) = &args.out {
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => std::path::Path::new("."),
+        };
+        let probe = dir.join(format!(".dembond-pack-probe.{}", std::process::id()));
+        std::fs::write(&probe, b"").map_err(|e| {
+            format!(
+                "--out {}: cannot write in {}: {e}",
+                path.display(),
+                dir.display()
+            )
+        })?;
+        let _ = std::fs::remove_file(&probe);
+    }
     let (p, rep) = pack_with_report(&spec).map_err(|e| e.to_string())?;
     if let Some(path) = &args.out {
         p.write_csv(path).map_err(|e| e.to_string())?;

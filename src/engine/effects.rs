@@ -67,6 +67,22 @@ impl Effects {
         if let Some(c) = self.viscous_damping_per_s {
             crate::check_non_negative(errors, &format!("{path}.viscous_damping_per_s"), c);
         }
+        // Rolling and twisting resistance are moments: without rotation they would be
+        // computed and thrown away.
+        if !self.rotation {
+            for (on, name) in [
+                (self.rolling_resistance, "rolling_resistance"),
+                (self.twisting_resistance, "twisting_resistance"),
+            ] {
+                if on {
+                    errors.push(crate::Problem::new(
+                        format!("{path}.{name}"),
+                        true,
+                        "needs rotation: true (it acts through moments, which are not integrated with rotation off)",
+                    ));
+                }
+            }
+        }
     }
 }
 
