@@ -742,7 +742,7 @@ fn run_one_cylinder(
          peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
          broken bonds: {} tension, {} shear{}; stopped: {}\n\
          {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
-         quasi-static check: KE/work at the peak {:.2e}; top and bottom plate stresses differ by {:.1} % rms before the peak, peaks {:.2} / {:.2} MPa\n\
+         {}\n\
          outputs in {}",
         s.particles,
         s.bonds,
@@ -767,10 +767,17 @@ fn run_one_cylinder(
         s.dt_s,
         s.wall_s,
         s.particle_steps_per_s,
-        s.kinetic_over_work_at_peak,
-        100.0 * s.plate_force_imbalance_rms,
-        s.peak_stress_pa / 1e6,
-        s.bottom_plate_peak_stress_pa / 1e6,
+        if s.peak_stress_pa > 0.0 && s.kinetic_over_work_at_peak.is_finite() {
+            format!(
+                "quasi-static check: KE/work at the peak {:.2e}; top and bottom plate stresses differ by {:.1} % rms before the peak, peaks {:.2} / {:.2} MPa",
+                s.kinetic_over_work_at_peak,
+                100.0 * s.plate_force_imbalance_rms,
+                s.peak_stress_pa / 1e6,
+                s.bottom_plate_peak_stress_pa / 1e6
+            )
+        } else {
+            "quasi-static check: none (the specimen carried no load)".to_string()
+        },
         out_dir.display()
     );
     Ok(out)

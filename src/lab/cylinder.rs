@@ -294,6 +294,19 @@ impl CylinderTest {
         self.contact.validate("contact", &mut e);
         self.bond.validate("bond", &mut e);
         self.checks.validate("checks", &mut e);
+        if self.bond.max_gap_m.is_finite()
+            && self.particle_radius_m.is_finite()
+            && self.bond.max_gap_m > self.particle_radius_m
+        {
+            e.push(crate::Problem::new(
+                "bond.max_gap_m",
+                self.bond.max_gap_m,
+                &format!(
+                    "larger than the particle radius ({} m): it would bond spheres that are not neighbours (the thesis's MAXGAP is 1e-5 m)",
+                    self.particle_radius_m
+                ),
+            ));
+        }
         // Limits on what can be estimated before packing: the particle count (a
         // 0.01 mm radius aborted the allocation) and the frames.
         let limits = crate::limits::current();

@@ -327,6 +327,22 @@ impl WorldBuilder {
             .bond
             .map_or(0.0, |p| if b.effects.bonds { p.max_gap_m } else { 0.0 });
         let skin = b.skin_m.unwrap_or(0.1 * median).max(max_gap * 1.0001);
+        let largest = radii.last().copied().unwrap_or(0.0);
+        if n > 1 && skin > 10.0 * largest {
+            // Every pair within ten radii would be a candidate: memory grows with the
+            // square of the neighbours (a MAXGAP of 1e308 m asked for all N² pairs).
+            return Err(DembondError::Invalid(vec![Problem::new(
+                if b.skin_m.is_some_and(|s| s >= max_gap) {
+                    "skin_m"
+                } else {
+                    "bond.max_gap_m"
+                },
+                format!("{skin:e} m"),
+                &format!(
+                    "the pair reach is more than 10 times the largest radius ({largest:e} m): a skin or bond gap of a fraction of a radius is what DEM needs"
+                ),
+            )]));
+        }
         let plate_views: Vec<PlateView> = b.plates.iter().map(|p| p.view()).collect();
         let cands = source.candidates(&state.position, &model.radius, &plate_views, skin);
 
