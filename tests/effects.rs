@@ -148,7 +148,9 @@ fn no_rotation_angular_velocities_stay_zero() {
         ..S::default()
     };
     let off = S {
-        effects: "(gravity: (0, 0, -9.81), rotation: false, rolling_resistance: true, twisting_resistance: true)",
+        // Rolling and twisting resistance with rotation off are refused (they act
+        // through moments): tests/reliability.rs.
+        effects: "(gravity: (0, 0, -9.81), rotation: false)",
         ..on
     };
     let w = off.run();
@@ -437,10 +439,13 @@ fn each_effect_off_processes_zero_items() {
     for (name, off, get) in &cases {
         // RON refuses a field given twice: replace it in the list.
         let key = off.split(':').next().unwrap();
+        // Rotation off takes rolling and twisting resistance with it (they act
+        // through moments; the combination is refused).
         let fields: Vec<&str> = all
             .iter()
             .copied()
             .filter(|f| !f.starts_with(key))
+            .filter(|f| key != "rotation" || !f.contains("_resistance"))
             .collect();
         let effects = format!("{}, {off}", fields.join(", "));
         let c = run(&effects);

@@ -71,10 +71,10 @@ fn a_full_disk_fails_the_run_and_leaves_complete_records() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(
-        stderr.contains("energies.csv") || stderr.contains("particles.csv"),
+        stderr.contains("No space left") && stderr.contains("complete records"),
         "{stderr}"
     );
-    for name in ["energies.csv", "particles.csv"] {
+    for name in ["energies.csv", "particles.csv", "plates.csv"] {
         let Ok(bytes) = std::fs::read(out.join(name)) else {
             continue;
         };

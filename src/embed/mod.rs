@@ -198,6 +198,16 @@ impl DemMaterialBuilder {
         let mut world = self
             .world
             .build_with_source(Box::new(BvhPairSource::new(placeholder)))?;
+        // The energy check counts the work of plates, fixed particles and constant
+        // loads; the host's bodies push through loads that change within a host step
+        // and through kinematic particles the host moves, whose work it does not see.
+        let mut sanity = world.sanity().clone();
+        if !sanity.allows(crate::engine::sanity::Allow::EnergyGrowth) {
+            sanity
+                .allow
+                .push(crate::engine::sanity::Allow::EnergyGrowth);
+        }
+        world.set_sanity(sanity)?;
         let groups = InteractionGroups::new(self.dem_group, Group::NONE, InteractionTestMode::And);
         let mut handles = Vec::with_capacity(world.len());
         let mut particle_colliders = Vec::with_capacity(world.len());
