@@ -479,3 +479,65 @@ fn an_interrupted_cylinder_exits_3_without_a_peak() {
             .unwrap();
     assert_eq!(summary["stop_reason"], "interrupted");
 }
+
+/// Output selections by group: `outputs.groups: ["all"]` records every particle,
+/// a named group its members; an unknown group is refused naming it.
+#[test]
+fn outputs_select_particles_by_group_including_all() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cantilever.ron");
+    let dir = tempfile::tempdir().unwrap();
+    let rows = |set: &str, out: &Path| -> Vec<u64> {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_dembond"))
+            .args([
+                "run",
+                path.to_str().unwrap(),
+                "--set",
+                set,
+                "--set",
+                "stop.steps=2000",
+                "--out",
+            ])
+            .arg(out)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let text = std::fs::read_to_string(out.join("particles.csv")).unwrap();
+        // The particle column of every row at step 0.
+        text.lines()
+            .skip(1)
+            .filter(|l| l.starts_with("0,"))
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect()
+    };
+    let all = rows(r#"outputs.groups=["all"]"#, &dir.path().join("a"));
+    assert_eq!(all, (0..10).collect::<Vec<u64>>());
+    // The clamp group (particles 0 and 1) with particle 9 from `particles`.
+    let sc = dembond::scene::load_scene(&path).unwrap();
+    let clamp = &sc.fixtures[0].group;
+    let some = rows(
+        &format!(r#"outputs.groups=["{clamp}"]"#),
+        &dir.path().join("b"),
+    );
+    assert_eq!(some, vec![0, 1, 9]);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args([
+            "run",
+            path.to_str().unwrap(),
+            "--check",
+            "--set",
+            r#"outputs.groups=["nope"]"#,
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("outputs.groups[0]") && stderr.contains("\"nope\""),
+        "{stderr}"
+    );
+}

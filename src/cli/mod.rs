@@ -57,8 +57,10 @@ enum Command {
 /// runs one takes.
 #[derive(clap::Args)]
 struct PresetArgs {
-    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes), paper (radius
-    /// 0.75 mm, 0.03 mm/ms, as the thesis), quick (a small specimen, seconds).
+    /// Preset: default (radius 1.25 mm, 0.3 mm/ms, a few minutes; parameters
+    /// calibrated at that radius to the thesis's targets), thesis-parameters (the same
+    /// with the thesis's Table 11-13 parameters), paper (radius 0.75 mm, 0.03 mm/ms, as
+    /// the thesis), quick (a small specimen, seconds).
     /// [default: default]
     #[arg(long)]
     preset: Option<String>,
@@ -300,6 +302,10 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         return Ok(());
     }
     let world = crate::scene::build_world(&scene, base)?;
+    if !scene.outputs.groups.is_empty() {
+        scene.outputs.particles = crate::scene::output_particles(&scene, base)?;
+        scene.outputs.groups.clear();
+    }
     let _folder = match &a.out {
         Some(d) => {
             let f = RunFolder::claim(d, "--out", false, a.overwrite)?;
@@ -665,9 +671,14 @@ fn run_one_cylinder(
 ) -> crate::Result<cylinder::Outcome> {
     use crate::lab::cylinder_checkpoint;
     eprintln!(
-        "cylinder{}: preset {}, {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
+        "cylinder{}: preset {} ({}), {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
         if resume { " (resumed)" } else { "" },
         t.preset,
+        if t.preset == "default" {
+            "bonds and particles calibrated at 1.25 mm to the thesis's Table 15 targets, docs/calibration.md; --preset thesis-parameters for its Table 13"
+        } else {
+            "the thesis's Table 11-13 parameters"
+        },
         t.specimen_height_m * 1e3,
         t.specimen_radius_m * 1e3,
         t.particle_radius_m * 1e3,

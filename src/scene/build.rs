@@ -188,6 +188,38 @@ pub fn builder(
     scene: &Scene,
     base_dir: &Path,
 ) -> (Option<WorldBuilder>, Vec<String>, Vec<Problem>) {
+    let (b, paths, e, _) = build_parts(scene, base_dir);
+    (b, paths, e)
+}
+
+/// The particles `particles.csv` records: `outputs.particles` and every member of the
+/// groups in `outputs.groups` (`"all"` for every particle), ascending, once each. A run
+/// needs them resolved ([`super::run_world_with`] refuses unresolved groups): set
+/// `outputs.particles` to this and clear `outputs.groups`, as `dembond run` does.
+pub fn output_particles(scene: &Scene, base_dir: &Path) -> Result<Vec<usize>> {
+    let (_, _, e, groups) = build_parts(scene, base_dir);
+    if !e.is_empty() {
+        return Err(DembondError::Invalid(e));
+    }
+    let mut out = scene.outputs.particles.clone();
+    for name in &scene.outputs.groups {
+        out.extend(groups.get(name).into_iter().flatten());
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+#[allow(clippy::type_complexity)]
+fn build_parts(
+    scene: &Scene,
+    base_dir: &Path,
+) -> (
+    Option<WorldBuilder>,
+    Vec<String>,
+    Vec<Problem>,
+    HashMap<String, Vec<usize>>,
+) {
     let mut e = Vec::new();
     let mut sound = true; // the builder's own checks will pass
 
@@ -370,6 +402,9 @@ pub fn builder(
             }
         }
     };
+    for (k, g) in scene.outputs.groups.iter().enumerate() {
+        members(&mut e, format!("outputs.groups[{k}]"), g);
+    }
     for (k, f) in scene.fixtures.iter().enumerate() {
         let path = format!("fixtures[{k}]");
         check_finite3(&mut e, &format!("{path}.velocity_m_s"), &f.velocity_m_s);
@@ -614,7 +649,7 @@ pub fn builder(
         external_torque,
         ..WorldBuilder::default()
     });
-    (b, paths, e)
+    (b, paths, e, groups)
 }
 
 /// A particle whose centre lies inside a plate, or (with two plates or more) outside

@@ -540,6 +540,13 @@ pub fn run_world_with(
     mut hooks: RunHooks<'_>,
 ) -> Result<SceneRun> {
     let o = &scene.outputs;
+    if !o.groups.is_empty() && out_dir.is_some() {
+        return Err(DembondError::Invalid(vec![crate::Problem::new(
+            "outputs.groups",
+            format!("{:?}", o.groups),
+            "resolve the groups into outputs.particles first (scene::output_particles, as `dembond run` does)",
+        )]));
+    }
     check_limits(scene, &world, out_dir.is_some())?;
     let mut rec = match out_dir {
         Some(d) => Some(Recorders::open(d, o, &world)?),

@@ -444,6 +444,9 @@ pub struct Outputs {
     /// `particles.csv`.
     #[serde(default)]
     pub particles: Vec<usize>,
+    /// Groups whose particles also go to `particles.csv` (`"all"`: every particle).
+    #[serde(default)]
+    pub groups: Vec<String>,
     /// Plate reactions and displacements to `plates.csv`.
     #[serde(default = "yes")]
     pub plate_forces: bool,
@@ -473,6 +476,7 @@ impl Default for Outputs {
         Outputs {
             every_steps: default_every(),
             particles: Vec::new(),
+            groups: Vec::new(),
             plate_forces: true,
             pairs: Vec::new(),
             energies: true,
