@@ -14,8 +14,11 @@
 //!    particle-steps per second, with the error of each figure against the reference;
 //!    written to `docs/data/accuracy_cost.csv`, plotted to `docs/accuracy_cost.png`.
 //!
-//! `cargo bench --bench accuracy` (both parts). `DEMBOND_ACCURACY=hertz` or
-//! `cylinder` runs one part; `DEMBOND_ACCURACY_RADII=1.0,0.75` sets the radii (mm) of
+//! 3. Error against steps per contact for impacts at 0.5, 5 and 20 m/s (the table of
+//!    docs/accuracy-cost.md §3).
+//!
+//! `cargo bench --bench accuracy` (all parts). `DEMBOND_ACCURACY=hertz`,
+//! `resolution` or `cylinder` runs one part; `DEMBOND_ACCURACY_RADII=1.0,0.75` sets the radii (mm) of
 //! the radius knob besides the baseline's 1.25 (default `1.0`).
 
 use dembond::engine::contact::hertz_mindlin::elastic_impact;
@@ -44,14 +47,19 @@ struct Impact {
 }
 
 fn impact(e: f64, safety: f64) -> Impact {
+    impact_with(e, V, TimeStep::Auto { safety })
+}
+
+/// Two spheres meeting head-on, each at `v_each` (m/s), with the time step `rule`.
+fn impact_with(e: f64, v_each: f64, rule: TimeStep) -> Impact {
     let mut b = WorldBuilder::new();
     let m = b.material(Material::THESIS_CONCRETE);
     let gap = 0.01 * R;
     let mut p = ParticleSpec::new(Vec3::new(-R - gap, 0.0, 0.0), R, m);
-    p.velocity = Vec3::new(V, 0.0, 0.0);
+    p.velocity = Vec3::new(v_each, 0.0, 0.0);
     b.particle(p);
     let mut q = ParticleSpec::new(Vec3::new(R + gap, 0.0, 0.0), R, m);
-    q.velocity = Vec3::new(-V, 0.0, 0.0);
+    q.velocity = Vec3::new(-v_each, 0.0, 0.0);
     b.particle(q);
     b.law = ContactModel::HertzMindlin(HertzMindlin {
         restitution: e,
@@ -65,7 +73,7 @@ fn impact(e: f64, safety: f64) -> Impact {
         plates: false,
         ..Effects::default()
     };
-    b.time_step = TimeStep::Auto { safety };
+    b.time_step = rule;
     let mut w = b.build().unwrap();
     let mut out = Impact {
         dt: w.dt(),
@@ -91,8 +99,38 @@ fn impact(e: f64, safety: f64) -> Impact {
             break;
         }
     }
-    out.restitution = (w.state().velocity[1].x - w.state().velocity[0].x) / (2.0 * V);
+    out.restitution = (w.state().velocity[1].x - w.state().velocity[0].x) / (2.0 * v_each);
     out
+}
+
+/// Error against steps per contact, for impacts at 0.5, 5 and 20 m/s (relative
+/// speed): the step is the closed-form contact time over N, as
+/// `Auto(steps_per_contact: N, approach_speed_m_s: v)` sets it.
+fn resolution_table() -> String {
+    let c = Material::THESIS_CONCRETE;
+    let mass = c.density_kg_m3 * 4.0 / 3.0 * std::f64::consts::PI * R.powi(3);
+    let e_star = effective_young_modulus(&c, &c);
+    let mut s = String::from(
+        "| approach speed (m/s) | N asked | dt (s) | steps in contact | peak force error | overlap error | e = 0.5: e error |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for v in [0.5, 5.0, 20.0] {
+        let (dmax, fmax, tc) = elastic_impact(R / 2.0, mass / 2.0, e_star, v);
+        for n in [5.0, 8.0, 10.0, 15.0, 20.0, 40.0] {
+            let dt = tc / n;
+            let el = impact_with(1.0, 0.5 * v, TimeStep::Unchecked(dt));
+            let d = impact_with(0.5, 0.5 * v, TimeStep::Unchecked(dt));
+            let _ = writeln!(
+                s,
+                "| {v} | {n} | {dt:.3e} | {} | {:+.2} % | {:+.2} % | {:+.2} % |",
+                el.contact_steps,
+                pct(el.peak_force, fmax),
+                pct(el.max_overlap, dmax),
+                pct(d.restitution, 0.5),
+            );
+        }
+    }
+    s
 }
 
 fn pct(a: f64, b: f64) -> f64 {
@@ -195,7 +233,7 @@ fn run_one(
 }
 
 fn cylinder_study(radii: &[f64]) -> String {
-    let base = small(CylinderTest::preset("default").unwrap());
+    let base = small(CylinderTest::preset("thesis-parameters").unwrap());
     let mut specimens = BTreeMap::new();
     let mut runs = Vec::new();
     let mut reference = base.clone();
@@ -349,6 +387,9 @@ fn main() {
         let t0 = std::time::Instant::now();
         println!("{}", hertz_table());
         eprintln!("Hertz table in {:.1} s", t0.elapsed().as_secs_f64());
+    }
+    if part == "all" || part == "resolution" {
+        println!("{}", resolution_table());
     }
     if part == "all" || part == "cylinder" {
         let radii: Vec<f64> = std::env::var("DEMBOND_ACCURACY_RADII")

@@ -541,3 +541,68 @@ fn outputs_select_particles_by_group_including_all() {
         "{stderr}"
     );
 }
+
+/// The elastic contact duration the resolution target uses, from the law's strain
+/// energy, against Hertz's closed form t_c = 2.87 (m*²/(R* E*² v))^{1/5}.
+#[test]
+fn the_contact_duration_from_strain_energy_is_hertz_closed_form() {
+    use dembond::engine::contact::hertz_mindlin::elastic_impact;
+    use dembond::engine::resolution::contact_duration;
+    let (r_star, m_star, e_star) = (0.5e-3, 4e-6, 1e10);
+    for v in [0.5, 5.0, 20.0] {
+        let (_, _, tc) = elastic_impact(r_star, m_star, e_star, v);
+        // Hertz: U = (8/15) E* √R* δ^{5/2}.
+        let u = |d: f64| 8.0 / 15.0 * e_star * r_star.sqrt() * d.powf(2.5);
+        let t = contact_duration(u, m_star, v, 1e-3).unwrap();
+        assert!(((t - tc) / tc).abs() < 1e-4, "v {v}: {t:e} against {tc:e}");
+    }
+}
+
+/// Every run reports the fewest and median steps its contacts lasted and warns below
+/// 10; `Auto(steps_per_contact: N)` lowers the step until the shortest contact at the
+/// approach speed lasts N steps.
+#[test]
+fn steps_per_contact_are_reported_warned_and_targeted() {
+    use dembond::scene::schema::TimeStepDef;
+    use dembond::scene::{build_world, load_scene, run_world};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/wall_impact.ron");
+    let base = path.parent().unwrap();
+    let mut sc = load_scene(&path).unwrap();
+    let run = |sc: &dembond::scene::Scene| {
+        let w = build_world(sc, base).unwrap();
+        run_world(sc, w, None).unwrap().report
+    };
+    sc.time_step = TimeStepDef::Auto {
+        safety: 0.9,
+        steps_per_contact: None,
+        approach_speed_m_s: None,
+    };
+    let coarse = run(&sc);
+    let median = coarse.contact_steps.median.unwrap();
+    assert_eq!(coarse.contact_steps.ended, 1);
+    assert!(median < 10, "{median}");
+    assert!(
+        coarse.warnings.iter().any(|w| w.contains("under-resolved")),
+        "{:?}",
+        coarse.warnings
+    );
+    for n in [12.0, 20.0, 30.0] {
+        sc.time_step = TimeStepDef::Auto {
+            safety: 0.9,
+            steps_per_contact: Some(n),
+            approach_speed_m_s: Some(5.0),
+        };
+        let fine = run(&sc);
+        let got = fine.contact_steps.median.unwrap() as f64;
+        // The elastic duration is the target's; the damped contact (e = 0.6) lasts a
+        // little longer than the elastic one, so it gets at least N steps, at most 15 %
+        // more.
+        assert!(got >= n && got <= 1.15 * n + 1.0, "target {n}: {got} steps");
+        assert!(
+            fine.time_step_rule.starts_with("resolution"),
+            "{}",
+            fine.time_step_rule
+        );
+        assert!(fine.warnings.is_empty(), "{:?}", fine.warnings);
+    }
+}

@@ -91,6 +91,8 @@ impl Effects {
 pub struct PassCounters {
     /// Pair-list rebuilds.
     pub pair_rebuilds: u64,
+    /// Contacts (sphere–sphere and sphere–plate) that ended, by steps they lasted.
+    pub contact_durations: crate::engine::contact::ContactDurations,
     /// Bond updates.
     pub bonds: u64,
     /// Sphere–sphere pair evaluations.
@@ -134,6 +136,7 @@ impl PassCounters {
 
     fn add_slots(&mut self, n: &crate::engine::contact::PassCount) {
         self.touching += n.touching;
+        self.contact_durations = self.contact_durations.merged(&n.ended);
         self.friction += n.friction;
         self.rolling += n.rolling;
         self.twisting += n.twisting;

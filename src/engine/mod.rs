@@ -18,6 +18,7 @@ pub mod kernels;
 pub mod model;
 pub mod pairs;
 pub mod plates;
+pub mod resolution;
 pub mod sanity;
 pub mod state;
 pub mod timestep;

@@ -113,7 +113,17 @@ pub fn build_world(scene: &Scene, base_dir: &Path) -> Result<World> {
         return Err(DembondError::Invalid(problems));
     };
     match b.build() {
-        Ok(w) if problems.is_empty() => Ok(w),
+        Ok(mut w) if problems.is_empty() => {
+            if let TimeStepDef::Auto {
+                steps_per_contact: Some(n),
+                approach_speed_m_s,
+                ..
+            } = scene.time_step
+            {
+                w.resolve_contacts(n, approach_speed_m_s)?;
+            }
+            Ok(w)
+        }
         Ok(_) => Err(DembondError::Invalid(problems)),
         Err(DembondError::Invalid(ps)) => {
             for mut p in ps {
@@ -532,13 +542,29 @@ fn build_parts(
     }
     scene.effects.validate("effects", &mut e);
     let time_step = match scene.time_step {
-        TimeStepDef::Auto { safety } => {
+        TimeStepDef::Auto {
+            safety,
+            steps_per_contact,
+            approach_speed_m_s,
+        } => {
             if !(safety.is_finite() && safety > 0.0 && safety <= 1.0) {
                 e.push(Problem::new(
                     "time_step.Auto.safety",
                     safety,
                     "must be in (0, 1]",
                 ));
+            }
+            if let Some(n) = steps_per_contact
+                && !(n.is_finite() && n >= 1.0)
+            {
+                e.push(Problem::new(
+                    "time_step.Auto.steps_per_contact",
+                    n,
+                    "must be a finite number ≥ 1",
+                ));
+            }
+            if let Some(v) = approach_speed_m_s {
+                crate::check_positive(&mut e, "time_step.Auto.approach_speed_m_s", v);
             }
             TimeStep::Auto { safety }
         }

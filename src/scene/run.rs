@@ -24,8 +24,13 @@ pub struct SceneReport {
     pub name: String,
     /// Which stop condition ended the run.
     pub stop_reason: String,
-    /// Warnings of the sanity checks allowed to pass (`checks.allow`), in order.
+    /// Warnings: sanity checks allowed to pass (`checks.allow`), in order, then an
+    /// under-resolved contact warning.
     pub warnings: Vec<String>,
+    /// How many steps the contacts that ended lasted (fewest, median).
+    pub contact_steps: crate::engine::contact::ContactStepsReport,
+    /// What set the time step (stability, or a resolution target).
+    pub time_step_rule: String,
     /// Steps taken.
     pub steps: u64,
     /// Simulated time (s).
@@ -602,7 +607,14 @@ pub fn run_world_with(
     let mut report = SceneReport {
         name: scene.name.clone(),
         stop_reason: reason,
-        warnings: world.warnings().to_vec(),
+        warnings: world
+            .warnings()
+            .iter()
+            .cloned()
+            .chain(world.counters().contact_durations.warning())
+            .collect(),
+        contact_steps: world.counters().contact_durations.report(),
+        time_step_rule: world.time_step_rule().to_string(),
         steps: k,
         time_s: world.state().time_s,
         dt_s: world.dt(),

@@ -386,6 +386,15 @@ pub enum TimeStepDef {
     Auto {
         /// In (0, 1].
         safety: f64,
+        /// Resolution target: at least this many steps over the shortest contact at
+        /// the approach speed (the step is lowered below the stability one if need
+        /// be; docs/accuracy-cost.md). `None`: stability only.
+        #[serde(default)]
+        steps_per_contact: Option<f64>,
+        /// The approach speed the target is for (m/s); `None`: estimated from the
+        /// initial velocities, plate speeds and free fall over the scene's height.
+        #[serde(default)]
+        approach_speed_m_s: Option<f64>,
     },
     /// A given step, refused if above the critical one.
     Fixed {
@@ -403,6 +412,8 @@ impl Default for TimeStepDef {
     fn default() -> Self {
         TimeStepDef::Auto {
             safety: crate::engine::world::DEFAULT_SAFETY,
+            steps_per_contact: None,
+            approach_speed_m_s: None,
         }
     }
 }

@@ -306,6 +306,109 @@ pub enum PlateStiffness {
     },
 }
 
+/// Contacts that ended, by how many steps they lasted: `by_steps[k]` counts those that
+/// lasted k + 1 steps, the last entry those of [`ContactDurations::MAX_EXACT`] steps or
+/// more. How well a run resolves its contacts (docs/accuracy-cost.md §3, two concrete
+/// spheres at 0.5–20 m/s: at 5 steps per contact the peak force is off by up to 2.8 %
+/// and a restitution of 0.5 by up to 8 %; from [`ContactDurations::WARN_BELOW`] = 10
+/// steps the peak force is within 0.8 %, the restitution within 4.3 %, from 20 within
+/// 0.3 % and 1.2 %).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ContactDurations {
+    /// Counts by steps in contact.
+    pub by_steps: [u64; 32],
+}
+
+impl ContactDurations {
+    /// Durations counted exactly up to this many steps (longer ones share the last
+    /// entry).
+    pub const MAX_EXACT: u32 = 32;
+    /// Runs whose median contact lasts fewer steps than this get a warning.
+    pub const WARN_BELOW: u32 = 10;
+
+    /// Counts one contact that lasted `steps` steps (none for 0).
+    #[inline]
+    pub fn add(&mut self, steps: u32) {
+        if steps > 0 {
+            self.by_steps[(steps.min(Self::MAX_EXACT) - 1) as usize] += 1;
+        }
+    }
+
+    /// The two counts together.
+    pub fn merged(mut self, other: &Self) -> Self {
+        for (a, b) in self.by_steps.iter_mut().zip(&other.by_steps) {
+            *a += b;
+        }
+        self
+    }
+
+    /// Contacts counted.
+    pub fn count(&self) -> u64 {
+        self.by_steps.iter().sum()
+    }
+
+    /// The fewest steps a contact lasted.
+    pub fn fewest(&self) -> Option<u32> {
+        self.by_steps
+            .iter()
+            .position(|&c| c > 0)
+            .map(|k| k as u32 + 1)
+    }
+
+    /// The summary's report: contacts ended, fewest and median steps.
+    pub fn report(&self) -> ContactStepsReport {
+        ContactStepsReport {
+            ended: self.count(),
+            fewest: self.fewest(),
+            median: self.median(),
+            at_least_marker: Self::MAX_EXACT,
+        }
+    }
+
+    /// A warning when the median contact lasted fewer than [`Self::WARN_BELOW`] steps.
+    pub fn warning(&self) -> Option<String> {
+        let m = self.median()?;
+        (m < Self::WARN_BELOW).then(|| {
+            format!(
+                "contacts are under-resolved: the median of {} contacts lasted {m} steps (fewest {}), below {}; peak forces are then off by up to 3 % and restitution by up to 8 % (docs/accuracy-cost.md §3): use a smaller time step (Auto's steps_per_contact, or a lower safety)",
+                self.count(),
+                self.fewest().unwrap_or(0),
+                Self::WARN_BELOW
+            )
+        })
+    }
+
+    /// The median steps a contact lasted (the lower median; `MAX_EXACT` means at least
+    /// that many).
+    pub fn median(&self) -> Option<u32> {
+        let n = self.count();
+        if n == 0 {
+            return None;
+        }
+        let mut seen = 0;
+        for (k, &c) in self.by_steps.iter().enumerate() {
+            seen += c;
+            if 2 * seen >= n {
+                return Some(k as u32 + 1);
+            }
+        }
+        Some(Self::MAX_EXACT)
+    }
+}
+
+/// How many steps the contacts of a run lasted, as summaries report it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ContactStepsReport {
+    /// Contacts that ended during the run.
+    pub ended: u64,
+    /// The fewest steps one lasted.
+    pub fewest: Option<u32>,
+    /// The median steps they lasted.
+    pub median: Option<u32>,
+    /// A value of `fewest` or `median` equal to this means at least this many.
+    pub at_least_marker: u32,
+}
+
 /// What one contact pass did: the pairs it evaluated, those it found touching, and
 /// the touching pairs each compiled slot processed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -320,17 +423,20 @@ pub struct PassCount {
     pub rolling: u64,
     /// Touching pairs that ran the twisting slot.
     pub twisting: u64,
+    /// Contacts that ended in this pass, by how many steps they lasted.
+    pub ended: ContactDurations,
 }
 
 impl PassCount {
     /// The count of a kernel compiled with these slots.
     pub fn of<const FRICTION: bool, const ROLLING: bool, const TWISTING: bool>(
         pairs: usize,
-        touching: u64,
+        (touching, ended): (u64, ContactDurations),
     ) -> Self {
         PassCount {
             pairs: pairs as u64,
             touching,
+            ended,
             friction: if FRICTION { touching } else { 0 },
             rolling: if ROLLING { touching } else { 0 },
             twisting: if TWISTING { touching } else { 0 },
@@ -347,6 +453,8 @@ pub struct ContactHistory {
     pub rolling: Vec3,
     /// Twisting-resistance spring moment on i about n (N·m).
     pub twisting: f64,
+    /// Steps the contact has lasted so far (0: not touching).
+    pub steps: u32,
 }
 
 /// One pair's result for the gather: force on j, torques on i and j.
@@ -597,7 +705,7 @@ pub fn sphere_pass<
     n_materials: usize,
     dt: f64,
 ) -> PassCount {
-    let touching: u64 = out
+    let counts = out
         .par_iter_mut()
         .zip(history.par_iter_mut())
         .zip(pairs.par_iter())
@@ -609,10 +717,12 @@ pub fn sphere_pass<
             let sum = ri0 + rj0;
             let dist2 = d.norm_squared();
             if dist2 >= sum * sum {
+                let ended = h.steps;
                 *h = ContactHistory::default();
                 *o = PairForce::default();
-                return 0;
+                return (0, ended);
             }
+            let steps = h.steps;
             let dist = dist2.sqrt();
             let n = d / dist;
             let delta = sum - dist;
@@ -657,10 +767,12 @@ pub fn sphere_pass<
                 torque_i: -nxf * t.ri + m_i,
                 torque_j: -nxf * t.rj - m_i,
             };
-            1
+            h.steps = steps.saturating_add(1);
+            (1, 0)
         })
-        .sum();
-    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), touching)
+        .fold(count_ended, add_ended)
+        .reduce(count_ended, merge_ended);
+    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
 }
 
 /// An axis-aligned rigid plate as the contact pass sees it.
@@ -732,7 +844,7 @@ pub fn plate_pass<
     dt: f64,
 ) -> PassCount {
     let n_plates = plates.len();
-    let touching: u64 = out
+    let counts = out
         .par_iter_mut()
         .zip(history.par_iter_mut())
         .zip(pairs.par_iter())
@@ -743,10 +855,12 @@ pub fn plate_pass<
             let r = pv.radius[i];
             let (n, dist) = sphere_box(&pv.position[i], plate);
             if dist >= r {
+                let ended = h.steps;
                 *h = ContactHistory::default();
                 *o = PairForce::default();
-                return 0;
+                return (0, ended);
             }
+            let steps = h.steps;
             let delta = r - dist;
             let ri = dist.max(0.0);
             let wi = pv.angular_velocity[i];
@@ -795,8 +909,27 @@ pub fn plate_pass<
                 torque_i: -n.cross(&f) * ri + m_i,
                 torque_j: Vec3::zeros(),
             };
-            1
+            h.steps = steps.saturating_add(1);
+            (1, 0)
         })
-        .sum();
-    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), touching)
+        .fold(count_ended, add_ended)
+        .reduce(count_ended, merge_ended);
+    PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
+}
+
+fn count_ended() -> (u64, ContactDurations) {
+    (0, ContactDurations::default())
+}
+
+fn add_ended(
+    mut acc: (u64, ContactDurations),
+    (touching, ended): (u64, u32),
+) -> (u64, ContactDurations) {
+    acc.0 += touching;
+    acc.1.add(ended);
+    acc
+}
+
+fn merge_ended(a: (u64, ContactDurations), b: (u64, ContactDurations)) -> (u64, ContactDurations) {
+    (a.0 + b.0, a.1.merged(&b.1))
 }

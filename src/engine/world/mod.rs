@@ -125,6 +125,8 @@ pub struct World {
     /// The step was set by `TimeStep::Unchecked`: above the critical step is asked for.
     dt_unchecked: bool,
     warnings: Vec<String>,
+    /// What set the time step, as summaries report it.
+    dt_rule: String,
 }
 
 impl World {
@@ -156,6 +158,7 @@ impl World {
             fixed,
             dt_unchecked: false,
             warnings: Vec::new(),
+            dt_rule: String::new(),
         }
     }
 
@@ -173,6 +176,16 @@ impl World {
         }
         self.sanity = sanity;
         Ok(())
+    }
+
+    /// What set the time step: the rule of [`World::set_time_step`], or the
+    /// resolution target of [`World::resolve_contacts`].
+    pub fn time_step_rule(&self) -> &str {
+        &self.dt_rule
+    }
+
+    pub(crate) fn set_time_step_rule(&mut self, rule: String) {
+        self.dt_rule = rule;
     }
 
     /// Warnings of checks that were allowed to pass (e.g. the time step above the
@@ -411,6 +424,11 @@ impl World {
             TimeStep::Unchecked(dt) => dt,
         };
         self.dt_unchecked = matches!(rule, TimeStep::Unchecked(_));
+        self.dt_rule = match rule {
+            TimeStep::Auto { safety } => format!("stability: {safety} × the critical step"),
+            TimeStep::Fixed(_) => "fixed (checked against the critical step)".into(),
+            TimeStep::Unchecked(_) => "unchecked (as given)".into(),
+        };
         self.data.dt = dt;
         self.data.critical = critical;
         Ok(())
