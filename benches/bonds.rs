@@ -15,7 +15,7 @@ use dembond::pack::lattice::SplitMix64;
 use std::time::Instant;
 
 fn main() {
-    let t = CylinderTest::preset("default").unwrap();
+    let t = CylinderTest::preset("thesis-parameters").unwrap();
     let s = make_specimen(&t).unwrap();
     let (mut w, _) = build_world(&t, &s).unwrap();
     let mut rng = SplitMix64(3);

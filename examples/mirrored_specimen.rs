@@ -21,7 +21,7 @@ fn main() -> ExitCode {
         eprintln!("usage: mirrored_specimen OUT [STOP_BELOW_PEAK]");
         return ExitCode::from(2);
     };
-    let mut t = CylinderTest::preset("default").expect("preset");
+    let mut t = CylinderTest::preset("thesis-parameters").expect("preset");
     t.stop_below_peak = match args.get(2).map(|s| s.parse::<f64>()) {
         None => 0.5,
         Some(Ok(f)) => f,

@@ -342,6 +342,9 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         stop: Some(&stop),
     };
     let run = crate::scene::run_world_with(&scene, world, a.out.as_deref(), hooks)?;
+    for w in &run.report.warnings {
+        eprintln!("warning: {w}");
+    }
     println!(
         "{}",
         serde_json::to_string_pretty(&run.report).unwrap_or_default()
@@ -731,6 +734,9 @@ fn run_one_cylinder(
     if s.stop_reason == "interrupted" {
         // No peak, modulus or plate check for a run that has not finished.
         return Ok(out);
+    }
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
     }
     if s.time_step_above_critical {
         eprintln!(

@@ -160,9 +160,29 @@ impl Default for CylinderTest {
 }
 
 /// Preset names.
-pub const PRESETS: [&str; 3] = ["default", "paper", "quick"];
+pub const PRESETS: [&str; 4] = ["default", "thesis-parameters", "paper", "quick"];
 
 impl CylinderTest {
+    /// Particle and bond parameters for radius 1.25 mm that put the default test inside
+    /// the ranges the thesis accepts for concrete (Table 15: strength 10–70 MPa, strain
+    /// at peak 0.002–0.003, ν 0.1–0.2). From `dembond calibrate` towards Table 15's
+    /// targets (docs/calibration.md, Report 1b, trial 20: G_b 904.8 GPa, particle E
+    /// 48.1 GPa, σ̄c 647 MPa, τ̄c 324 MPa, k̄s/k̄n 0.517 gave 49.92 MPa, 0.00253, ν 0.131 by
+    /// the surface fit the calibration aims at but 0.099 by the thesis's gauge), then
+    /// k̄s/k̄n lowered by hand to 0.40 to raise the gauge's ν (ν rises as k̄s/k̄n falls):
+    /// 53.36 MPa, strain at peak 0.00267, E 17.41 GPa, ν 0.119 (gauge) / 0.150 (surface),
+    /// measured with `dembond cylinder` (docs/validation.md). The thesis's own Table 13
+    /// parameters belong to its 0.75 mm sample; at 1.25 mm they give a softer specimen
+    /// (37.78 MPa, strain at peak 0.0041, ν 0.080: `--preset thesis-parameters`).
+    pub fn calibrated_at_1_25_mm(mut self) -> Self {
+        self.particle.young_modulus_pa = 4.8069e10;
+        self.bond.modulus_pa = 9.0483e11;
+        self.bond.stiffness_ratio = 0.40;
+        self.bond.tensile_strength_pa = 6.4725e8;
+        self.bond.shear_strength_pa = 3.2362e8;
+        self
+    }
+
     /// The thesis's test with particles of radius `r` (m) at loading rate `v` (m/s).
     pub fn thesis(r: f64, v: f64) -> Self {
         CylinderTest {
@@ -205,12 +225,17 @@ impl CylinderTest {
     }
 
     /// A named preset: `paper` (radius 0.75 mm at 0.03 m/s, as the thesis),
-    /// `default` (radius 1.25 mm at 0.3 m/s: minutes on 2 cores), `quick` (a 40 × 12.5 mm
-    /// cylinder of 1.25 mm particles at 1 m/s, for tests).
+    /// `default` (radius 1.25 mm at 0.3 m/s, minutes on 2 cores, with bond and particle
+    /// parameters calibrated at that radius to the thesis's Table 15 targets:
+    /// [`CylinderTest::calibrated_at_1_25_mm`]), `thesis-parameters` (the same specimen
+    /// with the thesis's Table 11–13 parameters, which are those of its 0.75 mm
+    /// sample), `quick` (a 40 × 12.5 mm cylinder of 1.25 mm particles at 1 m/s, for
+    /// tests, with the thesis's parameters).
     pub fn preset(name: &str) -> Result<Self> {
         let mut t = match name {
             "paper" => Self::thesis(0.75e-3, 0.03),
-            "default" => Self::thesis(1.25e-3, 0.3),
+            "default" => Self::thesis(1.25e-3, 0.3).calibrated_at_1_25_mm(),
+            "thesis-parameters" => Self::thesis(1.25e-3, 0.3),
             "quick" => {
                 let mut t = Self::thesis(1.25e-3, 1.0);
                 t.specimen_radius_m = 12.5e-3;
@@ -458,9 +483,13 @@ pub struct Summary {
     /// Whether the time step ended above that critical step (new contacts stiffened
     /// the model): results are then suspect; rerun with a lower safety factor.
     pub time_step_above_critical: bool,
-    /// Warnings of the sanity checks allowed to pass (`--allow`), in order.
+    /// Warnings of the sanity checks allowed to pass (`--allow`), in order, then an
+    /// under-resolved contact warning.
     #[serde(default)]
     pub warnings: Vec<String>,
+    /// How many steps the contacts that ended lasted (fewest, median).
+    #[serde(default)]
+    pub contact_steps: crate::engine::contact::ContactStepsReport,
     /// Steps run.
     pub steps: u64,
     /// Wall time of the packing (s).
@@ -1036,7 +1065,13 @@ fn summarize(
         dt_s: w.dt(),
         critical_dt_s: w.critical().critical_s,
         time_step_above_critical: w.dt() > w.critical().critical_s,
-        warnings: w.warnings().to_vec(),
+        warnings: w
+            .warnings()
+            .iter()
+            .cloned()
+            .chain(w.counters().contact_durations.warning())
+            .collect(),
+        contact_steps: w.counters().contact_durations.report(),
         steps: w.state().step,
         packing_wall_s: s.wall_s,
         wall_s: wall,
