@@ -433,6 +433,7 @@ fn cli_packs_and_writes() {
     let dir = std::env::temp_dir().join(format!("dembond-pack-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("cli.csv");
+    let _ = std::fs::remove_file(&out);
     let cli = Cli::parse_from([
         "pack",
         "--shape",

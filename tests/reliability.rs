@@ -494,6 +494,32 @@ fn small_input_items_of_list_10() {
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("/nonexistent-dir"), "{stderr}");
     assert!(t0.elapsed().as_secs_f64() < 5.0, "{:?}", t0.elapsed());
+    // An existing packing is not replaced without --overwrite.
+    let csv = dir.path().join("p.csv");
+    std::fs::write(&csv, "the previous packing").unwrap();
+    let args = [
+        "pack",
+        "--shape",
+        "box",
+        "--box-mm",
+        "3,3,3",
+        "--radius-mm",
+        "0.5",
+        "--out",
+        csv.to_str().unwrap(),
+    ];
+    let o = dembond(&args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("--overwrite"), "{stderr}");
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap(),
+        "the previous packing"
+    );
+    let mut with = args.to_vec();
+    with.push("--overwrite");
+    assert_eq!(dembond(&with).status.code(), Some(0));
+    assert!(std::fs::read_to_string(&csv).unwrap().starts_with("x_m"));
     // The same seed twice.
     let out = dir.path().join("seeds");
     let o = dembond(&[

@@ -73,6 +73,9 @@ pub struct PackArgs {
     /// Write the packing to this CSV file (`x_m,y_m,z_m,r_m`).
     #[arg(long)]
     pub out: Option<std::path::PathBuf>,
+    /// Replace an existing `--out` file (without it, an existing file is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 const MM: f64 = 1e-3;
@@ -136,6 +139,12 @@ pub fn run(args: &PackArgs) -> Result<(), String> {
     // The output's folder is checked before packing (at 161k particles the packing
     // takes 13 s to find out it cannot be written).
     if let Some(path) = &args.out {
+        if path.exists() && !args.overwrite {
+            return Err(format!(
+                "--out {}: the file exists (a previous packing?); replace it with --overwrite, or choose another name",
+                path.display()
+            ));
+        }
         let dir = match path.parent() {
             Some(d) if !d.as_os_str().is_empty() => d,
             _ => std::path::Path::new("."),
