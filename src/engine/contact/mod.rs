@@ -705,74 +705,95 @@ pub fn sphere_pass<
     n_materials: usize,
     dt: f64,
 ) -> PassCount {
-    let counts = out
-        .par_iter_mut()
-        .zip(history.par_iter_mut())
-        .zip(pairs.par_iter())
-        .with_min_len(512)
-        .map(|((o, h), pair)| {
-            let (i, j) = (pair[0] as usize, pair[1] as usize);
-            let d = pv.position[j] - pv.position[i];
-            let (ri0, rj0) = (pv.radius[i], pv.radius[j]);
-            let sum = ri0 + rj0;
-            let dist2 = d.norm_squared();
-            if dist2 >= sum * sum {
-                let ended = h.steps;
-                *h = ContactHistory::default();
-                *o = PairForce::default();
-                return (0, ended);
-            }
-            let steps = h.steps;
-            let dist = dist2.sqrt();
-            let n = d / dist;
-            let delta = sum - dist;
-            let ri = ri0 - 0.5 * delta;
-            let rj = rj0 - 0.5 * delta;
-            let (wi, wj) = (pv.angular_velocity[i], pv.angular_velocity[j]);
-            let vc = pv.velocity[j] - pv.velocity[i] - (wi * ri + wj * rj).cross(&n);
-            let t = Touch {
-                n,
-                delta,
-                ri,
-                rj,
-                vc,
-            };
-            let (mi, mj) = (pv.mass[i], pv.mass[j]);
-            let m_star = mi * mj / (mi + mj);
-            let r_star = ri0 * rj0 / sum;
-            let p = &props[pv.material[i] as usize * n_materials + pv.material[j] as usize];
-            let rot_inertia = if ROLLING || TWISTING {
-                let a = pv.inertia[i] + mi * ri * ri;
-                let b = pv.inertia[j] + mj * rj * rj;
-                a * b / (a + b)
-            } else {
-                0.0
-            };
-            let (f, m_i) = pair_law::<L, FRICTION, ROLLING, TWISTING>(
-                p,
-                &t,
-                r_star,
-                ri0,
-                rj0,
-                m_star,
-                rot_inertia,
-                wi - wj,
-                0.5 * (wi + wj).dot(&n),
-                h,
-                dt,
-            );
-            let nxf = n.cross(&f);
-            *o = PairForce {
-                force_j: f,
-                torque_i: -nxf * t.ri + m_i,
-                torque_j: -nxf * t.rj - m_i,
-            };
-            h.steps = steps.saturating_add(1);
-            (1, 0)
-        })
-        .fold(count_ended, add_ended)
-        .reduce(count_ended, merge_ended);
+    let body = |o: &mut PairForce, h: &mut ContactHistory, pair: &[u32; 2]| -> (u64, u32) {
+        let (i, j) = (pair[0] as usize, pair[1] as usize);
+        let d = pv.position[j] - pv.position[i];
+        let (ri0, rj0) = (pv.radius[i], pv.radius[j]);
+        let sum = ri0 + rj0;
+        let dist2 = d.norm_squared();
+        if dist2 >= sum * sum {
+            let ended = h.steps;
+            *h = ContactHistory::default();
+            *o = PairForce::default();
+            return (0, ended);
+        }
+        let steps = h.steps;
+        let dist = dist2.sqrt();
+        let n = d / dist;
+        let delta = sum - dist;
+        let ri = ri0 - 0.5 * delta;
+        let rj = rj0 - 0.5 * delta;
+        let (wi, wj) = (pv.angular_velocity[i], pv.angular_velocity[j]);
+        let vc = pv.velocity[j] - pv.velocity[i] - (wi * ri + wj * rj).cross(&n);
+        let t = Touch {
+            n,
+            delta,
+            ri,
+            rj,
+            vc,
+        };
+        let (mi, mj) = (pv.mass[i], pv.mass[j]);
+        let m_star = mi * mj / (mi + mj);
+        let r_star = ri0 * rj0 / sum;
+        let p = &props[pv.material[i] as usize * n_materials + pv.material[j] as usize];
+        let rot_inertia = if ROLLING || TWISTING {
+            let a = pv.inertia[i] + mi * ri * ri;
+            let b = pv.inertia[j] + mj * rj * rj;
+            a * b / (a + b)
+        } else {
+            0.0
+        };
+        let (f, m_i) = pair_law::<L, FRICTION, ROLLING, TWISTING>(
+            p,
+            &t,
+            r_star,
+            ri0,
+            rj0,
+            m_star,
+            rot_inertia,
+            wi - wj,
+            0.5 * (wi + wj).dot(&n),
+            h,
+            dt,
+        );
+        let nxf = n.cross(&f);
+        *o = PairForce {
+            force_j: f,
+            torque_i: -nxf * t.ri + m_i,
+            torque_j: -nxf * t.rj - m_i,
+        };
+        h.steps = steps.saturating_add(1);
+        (1, 0)
+    };
+    let counts = chunked(out, history, pairs, 512, body);
     PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
+}
+
+/// Runs `body` over every pair in parallel chunks of `chunk` pairs, each summing its
+/// touching pairs and ended contacts into a local count (a pair's results do not
+/// depend on the chunking), then adds the chunks' counts.
+fn chunked<P: Sync>(
+    out: &mut [PairForce],
+    history: &mut [ContactHistory],
+    pairs: &[P],
+    chunk: usize,
+    body: impl Fn(&mut PairForce, &mut ContactHistory, &P) -> (u64, u32) + Sync,
+) -> (u64, ContactDurations) {
+    out.par_chunks_mut(chunk)
+        .zip(history.par_chunks_mut(chunk))
+        .zip(pairs.par_chunks(chunk))
+        .map(|((oc, hc), pc)| {
+            let mut acc = count_ended();
+            for ((o, h), pair) in oc.iter_mut().zip(hc).zip(pc) {
+                let (touching, ended) = body(o, h, pair);
+                acc.0 += touching;
+                if ended > 0 {
+                    acc.1.add(ended);
+                }
+            }
+            acc
+        })
+        .reduce(count_ended, merge_ended)
 }
 
 /// An axis-aligned rigid plate as the contact pass sees it.
@@ -844,90 +865,75 @@ pub fn plate_pass<
     dt: f64,
 ) -> PassCount {
     let n_plates = plates.len();
-    let counts = out
-        .par_iter_mut()
-        .zip(history.par_iter_mut())
-        .zip(pairs.par_iter())
-        .with_min_len(256)
-        .map(|((o, h), pair)| {
-            let (i, k) = (pair[0] as usize, pair[1] as usize);
-            let plate = &plates[k];
-            let r = pv.radius[i];
-            let (n, dist) = sphere_box(&pv.position[i], plate);
-            if dist >= r {
-                let ended = h.steps;
-                *h = ContactHistory::default();
-                *o = PairForce::default();
-                return (0, ended);
-            }
-            let steps = h.steps;
-            let delta = r - dist;
-            let ri = dist.max(0.0);
-            let wi = pv.angular_velocity[i];
-            let vc = plate.velocity - pv.velocity[i] - (wi * ri).cross(&n);
-            let t = Touch {
-                n,
-                delta,
-                ri,
-                rj: 0.0,
-                vc,
-            };
-            let m = pv.mass[i];
-            let slot = pv.material[i] as usize * n_plates + k;
-            let rot_inertia = pv.inertia[i] + m * ri * ri;
-            let (f, m_i) = if MIXED && use_b[k] {
-                pair_law::<B, FRICTION, ROLLING, TWISTING>(
-                    &props_b[slot],
-                    &t,
-                    r,
-                    r,
-                    f64::INFINITY,
-                    m,
-                    rot_inertia,
-                    wi,
-                    0.0,
-                    h,
-                    dt,
-                )
-            } else {
-                pair_law::<A, FRICTION, ROLLING, TWISTING>(
-                    &props_a[slot],
-                    &t,
-                    r,
-                    r,
-                    f64::INFINITY,
-                    m,
-                    rot_inertia,
-                    wi,
-                    0.0,
-                    h,
-                    dt,
-                )
-            };
-            *o = PairForce {
-                force_j: f,
-                torque_i: -n.cross(&f) * ri + m_i,
-                torque_j: Vec3::zeros(),
-            };
-            h.steps = steps.saturating_add(1);
-            (1, 0)
-        })
-        .fold(count_ended, add_ended)
-        .reduce(count_ended, merge_ended);
+    let body = |o: &mut PairForce, h: &mut ContactHistory, pair: &[u32; 2]| -> (u64, u32) {
+        let (i, k) = (pair[0] as usize, pair[1] as usize);
+        let plate = &plates[k];
+        let r = pv.radius[i];
+        let (n, dist) = sphere_box(&pv.position[i], plate);
+        if dist >= r {
+            let ended = h.steps;
+            *h = ContactHistory::default();
+            *o = PairForce::default();
+            return (0, ended);
+        }
+        let steps = h.steps;
+        let delta = r - dist;
+        let ri = dist.max(0.0);
+        let wi = pv.angular_velocity[i];
+        let vc = plate.velocity - pv.velocity[i] - (wi * ri).cross(&n);
+        let t = Touch {
+            n,
+            delta,
+            ri,
+            rj: 0.0,
+            vc,
+        };
+        let m = pv.mass[i];
+        let slot = pv.material[i] as usize * n_plates + k;
+        let rot_inertia = pv.inertia[i] + m * ri * ri;
+        let (f, m_i) = if MIXED && use_b[k] {
+            pair_law::<B, FRICTION, ROLLING, TWISTING>(
+                &props_b[slot],
+                &t,
+                r,
+                r,
+                f64::INFINITY,
+                m,
+                rot_inertia,
+                wi,
+                0.0,
+                h,
+                dt,
+            )
+        } else {
+            pair_law::<A, FRICTION, ROLLING, TWISTING>(
+                &props_a[slot],
+                &t,
+                r,
+                r,
+                f64::INFINITY,
+                m,
+                rot_inertia,
+                wi,
+                0.0,
+                h,
+                dt,
+            )
+        };
+        *o = PairForce {
+            force_j: f,
+            torque_i: -n.cross(&f) * ri + m_i,
+            torque_j: Vec3::zeros(),
+        };
+        h.steps = steps.saturating_add(1);
+        (1, 0)
+    };
+    let counts = chunked(out, history, pairs, 256, body);
     PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
 }
 
 fn count_ended() -> (u64, ContactDurations) {
     (0, ContactDurations::default())
-}
-
-fn add_ended(
-    mut acc: (u64, ContactDurations),
-    (touching, ended): (u64, u32),
-) -> (u64, ContactDurations) {
-    acc.0 += touching;
-    acc.1.add(ended);
-    acc
 }
 
 fn merge_ended(a: (u64, ContactDurations), b: (u64, ContactDurations)) -> (u64, ContactDurations) {
