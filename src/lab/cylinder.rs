@@ -1065,12 +1065,7 @@ fn summarize(
         dt_s: w.dt(),
         critical_dt_s: w.critical().critical_s,
         time_step_above_critical: w.dt() > w.critical().critical_s,
-        warnings: w
-            .warnings()
-            .iter()
-            .cloned()
-            .chain(w.counters().contact_durations.warning())
-            .collect(),
+        warnings: w.summary_warnings(),
         contact_steps: w.counters().contact_durations.report(),
         steps: w.state().step,
         packing_wall_s: s.wall_s,

@@ -607,12 +607,7 @@ pub fn run_world_with(
     let mut report = SceneReport {
         name: scene.name.clone(),
         stop_reason: reason,
-        warnings: world
-            .warnings()
-            .iter()
-            .cloned()
-            .chain(world.counters().contact_durations.warning())
-            .collect(),
+        warnings: world.summary_warnings(),
         contact_steps: world.counters().contact_durations.report(),
         time_step_rule: world.time_step_rule().to_string(),
         steps: k,

@@ -178,6 +178,17 @@ impl World {
         Ok(())
     }
 
+    /// Every warning a run's summary carries: the checks allowed to pass
+    /// ([`World::warnings`]), then under-resolved contacts
+    /// ([`crate::engine::contact::ContactDurations::warning`]).
+    pub fn summary_warnings(&self) -> Vec<String> {
+        self.warnings
+            .iter()
+            .cloned()
+            .chain(self.data.counters.contact_durations.warning())
+            .collect()
+    }
+
     /// What set the time step: the rule of [`World::set_time_step`], or the
     /// resolution target of [`World::resolve_contacts`].
     pub fn time_step_rule(&self) -> &str {
