@@ -61,70 +61,57 @@ pub fn current() -> Limits {
     *CURRENT.read().unwrap_or_else(|e| e.into_inner())
 }
 
-fn refuse(what: &str, estimate: f64, limit: f64, option: &str, hint: &str) -> DembondError {
-    DembondError::Invalid(vec![Problem::new(
-        what,
-        format!("{estimate:.4e} (estimated)"),
-        &format!(
-            "above the limit of {limit:.4e}{hint}; raise it with {option} if this is intended"
-        ),
-    )])
-}
-
 impl Limits {
     /// Refuses `estimate` particles for `what` (a field path) above the limit.
     pub fn check_particles(&self, what: &str, estimate: f64) -> Result<()> {
-        if estimate.is_finite() && estimate <= self.max_particles {
-            return Ok(());
-        }
-        Err(refuse(
+        check(
             what,
             estimate,
             self.max_particles,
             "--max-particles",
             " particles",
-        ))
+        )
     }
 
     /// Refuses a run of `estimate` steps.
     pub fn check_steps(&self, what: &str, estimate: f64) -> Result<()> {
-        if estimate.is_finite() && estimate <= self.max_steps {
-            return Ok(());
-        }
-        Err(refuse(
+        check(
             what,
             estimate,
             self.max_steps,
             "--max-steps",
             " steps (the time step, the stop rule or a material's stiffness may be off)",
-        ))
+        )
     }
 
     /// Refuses outputs of `bytes` bytes.
     pub fn check_output(&self, what: &str, bytes: f64) -> Result<()> {
-        if bytes.is_finite() && bytes <= self.max_output_bytes {
-            return Ok(());
-        }
-        Err(refuse(
+        check(
             what,
             bytes,
             self.max_output_bytes,
             "--max-output-gb",
             " bytes of output",
-        ))
+        )
     }
 
     /// Refuses `frames` VTK frames.
     pub fn check_frames(&self, what: &str, frames: f64) -> Result<()> {
-        if frames.is_finite() && frames <= self.max_frames {
-            return Ok(());
-        }
-        Err(refuse(
-            what,
-            frames,
-            self.max_frames,
-            "--max-frames",
-            " frames",
-        ))
+        check(what, frames, self.max_frames, "--max-frames", " frames")
     }
+}
+
+/// `estimate` for `what` against `limit`: refused with the estimate, the limit (in
+/// `unit`) and the `option` that raises it when above it or not finite.
+fn check(what: &str, estimate: f64, limit: f64, option: &str, unit: &str) -> Result<()> {
+    if estimate.is_finite() && estimate <= limit {
+        return Ok(());
+    }
+    Err(DembondError::Invalid(vec![Problem::new(
+        what,
+        format!("{estimate:.4e} (estimated)"),
+        &format!(
+            "above the limit of {limit:.4e}{unit}; raise it with {option} if this is intended"
+        ),
+    )]))
 }

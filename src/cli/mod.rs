@@ -301,11 +301,9 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         );
         return Ok(());
     }
-    let world = crate::scene::build_world(&scene, base)?;
-    if !scene.outputs.groups.is_empty() {
-        scene.outputs.particles = crate::scene::output_particles(&scene, base)?;
-        scene.outputs.groups.clear();
-    }
+    let (world, recorded) = crate::scene::build_world_and_outputs(&scene, base)?;
+    scene.outputs.particles = recorded;
+    scene.outputs.groups.clear();
     let _folder = match &a.out {
         Some(d) => {
             let f = RunFolder::claim(d, "--out", false, a.overwrite)?;
@@ -520,9 +518,15 @@ fn apply_cylinder_args(a: &CylinderArgs, t: &mut CylinderTest) {
 
 /// `--resume`: the checkpoint must be the folder's run, and options given with it must
 /// not change its test ([`manifest::check_resume`]).
-fn check_cylinder_resume(a: &CylinderArgs) -> crate::Result<()> {
+/// Returns the checkpoint, read once.
+fn check_cylinder_resume(
+    a: &CylinderArgs,
+) -> crate::Result<(
+    crate::engine::world::World,
+    crate::lab::cylinder_checkpoint::SavedRun,
+)> {
     let (w, saved) = crate::lab::cylinder_checkpoint::load(&a.out)?;
-    let ck = saved.progress.test;
+    let ck = &saved.progress.test;
     let mut given = ck.clone();
     if let Some(p) = &a.preset.preset {
         given.preset = p.clone();
@@ -532,15 +536,15 @@ fn check_cylinder_resume(a: &CylinderArgs) -> crate::Result<()> {
     manifest::check_resume(
         &a.out,
         "cylinder",
-        &ck,
+        ck,
         &given,
         w.state().step,
         a.accept_mismatch,
-    )
+    )?;
+    Ok((w, saved))
 }
 
 fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
-    use crate::lab::cylinder_checkpoint;
     crate::cli::interrupt::install();
     if !a.seeds.is_empty() {
         return run_cylinder_seeds(a);
@@ -552,17 +556,17 @@ fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
         Some(cylinder_test(a)?)
     };
     let _folder = RunFolder::claim(&a.out, "--out", a.resume, a.overwrite)?;
-    let t = match t {
+    let (t, checkpoint) = match t {
         Some(t) => {
             Manifest::new("cylinder", &t, Vec::new())?.write(&a.out)?;
-            t
+            (t, None)
         }
         None => {
-            check_cylinder_resume(a)?;
-            cylinder_checkpoint::load(&a.out)?.1.progress.test
+            let loaded = check_cylinder_resume(a)?;
+            (loaded.1.progress.test.clone(), Some(loaded))
         }
     };
-    let out = run_one_cylinder(&t, &a.out, a.quiet, a.resume)?;
+    let out = run_one_cylinder(&t, &a.out, a.quiet, checkpoint)?;
     if out.summary.stop_reason == "interrupted" {
         return Err(interrupted_cylinder(&out, &a.out));
     }
@@ -596,7 +600,7 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
         let dir = a.out.join(format!("seed-{seed}"));
         let _folder = RunFolder::claim(&dir, "--out", false, a.overwrite)?;
         Manifest::new("cylinder", &t, Vec::new())?.write(&dir)?;
-        let out = run_one_cylinder(&t, &dir, a.quiet, false)?;
+        let out = run_one_cylinder(&t, &dir, a.quiet, None)?;
         if out.summary.stop_reason == "interrupted" {
             interrupted = Some(crate::DembondError::Interrupted(format!(
                 "seed {seed} left out of the statistics (resume it with --resume --out {})",
@@ -670,9 +674,13 @@ fn run_one_cylinder(
     t: &CylinderTest,
     out_dir: &std::path::Path,
     quiet: bool,
-    resume: bool,
+    checkpoint: Option<(
+        crate::engine::world::World,
+        crate::lab::cylinder_checkpoint::SavedRun,
+    )>,
 ) -> crate::Result<cylinder::Outcome> {
     use crate::lab::cylinder_checkpoint;
+    let resume = checkpoint.is_some();
     eprintln!(
         "cylinder{}: preset {} ({}), {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
         if resume { " (resumed)" } else { "" },
@@ -710,8 +718,13 @@ fn run_one_cylinder(
             r.broken_shear
         ));
     });
-    let out = if resume {
-        cylinder_checkpoint::resume(out_dir, Some(progress), &crate::cli::interrupt::install())
+    let out = if let Some(loaded) = checkpoint {
+        cylinder_checkpoint::resume_loaded(
+            out_dir,
+            loaded,
+            Some(progress),
+            &crate::cli::interrupt::install(),
+        )
     } else {
         let specimen = cylinder::make_specimen(t)?;
         eprintln!(
@@ -737,12 +750,6 @@ fn run_one_cylinder(
     }
     for w in &s.warnings {
         eprintln!("warning: {w}");
-    }
-    if s.time_step_above_critical {
-        eprintln!(
-            "warning: the time step {:.3e} s ended above the critical step {:.3e} s of the contacts that formed; rerun with a lower --safety",
-            s.dt_s, s.critical_dt_s
-        );
     }
     let peak_gap = 1.0 - s.bottom_plate_peak_stress_pa / s.peak_stress_pa;
     // Measured (docs/validation.md): 3-8 % rms and peaks within 5 % at 0.3 mm/ms,

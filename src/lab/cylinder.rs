@@ -336,15 +336,10 @@ impl CylinderTest {
         // 0.01 mm radius aborted the allocation) and the frames.
         let limits = crate::limits::current();
         if e.is_empty() {
-            let n = self.packing_density.unwrap_or(0.74)
-                * std::f64::consts::PI
-                * self.specimen_radius_m.powi(2)
-                * self.specimen_height_m
-                / (4.0 / 3.0 * std::f64::consts::PI * self.particle_radius_m.powi(3));
             for r in [
                 limits.check_particles(
                     "specimen_radius_m, specimen_height_m, particle_radius_m (particle count)",
-                    n,
+                    pack_spec(self).estimated_particles(),
                 ),
                 limits.check_frames("vtk_frames", self.vtk_frames as f64),
             ] {
@@ -361,23 +356,17 @@ impl CylinderTest {
     }
 }
 
-/// Packs the specimen of a test: mono-disperse spheres in the cylinder by collective
-/// rearrangement at the test's density (the thesis's for the radius by default).
-///
-/// Why not the constructive method: it fills upwards from a flat base, so its top
-/// face is rough by most of a radius (measured: particle tops from 29.2 to 30.0 mm on
-/// a 30 mm specimen of 1 mm spheres); the top plate then meets one particle first and
-/// the whole load goes through it. Rearrangement presses spheres against every wall,
-/// so both ends are flat (tops within 0.012 mm of the plate), like a ground specimen.
-pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
+/// The packing a test's specimen is made by: its cylinder, mono-disperse spheres of
+/// its radius by collective rearrangement at its density (the thesis's for the radius
+/// by default), its seed and bond gap.
+fn pack_spec(t: &CylinderTest) -> crate::pack::PackSpec {
     use crate::pack::{Domain, Method, PackSpec, SizeDistribution};
-    let t0 = Instant::now();
     let domain = Domain::Cylinder {
         radius_m: t.specimen_radius_m,
         height_m: t.specimen_height_m,
     };
     let mut spec = PackSpec::new(
-        domain.clone(),
+        domain,
         SizeDistribution::Mono {
             radius_m: t.particle_radius_m,
         },
@@ -389,8 +378,22 @@ pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
             .unwrap_or_else(|| thesis_density(t.particle_radius_m)),
     );
     spec.bond_gap_m = t.bond.max_gap_m;
+    spec
+}
+
+/// Packs the specimen of a test: mono-disperse spheres in the cylinder by collective
+/// rearrangement at the test's density (the thesis's for the radius by default).
+///
+/// Why not the constructive method: it fills upwards from a flat base, so its top
+/// face is rough by most of a radius (measured: particle tops from 29.2 to 30.0 mm on
+/// a 30 mm specimen of 1 mm spheres); the top plate then meets one particle first and
+/// the whole load goes through it. Rearrangement presses spheres against every wall,
+/// so both ends are flat (tops within 0.012 mm of the plate), like a ground specimen.
+pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
+    let t0 = Instant::now();
+    let spec = pack_spec(t);
     let p = crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
-    let density = p.solid_volume_m3() / domain.volume_m3();
+    let density = p.solid_volume_m3() / spec.domain.volume_m3();
     // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame).
     Ok(Specimen {
         centers: p.centers,

@@ -101,8 +101,18 @@ pub fn run_in_dir(
 /// checkpoint is missing or damaged, when the run had already stopped, or when the
 /// outputs in `dir` hold less than the checkpoint says was written.
 pub fn resume(dir: &Path, progress: Option<ProgressFn>, stop: &StopFlag) -> Result<Outcome> {
+    resume_loaded(dir, load(dir)?, progress, stop)
+}
+
+/// [`resume`] from the checkpoint of `dir` already [`load`]ed (a caller that looked
+/// at it first, e.g. to check it against the folder's manifest, reads it once).
+pub fn resume_loaded(
+    dir: &Path,
+    (mut w, saved): (World, SavedRun),
+    progress: Option<ProgressFn>,
+    stop: &StopFlag,
+) -> Result<Outcome> {
     let path = dir.join(CHECKPOINT_FILE);
-    let (mut w, saved) = load(dir)?;
     // Sanity checks are the run's options, not part of the world's checkpoint.
     w.set_sanity(saved.progress.test.checks.clone())?;
     if let Some(why) = &saved.progress.stopped {

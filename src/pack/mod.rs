@@ -206,6 +206,13 @@ impl PackSpec {
         }
     }
 
+    /// The particle count a packing of this spec will have, about: the target solid
+    /// fraction (or the densest possible) of the domain over the mean sphere volume.
+    pub fn estimated_particles(&self) -> f64 {
+        self.target_density.unwrap_or(MAX_DENSITY) * self.domain.volume_m3()
+            / self.distribution.sampler().mean_volume_m3()
+    }
+
     /// Check every field; the error names the first bad field and its value.
     pub fn validate(&self) -> Result<(), PackError> {
         self.domain.validate()?;
@@ -230,11 +237,10 @@ impl PackSpec {
         }
         // The particle count, before anything is allocated (a radius of 0.01 mm or a
         // height of 1e308 mm aborted or hung).
-        let n = self.target_density.unwrap_or(MAX_DENSITY) * self.domain.volume_m3()
-            / self.distribution.sampler().mean_volume_m3();
-        if let Err(crate::DembondError::Invalid(p)) =
-            crate::limits::current().check_particles("domain and distribution (particle count)", n)
-        {
+        if let Err(crate::DembondError::Invalid(p)) = crate::limits::current().check_particles(
+            "domain and distribution (particle count)",
+            self.estimated_particles(),
+        ) {
             return Err(PackError::Invalid {
                 field: p[0].path.clone(),
                 value: p[0].value.clone(),

@@ -106,7 +106,32 @@ fn lookup<'a>(v: &'a mut serde_json::Value, path: &str) -> Option<&'a mut serde_
 /// The World a scene describes, with every problem listed if there are any.
 /// `base_dir` is where relative paths (packing files) are taken from.
 pub fn build_world(scene: &Scene, base_dir: &Path) -> Result<World> {
-    let (b, paths, mut problems) = builder(scene, base_dir);
+    build_world_and_outputs(scene, base_dir).map(|(w, _)| w)
+}
+
+/// [`build_world`], and the particles `particles.csv` records: `outputs.particles` and
+/// every member of the groups in `outputs.groups` (`"all"` for every particle),
+/// ascending, once each, from the same build. A run needs the groups resolved
+/// ([`super::run_world_with`] refuses unresolved ones): set `outputs.particles` to
+/// these and clear `outputs.groups`, as `dembond run` does.
+pub fn build_world_and_outputs(scene: &Scene, base_dir: &Path) -> Result<(World, Vec<usize>)> {
+    let (b, paths, problems, groups) = build_parts(scene, base_dir);
+    let mut outputs = scene.outputs.particles.clone();
+    for name in &scene.outputs.groups {
+        outputs.extend(groups.get(name).into_iter().flatten());
+    }
+    outputs.sort_unstable();
+    outputs.dedup();
+    let w = build_from(scene, b, paths, problems)?;
+    Ok((w, outputs))
+}
+
+fn build_from(
+    scene: &Scene,
+    b: Option<WorldBuilder>,
+    paths: Vec<String>,
+    mut problems: Vec<Problem>,
+) -> Result<World> {
     // The builder re-checks what we checked (under its own field names); run it when
     // the values it checks are sound, for the problems only a built world finds.
     let Some(b) = b else {
@@ -200,24 +225,6 @@ pub fn builder(
 ) -> (Option<WorldBuilder>, Vec<String>, Vec<Problem>) {
     let (b, paths, e, _) = build_parts(scene, base_dir);
     (b, paths, e)
-}
-
-/// The particles `particles.csv` records: `outputs.particles` and every member of the
-/// groups in `outputs.groups` (`"all"` for every particle), ascending, once each. A run
-/// needs them resolved ([`super::run_world_with`] refuses unresolved groups): set
-/// `outputs.particles` to this and clear `outputs.groups`, as `dembond run` does.
-pub fn output_particles(scene: &Scene, base_dir: &Path) -> Result<Vec<usize>> {
-    let (_, _, e, groups) = build_parts(scene, base_dir);
-    if !e.is_empty() {
-        return Err(DembondError::Invalid(e));
-    }
-    let mut out = scene.outputs.particles.clone();
-    for name in &scene.outputs.groups {
-        out.extend(groups.get(name).into_iter().flatten());
-    }
-    out.sort_unstable();
-    out.dedup();
-    Ok(out)
 }
 
 #[allow(clippy::type_complexity)]

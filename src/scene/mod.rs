@@ -28,7 +28,7 @@ pub mod packing;
 pub mod run;
 pub mod schema;
 
-pub use build::{apply_overrides, build_world, load_scene, output_particles, parse_scene};
+pub use build::{apply_overrides, build_world, build_world_and_outputs, load_scene, parse_scene};
 pub use run::{
     Progress, RunHooks, SceneReport, SceneRun, max_bond_stress_ratio, run_world, run_world_with,
 };

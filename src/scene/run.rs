@@ -549,7 +549,7 @@ pub fn run_world_with(
         return Err(DembondError::Invalid(vec![crate::Problem::new(
             "outputs.groups",
             format!("{:?}", o.groups),
-            "resolve the groups into outputs.particles first (scene::output_particles, as `dembond run` does)",
+            "resolve the groups into outputs.particles first (scene::build_world_and_outputs, as `dembond run` does)",
         )]));
     }
     check_limits(scene, &world, out_dir.is_some())?;

@@ -38,12 +38,24 @@ impl World {
     /// Energies, summed in particle and pair order (deterministic).
     pub fn energies(&self) -> Energies {
         let d = self.data();
-        let m = &d.model;
-        let s = &d.state;
-        let mut e = Energies {
-            plate_work_j: d.plate_work_j,
-            ..Default::default()
-        };
+        let mut e = self.particle_energies();
+        e.plate_work_j = d.plate_work_j;
+        if d.effects.bonds {
+            for (p, l) in d.bonds.props.iter().zip(&d.bonds.loads) {
+                e.bond_strain_j += ParallelBond::strain_energy(p, l);
+            }
+        }
+        e.contact_strain_j = self.contact_strain_energy();
+        e
+    }
+
+    /// The per-particle part of [`World::energies`]: kinetic (translation, rotation) and
+    /// gravity potential of the free particles, one pass over them (the energy-growth
+    /// check uses it alone); the pair and plate terms are zero.
+    pub(crate) fn particle_energies(&self) -> Energies {
+        let d = self.data();
+        let (m, s) = (&d.model, &d.state);
+        let mut e = Energies::default();
         let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
         for k in 0..m.len() {
             if m.inv_mass[k] == 0.0 {
@@ -53,12 +65,6 @@ impl World {
             e.kinetic_rotation_j += 0.5 * m.inertia[k] * s.angular_velocity[k].norm_squared();
             e.gravity_potential_j -= m.mass[k] * g.dot(&s.position[k]);
         }
-        if d.effects.bonds {
-            for (p, l) in d.bonds.props.iter().zip(&d.bonds.loads) {
-                e.bond_strain_j += ParallelBond::strain_energy(p, l);
-            }
-        }
-        e.contact_strain_j = self.contact_strain_energy();
         e
     }
 

@@ -124,6 +124,8 @@ pub struct World {
     fixed: Vec<u32>,
     /// The step was set by `TimeStep::Unchecked`: above the critical step is asked for.
     dt_unchecked: bool,
+    /// The allowed above-critical step has been warned about.
+    warned_above_critical: bool,
     warnings: Vec<String>,
     /// What set the time step, as summaries report it.
     dt_rule: String,
@@ -157,6 +159,7 @@ impl World {
             watch: EnergyWatch::default(),
             fixed,
             dt_unchecked: false,
+            warned_above_critical: false,
             warnings: Vec::new(),
             dt_rule: String::new(),
         }

@@ -224,19 +224,9 @@ impl World {
             return Ok(());
         };
         let d = &self.data;
-        let (m, s) = (&d.model, &d.state);
-        let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
-        let (mut kinetic, mut potential) = (0.0, 0.0);
-        for k in 0..m.len() {
-            if m.inv_mass[k] == 0.0 {
-                continue;
-            }
-            kinetic += 0.5 * m.mass[k] * s.velocity[k].norm_squared();
-            if d.effects.rotation {
-                kinetic += 0.5 * m.inertia[k] * s.angular_velocity[k].norm_squared();
-            }
-            potential -= m.mass[k] * g.dot(&s.position[k]);
-        }
+        let s = &d.state;
+        let e = self.particle_energies();
+        let (kinetic, potential) = (e.kinetic_j(), e.gravity_potential_j);
         let terms = [
             b.stored_j,
             b.gravity_potential_j - potential,
@@ -322,12 +312,12 @@ impl World {
             c.critical_s, c.particle, c.limit
         );
         if self.sanity.allows(Allow::AboveCritical) {
-            if self.warnings.len() < 16 {
+            // Warned once: the step stays above from here on.
+            if !self.warned_above_critical {
                 let w = format!("step {}: {message}", self.data.state.step);
                 self.warnings.push(w);
+                self.warned_above_critical = true;
             }
-            // One warning per new low, not per rebuild.
-            self.dt_unchecked = true;
             return Ok(());
         }
         Err(DembondError::PhysicsCheck {
