@@ -50,6 +50,9 @@ fn world() -> World {
         local_damping: Some(0.2),
         ..Effects::default()
     };
+    // About the step the scene was written for (0.5 of the Gershgorin bound), so the
+    // floor still touches the block at the end.
+    b.time_step = dembond::engine::world::TimeStep::Auto { safety: 0.3 };
     b.build().unwrap()
 }
 

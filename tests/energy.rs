@@ -86,8 +86,10 @@ fn undamped_bonded_pair_conserves_energy_over_a_million_steps() {
         "energy over 1e6 steps: max error {max_err:.3e}, drift between first and last tenth {drift:.3e}"
     );
     // Central differences keep a shadow energy: the energy read this way oscillates
-    // by O((ω dt)²) (a few % at the default step, whose ω dt is near 1) but must not drift.
-    assert!(max_err < 0.1, "max error {max_err}");
+    // by O((ω dt)²) but must not drift. At the default step (0.7 of the limit, ω dt =
+    // 1.4 for the stiffest mode) measured 0.198; 0.5 of the Gershgorin bound, the old
+    // default (ω dt ≈ 0.7), gave a few %.
+    assert!(max_err < 0.3, "max error {max_err}");
     assert!(drift < 1e-5, "drift {drift}");
     // The oscillation is the integrator's O(dt²) error: halving dt quarters it.
     let (e1, _) = bonded_pair_energy(0.2, 100_000);

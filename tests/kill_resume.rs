@@ -34,6 +34,9 @@ fn test() -> CylinderTest {
     t.bond.shear_strength_pa = 15e6;
     t.checkpoint_every_steps = 150;
     t.checkpoint_every_minutes = 0.0;
+    // About the step this run was sized for (0.5 of the Gershgorin bound), so the
+    // kills land before the stop rule ends it.
+    t.time_step_safety = 0.3;
     t
 }
 

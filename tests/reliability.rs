@@ -225,8 +225,15 @@ fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() 
         // Two large spheres touching (they set the critical step at build) ...
         b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
         b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
-        // ... and a small one coming at the first at 0.5 m/s.
-        let mut p = ParticleSpec::new(Vec3::new(0.0, 0.0, 1.3e-3), 1e-4, m);
+        // ... and a small, softer one falling at 0.5 m/s into the notch between them.
+        // The critical step at build covers one contact it may form with a sphere
+        // like itself; it lands on two stiffer spheres at once (E* and R* both about
+        // twice as large), which that does not cover.
+        let soft = b.material(Material {
+            young_modulus_pa: Material::THESIS_CONCRETE.young_modulus_pa / 10.0,
+            ..Material::THESIS_CONCRETE
+        });
+        let mut p = ParticleSpec::new(Vec3::new(1e-3, 0.0, 1.0e-3), 1e-4, soft);
         p.velocity = Vec3::new(0.0, 0.0, -0.5);
         b.particle(p);
         b.effects = Effects {
@@ -304,7 +311,7 @@ fn oversized_requests_are_refused_before_allocation() {
                 "--preset",
                 "quick",
                 "--density-scale",
-                "1e-9",
+                "1e-11",
                 "--out",
                 &out("e"),
             ],

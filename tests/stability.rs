@@ -115,6 +115,14 @@ fn leapfrog_energy(w: &World, prev: &(Vec<Vec3>, Vec<Vec3>)) -> f64 {
 fn chain_blows_up(ratio: f64, steps: u64) -> bool {
     let crit = chain_critical();
     let mut w = chain(TimeStep::Unchecked(ratio * crit)).unwrap();
+    // The blow-up criterion is this function's: the energy check counts the half-step
+    // kinetic energy, which the fastest mode inflates by 1/(1 − (ω dt/2)²) just below
+    // the limit (20× at 0.975 of it), and would stop a stable run.
+    w.set_sanity(dembond::engine::sanity::Sanity {
+        allow: vec![Allow::FastParticles, Allow::EnergyGrowth],
+        ..Default::default()
+    })
+    .unwrap();
     let v_max0 = w
         .state()
         .velocity
@@ -299,19 +307,20 @@ fn chain_forced_at_3x_critical_fails_as_non_finite() {
     });
 }
 
-/// How far the Gershgorin bound is below the true limit of the chain (bisection on
-/// the ratio dt / bound, 20 000 steps per try, to 1e-3).
+/// The operator estimate against the true limit of the chain (bisection on the ratio
+/// dt / estimate, 20 000 steps per try, to 2 × 10⁻⁴), and the Gershgorin bound below
+/// both.
 ///
-/// Measured: the chain of 20 (bound 7.3208e-8 s, limited by particle 12's rotation
-/// row) is stable up to 1.4618 × the bound, i.e. the bound is 32 % below the true
-/// limit; `src/timestep.rs` says 1.3–1.8× for a bonded packing, which is asserted.
+/// Measured: the chain of 20 is stable up to RATIO × the operator estimate (Lanczos),
+/// whose Gershgorin bound is GERSH × lower.
 #[test]
 fn chain_true_stability_limit_by_bisection() {
     serial(|| {
-        let (mut lo, mut hi) = (1.0f64, 4.0f64);
-        assert!(!chain_blows_up(lo, 20_000), "unstable at the bound itself");
+        let c = chain(TimeStep::default()).unwrap().critical().clone();
+        let (mut lo, mut hi) = (0.9f64, 1.2f64);
+        assert!(!chain_blows_up(lo, 20_000), "unstable below the estimate");
         assert!(chain_blows_up(hi, 20_000));
-        while hi - lo > 1e-3 {
+        while hi - lo > 2e-4 {
             let mid = 0.5 * (lo + hi);
             if chain_blows_up(mid, 20_000) {
                 hi = mid;
@@ -319,12 +328,17 @@ fn chain_true_stability_limit_by_bisection() {
                 lo = mid;
             }
         }
+        let gersh = c.critical_s / c.gershgorin_s;
         println!(
-            "chain of {CHAIN}: true stability limit {:.4} × the Gershgorin bound ({:.4e} s)",
+            "chain of {CHAIN}: true stability limit {:.5} × the operator estimate ({:.5e} s, {}); \
+             the Gershgorin bound ({:.5e} s) is {gersh:.4} × below it",
             0.5 * (lo + hi),
-            chain_critical()
+            c.critical_s,
+            c.limit,
+            c.gershgorin_s,
         );
-        assert!(lo > 1.3 && hi < 1.8, "limit {lo}..{hi} × the bound");
+        assert!(lo > 0.999 && hi < 1.002, "limit {lo}..{hi} × the estimate");
+        assert!(gersh > 1.3 && gersh < 1.8, "Gershgorin {gersh} × below");
     });
 }
 
@@ -441,7 +455,9 @@ fn fast_impact_is_caught_through_a_thin_skin_and_rebounds_at_e() {
             el.restitution
         );
         assert!(!el.crossed_centres);
-        assert!(v * el.dt > 5.0 * 0.01 * R, "not a fast impact");
+        // (4.8 skins per step since the build-time step covers the contact the pair
+        // may form; 5.3 with Rayleigh's alone.)
+        assert!(v * el.dt > 4.0 * 0.01 * R, "not a fast impact");
         assert!(el.rebuilds >= el.approach_steps);
         assert!(el.contact_steps >= 3);
         // Coarse (t_c ≈ 6–7 dt) but right: sampled peak force and overlap within 10 %
@@ -548,13 +564,6 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             ..Effects::default()
         };
         let mut w = b.build().unwrap();
-        // The contacts that form lower the critical step below the step in use (see
-        // the end): allowed here, and then a warning.
-        w.set_sanity(dembond::engine::sanity::Sanity {
-            allow: vec![Allow::AboveCritical],
-            ..Default::default()
-        })
-        .unwrap();
         let smallest = w
             .model()
             .radius
@@ -563,9 +572,9 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             .fold(f64::INFINITY, f64::min);
         let largest = w.model().radius.iter().copied().fold(0.0, f64::max);
         assert_eq!(largest / smallest, 10.0);
-        // The step is set by the smallest spheres: at most half their Rayleigh step,
-        // and the limiting particle is one of them.
-        assert!(w.dt() <= 0.5 * rayleigh(r_min) * (1.0 + 1e-12));
+        // The step is set by the smallest spheres: at most the default safety × their
+        // Rayleigh step, and the limiting particle is one of them.
+        assert!(w.dt() <= dembond::engine::world::DEFAULT_SAFETY * rayleigh(r_min) * (1.0 + 1e-12));
         assert_eq!(w.model().radius[w.critical().particle], r_min);
         let steps_per_ms = (1e-3 / w.dt()) as u64;
         let mut ke_max = 0.0f64;
@@ -639,19 +648,15 @@ fn polydisperse_packing_settles_at_the_small_particles_step() {
             ke_last < 1e-2 * ke_max,
             "final KE {ke_last} of max {ke_max}"
         );
-        assert!(
-            w.warnings()
-                .iter()
-                .any(|m| m.contains("above the critical step")),
-            "{:?}",
-            w.warnings()
-        );
-        // Not asserted, reported: once contacts exist the Gershgorin bound computed
-        // from them (`crit_now`) falls to 0.7–1.0 × the step in use (measured 7.0e-8 to
-        // 9.9e-8 s against dt 9.93e-8 s): the build-time step had no contacts to see,
-        // and Rayleigh's step does not cover the tangential–rotational mode of a
-        // Hertz contact at the 5 % reference overlap. The run stays stable because the
-        // bound is itself ~1.5× conservative and real overlaps are far below 5 %.
+        // The step taken at build covers the contacts that formed since: the build
+        // took the stiffest contact each particle may form (a small sphere with one
+        // like it, or with a steel wall), and the checks at every rebuild found no
+        // critical step below the step in use (measured: dt 9.26e-8 s, critical of
+        // the settled packing 1.06e-7 s). Before the operator estimate the step came
+        // from Rayleigh's bound alone, which covers neither, and the bound of the
+        // settled packing fell to 0.7–1.0 × the step in use.
+        assert!(w.dt() <= crit_now.critical_s, "{}", crit_now.limit);
+        assert!(w.warnings().is_empty(), "{:?}", w.warnings());
     });
 }
 

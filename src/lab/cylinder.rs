@@ -483,6 +483,12 @@ pub struct Summary {
     pub dt_s: f64,
     /// Lowest critical time step seen during the run (s).
     pub critical_dt_s: f64,
+    /// Its guaranteed lower bound (block Gershgorin) (s).
+    #[serde(default)]
+    pub critical_gershgorin_dt_s: f64,
+    /// What limits the critical step.
+    #[serde(default)]
+    pub critical_limit: String,
     /// Whether the time step ended above that critical step (new contacts stiffened
     /// the model): results are then suspect; rerun with a lower safety factor.
     pub time_step_above_critical: bool,
@@ -1067,6 +1073,8 @@ fn summarize(
         packing_density: s.density,
         dt_s: w.dt(),
         critical_dt_s: w.critical().critical_s,
+        critical_gershgorin_dt_s: w.critical().gershgorin_s,
+        critical_limit: w.critical().limit.clone(),
         time_step_above_critical: w.dt() > w.critical().critical_s,
         warnings: w.summary_warnings(),
         contact_steps: w.counters().contact_durations.report(),

@@ -172,8 +172,9 @@ fn build_from(
                 requested_s,
                 &format!(
                     "above the critical time step {critical_s:e} s (limited by {}, {limit}); \
-                     use at most {critical_s:e} s or Auto(safety: 0.5)",
-                    paths.get(particle).map_or("?", String::as_str)
+                     use at most {critical_s:e} s or Auto(safety: {})",
+                    paths.get(particle).map_or("?", String::as_str),
+                    crate::engine::world::DEFAULT_SAFETY
                 ),
             ));
             Err(DembondError::Invalid(problems))

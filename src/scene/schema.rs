@@ -39,7 +39,7 @@ pub struct Scene {
     /// Which physics runs.
     #[serde(default)]
     pub effects: Effects,
-    /// Time step rule (default `Auto(safety: 0.5)`).
+    /// Time step rule (default `Auto(safety: 0.7)`, [`crate::engine::world::DEFAULT_SAFETY`]).
     #[serde(default)]
     pub time_step: TimeStepDef,
     /// Verlet skin (m); default 0.1 × the median radius.

@@ -148,9 +148,8 @@ pub trait BondLaw: Send + Sync + 'static {
     fn failure(p: &BondProps, sigma: f64, tau: f64) -> Option<FailureMode>;
     /// Elastic energy stored in the bond (J).
     fn strain_energy(p: &BondProps, load: &BondLoad) -> f64;
-    /// The stiffnesses the critical step sees: (translational bound max(k_n, k_s),
-    /// shear k_s, rotational bound max(k_b, k_t)).
-    fn springs(p: &BondProps) -> (f64, f64, f64);
+    /// The bond's linear springs, as the critical step sees them.
+    fn springs(p: &BondProps) -> crate::engine::timestep::Springs;
 }
 
 impl BondLaw for ParallelBond {
@@ -177,12 +176,14 @@ impl BondLaw for ParallelBond {
             + safe_div(l.twist_moment.powi(2), p.ks_polar)
             + l.bend_moment.norm_squared() / p.kn_inertia)
     }
-    fn springs(p: &BondProps) -> (f64, f64, f64) {
-        (
-            p.kn_area.max(p.ks_area),
-            p.ks_area,
-            p.kn_inertia.max(p.ks_polar),
-        )
+    /// k̄n A, k̄s A, k̄n I (bending), k̄s J (twist).
+    fn springs(p: &BondProps) -> crate::engine::timestep::Springs {
+        crate::engine::timestep::Springs {
+            normal_n_per_m: p.kn_area,
+            shear_n_per_m: p.ks_area,
+            bending_nm_per_rad: p.kn_inertia,
+            twist_nm_per_rad: p.ks_polar,
+        }
     }
 }
 

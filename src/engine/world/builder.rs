@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 /// How the time step is chosen.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TimeStep {
-    /// A fraction of the critical step (the default: 0.5).
+    /// A fraction of the critical step (the default: [`DEFAULT_SAFETY`]).
     Auto {
         /// Safety factor in (0, 1].
         safety: f64,
@@ -41,8 +41,19 @@ impl Default for TimeStep {
     }
 }
 
-/// Default fraction of the critical step.
-pub const DEFAULT_SAFETY: f64 = 0.5;
+/// Default fraction of the critical step (the operator estimate,
+/// [`crate::engine::timestep`]).
+///
+/// The estimate is within 0.1 % of the true limit of undamped linear springs; what it
+/// leaves out lowers the limit: contact damping (restitution 0.5, ζ ≈ 0.2, to about
+/// 0.82 of it), local damping α (up to 1/√(1 + α), 0.91 at the cylinder's 0.2), and
+/// contacts that form or stiffen between two rebuilds. The quick cylinder (Hertz,
+/// e = 0.5, α = 0.2) runs at 0.9 and blows up at 1.0 within 32 steps; 0.7 leaves that a
+/// margin of 1.3–1.4 and keeps its median contact at 10 steps, the accuracy
+/// criterion's floor ([`crate::engine::contact::ContactDurations::WARN_BELOW`]). Until
+/// the operator estimate this was 0.5 of the Gershgorin bound, about 0.28–0.34 of the
+/// true limit.
+pub const DEFAULT_SAFETY: f64 = 0.7;
 
 /// One particle to create.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -416,6 +427,8 @@ impl WorldBuilder {
             skin_m: skin,
             critical: CriticalStep {
                 critical_s: f64::NAN,
+                gershgorin_s: f64::NAN,
+                lanczos_iterations: 0,
                 particle: 0,
                 limit: String::new(),
             },

@@ -44,6 +44,8 @@ use std::time::{Duration, Instant};
 pub struct StageTimers {
     /// Pair-list rebuilds (rapier pipeline + history merge).
     pub pairs: Duration,
+    /// Critical-step estimates at the rebuilds (the Lanczos iteration).
+    pub critical_step: Duration,
     /// Bond pass.
     pub bonds: Duration,
     /// Contact passes (spheres and plates).
@@ -59,6 +61,9 @@ pub struct StageTimers {
 pub struct StageSeconds {
     /// Pair-list rebuilds (rapier).
     pub pairs: f64,
+    /// Critical-step estimates at the rebuilds.
+    #[serde(default)]
+    pub critical_step: f64,
     /// Bond pass.
     pub bonds: f64,
     /// Contact passes.
@@ -74,6 +79,7 @@ impl StageTimers {
     pub fn seconds(&self) -> StageSeconds {
         StageSeconds {
             pairs: self.pairs.as_secs_f64(),
+            critical_step: self.critical_step.as_secs_f64(),
             bonds: self.bonds.as_secs_f64(),
             contacts: self.contacts.as_secs_f64(),
             integrate: self.integrate.as_secs_f64(),
@@ -399,7 +405,13 @@ impl World {
 
     /// The critical time step of the world as it is now (bonds, candidate contacts).
     pub fn critical_time_step(&self) -> CriticalStep {
+        self.critical_time_step_to(crate::engine::timestep::lanczos::TOLERANCE)
+    }
+
+    fn critical_time_step_to(&self, tolerance: f64) -> CriticalStep {
+        let plates: Vec<PlateView> = self.data.plates.iter().map(|p| p.view()).collect();
         critical_time_step(&StepInputs {
+            plates: &plates,
             model: &self.data.model,
             position: &self.data.state.position,
             bonds: &self.data.bonds,
@@ -407,6 +419,7 @@ impl World {
             sphere_pairs: &self.data.contacts.pairs,
             plate_pairs: &self.data.plate_contacts.pairs,
             reference_overlap: self.data.reference_overlap,
+            tolerance,
         })
     }
 
@@ -508,13 +521,16 @@ impl World {
             self.data.skin_m,
         );
         self.apply_candidates(c);
+        let t1 = Instant::now();
         // Contacts that formed since the build can lower the critical step: keep the
         // lowest seen, so a run can tell (and report) when its step went above it.
-        let critical = self.critical_time_step();
+        let critical =
+            self.critical_time_step_to(crate::engine::timestep::lanczos::REBUILD_TOLERANCE);
         if critical.critical_s < self.data.critical.critical_s {
             self.data.critical = critical;
         }
         self.data.needs_rebuild = false;
-        self.timers.pairs += t0.elapsed();
+        self.timers.pairs += t1 - t0;
+        self.timers.critical_step += t1.elapsed();
     }
 }
