@@ -60,6 +60,11 @@ fn run(threads: usize) -> (Vec<u64>, usize, usize) {
             }
         }
         bits.push(w.plates()[0].reaction.z.to_bits());
+        // The time step and the lowest critical step seen (the Lanczos estimates at
+        // build and at every rebuild run their products on the threads).
+        bits.push(w.dt().to_bits());
+        bits.push(w.critical().critical_s.to_bits());
+        assert!(w.counters().pair_rebuilds > 0);
         (bits, bonds0, w.bonds().broken.len())
     })
 }

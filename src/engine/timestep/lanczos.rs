@@ -18,15 +18,19 @@
 //! residual bound, §10.1.4); the iteration stops when that bound is below
 //! [`TOLERANCE`] × θ_k, and the estimate is θ_k + β_k |y_k|. No reorthogonalisation:
 //! lost orthogonality only repeats converged Ritz values, never pushes one past
-//! λ_max. Everything runs serially in a fixed order, so the estimate, and the time
-//! step taken from it, have the same bits on any thread count.
+//! λ_max. The products run on the threads in a fixed order per particle and the
+//! rest serially, so the estimate, and the time step taken from it, have the same
+//! bits on any thread count.
 //!
 //! Not here: the springs ([`super::linear_springs`]), the fallback
 //! ([`super::gershgorin`]).
 
 use super::{FIXED, LinearSpring};
+use crate::engine::contact::PairForce;
+use crate::engine::csr::Csr;
 use crate::engine::model::Model;
 use crate::engine::state::Vec3;
+use rayon::prelude::*;
 
 /// Relative residual bound at which the largest Ritz value is taken (10⁻³ in λ_max,
 /// 5 × 10⁻⁴ in the critical step).
@@ -51,42 +55,88 @@ pub struct Estimate {
     pub converged: bool,
 }
 
-/// y = M^{-1/2} K M^{-1/2} x, each vector as translation and rotation parts.
-fn apply(
-    springs: &[LinearSpring],
-    s_t: &[f64],
-    s_r: &[f64],
-    x: (&[Vec3], &[Vec3]),
-    y: (&mut [Vec3], &mut [Vec3]),
-) {
-    let (x_t, x_r) = x;
-    let (y_t, y_r) = y;
-    y_t.fill(Vec3::zeros());
-    y_r.fill(Vec3::zeros());
-    for s in springs {
-        let i = s.i as usize;
-        let n = s.normal;
-        let (ui, ti) = (x_t[i] * s_t[i], x_r[i] * s_r[i]);
-        let (uj, tj) = if s.j == FIXED {
-            (Vec3::zeros(), Vec3::zeros())
-        } else {
-            let j = s.j as usize;
-            (x_t[j] * s_t[j], x_r[j] * s_r[j])
-        };
-        let du = uj - ui - (ti * s.lever_i + tj * s.lever_j).cross(&n);
-        let dn = n.dot(&du);
-        let f = n * (s.k.normal_n_per_m * dn) + (du - n * dn) * s.k.shear_n_per_m;
-        let dth = tj - ti;
-        let tn = n.dot(&dth);
-        let m = n * (s.k.twist_nm_per_rad * tn) + (dth - n * tn) * s.k.bending_nm_per_rad;
-        let nf = n.cross(&f);
-        y_t[i] -= f * s_t[i];
-        y_r[i] -= (nf * s.lever_i + m) * s_r[i];
-        if s.j != FIXED {
-            let j = s.j as usize;
-            y_t[j] += f * s_t[j];
-            y_r[j] += (m - nf * s.lever_j) * s_r[j];
+/// The operator M^{-1/2} K M^{-1/2} over a list of springs, applied in two parallel
+/// passes like the force passes: each spring's pull into its own slot, then each
+/// particle's sum over its springs in spring order ([`Csr`]). Every particle's sum
+/// runs in the order a serial loop over the springs would, so the result has the same
+/// bits on any thread count.
+struct Operator<'a> {
+    springs: &'a [LinearSpring],
+    s_t: Vec<f64>,
+    s_r: Vec<f64>,
+    csr: Csr,
+    /// Per spring: the force f on j, and the unscaled moments r_i n × f + m (taken
+    /// from i) and m − r_j n × f (given to j).
+    pull: Vec<PairForce>,
+}
+
+impl<'a> Operator<'a> {
+    fn new(model: &Model, springs: &'a [LinearSpring]) -> Self {
+        let csr = Csr::build(
+            model.len(),
+            springs.iter().map(|s| (s.i, (s.j != FIXED).then_some(s.j))),
+        );
+        Operator {
+            springs,
+            s_t: model.inv_mass.iter().map(|m| m.sqrt()).collect(),
+            s_r: model.inv_inertia.iter().map(|m| m.sqrt()).collect(),
+            csr,
+            pull: vec![PairForce::default(); springs.len()],
         }
+    }
+
+    /// y = M^{-1/2} K M^{-1/2} x, each vector as translation and rotation parts.
+    fn apply(&mut self, x: (&[Vec3], &[Vec3]), y: (&mut [Vec3], &mut [Vec3])) {
+        let (x_t, x_r) = x;
+        let (s_t, s_r) = (&self.s_t, &self.s_r);
+        self.pull
+            .par_iter_mut()
+            .zip(self.springs.par_iter())
+            .with_min_len(1024)
+            .for_each(|(o, s)| {
+                let i = s.i as usize;
+                let n = s.normal;
+                let (ui, ti) = (x_t[i] * s_t[i], x_r[i] * s_r[i]);
+                let (uj, tj) = if s.j == FIXED {
+                    (Vec3::zeros(), Vec3::zeros())
+                } else {
+                    let j = s.j as usize;
+                    (x_t[j] * s_t[j], x_r[j] * s_r[j])
+                };
+                let du = uj - ui - (ti * s.lever_i + tj * s.lever_j).cross(&n);
+                let dn = n.dot(&du);
+                let f = n * (s.k.normal_n_per_m * dn) + (du - n * dn) * s.k.shear_n_per_m;
+                let dth = tj - ti;
+                let tn = n.dot(&dth);
+                let m = n * (s.k.twist_nm_per_rad * tn) + (dth - n * tn) * s.k.bending_nm_per_rad;
+                let nf = n.cross(&f);
+                *o = PairForce {
+                    force_j: f,
+                    torque_i: nf * s.lever_i + m,
+                    torque_j: m - nf * s.lever_j,
+                };
+            });
+        let (y_t, y_r) = y;
+        let (csr, pull) = (&self.csr, &self.pull);
+        y_t.par_iter_mut()
+            .zip(y_r.par_iter_mut())
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(k, (yt, yr))| {
+                let (mut a, mut b) = (Vec3::zeros(), Vec3::zeros());
+                for &e in csr.of(k) {
+                    let o = &pull[(e >> 1) as usize];
+                    if e & 1 == 0 {
+                        a -= o.force_j * s_t[k];
+                        b -= o.torque_i * s_r[k];
+                    } else {
+                        a += o.force_j * s_t[k];
+                        b += o.torque_j * s_r[k];
+                    }
+                }
+                *yt = a;
+                *yr = b;
+            });
     }
 }
 
@@ -180,8 +230,8 @@ pub(crate) fn largest_eigenvalue_to(
     if springs.is_empty() || n == 0 {
         return None;
     }
-    let s_t: Vec<f64> = model.inv_mass.iter().map(|m| m.sqrt()).collect();
-    let s_r: Vec<f64> = model.inv_inertia.iter().map(|m| m.sqrt()).collect();
+    let mut op = Operator::new(model, springs);
+    let (s_t, s_r) = (op.s_t.clone(), op.s_r.clone());
     // A fixed pseudo-random start (SplitMix64), zero on fixed degrees of freedom.
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
@@ -214,7 +264,7 @@ pub(crate) fn largest_eigenvalue_to(
     let (mut alpha, mut beta) = (Vec::new(), Vec::new());
     let mut estimate = None;
     for it in 1..=max_iterations {
-        apply(springs, &s_t, &s_r, (&q_t, &q_r), (&mut w_t, &mut w_r));
+        op.apply((&q_t, &q_r), (&mut w_t, &mut w_r));
         let a = dot((&w_t, &w_r), (&q_t, &q_r));
         let b_prev = beta.last().copied().unwrap_or(0.0);
         for k in 0..n {
