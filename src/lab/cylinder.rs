@@ -171,7 +171,9 @@ impl CylinderTest {
     /// the surface fit the calibration aims at but 0.099 by the thesis's gauge), then
     /// k̄s/k̄n lowered by hand to 0.40 to raise the gauge's ν (ν rises as k̄s/k̄n falls):
     /// 53.36 MPa, strain at peak 0.00267, E 17.41 GPa, ν 0.119 (gauge) / 0.150 (surface),
-    /// measured with `dembond cylinder` (docs/validation.md). The thesis's own Table 13
+    /// measured with `dembond cylinder` (docs/validation.md) at the step then (0.5 of
+    /// the Gershgorin bound); at today's default step (0.7 of the operator's critical
+    /// step, 2.5× larger) 51.86 MPa, 0.00262, 17.12 GPa, 0.118 / 0.149. The thesis's own Table 13
     /// parameters belong to its 0.75 mm sample; at 1.25 mm they give a softer specimen
     /// (37.78 MPa, strain at peak 0.0041, ν 0.080: `--preset thesis-parameters`).
     pub fn calibrated_at_1_25_mm(mut self) -> Self {
