@@ -112,6 +112,23 @@ impl Model {
         self.radius.is_empty()
     }
 
+    /// The smallest free particle (1/m ≠ 0) of each material that has one, in
+    /// material order: the one whose contacts are the fastest (contact stiffness grows
+    /// more slowly with the radius than the mass).
+    pub fn smallest_free_per_material(&self) -> Vec<usize> {
+        let mut smallest: Vec<Option<usize>> = vec![None; self.materials.len()];
+        for k in 0..self.len() {
+            if self.inv_mass[k] == 0.0 {
+                continue;
+            }
+            let slot = &mut smallest[self.material[k] as usize];
+            if slot.is_none_or(|s| self.radius[k] < self.radius[s]) {
+                *slot = Some(k);
+            }
+        }
+        smallest.into_iter().flatten().collect()
+    }
+
     /// Adds a material and returns its index.
     pub fn add_material(&mut self, m: Material) -> u16 {
         self.materials.push(m);

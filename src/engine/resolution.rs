@@ -85,17 +85,7 @@ impl World {
         let ck = self.kernels().contacts.as_deref()?;
         let m = self.model();
         // The smallest sphere of each material.
-        let mut smallest: Vec<Option<usize>> = vec![None; m.materials.len()];
-        for k in 0..m.len() {
-            if m.inv_mass[k] == 0.0 {
-                continue;
-            }
-            let slot = &mut smallest[m.material[k] as usize];
-            if slot.is_none_or(|s| m.radius[k] < m.radius[s]) {
-                *slot = Some(k);
-            }
-        }
-        let reps: Vec<usize> = smallest.into_iter().flatten().collect();
+        let reps = m.smallest_free_per_material();
         let mut best: Option<ShortestContact> = None;
         let mut consider = |t: Option<f64>, pair: String| {
             if let Some(t) = t

@@ -231,7 +231,6 @@ pub(crate) fn largest_eigenvalue_to(
         return None;
     }
     let mut op = Operator::new(model, springs);
-    let (s_t, s_r) = (op.s_t.clone(), op.s_r.clone());
     // A fixed pseudo-random start (SplitMix64), zero on fixed degrees of freedom.
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
@@ -247,8 +246,8 @@ pub(crate) fn largest_eigenvalue_to(
     for k in 0..n {
         let t = Vec3::new(next(), next(), next());
         let r = Vec3::new(next(), next(), next());
-        q_t.push(if s_t[k] > 0.0 { t } else { Vec3::zeros() });
-        q_r.push(if s_r[k] > 0.0 { r } else { Vec3::zeros() });
+        q_t.push(if op.s_t[k] > 0.0 { t } else { Vec3::zeros() });
+        q_r.push(if op.s_r[k] > 0.0 { r } else { Vec3::zeros() });
     }
     let norm = dot((&q_t, &q_r), (&q_t, &q_r)).sqrt();
     if norm == 0.0 {

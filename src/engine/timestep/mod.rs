@@ -248,25 +248,15 @@ pub fn critical_time_step(inp: &StepInputs) -> CriticalStep {
 /// reference overlap. Without it a world whose particles start apart (a drop onto a
 /// plate) would take its step from the Rayleigh bound alone, which does not cover the
 /// tangential–rotational mode of a Hertz contact, nor a concrete sphere on a steel
-/// plate. For each material it is the smallest free particle that limits: the contact
-/// stiffness grows more slowly with the radius than the mass (Hertz: S ∝ R at a given
-/// overlap fraction, linear: constant), so λ = S/m falls with it. Each case is one
+/// plate. For each material it is the smallest free particle that limits
+/// ([`Model::smallest_free_per_material`]: Hertz S ∝ R at a given overlap fraction,
+/// linear S constant, while m ∝ R³, so λ = S/m falls with R). Each case is one
 /// spring between one or two particles, whose λ_max the Lanczos iteration finds
 /// exactly (12 degrees of freedom). Returns the step, the particle and what it is.
 fn prospective_contact(inp: &StepInputs, ck: &dyn ContactKernels) -> Option<(f64, usize, String)> {
     let model = inp.model;
-    let mut smallest: Vec<Option<usize>> = vec![None; model.materials.len()];
-    for k in 0..model.len() {
-        if model.inv_mass[k] == 0.0 {
-            continue;
-        }
-        let slot = &mut smallest[model.material[k] as usize];
-        if slot.is_none_or(|s| model.radius[k] < model.radius[s]) {
-            *slot = Some(k);
-        }
-    }
     let mut best: Option<(f64, usize, String)> = None;
-    for k in smallest.into_iter().flatten() {
+    for k in model.smallest_free_per_material() {
         let r = model.radius[k];
         let mat = model.material[k];
         // The particle and a copy of it, one radius either side of the contact.

@@ -405,13 +405,14 @@ impl World {
 
     /// The critical time step of the world as it is now (bonds, candidate contacts).
     pub fn critical_time_step(&self) -> CriticalStep {
-        self.critical_time_step_to(crate::engine::timestep::lanczos::TOLERANCE)
+        let plates: Vec<PlateView> = self.data.plates.iter().map(|p| p.view()).collect();
+        self.critical_time_step_to(crate::engine::timestep::lanczos::TOLERANCE, &plates)
     }
 
-    fn critical_time_step_to(&self, tolerance: f64) -> CriticalStep {
-        let plates: Vec<PlateView> = self.data.plates.iter().map(|p| p.view()).collect();
+    /// The same to a Lanczos tolerance, with the plates' views already at hand.
+    fn critical_time_step_to(&self, tolerance: f64, plates: &[PlateView]) -> CriticalStep {
         critical_time_step(&StepInputs {
-            plates: &plates,
+            plates,
             model: &self.data.model,
             position: &self.data.state.position,
             bonds: &self.data.bonds,
@@ -525,7 +526,7 @@ impl World {
         // Contacts that formed since the build can lower the critical step: keep the
         // lowest seen, so a run can tell (and report) when its step went above it.
         let critical =
-            self.critical_time_step_to(crate::engine::timestep::lanczos::REBUILD_TOLERANCE);
+            self.critical_time_step_to(crate::engine::timestep::lanczos::REBUILD_TOLERANCE, &views);
         if critical.critical_s < self.data.critical.critical_s {
             self.data.critical = critical;
         }
