@@ -4,19 +4,25 @@
 //! plate a kinematic body with a cuboid collider. [`RapierPairSource`] copies our f64
 //! positions into rapier (f32, in millimetres: rapier's broad phase pads every moved
 //! box by 0.04 × its length unit, fixed at 1, so a world in metres would make every
-//! particle a candidate of every other), runs `CollisionPipeline::step` with the skin
-//! as prediction distance, and hands out the pairs that have contact points as plain
-//! sorted indices. Forces never use rapier's distances: the passes compute exact gaps
-//! in f64 every step.
+//! particle a candidate of every other) and runs the part of rapier's pipeline the
+//! engine needs: its broad phase (`BroadPhaseBvh::update`, the incremental BVH over
+//! the colliders' boxes grown by the skin), whose pair events it keeps as the set of
+//! overlapping boxes. Each overlapping pair's gap is then tested exactly in f64. No
+//! narrow phase runs: its contact manifolds (about 5 KB per pair, measured in
+//! docs/performance.md) served only to say which pairs were within the skin, and the
+//! passes compute every gap and force themselves, in f64, every step.
 //!
 //! The pair list stays valid while no particle or plate has moved more than half the
 //! skin since it was built (a Verlet list); [`crate::engine::world::World`] checks that.
 //!
 //! [`BvhPairSource`] uses only the broad-phase structure rapier's pipeline is built on
-//! (parry's BVH) over the particles' and plates' boxes, tests the exact gap in f64, and
-//! keeps no narrow-phase state and no bodies of its own: its particle handles are
-//! given by its owner, so an embedding's particles are the host's own bodies
-//! ([`crate::embed`]).
+//! (parry's BVH, built afresh at each call) over the particles' and plates' boxes, tests
+//! the exact gap in f64, and keeps no state and no bodies of its own: its particle
+//! handles are given by its owner, so an embedding's particles are the host's own
+//! bodies ([`crate::embed`]).
+//!
+//! Both list the same pairs: every pair whose exact gap is below
+//! `prediction_m(skin)` (the boxes' f32 rounding only ever adds overlapping boxes).
 //!
 //! Included: the [`PairSource`] trait and the two implementations. Not included:
 //! forces, history (see [`crate::engine::contact::ContactStore`]).
@@ -26,6 +32,7 @@ use crate::engine::state::Vec3;
 use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace};
 use rapier3d::prelude::*;
+use std::collections::HashSet;
 
 /// Length scale of the rapier world: rapier coordinates are millimetres.
 pub const RAPIER_UNITS_PER_M: f64 = 1000.0;
@@ -67,20 +74,31 @@ pub trait PairSource: Send {
     fn particle_handles(&self) -> Vec<RigidBodyHandle>;
 }
 
+/// `user_data` bit of a plate's collider (the low bits hold the plate's index).
 const KIND_PLATE: u128 = 1 << 64;
+/// The same bit in [`RapierPairSource`]'s collider-to-index table.
+const INDEX_PLATE: u32 = 1 << 31;
 
-/// Candidate pairs from rapier's `CollisionPipeline` (the default source).
+/// Candidate pairs from rapier's broad phase over the particles' and plates'
+/// colliders (the default source).
 pub struct RapierPairSource {
     /// Rapier bodies: one per particle, then one per plate.
     pub bodies: RigidBodySet,
     /// Rapier colliders.
     pub colliders: ColliderSet,
     broad_phase: BroadPhaseBvh,
-    narrow_phase: NarrowPhase,
-    islands: IslandManager,
-    pipeline: CollisionPipeline,
+    /// The broad phase's prediction distance (mm), set at each call.
+    params: IntegrationParameters,
     particle_bodies: Vec<RigidBodyHandle>,
     plate_bodies: Vec<RigidBodyHandle>,
+    /// Every collider, particles first: the list handed to the broad phase as moved.
+    collider_handles: Vec<ColliderHandle>,
+    /// Particle index, or `INDEX_PLATE | plate`, of each collider by its arena index.
+    index_of: Vec<u32>,
+    /// Pairs whose boxes overlap (the broad phase's added pairs less its removed ones),
+    /// as `(a << 32) | b` of `index_of` values with a < b.
+    overlapping: HashSet<u64>,
+    events: Vec<BroadPhasePairEvent>,
 }
 
 fn to_rapier(x: &Vec3) -> Vector {
@@ -97,6 +115,16 @@ impl RapierPairSource {
         let mut bodies = RigidBodySet::with_capacity(position.len() + plates.len());
         let mut colliders = ColliderSet::with_capacity(position.len() + plates.len());
         let mut particle_bodies = Vec::with_capacity(position.len());
+        let mut collider_handles = Vec::with_capacity(position.len() + plates.len());
+        let mut index_of = vec![u32::MAX; position.len() + plates.len()];
+        let mut record = |c: ColliderHandle, index: u32, handles: &mut Vec<ColliderHandle>| {
+            let slot = c.into_raw_parts().0 as usize;
+            if slot >= index_of.len() {
+                index_of.resize(slot + 1, u32::MAX);
+            }
+            index_of[slot] = index;
+            handles.push(c);
+        };
         for (k, (x, r)) in position.iter().zip(radius).enumerate() {
             let h = bodies
                 .insert(RigidBodyBuilder::kinematic_position_based().translation(to_rapier(x)));
@@ -104,7 +132,8 @@ impl RapierPairSource {
                 .active_collision_types(ActiveCollisionTypes::all())
                 .user_data(k as u128)
                 .build();
-            colliders.insert_with_parent(c, h, &mut bodies);
+            let c = colliders.insert_with_parent(c, h, &mut bodies);
+            record(c, k as u32, &mut collider_handles);
             particle_bodies.push(h);
         }
         let mut plate_bodies = Vec::with_capacity(plates.len());
@@ -117,18 +146,21 @@ impl RapierPairSource {
                 .active_collision_types(ActiveCollisionTypes::all())
                 .user_data(KIND_PLATE | k as u128)
                 .build();
-            colliders.insert_with_parent(c, h, &mut bodies);
+            let c = colliders.insert_with_parent(c, h, &mut bodies);
+            record(c, INDEX_PLATE | k as u32, &mut collider_handles);
             plate_bodies.push(h);
         }
         RapierPairSource {
             bodies,
             colliders,
             broad_phase: BroadPhaseBvh::new(),
-            narrow_phase: NarrowPhase::new(),
-            islands: IslandManager::new(),
-            pipeline: CollisionPipeline::new(),
+            params: IntegrationParameters::default(),
             particle_bodies,
             plate_bodies,
+            collider_handles,
+            index_of,
+            overlapping: HashSet::new(),
+            events: Vec::new(),
         }
     }
 
@@ -137,64 +169,86 @@ impl RapierPairSource {
         &self.plate_bodies
     }
 
-    /// Copies positions into rapier's bodies (f32, mm).
+    /// Copies positions into rapier's bodies and their colliders (f32, mm).
     pub fn sync_positions(&mut self, position: &[Vec3], plates: &[PlateView]) {
-        for (h, x) in self.particle_bodies.iter().zip(position) {
-            if let Some(b) = self.bodies.get_mut(*h) {
-                b.set_translation(to_rapier(x), false);
+        let centres = position.iter().chain(plates.iter().map(|p| &p.center));
+        let bodies = self.particle_bodies.iter().chain(&self.plate_bodies);
+        for ((b, c), x) in bodies.zip(&self.collider_handles).zip(centres) {
+            let x = to_rapier(x);
+            if let Some(b) = self.bodies.get_mut(*b) {
+                b.set_translation(x, false);
             }
-        }
-        for (h, p) in self.plate_bodies.iter().zip(plates) {
-            if let Some(b) = self.bodies.get_mut(*h) {
-                b.set_translation(to_rapier(&p.center), false);
+            // The pipeline would carry the body's move to its collider; without it, the
+            // collider is moved too.
+            if let Some(c) = self.colliders.get_mut(*c) {
+                c.set_translation(x);
             }
         }
     }
+
+    /// Our index (particle, or `INDEX_PLATE | plate`) of a collider.
+    fn index(&self, c: ColliderHandle) -> u32 {
+        self.index_of[c.into_raw_parts().0 as usize]
+    }
+}
+
+/// A pair of `index_of` values as one key, the smaller first.
+fn pair_key(a: u32, b: u32) -> u64 {
+    let (a, b) = (a.min(b), a.max(b));
+    ((a as u64) << 32) | b as u64
 }
 
 impl PairSource for RapierPairSource {
     fn candidates(
         &mut self,
         position: &[Vec3],
-        _radius: &[f64],
+        radius: &[f64],
         plates: &[PlateView],
         skin_m: f64,
     ) -> Candidates {
         self.sync_positions(position, plates);
-        // A little more than the skin, so that f32 rounding never drops a pair (the
-        // same distance as `prediction_m`, in this exact form: the pair lists, and so
-        // every result, depend on its last bit).
-        let prediction = (skin_m * RAPIER_UNITS_PER_M * 1.01 + 1e-4) as f32;
-        self.pipeline.step(
-            prediction,
-            &mut self.islands,
-            &mut self.broad_phase,
-            &mut self.narrow_phase,
-            &mut self.bodies,
-            &mut self.colliders,
-            &(),
-            &(),
+        let reach = prediction_m(skin_m);
+        // Boxes grown by half the prediction distance on each side overlap for every
+        // pair closer than it (in this exact form: see `prediction_m`).
+        self.params.length_unit = 1.0;
+        self.params.normalized_prediction_distance = (reach * RAPIER_UNITS_PER_M) as f32;
+        self.events.clear();
+        self.broad_phase.update(
+            &self.params,
+            &self.colliders,
+            &self.bodies,
+            &self.collider_handles,
+            &[],
+            &mut self.events,
         );
-        let mut out = Candidates::default();
-        for pair in self.narrow_phase.contact_pairs() {
-            if !pair.manifolds().iter().any(|m| !m.points.is_empty()) {
-                continue;
-            }
-            let (Some(c1), Some(c2)) = (
-                self.colliders.get(pair.collider1),
-                self.colliders.get(pair.collider2),
-            ) else {
-                continue;
+        for e in std::mem::take(&mut self.events) {
+            let (BroadPhasePairEvent::AddPair(p) | BroadPhasePairEvent::DeletePair(p)) = e;
+            let key = pair_key(self.index(p.collider1), self.index(p.collider2));
+            match e {
+                BroadPhasePairEvent::AddPair(_) => self.overlapping.insert(key),
+                BroadPhasePairEvent::DeletePair(_) => self.overlapping.remove(&key),
             };
-            let (u1, u2) = (c1.user_data, c2.user_data);
-            match (u1 & KIND_PLATE != 0, u2 & KIND_PLATE != 0) {
+        }
+        let mut out = Candidates::default();
+        for &key in &self.overlapping {
+            let (a, b) = ((key >> 32) as u32, key as u32);
+            match (a & INDEX_PLATE != 0, b & INDEX_PLATE != 0) {
                 (false, false) => {
-                    let (a, b) = (u1 as u32, u2 as u32);
-                    out.spheres.push([a.min(b), a.max(b)]);
+                    let (i, j) = (a as usize, b as usize);
+                    let gap = (position[j] - position[i]).norm() - radius[i] - radius[j];
+                    if gap < reach {
+                        out.spheres.push([a, b]);
+                    }
                 }
-                (false, true) => out.plates.push([u1 as u32, (u2 & 0xffff_ffff) as u32]),
-                (true, false) => out.plates.push([u2 as u32, (u1 & 0xffff_ffff) as u32]),
-                (true, true) => {}
+                // A particle's index is below every plate's, so the plate is `b`.
+                (false, true) => {
+                    let (i, k) = (a as usize, (b & !INDEX_PLATE) as usize);
+                    let (_, dist) = sphere_box(&position[i], &plates[k]);
+                    if dist - radius[i] < reach {
+                        out.plates.push([a, k as u32]);
+                    }
+                }
+                _ => {}
             }
         }
         out.sorted()
@@ -293,5 +347,89 @@ impl PairSource for BvhPairSource {
 
     fn particle_handles(&self) -> Vec<RigidBodyHandle> {
         self.handles.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cloud of spheres (radii 0.8–1.2 mm) in a 12 mm box with a floor plate and a
+    /// wall plate, from a fixed linear congruential sequence.
+    fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<f64>, Vec<PlateView>) {
+        let mut s = seed;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut x = Vec::new();
+        let mut r = Vec::new();
+        for _ in 0..n {
+            x.push(Vec3::new(next(), next(), next()) * 12e-3);
+            r.push((0.8 + 0.4 * next()) * 1e-3);
+        }
+        let plate = |c: [f64; 3], h: [f64; 3]| PlateView {
+            center: Vec3::from(c),
+            half_extents: Vec3::from(h),
+            velocity: Vec3::zeros(),
+            material: 0,
+        };
+        let plates = vec![
+            plate([6e-3, 6e-3, -1e-3], [8e-3, 8e-3, 1e-3]),
+            plate([-1e-3, 6e-3, 6e-3], [1e-3, 8e-3, 8e-3]),
+        ];
+        (x, r, plates)
+    }
+
+    /// Every pair with exact gap below the reach, by testing all of them.
+    fn brute_force(x: &[Vec3], r: &[f64], plates: &[PlateView], skin: f64) -> Candidates {
+        let reach = prediction_m(skin);
+        let mut c = Candidates::default();
+        for i in 0..x.len() {
+            for j in i + 1..x.len() {
+                if (x[j] - x[i]).norm() - r[i] - r[j] < reach {
+                    c.spheres.push([i as u32, j as u32]);
+                }
+            }
+            for (k, p) in plates.iter().enumerate() {
+                if sphere_box(&x[i], p).1 - r[i] < reach {
+                    c.plates.push([i as u32, k as u32]);
+                }
+            }
+        }
+        c.sorted()
+    }
+
+    /// Both sources list exactly the pairs closer than the reach, also after the
+    /// particles moved (rapier's broad phase then adds and removes pairs incrementally)
+    /// and for a wider skin than before.
+    #[test]
+    fn sources_list_exactly_the_pairs_within_reach() {
+        let (mut x, r, mut plates) = cloud(400, 7);
+        let mut rapier = RapierPairSource::new(&x, &r, &plates);
+        let mut bvh = BvhPairSource::new(Vec::new());
+        let mut s = 99u64;
+        for (round, skin) in [0.1e-3, 0.1e-3, 0.4e-3, 0.05e-3].into_iter().enumerate() {
+            let want = brute_force(&x, &r, &plates, skin);
+            assert!(want.spheres.len() > 100 && !want.plates.is_empty());
+            assert_eq!(
+                rapier.candidates(&x, &r, &plates, skin),
+                want,
+                "round {round}"
+            );
+            assert_eq!(bvh.candidates(&x, &r, &plates, skin), want, "round {round}");
+            // Move every particle by up to 1.5 mm and the floor up by 0.5 mm.
+            for p in x.iter_mut() {
+                for c in p.iter_mut() {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    *c += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3e-3;
+                }
+            }
+            plates[0].center.z += 0.5e-3;
+        }
     }
 }
