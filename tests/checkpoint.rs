@@ -274,10 +274,19 @@ fn forged_payloads_never_panic() {
     let n = bytes.len();
     let mut rng = SplitMix64(3);
     let mut refusals = 0;
-    for _ in 0..150 {
+    // 150 bytes anywhere (most of a payload is floats, where any byte decodes), then
+    // each of the first 64 bytes of the payload (the kind, version and lengths) set
+    // to 0xff, which no valid length or tag there has.
+    let forged = (0..150)
+        .map(|_| {
+            let at = HEADER_LEN + (rng.next_u64() as usize) % (n - HEADER_LEN);
+            (at, rng.next_u64() as u8)
+        })
+        .chain((0..64).map(|k| (HEADER_LEN + k, 0xff)))
+        .collect::<Vec<_>>();
+    for (at, value) in forged {
         let mut b = bytes.clone();
-        let at = HEADER_LEN + (rng.next_u64() as usize) % (n - HEADER_LEN);
-        b[at] = rng.next_u64() as u8;
+        b[at] = value;
         let crc = crc32(&b[HEADER_LEN..]);
         b[20..24].copy_from_slice(&crc.to_le_bytes());
         match checkpoint::decode(&path, &b, None, None) {

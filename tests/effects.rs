@@ -393,6 +393,7 @@ fn each_effect_off_processes_zero_items() {
     let all = [
         "gravity: (0, 0, -9.81)",
         "rotation: true",
+        "orientation: true",
         "friction: true",
         "rolling_resistance: true",
         "twisting_resistance: true",
@@ -411,9 +412,10 @@ fn each_effect_off_processes_zero_items() {
         )
     };
     type Get = fn(&dembond::engine::effects::PassCounters) -> u64;
-    let cases: [(&str, &str, Get); 9] = [
+    let cases: [(&str, &str, Get); 10] = [
         ("gravity", "gravity: None", |c| c.gravity),
         ("rotation", "rotation: false", |c| c.rotation),
+        ("orientation", "orientation: false", |c| c.orientation),
         ("friction", "friction: false", |c| c.friction),
         ("rolling", "rolling_resistance: false", |c| c.rolling),
         ("twisting", "twisting_resistance: false", |c| c.twisting),
@@ -439,13 +441,15 @@ fn each_effect_off_processes_zero_items() {
     for (name, off, get) in &cases {
         // RON refuses a field given twice: replace it in the list.
         let key = off.split(':').next().unwrap();
-        // Rotation off takes rolling and twisting resistance with it (they act
-        // through moments; the combination is refused).
+        // Rotation off takes rolling and twisting resistance (they act through
+        // moments) and orientation with it (the combinations are refused).
         let fields: Vec<&str> = all
             .iter()
             .copied()
             .filter(|f| !f.starts_with(key))
-            .filter(|f| key != "rotation" || !f.contains("_resistance"))
+            .filter(|f| {
+                key != "rotation" || !(f.contains("_resistance") || f.starts_with("orientation"))
+            })
             .collect();
         let effects = format!("{}, {off}", fields.join(", "));
         let c = run(&effects);
@@ -455,4 +459,49 @@ fn each_effect_off_processes_zero_items() {
             "{name}: integration always runs"
         );
     }
+}
+
+/// Orientation is kept for hosts and outputs only: a bonded block tumbling on a floor
+/// with every force on moves the same, bit for bit, with its orientations tracked or
+/// not; tracked, they turn (unit quaternions away from the identity).
+#[test]
+fn orientation_changes_no_motion() {
+    let text = |orientation: bool| {
+        format!(
+            "Scene(name: \"block\", materials: {MATERIALS}, \
+             particles: [FccBlock(cells: (2, 2, 2), radius_m: 1e-3, material: \"concrete\", velocity_m_s: (0.01, 0, -0.05))], \
+             plates: [(name: \"floor\", center_m: (0, 0, -1e-3), half_extents_m: (0.1, 0.1, 1e-3), material: \"steel\")], \
+             contact: HertzMindlin(rolling_friction: 0.1), bond: (tensile_strength_pa: 1e5, shear_strength_pa: 1e5), \
+             effects: (gravity: (0, 0, -9.81), rolling_resistance: true, orientation: {orientation}), stop: (steps: 2000))"
+        )
+    };
+    let run = |orientation: bool| {
+        let sc = parse_scene(&text(orientation), "block").unwrap();
+        let w = build_world(&sc, Path::new(".")).unwrap();
+        run_world(&sc, w, None).unwrap().world
+    };
+    let (on, off) = (run(true), run(false));
+    let bits = |v: &[nalgebra::Vector3<f64>]| -> Vec<u64> {
+        v.iter()
+            .flat_map(|x| x.iter().map(|c| c.to_bits()))
+            .collect()
+    };
+    let (a, b) = (on.state(), off.state());
+    assert_eq!(bits(&a.position), bits(&b.position));
+    assert_eq!(bits(&a.velocity), bits(&b.velocity));
+    assert_eq!(bits(&a.angular_velocity), bits(&b.angular_velocity));
+    assert!(
+        b.angular_velocity.iter().any(|w| w.norm() > 1e-3),
+        "it turns"
+    );
+    let turned = |q: &nalgebra::UnitQuaternion<f64>| q.angle() > 1e-6;
+    assert!(
+        a.orientation.iter().any(turned),
+        "tracked orientations turn"
+    );
+    assert!(
+        !b.orientation.iter().any(turned),
+        "untracked ones stay as built"
+    );
+    assert!(a.orientation.iter().all(|q| (q.norm() - 1.0).abs() < 1e-12));
 }

@@ -141,8 +141,11 @@ pub struct DemMaterialBuilder {
 impl DemMaterialBuilder {
     /// An empty material for a host with `units_per_m` length units per metre.
     pub fn new(units_per_m: f64) -> Self {
+        let mut world = WorldBuilder::new();
+        // The host shows the particles' poses: their orientations are tracked.
+        world.effects.orientation = true;
         DemMaterialBuilder {
-            world: WorldBuilder::new(),
+            world,
             units_per_m,
             dem_group: Group::GROUP_32,
             body_material: Material::STEEL,

@@ -15,6 +15,11 @@ pub struct Effects {
     pub gravity: Option<[f64; 3]>,
     /// Integrate rotations (off: ω stays as given, no torque is used).
     pub rotation: bool,
+    /// Track each sphere's orientation quaternion (needs `rotation`). No force of a
+    /// sphere depends on it (bonds and contacts use positions and angular velocities):
+    /// it is for hosts that show the particles' poses, as an embedding's do
+    /// ([`crate::embed`] turns it on). Off, the orientations stay as built.
+    pub orientation: bool,
     /// Coulomb-limited tangential contact springs.
     pub friction: bool,
     /// Rolling resistance at contacts.
@@ -36,6 +41,7 @@ impl Default for Effects {
         Effects {
             gravity: None,
             rotation: true,
+            orientation: false,
             friction: true,
             rolling_resistance: false,
             twisting_resistance: false,
@@ -73,6 +79,7 @@ impl Effects {
             for (on, name) in [
                 (self.rolling_resistance, "rolling_resistance"),
                 (self.twisting_resistance, "twisting_resistance"),
+                (self.orientation, "orientation"),
             ] {
                 if on {
                     errors.push(crate::Problem::new(
@@ -115,6 +122,8 @@ pub struct PassCounters {
     pub integrate: u64,
     /// Particles whose rotation was integrated.
     pub rotation: u64,
+    /// Particles whose orientation was integrated.
+    pub orientation: u64,
     /// Particles locally damped.
     pub local_damping: u64,
     /// Particles viscously damped.
@@ -146,6 +155,7 @@ impl PassCounters {
     pub fn add_integration(&mut self, n: &crate::engine::integrate::IntegrateCount) {
         self.integrate += n.integrated;
         self.rotation += n.rotation;
+        self.orientation += n.orientation;
         self.local_damping += n.local_damping;
         self.viscous_damping += n.viscous_damping;
     }

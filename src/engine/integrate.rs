@@ -14,16 +14,40 @@ use crate::engine::state::Vec3;
 use nalgebra::{Quaternion, UnitQuaternion};
 use rayon::prelude::*;
 
+/// One kind of pair result the gather sums: the gather lists, the results, and which
+/// results are non-zero (`None`: all of them, as for bonds).
+#[derive(Clone, Copy)]
+pub struct GatherList<'a> {
+    /// Per-particle lists of (pair, side).
+    pub csr: &'a Csr,
+    /// One result per pair.
+    pub out: &'a [PairForce],
+    /// Whether each pair touched at the last pass: the others' results are zero and
+    /// are not read.
+    pub touching: Option<&'a [bool]>,
+}
+
+impl GatherList<'_> {
+    /// Whether pair `p`'s result counts.
+    #[inline(always)]
+    fn counts(&self, p: usize) -> bool {
+        self.touching.is_none_or(|t| t[p])
+    }
+}
+
 /// Sums, for every particle, the results of its pairs (bonds, contacts, plates) and
 /// gravity into `force` and `torque`. The order of the sum is fixed by the CSR lists.
+/// Pairs that do not touch are skipped: their results are exact zeros, and x − 0 = x
+/// and x + 0 = x for every x but −0 (which becomes +0 when a +0 is added, a sign of
+/// zero no later step can see).
 #[allow(clippy::too_many_arguments)]
 pub fn gather<const GRAVITY: bool>(
     force: &mut [Vec3],
     torque: &mut [Vec3],
     mass: &[f64],
     gravity: Vec3,
-    lists: &[(&Csr, &[PairForce])],
-    plate_list: Option<(&Csr, &[PairForce])>,
+    lists: &[GatherList],
+    plate_list: Option<GatherList>,
 ) -> (u64, u64) {
     force
         .par_iter_mut()
@@ -33,9 +57,13 @@ pub fn gather<const GRAVITY: bool>(
         .for_each(|(k, (f, t))| {
             let mut fs = Vec3::zeros();
             let mut ts = Vec3::zeros();
-            for (csr, out) in lists {
-                for &e in csr.of(k) {
-                    let o = &out[(e >> 1) as usize];
+            for list in lists {
+                for &e in list.csr.of(k) {
+                    let p = (e >> 1) as usize;
+                    if !list.counts(p) {
+                        continue;
+                    }
+                    let o = &list.out[p];
                     if e & 1 == 0 {
                         fs -= o.force_j;
                         ts += o.torque_i;
@@ -45,9 +73,13 @@ pub fn gather<const GRAVITY: bool>(
                     }
                 }
             }
-            if let Some((csr, out)) = plate_list {
-                for &e in csr.of(k) {
-                    let o = &out[(e >> 1) as usize];
+            if let Some(list) = plate_list {
+                for &e in list.csr.of(k) {
+                    let p = (e >> 1) as usize;
+                    if !list.counts(p) {
+                        continue;
+                    }
+                    let o = &list.out[p];
                     fs -= o.force_j;
                     ts += o.torque_i;
                 }
@@ -100,6 +132,8 @@ pub struct IntegrateCount {
     pub integrated: u64,
     /// Particles whose rotation was integrated.
     pub rotation: u64,
+    /// Particles whose orientation was integrated.
+    pub orientation: u64,
     /// Particles locally damped.
     pub local_damping: u64,
     /// Particles viscously damped.
@@ -120,9 +154,15 @@ pub struct Motion<'a> {
 
 /// One leapfrog step. Returns the largest squared displacement from `reference`
 /// (the positions at the last pair-list rebuild), or +∞ if any updated value is not
-/// finite, and what it did. `ROTATION` off leaves ω and orientation untouched.
+/// finite, and what it did. `ROTATION` off leaves ω and orientation untouched;
+/// `ORIENTATION` off (or `ROTATION` off) leaves the orientation untouched.
 #[allow(clippy::too_many_arguments)]
-pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
+pub fn step<
+    const ROTATION: bool,
+    const ORIENTATION: bool,
+    const LOCAL: bool,
+    const VISCOUS: bool,
+>(
     m: Motion,
     force: &[Vec3],
     torque: &[Vec3],
@@ -146,7 +186,7 @@ pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
             if im == 0.0 {
                 // A fixed particle keeps its prescribed velocities.
                 *x += *v * dt;
-                if ROTATION {
+                if ROTATION && ORIENTATION {
                     let half = *w * (0.5 * dt);
                     let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
                     *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
@@ -173,9 +213,11 @@ pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
                     t = local_damping(t, w, damping.local);
                 }
                 *w += t * (ii * dt);
-                let half = *w * (0.5 * dt);
-                let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
-                *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+                if ORIENTATION {
+                    let half = *w * (0.5 * dt);
+                    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+                    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+                }
                 finite &= w.iter().all(|c| c.is_finite());
             }
             if !finite {
@@ -187,6 +229,7 @@ pub fn step<const ROTATION: bool, const LOCAL: bool, const VISCOUS: bool>(
     let count = IntegrateCount {
         integrated: n,
         rotation: if ROTATION { n } else { 0 },
+        orientation: if ROTATION && ORIENTATION { n } else { 0 },
         local_damping: if LOCAL { n } else { 0 },
         viscous_damping: if VISCOUS { n } else { 0 },
     };

@@ -19,13 +19,12 @@
 
 use crate::engine::bond::{BondGraph, ParallelBond};
 use crate::engine::contact::{
-    ContactHistory, ContactLaw, ContactModel, LawVisitor, PairForce, ParticleView, PassCount,
+    ContactHistory, ContactLaw, ContactModel, LawVisitor, PairSlots, ParticleView, PassCount,
     PenaltyPair, PlatePenalty, PlateStiffness, PlateView, SpringLaw, Touch, pair_law, plate_pass,
     sphere_pass,
 };
-use crate::engine::csr::Csr;
 use crate::engine::effects::Effects;
-use crate::engine::integrate::{self, Damping, IntegrateCount, Motion};
+use crate::engine::integrate::{self, Damping, GatherList, IntegrateCount, Motion};
 use crate::engine::model::Material;
 use crate::engine::plates::Plate;
 use crate::engine::state::Vec3;
@@ -54,8 +53,7 @@ pub trait ContactKernels: Send + Sync {
         &self,
         pv: &ParticleView,
         pairs: &[[u32; 2]],
-        history: &mut [ContactHistory],
-        out: &mut [PairForce],
+        slots: PairSlots,
         dt: f64,
     ) -> PassCount;
 
@@ -65,8 +63,7 @@ pub trait ContactKernels: Send + Sync {
         pv: &ParticleView,
         plates: &[PlateView],
         pairs: &[[u32; 2]],
-        history: &mut [ContactHistory],
-        out: &mut [PairForce],
+        slots: PairSlots,
         dt: f64,
     ) -> PassCount;
 
@@ -115,22 +112,14 @@ pub trait HostKernel: Send + Sync {
     ) -> (Vec3, Vec3);
 }
 
-type SphereFn<L> = fn(
-    &ParticleView,
-    &[[u32; 2]],
-    &mut [ContactHistory],
-    &mut [PairForce],
-    &[<L as SpringLaw>::Pair],
-    usize,
-    f64,
-) -> PassCount;
+type SphereFn<L> =
+    fn(&ParticleView, &[[u32; 2]], PairSlots, &[<L as SpringLaw>::Pair], usize, f64) -> PassCount;
 
 type PlateFn<A, B> = fn(
     &ParticleView,
     &[PlateView],
     &[[u32; 2]],
-    &mut [ContactHistory],
-    &mut [PairForce],
+    PairSlots,
     &[<A as SpringLaw>::Pair],
     &[<B as SpringLaw>::Pair],
     &[bool],
@@ -260,19 +249,10 @@ impl<L: ContactLaw> ContactKernels for LawKernels<L> {
         &self,
         pv: &ParticleView,
         pairs: &[[u32; 2]],
-        history: &mut [ContactHistory],
-        out: &mut [PairForce],
+        slots: PairSlots,
         dt: f64,
     ) -> PassCount {
-        (self.sphere)(
-            pv,
-            pairs,
-            history,
-            out,
-            &self.sphere_props,
-            self.n_materials,
-            dt,
-        )
+        (self.sphere)(pv, pairs, slots, &self.sphere_props, self.n_materials, dt)
     }
 
     fn plate_pass(
@@ -280,8 +260,7 @@ impl<L: ContactLaw> ContactKernels for LawKernels<L> {
         pv: &ParticleView,
         plates: &[PlateView],
         pairs: &[[u32; 2]],
-        history: &mut [ContactHistory],
-        out: &mut [PairForce],
+        slots: PairSlots,
         dt: f64,
     ) -> PassCount {
         match self.plate {
@@ -289,8 +268,7 @@ impl<L: ContactLaw> ContactKernels for LawKernels<L> {
                 pv,
                 plates,
                 pairs,
-                history,
-                out,
+                slots,
                 &self.plate_props,
                 &self.penalty_props,
                 &self.penalty,
@@ -300,8 +278,7 @@ impl<L: ContactLaw> ContactKernels for LawKernels<L> {
                 pv,
                 plates,
                 pairs,
-                history,
-                out,
+                slots,
                 &self.penalty_props,
                 &self.plate_props,
                 &self.penalty,
@@ -431,14 +408,8 @@ impl LawVisitor for Choose<'_> {
 pub type IntegrateKernel =
     fn(Motion, &[Vec3], &[Vec3], &[f64], &[f64], &[Vec3], Damping, f64) -> (f64, IntegrateCount);
 /// The gather signature: returns (particles gathered, particles given gravity).
-pub type GatherKernel = fn(
-    &mut [Vec3],
-    &mut [Vec3],
-    &[f64],
-    Vec3,
-    &[(&Csr, &[PairForce])],
-    Option<(&Csr, &[PairForce])>,
-) -> (u64, u64);
+pub type GatherKernel =
+    fn(&mut [Vec3], &mut [Vec3], &[f64], Vec3, &[GatherList], Option<GatherList>) -> (u64, u64);
 /// The bond pass signature: updates every bond of the graph, returns how many.
 pub type BondKernel = fn(&mut BondGraph, &[Vec3], &[Vec3], &[Vec3], &[f64], f64) -> u64;
 
@@ -470,19 +441,25 @@ impl Kernels {
             materials,
             plates,
         });
+        // Orientation needs rotation (the builder refuses it without).
         let integrate: IntegrateKernel = match (
             e.rotation,
+            e.rotation && e.orientation,
             e.local_damping.is_some(),
             e.viscous_damping_per_s.is_some(),
         ) {
-            (false, false, false) => integrate::step::<false, false, false>,
-            (false, false, true) => integrate::step::<false, false, true>,
-            (false, true, false) => integrate::step::<false, true, false>,
-            (false, true, true) => integrate::step::<false, true, true>,
-            (true, false, false) => integrate::step::<true, false, false>,
-            (true, false, true) => integrate::step::<true, false, true>,
-            (true, true, false) => integrate::step::<true, true, false>,
-            (true, true, true) => integrate::step::<true, true, true>,
+            (false, _, false, false) => integrate::step::<false, false, false, false>,
+            (false, _, false, true) => integrate::step::<false, false, false, true>,
+            (false, _, true, false) => integrate::step::<false, false, true, false>,
+            (false, _, true, true) => integrate::step::<false, false, true, true>,
+            (true, false, false, false) => integrate::step::<true, false, false, false>,
+            (true, false, false, true) => integrate::step::<true, false, false, true>,
+            (true, false, true, false) => integrate::step::<true, false, true, false>,
+            (true, false, true, true) => integrate::step::<true, false, true, true>,
+            (true, true, false, false) => integrate::step::<true, true, false, false>,
+            (true, true, false, true) => integrate::step::<true, true, false, true>,
+            (true, true, true, false) => integrate::step::<true, true, true, false>,
+            (true, true, true, true) => integrate::step::<true, true, true, true>,
         };
         let gather: GatherKernel = if e.gravity.is_some() {
             integrate::gather::<true>

@@ -757,6 +757,8 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
     b.effects = Effects {
         gravity: None,
         rotation: true,
+        // No measurement of the test reads the particles' orientations.
+        orientation: false,
         friction: true,
         rolling_resistance: t.contact.rolling_friction() > 0.0,
         twisting_resistance: t.contact.twisting_friction() > 0.0,

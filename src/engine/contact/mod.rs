@@ -498,6 +498,17 @@ pub struct ParticleView<'a> {
     pub angular_velocity: &'a [Vec3],
 }
 
+/// What a contact pass writes per pair: its history, its result, and whether it
+/// touches (one entry per candidate pair each, in pair order).
+pub struct PairSlots<'a> {
+    /// History per pair.
+    pub history: &'a mut [ContactHistory],
+    /// Result per pair.
+    pub out: &'a mut [PairForce],
+    /// Whether each pair touched at the last pass (read, then written).
+    pub touching: &'a mut [bool],
+}
+
 /// Sphere–sphere contacts: the candidate pairs, their history and results.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct ContactStore {
@@ -507,6 +518,10 @@ pub struct ContactStore {
     pub history: Vec<ContactHistory>,
     /// Result per pair, written by the pass.
     pub out: Vec<PairForce>,
+    /// Whether each pair touched at the last pass (written by the pass, read by the
+    /// gather, which skips the others' zero results; derived: not saved).
+    #[serde(skip)]
+    pub touching: Vec<bool>,
     /// Gather lists (derived from the pairs: not saved).
     #[serde(skip)]
     pub csr: Csr,
@@ -516,6 +531,19 @@ impl ContactStore {
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], Some(p[1]))));
+        self.touching = touching_of(&self.history);
+    }
+
+    /// The pairs and what a pass writes for them.
+    pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
+        (
+            &self.pairs,
+            PairSlots {
+                history: &mut self.history,
+                out: &mut self.out,
+                touching: &mut self.touching,
+            },
+        )
     }
 
     /// Replaces the candidate pairs (sorted, unique), keeping the history of pairs
@@ -539,6 +567,9 @@ pub struct PlateContactStore {
     /// Result per pair: `force_j` is the force on the plate, `torque_i` the torque on
     /// the particle.
     pub out: Vec<PairForce>,
+    /// Whether each pair touched at the last pass (as [`ContactStore::touching`]).
+    #[serde(skip)]
+    pub touching: Vec<bool>,
     /// Gather lists (particle side only; derived from the pairs: not saved).
     #[serde(skip)]
     pub csr: Csr,
@@ -548,6 +579,19 @@ impl PlateContactStore {
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], None)));
+        self.touching = touching_of(&self.history);
+    }
+
+    /// The pairs and what a pass writes for them.
+    pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
+        (
+            &self.pairs,
+            PairSlots {
+                history: &mut self.history,
+                out: &mut self.out,
+                touching: &mut self.touching,
+            },
+        )
     }
 
     /// Replaces the candidate pairs, keeping history as [`ContactStore::sync`].
@@ -558,6 +602,11 @@ impl PlateContactStore {
         self.history = history;
         self.rebuild_lists(n_particles);
     }
+}
+
+/// Which pairs touch by their history (a touching pair has lasted at least one step).
+fn touching_of(history: &[ContactHistory]) -> Vec<bool> {
+    history.iter().map(|h| h.steps > 0).collect()
 }
 
 /// Merges two sorted pair lists: history of surviving pairs is kept, new pairs start
@@ -699,23 +748,19 @@ pub fn sphere_pass<
 >(
     pv: &ParticleView,
     pairs: &[[u32; 2]],
-    history: &mut [ContactHistory],
-    out: &mut [PairForce],
+    slots: PairSlots,
     props: &[L::Pair],
     n_materials: usize,
     dt: f64,
 ) -> PassCount {
-    let body = |o: &mut PairForce, h: &mut ContactHistory, pair: &[u32; 2]| -> (u64, u32) {
+    let body = |o: &mut PairForce, h: &mut ContactHistory, was: bool, pair: &[u32; 2]| {
         let (i, j) = (pair[0] as usize, pair[1] as usize);
         let d = pv.position[j] - pv.position[i];
         let (ri0, rj0) = (pv.radius[i], pv.radius[j]);
         let sum = ri0 + rj0;
         let dist2 = d.norm_squared();
         if dist2 >= sum * sum {
-            let ended = h.steps;
-            *h = ContactHistory::default();
-            *o = PairForce::default();
-            return (0, ended);
+            return end_contact(o, h, was);
         }
         let steps = h.steps;
         let dist = dist2.sqrt();
@@ -765,28 +810,33 @@ pub fn sphere_pass<
         h.steps = steps.saturating_add(1);
         (1, 0)
     };
-    let counts = chunked(out, history, pairs, 512, body);
+    let counts = chunked(slots, pairs, 512, body);
     PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
 }
 
 /// Runs `body` over every pair in parallel chunks of `chunk` pairs, each summing its
 /// touching pairs and ended contacts into a local count (a pair's results do not
-/// depend on the chunking), then adds the chunks' counts.
+/// depend on the chunking), then adds the chunks' counts. `body` is told whether the
+/// pair touched at the last pass, and its answer is stored for the next pass and the
+/// gather.
 fn chunked<P: Sync>(
-    out: &mut [PairForce],
-    history: &mut [ContactHistory],
+    slots: PairSlots,
     pairs: &[P],
     chunk: usize,
-    body: impl Fn(&mut PairForce, &mut ContactHistory, &P) -> (u64, u32) + Sync,
+    body: impl Fn(&mut PairForce, &mut ContactHistory, bool, &P) -> (u64, u32) + Sync,
 ) -> (u64, ContactDurations) {
-    out.par_chunks_mut(chunk)
-        .zip(history.par_chunks_mut(chunk))
+    slots
+        .out
+        .par_chunks_mut(chunk)
+        .zip(slots.history.par_chunks_mut(chunk))
+        .zip(slots.touching.par_chunks_mut(chunk))
         .zip(pairs.par_chunks(chunk))
-        .map(|((oc, hc), pc)| {
+        .map(|(((oc, hc), tc), pc)| {
             let mut acc = count_ended();
-            for ((o, h), pair) in oc.iter_mut().zip(hc).zip(pc) {
-                let (touching, ended) = body(o, h, pair);
-                acc.0 += touching;
+            for (((o, h), t), pair) in oc.iter_mut().zip(hc).zip(tc).zip(pc) {
+                let (touches, ended) = body(o, h, *t, pair);
+                *t = touches != 0;
+                acc.0 += touches;
                 if ended > 0 {
                     acc.1.add(ended);
                 }
@@ -857,24 +907,20 @@ pub fn plate_pass<
     pv: &ParticleView,
     plates: &[PlateView],
     pairs: &[[u32; 2]],
-    history: &mut [ContactHistory],
-    out: &mut [PairForce],
+    slots: PairSlots,
     props_a: &[A::Pair],
     props_b: &[B::Pair],
     use_b: &[bool],
     dt: f64,
 ) -> PassCount {
     let n_plates = plates.len();
-    let body = |o: &mut PairForce, h: &mut ContactHistory, pair: &[u32; 2]| -> (u64, u32) {
+    let body = |o: &mut PairForce, h: &mut ContactHistory, was: bool, pair: &[u32; 2]| {
         let (i, k) = (pair[0] as usize, pair[1] as usize);
         let plate = &plates[k];
         let r = pv.radius[i];
         let (n, dist) = sphere_box(&pv.position[i], plate);
         if dist >= r {
-            let ended = h.steps;
-            *h = ContactHistory::default();
-            *o = PairForce::default();
-            return (0, ended);
+            return end_contact(o, h, was);
         }
         let steps = h.steps;
         let delta = r - dist;
@@ -928,8 +974,24 @@ pub fn plate_pass<
         h.steps = steps.saturating_add(1);
         (1, 0)
     };
-    let counts = chunked(out, history, pairs, 256, body);
+    let counts = chunked(slots, pairs, 256, body);
     PassCount::of::<FRICTION, ROLLING, TWISTING>(pairs.len(), counts)
+}
+
+/// A pair that does not touch now. A contact that touched at the last pass (`was`)
+/// ends: its history and result are cleared, its duration counted. A pair that was
+/// not touching already holds the cleared values and is neither read nor written (most
+/// candidates of a wide skin never touch). Returns (touching, steps the ended contact
+/// lasted).
+#[inline(always)]
+fn end_contact(o: &mut PairForce, h: &mut ContactHistory, was: bool) -> (u64, u32) {
+    if !was {
+        return (0, 0);
+    }
+    let ended = h.steps;
+    *h = ContactHistory::default();
+    *o = PairForce::default();
+    (0, ended)
 }
 
 fn count_ended() -> (u64, ContactDurations) {

@@ -4,9 +4,8 @@
 //! energies, checkpoints.
 
 use super::World;
-use crate::engine::contact::{PairForce, ParticleView, PlateView};
-use crate::engine::csr::Csr;
-use crate::engine::integrate::{Damping, Motion};
+use crate::engine::contact::{ParticleView, PlateView};
+use crate::engine::integrate::{Damping, GatherList, Motion};
 use crate::engine::plates::gather_reactions;
 use crate::engine::sanity::{self, Allow, EnergyBaseline, EnergyWatch, Sanity};
 use crate::engine::state::Vec3;
@@ -52,29 +51,44 @@ impl World {
             angular_velocity: &data.state.angular_velocity,
         };
         if let Some(ck) = &k.contacts {
-            let c = &mut data.contacts;
-            let n = ck.sphere_pass(&pv, &c.pairs, &mut c.history, &mut c.out, dt);
+            let (pairs, slots) = data.contacts.slots();
+            let n = ck.sphere_pass(&pv, pairs, slots, dt);
             data.counters.add_contacts(&n);
             if k.plates {
                 let views: Vec<PlateView> = data.plates.iter().map(|p| p.view()).collect();
-                let c = &mut data.plate_contacts;
-                let n = ck.plate_pass(&pv, &views, &c.pairs, &mut c.history, &mut c.out, dt);
+                let (pairs, slots) = data.plate_contacts.slots();
+                let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
                 data.counters.add_plate_contacts(&n);
+                let c = &data.plate_contacts;
                 gather_reactions(&mut data.plates, &c.pairs, &c.out);
             }
         }
         let t2 = Instant::now();
         let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
-        let mut lists: Vec<(&Csr, &[PairForce])> = Vec::with_capacity(2);
+        let mut lists: Vec<GatherList> = Vec::with_capacity(2);
         if k.bonds.is_some() && !data.bonds.is_empty() {
-            lists.push((&data.bonds.csr, &data.bonds.out));
+            lists.push(GatherList {
+                csr: &data.bonds.csr,
+                out: &data.bonds.out,
+                touching: None,
+            });
         }
         if k.contacts.is_some() {
-            lists.push((&data.contacts.csr, &data.contacts.out));
+            let c = &data.contacts;
+            lists.push(GatherList {
+                csr: &c.csr,
+                out: &c.out,
+                touching: Some(&c.touching),
+            });
         }
-        let plate_list = k
-            .plates
-            .then(|| (&data.plate_contacts.csr, &data.plate_contacts.out[..]));
+        let plate_list = k.plates.then(|| {
+            let c = &data.plate_contacts;
+            GatherList {
+                csr: &c.csr,
+                out: &c.out,
+                touching: Some(&c.touching),
+            }
+        });
         let (n, gravity) = (k.gather)(
             &mut data.state.force,
             &mut data.state.torque,
