@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# The granular side-by-side case, dembond against LIGGGHTS, on this machine:
+# each skin (0.4 mm, 0.1 mm) on one core (dembond --threads 1, LIGGGHTS one process)
+# and on two (dembond --threads 2, LIGGGHTS two MPI ranks), run one after the other.
+# Prints one table: wall time of the time loop (dembond: the run's wall_s, which
+# includes its output records; LIGGGHTS: its "Loop time"), ns per particle-step, peak resident
+# memory, and the physics at the last step (translational kinetic energy, touching
+# sphere-sphere contacts, centre of mass height).
+#
+#   benches/granular/side_by_side.sh [work folder] [steps]
+#
+# Needs python3, Debian's `liggghts` and, for two ranks, `openmpi-bin`
+# (apt-get install liggghts openmpi-bin). Runs missing a tool are skipped with a note.
+# Keep the machine otherwise idle while it runs: the ratios are only worth anything
+# when both codes see the same machine.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/../.." && pwd)"
+work="${1:-/tmp/dembond-granular}"
+steps="${2:-20000}"
+mkdir -p "$work"
+(cd "$root" && cargo build --release --quiet)
+dembond="$root/target/release/dembond"
+python3 "$here/lattice.py" "$work" > /dev/null
+cp "$here/drop.ron" "$here/drop.in" "$work/"
+cd "$work"
+
+have_liggghts=1; command -v liggghts > /dev/null || { have_liggghts=0; echo "note: liggghts not installed: its runs are skipped (apt-get install liggghts)"; }
+have_mpirun=1; command -v mpirun > /dev/null || { have_mpirun=0; echo "note: mpirun not installed: two-rank runs are skipped (apt-get install openmpi-bin)"; }
+
+results="$work/results.txt"
+: > "$results"
+timed() { # label, then the command; appends "label wall_s peak_kb" from /usr/bin/time
+    local label="$1"; shift
+    /usr/bin/time -f "%e %M" -o "$work/time.$label" "$@" > "$work/log.$label" 2>&1
+    echo "$label $(cat "$work/time.$label")" >> "$results"
+}
+
+for skin in 0.0004 0.0001; do
+    for threads in 1 2; do
+        timed "dembond-$skin-$threads" "$dembond" run drop.ron --out "out-$skin-$threads" \
+            --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps"
+        if [ "$have_liggghts" = 1 ]; then
+            if [ "$threads" = 1 ]; then
+                timed "liggghts-$skin-1" liggghts -in drop.in -log "liggghts-$skin-1.log" \
+                    -var skin "$skin" -var nsteps "$steps"
+            elif [ "$have_mpirun" = 1 ]; then
+                timed "liggghts-$skin-2" mpirun --allow-run-as-root --oversubscribe -np 2 \
+                    liggghts -in drop.in -log "liggghts-$skin-2.log" -var skin "$skin" \
+                    -var nsteps "$steps"
+            fi
+        fi
+    done
+done
+
+python3 - "$work" "$steps" <<'PY'
+import json, os, re, sys
+work, steps = sys.argv[1], int(sys.argv[2])
+n = 20000
+rows = {}
+ratios = []
+for line in open(os.path.join(work, "results.txt")):
+    label, wall, kb = line.split()
+    rows[label] = (float(wall), int(kb))
+print(f"| code | skin (mm) | cores | loop wall (s) | ns per particle-step | peak RSS (MB) | KE (J) | contacts | z of centre (mm) |")
+print("|---|---|---|---|---|---|---|---|---|")
+for skin in ("0.0004", "0.0001"):
+    loops = {}
+    for cores in (1, 2):
+        label = f"dembond-{skin}-{cores}"
+        if label in rows:
+            s = json.load(open(os.path.join(work, f"out-{skin}-{cores}", "summary.json")))
+            loop = s["wall_s"]
+            loops[("dembond", cores)] = loop
+            print(f"| dembond | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
+                  f"{rows[label][1]/1024:.0f} | {s['energies']['kinetic_translation_j']:.4f} | "
+                  f"{s['touching_contacts']} | {s['centre_of_mass_m'][2]*1e3:.3f} |")
+        label = f"liggghts-{skin}-{cores}"
+        log = os.path.join(work, f"{label}.log")
+        if label in rows and os.path.exists(log):
+            text = open(log).read()
+            m = re.search(r"Loop time of ([0-9.eE+-]+) on (\d+) procs", text)
+            loop = float(m.group(1))
+            loops[("liggghts", cores)] = loop
+            last = [l.split() for l in text.splitlines() if re.match(rf"\s*{steps}\s+{n}\s", l)][-1]
+            print(f"| LIGGGHTS | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
+                  f"{rows[label][1]/1024:.0f}{' per rank' if cores == 2 else ''} | {float(last[2]):.4f} | "
+                  f"{float(last[3]):.0f} | {float(last[4])*1e3:.3f} |")
+    for cores in (1, 2):
+        if ("dembond", cores) in loops and ("liggghts", cores) in loops:
+            r = loops[("liggghts", cores)] / loops[("dembond", cores)]
+            ratios.append(f"skin {float(skin)*1e3:g} mm, {cores} core(s): LIGGGHTS time / dembond time = {r:.2f}")
+print()
+print("\n".join(ratios))
+PY
