@@ -536,13 +536,11 @@ impl ContactStore {
 
     /// The pairs and what a pass writes for them.
     pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        (
+        slots(
             &self.pairs,
-            PairSlots {
-                history: &mut self.history,
-                out: &mut self.out,
-                touching: &mut self.touching,
-            },
+            &mut self.history,
+            &mut self.out,
+            &mut self.touching,
         )
     }
 
@@ -584,13 +582,11 @@ impl PlateContactStore {
 
     /// The pairs and what a pass writes for them.
     pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        (
+        slots(
             &self.pairs,
-            PairSlots {
-                history: &mut self.history,
-                out: &mut self.out,
-                touching: &mut self.touching,
-            },
+            &mut self.history,
+            &mut self.out,
+            &mut self.touching,
         )
     }
 
@@ -602,6 +598,21 @@ impl PlateContactStore {
         self.history = history;
         self.rebuild_lists(n_particles);
     }
+}
+
+/// A store's pairs with the slots a pass writes.
+fn slots<'a>(
+    pairs: &'a [[u32; 2]],
+    history: &'a mut [ContactHistory],
+    out: &'a mut [PairForce],
+    touching: &'a mut [bool],
+) -> (&'a [[u32; 2]], PairSlots<'a>) {
+    let slots = PairSlots {
+        history,
+        out,
+        touching,
+    };
+    (pairs, slots)
 }
 
 /// Which pairs touch by their history (a touching pair has lasted at least one step).
