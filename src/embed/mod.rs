@@ -97,6 +97,7 @@
 
 use crate::engine::bond::{BondFailure, ParallelBond};
 use crate::engine::contact::{ContactHistory, Touch};
+use crate::engine::effects::Effects;
 use crate::engine::kernels::HostKernel;
 use crate::engine::model::Material;
 use crate::engine::pairs::BvhPairSource;
@@ -138,14 +139,20 @@ pub struct DemMaterialBuilder {
     pub sub_cycle_bodies: bool,
 }
 
+/// The effects with orientations tracked whenever rotation is integrated: the host
+/// shows the particles' poses.
+fn with_orientation(effects: Effects) -> Effects {
+    Effects {
+        orientation: effects.rotation,
+        ..effects
+    }
+}
+
 impl DemMaterialBuilder {
     /// An empty material for a host with `units_per_m` length units per metre.
     pub fn new(units_per_m: f64) -> Self {
-        let mut world = WorldBuilder::new();
-        // The host shows the particles' poses: their orientations are tracked.
-        world.effects.orientation = true;
         DemMaterialBuilder {
-            world,
+            world: WorldBuilder::new(),
             units_per_m,
             dem_group: Group::GROUP_32,
             body_material: Material::STEEL,
@@ -183,10 +190,11 @@ impl DemMaterialBuilder {
     /// Builds the dembond world (forming bonds if `world.bond` is set), then creates
     /// one kinematic body with a ball collider per particle in the host's sets.
     pub fn build(
-        self,
+        mut self,
         bodies: &mut RigidBodySet,
         colliders: &mut ColliderSet,
     ) -> Result<DemMaterial> {
+        self.world.effects = with_orientation(self.world.effects);
         let u = self.units_per_m;
         if !(u.is_finite() && u > 0.0) {
             return Err(DembondError::Other(format!(
@@ -476,7 +484,7 @@ impl DemMaterial {
         law: crate::engine::contact::ContactModel,
         effects: crate::engine::effects::Effects,
     ) -> Result<()> {
-        self.world.rebuild(law, effects)?;
+        self.world.rebuild(law, with_orientation(effects))?;
         self.refresh_props();
         Ok(())
     }

@@ -74,9 +74,7 @@ pub trait PairSource: Send {
     fn particle_handles(&self) -> Vec<RigidBodyHandle>;
 }
 
-/// `user_data` bit of a plate's collider (the low bits hold the plate's index).
-const KIND_PLATE: u128 = 1 << 64;
-/// The same bit in [`RapierPairSource`]'s collider-to-index table.
+/// Each collider's `user_data` is its index: the particle's, or `INDEX_PLATE | plate`.
 const INDEX_PLATE: u32 = 1 << 31;
 
 /// Candidate pairs from rapier's broad phase over the particles' and plates'
@@ -93,10 +91,8 @@ pub struct RapierPairSource {
     plate_bodies: Vec<RigidBodyHandle>,
     /// Every collider, particles first: the list handed to the broad phase as moved.
     collider_handles: Vec<ColliderHandle>,
-    /// Particle index, or `INDEX_PLATE | plate`, of each collider by its arena index.
-    index_of: Vec<u32>,
     /// Pairs whose boxes overlap (the broad phase's added pairs less its removed ones),
-    /// as `(a << 32) | b` of `index_of` values with a < b.
+    /// as `(a << 32) | b` of the colliders' indices with a < b.
     overlapping: HashSet<u64>,
     events: Vec<BroadPhasePairEvent>,
 }
@@ -116,15 +112,6 @@ impl RapierPairSource {
         let mut colliders = ColliderSet::with_capacity(position.len() + plates.len());
         let mut particle_bodies = Vec::with_capacity(position.len());
         let mut collider_handles = Vec::with_capacity(position.len() + plates.len());
-        let mut index_of = vec![u32::MAX; position.len() + plates.len()];
-        let mut record = |c: ColliderHandle, index: u32, handles: &mut Vec<ColliderHandle>| {
-            let slot = c.into_raw_parts().0 as usize;
-            if slot >= index_of.len() {
-                index_of.resize(slot + 1, u32::MAX);
-            }
-            index_of[slot] = index;
-            handles.push(c);
-        };
         for (k, (x, r)) in position.iter().zip(radius).enumerate() {
             let h = bodies
                 .insert(RigidBodyBuilder::kinematic_position_based().translation(to_rapier(x)));
@@ -132,8 +119,7 @@ impl RapierPairSource {
                 .active_collision_types(ActiveCollisionTypes::all())
                 .user_data(k as u128)
                 .build();
-            let c = colliders.insert_with_parent(c, h, &mut bodies);
-            record(c, k as u32, &mut collider_handles);
+            collider_handles.push(colliders.insert_with_parent(c, h, &mut bodies));
             particle_bodies.push(h);
         }
         let mut plate_bodies = Vec::with_capacity(plates.len());
@@ -144,10 +130,9 @@ impl RapierPairSource {
             let he = p.half_extents * RAPIER_UNITS_PER_M;
             let c = ColliderBuilder::cuboid(he.x as f32, he.y as f32, he.z as f32)
                 .active_collision_types(ActiveCollisionTypes::all())
-                .user_data(KIND_PLATE | k as u128)
+                .user_data((INDEX_PLATE | k as u32) as u128)
                 .build();
-            let c = colliders.insert_with_parent(c, h, &mut bodies);
-            record(c, INDEX_PLATE | k as u32, &mut collider_handles);
+            collider_handles.push(colliders.insert_with_parent(c, h, &mut bodies));
             plate_bodies.push(h);
         }
         RapierPairSource {
@@ -158,7 +143,6 @@ impl RapierPairSource {
             particle_bodies,
             plate_bodies,
             collider_handles,
-            index_of,
             overlapping: HashSet::new(),
             events: Vec::new(),
         }
@@ -188,11 +172,13 @@ impl RapierPairSource {
 
     /// Our index (particle, or `INDEX_PLATE | plate`) of a collider.
     fn index(&self, c: ColliderHandle) -> u32 {
-        self.index_of[c.into_raw_parts().0 as usize]
+        self.colliders
+            .get(c)
+            .map_or(u32::MAX, |c| c.user_data as u32)
     }
 }
 
-/// A pair of `index_of` values as one key, the smaller first.
+/// A pair of collider indices as one key, the smaller first.
 fn pair_key(a: u32, b: u32) -> u64 {
     let (a, b) = (a.min(b), a.max(b));
     ((a as u64) << 32) | b as u64
