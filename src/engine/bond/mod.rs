@@ -16,7 +16,7 @@
 pub mod form;
 pub mod parallel;
 
-pub use parallel::{BondLoad, BondProps, FailureMode};
+pub use parallel::{BondLoad, BondProps, BondStrength, FailureMode};
 
 use crate::engine::contact::PairForce;
 use crate::engine::csr::Csr;
@@ -62,8 +62,16 @@ pub struct ParallelBond {
     pub stiffness_ratio: f64,
     /// PBN_S, σ̄c (Pa). Thesis: 0.5 GPa.
     pub tensile_strength_pa: f64,
-    /// PBS_S, τ̄c (Pa). Thesis: 0.25 GPa.
+    /// PBS_S, τ̄c (Pa). Thesis: 0.25 GPa. With a friction angle it is the cohesion c̄,
+    /// the shear strength at zero normal stress.
     pub shear_strength_pa: f64,
+    /// β̄, the moment-contribution factor in both failure criteria (0–1): σ_max =
+    /// F̄n/A + β̄|M̄s|R̄/I, τ_max = |F̄s|/A + β̄|M̄n|R̄/J (PFC 5's `pb_mcf`). Thesis (and
+    /// LS-DYNA): 1.
+    pub moment_factor: f64,
+    /// φ̄ (degrees, 0 ≤ φ̄ < 90): the shear strength τ̄c = c̄ − σ tan φ̄ with σ = F̄n/A,
+    /// tension positive (PFC 5's `pb_fa`). Thesis (and LS-DYNA): 0.
+    pub friction_angle_deg: f64,
     /// SFA, λ: bond-radius multiplier. Thesis: 1.0.
     pub radius_multiplier: f64,
     /// Which radius λ multiplies.
@@ -79,6 +87,8 @@ impl Default for ParallelBond {
             stiffness_ratio: 0.7,
             tensile_strength_pa: 0.5e9,
             shear_strength_pa: 0.25e9,
+            moment_factor: 1.0,
+            friction_angle_deg: 0.0,
             radius_multiplier: 1.0,
             radius_rule: BondRadiusRule::Min,
             max_gap_m: 1e-5,
@@ -111,6 +121,20 @@ impl ParallelBond {
             self.radius_multiplier,
         );
         crate::check_non_negative(errors, &format!("{path}.max_gap_m"), self.max_gap_m);
+        crate::check_range(
+            errors,
+            &format!("{path}.moment_factor"),
+            self.moment_factor,
+            0.0,
+            1.0,
+        );
+        if !(self.friction_angle_deg >= 0.0 && self.friction_angle_deg < 90.0) {
+            errors.push(crate::Problem::new(
+                format!("{path}.friction_angle_deg"),
+                self.friction_angle_deg,
+                "must be at least 0 and below 90 degrees",
+            ));
+        }
         if let BondRadiusRule::User(r) = self.radius_rule {
             crate::check_positive(errors, &format!("{path}.radius_rule.User"), r);
         }
@@ -124,9 +148,22 @@ impl ParallelBond {
             self.radius_rule.radius(ra, rb, self.radius_multiplier),
             ra + rb,
             d0,
-            self.tensile_strength_pa,
-            self.shear_strength_pa,
+            self.strength(),
         )
+    }
+
+    /// The strengths and factors every bond of these parameters gets.
+    pub fn strength(&self) -> BondStrength {
+        BondStrength {
+            tensile_pa: self.tensile_strength_pa,
+            cohesion_pa: self.shear_strength_pa,
+            moment_factor: self.moment_factor,
+            tan_friction: if self.friction_angle_deg == 0.0 {
+                0.0
+            } else {
+                self.friction_angle_deg.to_radians().tan()
+            },
+        }
     }
 }
 
@@ -144,8 +181,8 @@ pub trait BondLaw: Send + Sync + 'static {
     ) -> parallel::BondUpdate;
     /// The largest tensile and shear stresses (Pa) of a bond under a load.
     fn stresses(p: &BondProps, load: &BondLoad) -> (f64, f64);
-    /// The failure mode under stresses (σ, τ), if the bond fails.
-    fn failure(p: &BondProps, sigma: f64, tau: f64) -> Option<FailureMode>;
+    /// The failure mode under a load, if the bond fails.
+    fn failure(p: &BondProps, load: &BondLoad) -> Option<FailureMode>;
     /// Elastic energy stored in the bond (J).
     fn strain_energy(p: &BondProps, load: &BondLoad) -> f64;
     /// The bond's linear springs, as the critical step sees them.
@@ -165,8 +202,8 @@ impl BondLaw for ParallelBond {
     fn stresses(p: &BondProps, load: &BondLoad) -> (f64, f64) {
         parallel::bond_stresses(p, load)
     }
-    fn failure(p: &BondProps, sigma: f64, tau: f64) -> Option<FailureMode> {
-        parallel::failure(p, sigma, tau)
+    fn failure(p: &BondProps, load: &BondLoad) -> Option<FailureMode> {
+        parallel::failure(p, load)
     }
     /// ½ (F̄n²/k̄nA + |F̄s|²/k̄sA + M̄n²/k̄sJ + |M̄s|²/k̄nI).
     fn strain_energy(p: &BondProps, l: &BondLoad) -> f64 {
@@ -394,7 +431,7 @@ impl BondGraph {
             let b = b as usize;
             let p = &self.props[b];
             let (sigma, tau) = parallel::bond_stresses(p, &self.loads[b]);
-            let mode = parallel::failure(p, sigma, tau).unwrap_or(FailureMode::Tension);
+            let mode = parallel::failure(p, &self.loads[b]).unwrap_or(FailureMode::Tension);
             let [i, j] = self.pairs[b];
             let (xi, xj) = (position[i as usize], position[j as usize]);
             let n = (xj - xi).normalize();
