@@ -27,7 +27,7 @@
 //! Included: the [`PairSource`] trait and the two implementations. Not included:
 //! forces, history (see [`crate::engine::contact::ContactStore`]).
 
-use crate::engine::contact::{PlateView, sphere_box};
+use crate::engine::contact::{PlateView, sphere_plate};
 use crate::engine::state::Vec3;
 use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace};
@@ -229,7 +229,7 @@ impl PairSource for RapierPairSource {
                 // A particle's index is below every plate's, so the plate is `b`.
                 (false, true) => {
                     let (i, k) = (a as usize, (b & !INDEX_PLATE) as usize);
-                    let (_, dist) = sphere_box(&position[i], &plates[k]);
+                    let (_, dist) = sphere_plate(&position[i], &plates[k]);
                     if dist - radius[i] < reach {
                         out.plates.push([a, k as u32]);
                     }
@@ -322,7 +322,7 @@ impl PairSource for BvhPairSource {
             let query = aabb_mm(p.center - e, p.center + e);
             for i in bvh.intersect_aabb(&query) {
                 let i = i as usize;
-                let (_, dist) = sphere_box(&position[i], p);
+                let (_, dist) = sphere_plate(&position[i], p);
                 if dist - radius[i] < reach {
                     out.plates.push([i as u32, k as u32]);
                 }
@@ -361,6 +361,7 @@ mod tests {
             half_extents: Vec3::from(h),
             velocity: Vec3::zeros(),
             material: 0,
+            jaw: None,
         };
         let plates = vec![
             plate([6e-3, 6e-3, -1e-3], [8e-3, 8e-3, 1e-3]),
@@ -380,7 +381,7 @@ mod tests {
                 }
             }
             for (k, p) in plates.iter().enumerate() {
-                if sphere_box(&x[i], p).1 - r[i] < reach {
+                if sphere_plate(&x[i], p).1 - r[i] < reach {
                     c.plates.push([i as u32, k as u32]);
                 }
             }

@@ -1,4 +1,5 @@
-//! Rigid plates and walls: axis-aligned cuboids with prescribed motion.
+//! Rigid plates and walls: axis-aligned cuboids with prescribed motion, one z face
+//! optionally a curved loading jaw ([`crate::engine::contact::CurvedJaw`]).
 //!
 //! A plate is fixed, moves at a prescribed velocity, or is driven by a servo to hold
 //! a target force along one axis. The reaction force on a plate is the sum of the
@@ -52,6 +53,9 @@ pub struct Plate {
     pub reaction: Vec3,
     /// Displacement since the start (m).
     pub displacement: Vec3,
+    /// A curved loading jaw cut into one z face (`None`: flat).
+    #[serde(default)]
+    pub jaw: Option<crate::engine::contact::CurvedJaw>,
 }
 
 impl Plate {
@@ -77,6 +81,7 @@ impl Plate {
             contact: PlateContact::default(),
             reaction: Vec3::zeros(),
             displacement: Vec3::zeros(),
+            jaw: None,
         }
     }
 
@@ -87,6 +92,7 @@ impl Plate {
             half_extents: self.half_extents,
             velocity: self.velocity,
             material: self.material,
+            jaw: self.jaw,
         }
     }
 

@@ -137,8 +137,10 @@ pub fn touching_plate_contacts(w: &World) -> usize {
         .pairs
         .iter()
         .filter(|&&[i, k]| {
-            let (_, d) =
-                crate::engine::contact::sphere_box(&x[i as usize], &w.plates()[k as usize].view());
+            let (_, d) = crate::engine::contact::sphere_plate(
+                &x[i as usize],
+                &w.plates()[k as usize].view(),
+            );
             d < r[i as usize]
         })
         .count()

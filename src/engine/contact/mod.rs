@@ -868,6 +868,71 @@ pub struct PlateView {
     pub velocity: Vec3,
     /// Material index.
     pub material: u16,
+    /// A curved loading jaw cut into one of the z faces (`None`: a flat cuboid).
+    pub jaw: Option<CurvedJaw>,
+}
+
+/// A curved loading jaw (ISRM 1978, the Brazilian test's suggested method): the plate's
+/// z face towards the specimen is a concave circular cylinder of radius `radius_m`
+/// whose axis runs along y through x = the plate's centre; the arc spans the plate's
+/// width (|x| ≤ half extent x), its edges on the box's face and its apex the sagitta
+/// s = R_j − √(R_j² − h_x²) inside the box. ISRM's jaw radius is 1.5 × the disc's, so
+/// the contact arc widens as the load grows instead of staying at one point as on a
+/// flat platen.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CurvedJaw {
+    /// Radius of the jaw's arc R_j (m); more than the plate's half extent along x.
+    pub radius_m: f64,
+    /// Which face is curved: −1 the lower (−z) face, as on a top jaw; +1 the upper
+    /// face, as on a bottom jaw.
+    pub face: i8,
+}
+
+/// Gap geometry between a sphere centre and a plate, flat ([`sphere_box`]) or with a
+/// curved jaw ([`sphere_jaw`]).
+#[inline(always)]
+pub fn sphere_plate(x: &Vec3, plate: &PlateView) -> (Vec3, f64) {
+    match &plate.jaw {
+        None => sphere_box(x, plate),
+        Some(j) => sphere_jaw(x, plate, j),
+    }
+}
+
+/// Gap geometry between a sphere centre and a curved jaw ([`CurvedJaw`]): the unit
+/// normal from the centre towards the jaw and the distance to its surface (negative
+/// inside). A centre whose radial line from the arc's axis meets the arc within the
+/// jaw's width is at R_j − ρ from it (ρ its distance from the axis); any other centre
+/// is nearest to the arc's edge line at that side. Beyond the plate's length along y
+/// the distance along y is added in quadrature. Not for centres beside the plate at its
+/// own height or behind it (a specimen is never there).
+#[inline(always)]
+pub fn sphere_jaw(x: &Vec3, plate: &PlateView, jaw: &CurvedJaw) -> (Vec3, f64) {
+    let rel = x - plate.center;
+    let h = plate.half_extents;
+    let rj = jaw.radius_m;
+    // In the frame where the curved face is the lower one (z mirrored for face +1).
+    let flip = -f64::from(jaw.face.signum());
+    let (px, pz) = (rel.x, rel.z * flip);
+    let chord = (rj * rj - h.x * h.x).sqrt();
+    let axis_z = -h.z - chord;
+    let (qx, qz) = (px, pz - axis_z);
+    let rho = (qx * qx + qz * qz).sqrt();
+    let (mut nx, mut nz, mut d_xz) = if rho > 0.0 && (qx * rj / rho).abs() <= h.x {
+        (qx / rho, qz / rho, rj - rho)
+    } else {
+        let (ex, ez) = (h.x.copysign(px) - px, -h.z - pz);
+        let d = (ex * ex + ez * ez).sqrt();
+        (ex / d, ez / d, d)
+    };
+    let dy = rel.y.abs() - h.y;
+    let mut ny = 0.0;
+    if dy > 0.0 {
+        let (vx, vz, vy) = (nx * d_xz.max(0.0), nz * d_xz.max(0.0), dy.copysign(-rel.y));
+        let d = (vx * vx + vz * vz + vy * vy).sqrt();
+        (nx, nz, ny, d_xz) = (vx / d, vz / d, vy / d, d);
+    }
+    (Vec3::new(nx, ny, nz * flip), d_xz)
 }
 
 /// Gap geometry between a sphere centre and a box: the closest point of the box, the
@@ -929,7 +994,7 @@ pub fn plate_pass<
         let (i, k) = (pair[0] as usize, pair[1] as usize);
         let plate = &plates[k];
         let r = pv.radius[i];
-        let (n, dist) = sphere_box(&pv.position[i], plate);
+        let (n, dist) = sphere_plate(&pv.position[i], plate);
         if dist >= r {
             return end_contact(o, h, was);
         }
@@ -1011,4 +1076,122 @@ fn count_ended() -> (u64, ContactDurations) {
 
 fn merge_ended(a: (u64, ContactDurations), b: (u64, ContactDurations)) -> (u64, ContactDurations) {
     (a.0 + b.0, a.1.merged(&b.1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The distance from `x` to a jaw's surface by brute force: the nearest of 20,001
+    /// points along its arc (and the plate's length along y), the arc's edges
+    /// included, outside the arc when the point is below it.
+    fn brute_force(x: &Vec3, p: &PlateView, j: &CurvedJaw) -> f64 {
+        let h = p.half_extents;
+        let rj = j.radius_m;
+        let flip = -f64::from(j.face);
+        let axis_z = -h.z - (rj * rj - h.x * h.x).sqrt();
+        let rel = x - p.center;
+        let (px, py, pz) = (rel.x, rel.y, rel.z * flip);
+        let dy = (py.abs() - h.y).max(0.0);
+        let mut best = f64::INFINITY;
+        let n = 20_000;
+        for k in 0..=n {
+            let sx = -h.x + 2.0 * h.x * k as f64 / n as f64;
+            let sz = axis_z + (rj * rj - sx * sx).sqrt();
+            let d = ((sx - px).powi(2) + (sz - pz).powi(2) + dy * dy).sqrt();
+            best = best.min(d);
+        }
+        // In the jaw's material in x–z: inside it, or beyond its end along y.
+        let material = ((px * px) + (pz - axis_z).powi(2)).sqrt() > rj && px.abs() <= h.x;
+        match (material, dy > 0.0) {
+            (true, true) => dy,
+            (true, false) => -best,
+            (false, _) => best,
+        }
+    }
+
+    /// [`sphere_jaw`] against brute force for both faces, below the arc, beyond its
+    /// edges, beyond the plate's length and inside the jaw: distance within 1e-6 of the
+    /// arc's radius (the sampling's resolution), and the normal pointing at the nearest
+    /// surface point (the point the gap's normal reaches is on the surface).
+    #[test]
+    fn curved_jaw_gap_is_the_distance_to_its_arc() {
+        let r_disc = 25e-3;
+        for face in [-1i8, 1] {
+            let jaw = CurvedJaw {
+                radius_m: 1.5 * r_disc,
+                face,
+            };
+            let plate = PlateView {
+                center: Vec3::new(1e-3, -2e-3, 0.1 * f64::from(face)),
+                half_extents: Vec3::new(0.6 * r_disc, 20e-3, 4e-3),
+                velocity: Vec3::zeros(),
+                material: 0,
+                jaw: Some(jaw),
+            };
+            let mut seed = 11u64;
+            let mut u = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let mut cases = [0usize; 3];
+            for _ in 0..2000 {
+                // Points in front of the curved face, up to 20 mm away, a few inside.
+                let x = plate.center
+                    + Vec3::new(
+                        (u() - 0.5) * 50e-3,
+                        (u() - 0.5) * 50e-3,
+                        f64::from(face) * (plate.half_extents.z - 5e-3 + 25e-3 * u()),
+                    );
+                // Beside the plate at its own height is no place for a specimen
+                // (and not what the function is for).
+                let rel = x - plate.center;
+                let level = rel.z * -f64::from(face);
+                if level > -plate.half_extents.z && rel.x.abs() > plate.half_extents.x {
+                    continue;
+                }
+                let (n, d) = sphere_jaw(&x, &plate, &jaw);
+                let expected = brute_force(&x, &plate, &jaw);
+                assert!(
+                    (d - expected).abs() < 1e-6 * (1.0 + d.abs() / 1e-3),
+                    "face {face}, x {x:?}: {d} vs {expected}"
+                );
+                assert!((n.norm() - 1.0).abs() < 1e-12);
+                // (Beyond the plate's length the nearest point may be on its end
+                // face, which the brute force does not sample.)
+                let reached = x + n * d;
+                if rel.y.abs() <= plate.half_extents.y {
+                    assert!(
+                        brute_force(&reached, &plate, &jaw).abs() < 2e-6,
+                        "{reached:?}"
+                    );
+                }
+                cases[if rel.y.abs() > plate.half_extents.y {
+                    2
+                } else if rel.x.abs() > plate.half_extents.x {
+                    1
+                } else {
+                    0
+                }] += 1;
+            }
+            assert!(cases.iter().all(|&c| c > 100), "{cases:?}");
+        }
+    }
+
+    /// A flat plate is the box: [`sphere_plate`] without a jaw is [`sphere_box`].
+    #[test]
+    fn flat_plate_is_the_box() {
+        let plate = PlateView {
+            center: Vec3::new(0.0, 0.0, -1e-3),
+            half_extents: Vec3::new(1e-2, 1e-2, 1e-3),
+            velocity: Vec3::zeros(),
+            material: 0,
+            jaw: None,
+        };
+        let x = Vec3::new(3e-3, -2e-3, 0.7e-3);
+        assert_eq!(sphere_plate(&x, &plate), sphere_box(&x, &plate));
+        assert!((sphere_plate(&x, &plate).1 - 0.7e-3).abs() < 1e-15);
+    }
 }

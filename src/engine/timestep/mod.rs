@@ -31,7 +31,7 @@ pub mod gershgorin;
 pub mod lanczos;
 
 use crate::engine::bond::{BondGraph, BondLaw, ParallelBond};
-use crate::engine::contact::{PlateView, sphere_box};
+use crate::engine::contact::{PlateView, sphere_plate};
 use crate::engine::kernels::ContactKernels;
 use crate::engine::model::Model;
 use crate::engine::state::Vec3;
@@ -165,7 +165,7 @@ pub(crate) fn linear_springs(inp: &StepInputs) -> Vec<LinearSpring> {
             let normal = inp
                 .plates
                 .get(k as usize)
-                .map_or(Vec3::z(), |p| sphere_box(&inp.position[iu], p).0);
+                .map_or(Vec3::z(), |p| sphere_plate(&inp.position[iu], p).0);
             out.push(LinearSpring {
                 i,
                 j: FIXED,

@@ -6,7 +6,7 @@
 use super::{World, WorldData};
 use crate::engine::bond::{BondGraph, ParallelBond, form};
 use crate::engine::contact::{
-    ContactModel, ContactStore, PlateContactStore, PlateView, sphere_box,
+    ContactModel, ContactStore, PlateContactStore, PlateView, sphere_plate,
 };
 use crate::engine::effects::{Effects, PassCounters};
 use crate::engine::model::{Material, Model};
@@ -223,6 +223,35 @@ impl WorldBuilder {
                     "no such material",
                 ));
             }
+            if let Some(j) = &p.jaw {
+                let h = p.half_extents;
+                if !(j.radius_m.is_finite() && j.radius_m > h.x) {
+                    e.push(Problem::new(
+                        format!("{path}.jaw.radius_m"),
+                        j.radius_m,
+                        &format!(
+                            "must be finite and more than the plate's half width along x ({} m)",
+                            h.x
+                        ),
+                    ));
+                } else if j.radius_m - (j.radius_m.powi(2) - h.x.powi(2)).sqrt() >= 2.0 * h.z {
+                    e.push(Problem::new(
+                        format!("{path}.jaw.radius_m"),
+                        j.radius_m,
+                        &format!(
+                            "the arc's depth is more than the plate's thickness ({} m)",
+                            2.0 * h.z
+                        ),
+                    ));
+                }
+                if j.face != 1 && j.face != -1 {
+                    e.push(Problem::new(
+                        format!("{path}.jaw.face"),
+                        j.face,
+                        "must be -1 (the lower face) or 1 (the upper face)",
+                    ));
+                }
+            }
             crate::check_non_negative(
                 &mut e,
                 &format!("{path}.contact.friction"),
@@ -384,7 +413,7 @@ impl WorldBuilder {
             }
             let i = i as usize;
             let plate = &b.plates[k as usize];
-            let (_, dist) = sphere_box(&state.position[i], &plate.view());
+            let (_, dist) = sphere_plate(&state.position[i], &plate.view());
             let overlap = model.radius[i] - dist;
             if overlap > b.max_initial_overlap * model.radius[i] {
                 problems.push(Problem::new(

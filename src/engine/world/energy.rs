@@ -6,7 +6,7 @@
 
 use super::World;
 use crate::engine::bond::{BondLaw, ParallelBond};
-use crate::engine::contact::sphere_box;
+use crate::engine::contact::sphere_plate;
 use crate::engine::state::Vec3;
 use serde::Serialize;
 
@@ -93,7 +93,7 @@ impl World {
         if self.kernels().plates {
             for &[i, k] in &d.plate_contacts.pairs {
                 let i = i as usize;
-                let (_, dist) = sphere_box(&s.position[i], &d.plates[k as usize].view());
+                let (_, dist) = sphere_plate(&s.position[i], &d.plates[k as usize].view());
                 let delta = m.radius[i] - dist;
                 if delta > 0.0 {
                     total += ck.plate_energy(m.material[i], k as usize, delta, m.radius[i]);
