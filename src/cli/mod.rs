@@ -45,6 +45,9 @@ struct Cli {
 enum Command {
     /// Uniaxial compression of the concrete cylinder (thesis chapters 5–6).
     Cylinder(CylinderArgs),
+    /// The Brazilian (splitting) test: a disc loaded across a diameter between two
+    /// flat plates; tensile strength σt = 2P/(πDt) (docs/lab.md).
+    Brazilian(BrazilianArgs),
     /// Generate a packing.
     Pack(crate::cli::pack::PackArgs),
     /// Run a scene file (RON; see docs/scenes.md).
@@ -70,6 +73,14 @@ struct PresetArgs {
     /// Loading rate of the top plate (mm/ms = m/s).
     #[arg(long)]
     rate_mm_per_ms: Option<f64>,
+    /// Bond moment-contribution factor β̄ (0-1) in both failure criteria, PFC 5's
+    /// pb_mcf [default: 1, the thesis's bond].
+    #[arg(long)]
+    moment_factor: Option<f64>,
+    /// Bond friction angle φ̄ (degrees): shear strength c̄ − σ tan φ̄, PFC 5's pb_fa
+    /// [default: 0, the thesis's bond].
+    #[arg(long)]
+    bond_friction_deg: Option<f64>,
     /// Physics checks to turn off (docs/reliability.md), comma-separated; an allowed
     /// above-critical step becomes a warning in the summary.
     #[arg(long, value_enum, value_delimiter = ',')]
@@ -125,6 +136,12 @@ impl PresetArgs {
         }
         if let Some(v) = self.rate_mm_per_ms {
             t.loading_rate_m_s = v;
+        }
+        if let Some(b) = self.moment_factor {
+            t.bond.moment_factor = b;
+        }
+        if let Some(f) = self.bond_friction_deg {
+            t.bond.friction_angle_deg = f;
         }
         add_allowed(&mut t.checks.allow, &self.allow);
     }
@@ -362,14 +379,104 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
 
 #[derive(clap::Args)]
 struct CylinderArgs {
-    #[command(flatten)]
-    preset: PresetArgs,
     /// Specimen height (mm).
     #[arg(long)]
     height_mm: Option<f64>,
     /// Specimen radius (mm).
     #[arg(long)]
     specimen_radius_mm: Option<f64>,
+    /// Output folder [default: out/cylinder].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    test: TestArgs,
+}
+
+#[derive(clap::Args)]
+struct BrazilianArgs {
+    /// Disc diameter D (mm) [default: 50; 25 with --preset quick].
+    #[arg(long)]
+    diameter_mm: Option<f64>,
+    /// Disc thickness t (mm) [default: 25; 12.5 with --preset quick].
+    #[arg(long)]
+    thickness_mm: Option<f64>,
+    /// Loading platens: flat, or ISRM's curved jaws (radius 1.5 × the disc's)
+    /// [default: flat].
+    #[arg(long, value_enum)]
+    jaws: Option<JawsArg>,
+    /// Output folder [default: out/brazilian].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    test: TestArgs,
+}
+
+/// `--jaws`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum JawsArg {
+    /// Flat steel platens.
+    Flat,
+    /// ISRM's curved jaws.
+    Curved,
+}
+
+/// The specimen of a lab command, as its options give it.
+#[derive(Clone, Copy)]
+enum Shape {
+    /// `cylinder`: height and radius (mm), when given.
+    Cylinder {
+        height_mm: Option<f64>,
+        radius_mm: Option<f64>,
+    },
+    /// `brazilian`: diameter and thickness (mm) and jaws, when given.
+    Disc {
+        diameter_mm: Option<f64>,
+        thickness_mm: Option<f64>,
+        jaws: Option<JawsArg>,
+    },
+}
+
+/// A `cylinder` or `brazilian` command: its name, options, output folder and
+/// specimen.
+struct LabCommand<'a> {
+    name: &'static str,
+    a: &'a TestArgs,
+    out: PathBuf,
+    shape: Shape,
+}
+
+impl LabCommand<'_> {
+    fn cylinder(c: &CylinderArgs) -> LabCommand<'_> {
+        LabCommand {
+            name: "cylinder",
+            a: &c.test,
+            out: c.out.clone().unwrap_or_else(|| "out/cylinder".into()),
+            shape: Shape::Cylinder {
+                height_mm: c.height_mm,
+                radius_mm: c.specimen_radius_mm,
+            },
+        }
+    }
+
+    fn brazilian(c: &BrazilianArgs) -> LabCommand<'_> {
+        LabCommand {
+            name: "brazilian",
+            a: &c.test,
+            out: c.out.clone().unwrap_or_else(|| "out/brazilian".into()),
+            shape: Shape::Disc {
+                diameter_mm: c.diameter_mm,
+                thickness_mm: c.thickness_mm,
+                jaws: c.jaws,
+            },
+        }
+    }
+}
+
+/// The options `cylinder` and `brazilian` share.
+#[derive(clap::Args)]
+struct TestArgs {
+    #[command(flatten)]
+    preset: PresetArgs,
     /// Packing solid fraction (default: the thesis's for the radius).
     #[arg(long)]
     density: Option<f64>,
@@ -415,9 +522,6 @@ struct CylinderArgs {
     /// VTK frames over the run.
     #[arg(long)]
     vtk_frames: Option<usize>,
-    /// Output folder.
-    #[arg(long, default_value = "out/cylinder")]
-    out: PathBuf,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -451,20 +555,52 @@ enum PlateSpringsArg {
     BondEquivalent,
 }
 
-fn cylinder_test(a: &CylinderArgs) -> crate::Result<CylinderTest> {
-    let mut t = a.preset.test()?;
-    apply_cylinder_args(a, &mut t);
+fn cylinder_test(c: &LabCommand) -> crate::Result<CylinderTest> {
+    let mut t = c.a.preset.test()?;
+    apply_cylinder_args(c, &mut t);
     t.validate()?;
     Ok(t)
 }
 
-/// Applies the cylinder options given (other than those of [`PresetArgs`]) to `t`.
-fn apply_cylinder_args(a: &CylinderArgs, t: &mut CylinderTest) {
-    if let Some(h) = a.height_mm {
-        t.specimen_height_m = h * 1e-3;
-    }
-    if let Some(r) = a.specimen_radius_mm {
-        t.specimen_radius_m = r * 1e-3;
+/// Applies the options given (other than those of [`PresetArgs`]) to `t`; a
+/// `brazilian` command turns a uniaxial test into a Brazilian one on the default disc
+/// (50 × 25 mm, or 25 × 12.5 mm for the quick preset) where its size is not given.
+fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) {
+    let a = c.a;
+    match c.shape {
+        Shape::Cylinder {
+            height_mm,
+            radius_mm,
+        } => {
+            if let Some(h) = height_mm {
+                t.specimen_height_m = h * 1e-3;
+            }
+            if let Some(r) = radius_mm {
+                t.specimen_radius_m = r * 1e-3;
+            }
+        }
+        Shape::Disc {
+            diameter_mm,
+            thickness_mm,
+            jaws,
+        } => {
+            if t.loading != cylinder::Loading::Brazilian {
+                let scale = if t.preset == "quick" { 0.5 } else { 1.0 };
+                *t = t.clone().brazilian(50e-3 * scale, 25e-3 * scale);
+            }
+            if let Some(d) = diameter_mm {
+                t.specimen_radius_m = 0.5 * d * 1e-3;
+            }
+            if let Some(h) = thickness_mm {
+                t.specimen_height_m = h * 1e-3;
+            }
+            if let Some(j) = jaws {
+                t.jaws = match j {
+                    JawsArg::Flat => cylinder::Jaws::Flat,
+                    JawsArg::Curved => cylinder::Jaws::Curved,
+                };
+            }
+        }
     }
     if a.density.is_some() {
         t.packing_density = a.density;
@@ -520,22 +656,23 @@ fn apply_cylinder_args(a: &CylinderArgs, t: &mut CylinderTest) {
 /// not change its test ([`manifest::check_resume`]).
 /// Returns the checkpoint, read once.
 fn check_cylinder_resume(
-    a: &CylinderArgs,
+    c: &LabCommand,
 ) -> crate::Result<(
     crate::engine::world::World,
     crate::lab::cylinder_checkpoint::SavedRun,
 )> {
-    let (w, saved) = crate::lab::cylinder_checkpoint::load(&a.out)?;
+    let a = c.a;
+    let (w, saved) = crate::lab::cylinder_checkpoint::load(&c.out)?;
     let ck = &saved.progress.test;
     let mut given = ck.clone();
     if let Some(p) = &a.preset.preset {
         given.preset = p.clone();
     }
     a.preset.apply(&mut given);
-    apply_cylinder_args(a, &mut given);
+    apply_cylinder_args(c, &mut given);
     manifest::check_resume(
-        &a.out,
-        "cylinder",
+        &c.out,
+        c.name,
         ck,
         &given,
         w.state().step,
@@ -544,39 +681,41 @@ fn check_cylinder_resume(
     Ok((w, saved))
 }
 
-fn run_cylinder(a: &CylinderArgs) -> crate::Result<()> {
+fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
+    let a = c.a;
     crate::cli::interrupt::install();
     if !a.seeds.is_empty() {
-        return run_cylinder_seeds(a);
+        return run_cylinder_seeds(c);
     }
     // Options are checked before the folder is claimed, the folder before any work.
     let t = if a.resume {
         None
     } else {
-        Some(cylinder_test(a)?)
+        Some(cylinder_test(c)?)
     };
-    let _folder = RunFolder::claim(&a.out, "--out", a.resume, a.overwrite)?;
+    let _folder = RunFolder::claim(&c.out, "--out", a.resume, a.overwrite)?;
     let (t, checkpoint) = match t {
         Some(t) => {
-            Manifest::new("cylinder", &t, Vec::new())?.write(&a.out)?;
+            Manifest::new(c.name, &t, Vec::new())?.write(&c.out)?;
             (t, None)
         }
         None => {
-            let loaded = check_cylinder_resume(a)?;
+            let loaded = check_cylinder_resume(c)?;
             (loaded.1.progress.test.clone(), Some(loaded))
         }
     };
-    let out = run_one_cylinder(&t, &a.out, a.quiet, checkpoint)?;
+    let out = run_one_cylinder(&t, &c.out, a.quiet, checkpoint)?;
     if out.summary.stop_reason == "interrupted" {
-        return Err(interrupted_cylinder(&out, &a.out));
+        return Err(interrupted_cylinder(&out, c));
     }
     Ok(())
 }
 
 /// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
 /// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
-fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
+fn run_cylinder_seeds(c: &LabCommand) -> crate::Result<()> {
     use crate::lab::cylinder::SeedStatistics;
+    let a = c.a;
     for (k, s) in a.seeds.iter().enumerate() {
         if a.seeds[..k].contains(s) {
             return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
@@ -588,8 +727,8 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
             )]));
         }
     }
-    let base = cylinder_test(a)?;
-    let _root = RunFolder::claim(&a.out, "--out", false, a.overwrite)?;
+    let base = cylinder_test(c)?;
+    let _root = RunFolder::claim(&c.out, "--out", false, a.overwrite)?;
     let mut done = Vec::new();
     let mut interrupted = None;
     for &seed in &a.seeds {
@@ -597,13 +736,14 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
             seed,
             ..base.clone()
         };
-        let dir = a.out.join(format!("seed-{seed}"));
+        let dir = c.out.join(format!("seed-{seed}"));
         let _folder = RunFolder::claim(&dir, "--out", false, a.overwrite)?;
-        Manifest::new("cylinder", &t, Vec::new())?.write(&dir)?;
+        Manifest::new(c.name, &t, Vec::new())?.write(&dir)?;
         let out = run_one_cylinder(&t, &dir, a.quiet, None)?;
         if out.summary.stop_reason == "interrupted" {
             interrupted = Some(crate::DembondError::Interrupted(format!(
-                "seed {seed} left out of the statistics (resume it with --resume --out {})",
+                "seed {seed} left out of the statistics (resume it with `dembond {} --resume --out {}`)",
+                c.name,
                 dir.display()
             )));
             break;
@@ -615,7 +755,7 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
     }
     let runs: Vec<(u64, &cylinder::Summary)> = done.iter().map(|(k, s)| (*k, s)).collect();
     let st = SeedStatistics::of(&runs);
-    let path = a.out.join("seeds_summary.json");
+    let path = c.out.join("seeds_summary.json");
     let json = serde_json::to_string_pretty(&st)
         .map_err(|e| crate::DembondError::Other(format!("seeds_summary.json: {e}")))?;
     std::fs::write(&path, json)
@@ -634,6 +774,18 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
         "over seeds {:?} (mean ± sample standard deviation):",
         st.seeds
     );
+    if base.loading == cylinder::Loading::Brazilian {
+        line(
+            "tensile strength 2P/(πDt)",
+            &st.peak_stress_pa,
+            1e-6,
+            3,
+            " MPa",
+        );
+        line("δ/D at peak", &st.strain_at_peak, 1.0, 5, "");
+        println!("statistics in {}", path.display());
+        return interrupted.map_or(Ok(()), Err);
+    }
     line("peak stress", &st.peak_stress_pa, 1e-6, 2, " MPa");
     line("strain at peak", &st.strain_at_peak, 1.0, 5, "");
     line("Young's modulus", &st.young_modulus_pa, 1e-9, 2, " GPa");
@@ -658,15 +810,17 @@ fn run_cylinder_seeds(a: &CylinderArgs) -> crate::Result<()> {
 /// Runs (or resumes) one test with its outputs in `out_dir`, with a progress bar unless
 /// `quiet`, and prints its summary and warnings.
 /// The error of an interrupted cylinder run: where it stopped and how to go on.
-fn interrupted_cylinder(out: &cylinder::Outcome, dir: &std::path::Path) -> crate::DembondError {
+fn interrupted_cylinder(out: &cylinder::Outcome, c: &LabCommand) -> crate::DembondError {
     let s = &out.summary;
     crate::DembondError::Interrupted(format!(
-        "cylinder stopped at step {} ({} records); outputs so far and a checkpoint in {}: \
-         continue with `dembond cylinder --resume --out {}`",
+        "{} stopped at step {} ({} records); outputs so far and a checkpoint in {}: \
+         continue with `dembond {} --resume --out {}`",
+        c.name,
         s.steps,
         out.records.len(),
-        dir.display(),
-        dir.display()
+        c.out.display(),
+        c.name,
+        c.out.display()
     ))
 }
 
@@ -681,17 +835,30 @@ fn run_one_cylinder(
 ) -> crate::Result<cylinder::Outcome> {
     use crate::lab::cylinder_checkpoint;
     let resume = checkpoint.is_some();
+    let brazilian = t.loading == cylinder::Loading::Brazilian;
+    let specimen = if brazilian {
+        format!(
+            "brazilian{}: disc D {:.1} × t {:.1} mm",
+            if resume { " (resumed)" } else { "" },
+            2e3 * t.specimen_radius_m,
+            t.specimen_height_m * 1e3
+        )
+    } else {
+        format!(
+            "cylinder{}: {:.0} × {:.1} mm specimen",
+            if resume { " (resumed)" } else { "" },
+            t.specimen_height_m * 1e3,
+            t.specimen_radius_m * 1e3
+        )
+    };
     eprintln!(
-        "cylinder{}: preset {} ({}), {:.0} × {:.1} mm specimen, particle radius {} mm, {} mm/ms; output {}",
-        if resume { " (resumed)" } else { "" },
+        "{specimen}, preset {} ({}), particle radius {} mm, {} mm/ms; output {}",
         t.preset,
         if t.preset == "default" {
             "bonds and particles calibrated at 1.25 mm to the thesis's Table 15 targets, docs/calibration.md; --preset thesis-parameters for its Table 13"
         } else {
             "the thesis's Table 11-13 parameters"
         },
-        t.specimen_height_m * 1e3,
-        t.specimen_radius_m * 1e3,
         t.particle_radius_m * 1e3,
         t.loading_rate_m_s,
         out_dir.display()
@@ -761,9 +928,27 @@ fn run_one_cylinder(
             100.0 * peak_gap
         );
     }
+    let result = if brazilian {
+        format!(
+            "tensile strength σt = 2P/(πDt) {:.3} MPa at peak load P {:.3} kN, δ/D {:.5}; {:.0} % of the broken bonds within D/6 of the loaded diameter (about 42 % for damage spread evenly)",
+            s.peak_stress_pa / 1e6,
+            s.peak_load_n / 1e3,
+            s.strain_at_peak,
+            100.0 * s.broken_bonds_central_band_fraction
+        )
+    } else {
+        format!(
+            "peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)",
+            s.peak_stress_pa / 1e6,
+            s.strain_at_peak,
+            s.young_modulus_pa / 1e9,
+            s.poisson_ratio,
+            s.poisson_ratio_surface,
+        )
+    };
     println!(
         "{} particles, {} bonds, packing {:.2} %\n\
-         peak stress {:.2} MPa at strain {:.5}; Young's modulus {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)\n\
+         {result}\n\
          broken bonds: {} tension, {} shear{}; stopped: {}\n\
          {} steps of {:.3e} s in {:.1} s ({:.3e} particle-steps/s)\n\
          {}\n\
@@ -771,11 +956,6 @@ fn run_one_cylinder(
         s.particles,
         s.bonds,
         100.0 * s.packing_density,
-        s.peak_stress_pa / 1e6,
-        s.strain_at_peak,
-        s.young_modulus_pa / 1e9,
-        s.poisson_ratio,
-        s.poisson_ratio_surface,
         s.broken_bonds_tension,
         s.broken_bonds_shear,
         if s.broken_bonds_tension + s.broken_bonds_shear > 0 {
@@ -856,7 +1036,8 @@ pub fn main() -> ExitCode {
         }
     };
     let r = pool.install(|| match &cli.command {
-        Command::Cylinder(a) => run_cylinder(a),
+        Command::Cylinder(a) => run_cylinder(&LabCommand::cylinder(a)),
+        Command::Brazilian(a) => run_cylinder(&LabCommand::brazilian(a)),
         Command::Pack(a) => crate::cli::pack::run(a).map_err(crate::DembondError::Other),
         Command::Run(a) => run_scene(a),
         Command::Calibrate(a) => run_calibrate(a),

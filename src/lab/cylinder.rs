@@ -8,12 +8,19 @@
 //! the plate displacement over the initial height (eqs. 29–30); the lateral gauge of
 //! [`crate::lab::measure`] gives the radial and volumetric strains and Poisson's ratio.
 //!
+//! The same driver runs the Brazilian (splitting) test ([`Loading::Brazilian`]): the
+//! cylinder, packed the same way, is turned to lie on its side (its axis along y) and
+//! squeezed across a diameter between the same flat plates; the stress of a record is
+//! then the splitting tensile stress σt = 2P / (π D t) (ISRM 1978; ASTM D3967), the
+//! strain the plates' approach over the diameter, and the gauge follows the horizontal
+//! diameter through the centre ([`LateralGauge::across_disc`]).
+//!
 //! Stop rule: once past the peak, with bonds broken (at least 10 and 0.2 % of them, so
 //! that the dips of the first stress waves do not count), the run stops when the
 //! stress has fallen below `stop_below_peak` × peak (default 0.7) — well into
 //! softening — or at `max_strain`.
 
-use crate::engine::bond::ParallelBond;
+use crate::engine::bond::{BondFailure, ParallelBond};
 use crate::engine::contact::{ContactModel, HertzMindlin, PlateContact};
 use crate::engine::effects::Effects;
 use crate::engine::model::Material;
@@ -95,15 +102,51 @@ pub struct EndCaps {
     pub strength_factor: f64,
 }
 
+/// How the specimen is loaded.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Loading {
+    /// Uniaxial compression along the cylinder's axis (z), the thesis's test.
+    #[default]
+    Uniaxial,
+    /// The Brazilian test: the cylinder (the disc: radius D/2, height the thickness t)
+    /// lies with its axis along y and is loaded across a diameter, along z, between
+    /// flat platens; stress σt = 2P / (π D t).
+    Brazilian,
+}
+
+/// The Brazilian test's loading platens.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Jaws {
+    /// Flat steel platens (ASTM D3967 without bearing strips).
+    #[default]
+    Flat,
+    /// ISRM's curved jaws (1978): arcs of radius 1.5 × the disc's
+    /// ([`crate::engine::contact::CurvedJaw`]), 1.2 R wide.
+    Curved,
+}
+
+/// ISRM's jaw radius over the disc's radius.
+pub const JAW_RADIUS_OVER_DISC: f64 = 1.5;
+/// Half the jaws' width over the disc's radius: the arc spans ±23.6° of the jaw,
+/// more than the ~10° ISRM expects in contact at failure.
+pub const JAW_HALF_WIDTH_OVER_DISC: f64 = 0.6;
+
 /// Everything that defines a compression test. SI units.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CylinderTest {
     /// Preset name this test came from (for reports).
     pub preset: String,
-    /// Specimen radius (m). Thesis: 25 mm.
+    /// How the specimen is loaded: along its axis (the thesis's test) or across a
+    /// diameter (the Brazilian test).
+    pub loading: Loading,
+    /// The Brazilian test's platens (flat for uniaxial compression).
+    pub jaws: Jaws,
+    /// Specimen radius (m). Thesis: 25 mm. For the Brazilian test, half the disc's
+    /// diameter D.
     pub specimen_radius_m: f64,
-    /// Specimen height (m). Thesis: 80 mm.
+    /// Specimen height (m). Thesis: 80 mm. For the Brazilian test, the disc's
+    /// thickness t.
     pub specimen_height_m: f64,
     /// Particle radius (m), mono-disperse. Thesis: 0.5–1.25 mm, reference 0.75 mm.
     pub particle_radius_m: f64,
@@ -189,6 +232,8 @@ impl CylinderTest {
     pub fn thesis(r: f64, v: f64) -> Self {
         CylinderTest {
             preset: "thesis".into(),
+            loading: Loading::Uniaxial,
+            jaws: Jaws::Flat,
             specimen_radius_m: 25e-3,
             specimen_height_m: 80e-3,
             particle_radius_m: r,
@@ -260,6 +305,36 @@ impl CylinderTest {
 }
 
 impl CylinderTest {
+    /// The same test as a Brazilian test on a disc of diameter `diameter_m` and
+    /// thickness `thickness_m`: everything else (particles, bonds, contacts, loading
+    /// rate, outputs) is kept.
+    pub fn brazilian(mut self, diameter_m: f64, thickness_m: f64) -> Self {
+        self.loading = Loading::Brazilian;
+        self.specimen_radius_m = 0.5 * diameter_m;
+        self.specimen_height_m = thickness_m;
+        self
+    }
+
+    /// The specimen's loaded length L₀'s nominal value (m): the height, or the
+    /// Brazilian disc's diameter.
+    pub fn loaded_length_m(&self) -> f64 {
+        match self.loading {
+            Loading::Uniaxial => self.specimen_height_m,
+            Loading::Brazilian => 2.0 * self.specimen_radius_m,
+        }
+    }
+
+    /// The area the plate force is divided by (m²): the cross-section π R² for
+    /// uniaxial compression; π D t / 2 for the Brazilian test, so that the stress is
+    /// σt = 2P / (π D t).
+    pub fn stress_area_m2(&self) -> f64 {
+        let pi = std::f64::consts::PI;
+        match self.loading {
+            Loading::Uniaxial => pi * self.specimen_radius_m.powi(2),
+            Loading::Brazilian => pi * self.specimen_radius_m * self.specimen_height_m,
+        }
+    }
+
     /// Checks every field; all problems are listed.
     pub fn validate(&self) -> Result<()> {
         let mut e = Vec::new();
@@ -303,6 +378,13 @@ impl CylinderTest {
                     "two caps would fill the specimen (need less than half its height)",
                 ));
             }
+        }
+        if self.jaws == Jaws::Curved && self.loading != Loading::Brazilian {
+            e.push(crate::Problem::new(
+                "jaws",
+                "Curved",
+                "curved jaws load a disc across its diameter: only with the Brazilian test",
+            ));
         }
         if let Some(d) = self.packing_density {
             crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
@@ -396,9 +478,21 @@ pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
     let spec = pack_spec(t);
     let p = crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
     let density = p.solid_volume_m3() / spec.domain.volume_m3();
-    // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame).
+    // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame); a
+    // Brazilian disc is turned onto its side, its axis along y through z = R, so the
+    // plates load it across a diameter.
+    let centers = match t.loading {
+        Loading::Uniaxial => p.centers,
+        Loading::Brazilian => {
+            let (h, r) = (t.specimen_height_m, t.specimen_radius_m);
+            p.centers
+                .iter()
+                .map(|c| [c[0], c[2] - 0.5 * h, c[1] + r])
+                .collect()
+        }
+    };
     Ok(Specimen {
-        centers: p.centers,
+        centers,
         radii: p.radii,
         density,
         wall_s: t0.elapsed().as_secs_f64(),
@@ -527,6 +621,13 @@ pub struct Summary {
     /// share of the specimen's height that band covers is its value for damage spread
     /// evenly.
     pub broken_bonds_near_plates_fraction: f64,
+    /// The plate force at the peak (N): the peak stress times the stress area (P of
+    /// the Brazilian test).
+    pub peak_load_n: f64,
+    /// Brazilian test: the share of broken bonds within D/6 of the loaded diameter
+    /// ([`central_band_fraction`]; about 0.42 for damage spread evenly); NaN for
+    /// uniaxial compression.
+    pub broken_bonds_central_band_fraction: f64,
     /// Bonds per particle at the start of loading, in the same ten slices of the
     /// height (by the initial positions; every bond formed, broken or not, counted
     /// at both its particles' slices): how much weaker the layers at the plates are.
@@ -543,6 +644,23 @@ impl Record {
             f64::NAN
         }
     }
+}
+
+/// Share of the broken bonds whose failure point lies within D/6 of the loaded
+/// diameter (|x| < R/3 on a disc of radius `radius_m` lying with its axis along y):
+/// the central third of the disc's width. A splitting crack puts most of them there;
+/// damage spread evenly over the face would put about 42 % there (the central band's
+/// share of the disc's area: (2/π)(θ + sin θ cos θ) with sin θ = 1/3). NaN when no
+/// bond broke.
+pub fn central_band_fraction(broken: &[BondFailure], radius_m: f64) -> f64 {
+    if broken.is_empty() {
+        return f64::NAN;
+    }
+    let central = broken
+        .iter()
+        .filter(|f| f.position[0].abs() < radius_m / 3.0)
+        .count();
+    central as f64 / broken.len() as f64
 }
 
 /// Which tenth of the height `l0_m` above `z0_m` holds `z_m` (0 = bottom; points
@@ -714,7 +832,22 @@ impl Specimen {
 /// The bottom plate's face (m): the base of the specimen, z of the initial height's
 /// origin. The bottom plate is fixed, so this holds for the whole run.
 pub fn bottom_face_z(w: &World) -> f64 {
-    w.plates()[0].center.z + w.plates()[0].half_extents.z
+    let p = &w.plates()[0];
+    let sag = p.jaw.map_or(0.0, |j| {
+        j.radius_m - (j.radius_m.powi(2) - p.half_extents.x.powi(2)).sqrt()
+    });
+    p.center.z + p.half_extents.z - sag
+}
+
+/// The depth of a curved jaw's arc for a disc of radius `r_disc_m` (m):
+/// R_j − √(R_j² − h_x²) with R_j and h_x from [`JAW_RADIUS_OVER_DISC`] and
+/// [`JAW_HALF_WIDTH_OVER_DISC`].
+pub fn jaw_sagitta(r_disc_m: f64) -> f64 {
+    let (rj, hx) = (
+        JAW_RADIUS_OVER_DISC * r_disc_m,
+        JAW_HALF_WIDTH_OVER_DISC * r_disc_m,
+    );
+    rj - (rj * rj - hx * hx).sqrt()
 }
 
 /// Builds the world of a test from a specimen: plates touching the highest and
@@ -729,27 +862,80 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         b.particle(ParticleSpec::new(Vec3::from(*c), r, m));
     }
     let (zmin, zmax) = s.z_range();
-    let half = Vec3::new(40e-3, 40e-3, 2.5e-3);
+    // The thesis's 80 × 80 × 5 mm plates; wide enough for a larger disc on its side.
+    let r_disc = t.specimen_radius_m;
+    let half = match (t.loading, t.jaws) {
+        (Loading::Uniaxial, _) => Vec3::new(40e-3, 40e-3, 2.5e-3),
+        (Loading::Brazilian, Jaws::Flat) => Vec3::new(
+            (1.2 * r_disc).max(40e-3),
+            (0.6 * t.specimen_height_m).max(40e-3),
+            2.5e-3,
+        ),
+        (Loading::Brazilian, Jaws::Curved) => Vec3::new(
+            JAW_HALF_WIDTH_OVER_DISC * r_disc,
+            (0.6 * t.specimen_height_m).max(40e-3),
+            2.5e-3_f64.max(jaw_sagitta(r_disc)),
+        ),
+    };
+    // A jaw's arc apex lies the sagitta inside its box: the box moves out by as much
+    // so the apex touches the disc.
+    let sag = if t.jaws == Jaws::Curved {
+        jaw_sagitta(r_disc)
+    } else {
+        0.0
+    };
+    let jaw = |face: i8| {
+        (t.jaws == Jaws::Curved).then_some(crate::engine::contact::CurvedJaw {
+            radius_m: JAW_RADIUS_OVER_DISC * r_disc,
+            face,
+        })
+    };
     let mut plate_contact = t.plate_contact;
     if t.plate_springs == PlateSprings::BondEquivalent {
         plate_contact.stiffness = plate_penalty(&t.bond, t.particle_radius_m);
     }
     let mut bottom = Plate::new(
         "bottom",
-        Vec3::new(0.0, 0.0, zmin - half.z),
+        Vec3::new(0.0, 0.0, zmin - half.z + sag),
         half,
         PlateMotion::Fixed,
         steel,
     );
     bottom.contact = plate_contact;
+    bottom.jaw = jaw(1);
     let mut top = Plate::new(
         "top",
-        Vec3::new(0.0, 0.0, zmax + half.z),
+        Vec3::new(0.0, 0.0, zmax + half.z - sag),
         half,
         PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]),
         steel,
     );
     top.contact = plate_contact;
+    top.jaw = jaw(-1);
+    if t.jaws == Jaws::Curved {
+        // The arc rises away from its apex, but less than a sphere beside the lowest
+        // (highest) one may stand above it: each jaw moves back by its deepest
+        // overlap, so it starts touching the specimen and overlapping none of it.
+        // (The radial gap of a sphere off the apex grows by less than the move, so a
+        // few moves take the overlap below a nanometre's thousandth.)
+        for (plate, away) in [(&mut bottom, -1.0), (&mut top, 1.0)] {
+            for _ in 0..8 {
+                let view = plate.view();
+                let overlap = s
+                    .centers
+                    .iter()
+                    .zip(&s.radii)
+                    .map(|(c, &r)| {
+                        r - crate::engine::contact::sphere_plate(&Vec3::from(*c), &view).1
+                    })
+                    .fold(0.0, f64::max);
+                if overlap <= 1e-12 {
+                    break;
+                }
+                plate.center.z += away * overlap;
+            }
+        }
+    }
     b.plate(bottom);
     b.plate(top);
     b.law = t.contact;
@@ -888,15 +1074,13 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
 /// Builds the world of a test and the state of a run that has not taken a step yet.
 pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     let (w, l0) = build_world(t, s)?;
-    let area = std::f64::consts::PI * t.specimen_radius_m.powi(2);
+    let area = t.stress_area_m2();
     let z0 = bottom_face_z(&w);
-    let gauge = LateralGauge::new(
-        &w.state().position,
-        &w.model().radius,
-        t.specimen_radius_m,
-        z0,
-        z0 + l0,
-    );
+    let (x, r) = (&w.state().position, &w.model().radius);
+    let gauge = match t.loading {
+        Loading::Uniaxial => LateralGauge::new(x, r, t.specimen_radius_m, z0, z0 + l0),
+        Loading::Brazilian => LateralGauge::across_disc(x, r, z0, z0 + l0),
+    };
     let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt())
         .ceil()
         .max(1.0) as u64;
@@ -956,10 +1140,14 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     let mut last_ckpt = Instant::now();
     // A resumed run, or one that wrote a checkpoint, marks its last one as stopped.
     let mut checkpointed = p.step > 0;
+    let brazilian = t.loading == Loading::Brazilian;
     let record = |w: &World, gauge: &LateralGauge| -> Record {
         let top = &w.plates()[1];
         let bottom = &w.plates()[0];
         let (er, eh, es) = gauge.strains(&w.state().position);
+        // A disc loaded across its diameter has no volumetric strain from two
+        // diameters: NaN, not a number that looks like one.
+        let ev = if brazilian { f64::NAN } else { eh - 2.0 * er };
         let (bt, bs) = w.bonds().broken_counts();
         let e = w.energies();
         Record {
@@ -970,7 +1158,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
             radial_strain: er,
             gauge_axial_strain: eh,
             radial_strain_surface: es,
-            volumetric_strain: eh - 2.0 * er,
+            volumetric_strain: ev,
             broken_tension: bt,
             broken_shear: bs,
             kinetic_energy_j: e.kinetic_j(),
@@ -1050,6 +1238,11 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
     summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
+    summary.peak_load_n = summary.peak_stress_pa * area;
+    summary.broken_bonds_central_band_fraction = match t.loading {
+        Loading::Brazilian => central_band_fraction(&w.bonds().broken, t.specimen_radius_m),
+        Loading::Uniaxial => f64::NAN,
+    };
     summary.stage_wall_s = w.timers().seconds();
     Ok(Outcome {
         records: p.records,
@@ -1117,6 +1310,14 @@ fn summarize(
     let er = col(|r| r.radial_strain);
     let eh = col(|r| r.gauge_axial_strain);
     let es = col(|r| r.radial_strain_surface);
+    if t.loading == Loading::Brazilian {
+        // σt over δ/D is not a modulus, and the disc has no Poisson's ratio from
+        // two diameters without a model of its stress field.
+        sm.young_modulus_pa = f64::NAN;
+        sm.poisson_ratio = f64::NAN;
+        sm.poisson_ratio_surface = f64::NAN;
+        return sm;
+    }
     if let Some(e40) = at_first_crossing(&stress, &strain, s40) {
         sm.young_modulus_pa = s40 / e40;
     }

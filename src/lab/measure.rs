@@ -96,6 +96,37 @@ impl LateralGauge {
         g
     }
 
+    /// The gauge of a Brazilian disc lying with its axis along y between `z0` and `z1`
+    /// (loaded along z): D is the horizontal diameter, between the outermost particles
+    /// along x within two mean radii of the centre line (z = (z0 + z1)/2, y = 0), so
+    /// ε_r is the disc's lateral expansion across the loaded diameter; h is the loaded
+    /// diameter between the topmost and bottommost particles. There is no surface fit
+    /// (its strain is NaN).
+    pub fn across_disc(position: &[Vec3], radius: &[f64], z0: f64, z1: f64) -> Self {
+        let r_mean = radius.iter().sum::<f64>() / radius.len().max(1) as f64;
+        let band = 2.0 * r_mean;
+        let zc = 0.5 * (z0 + z1);
+        let near: Vec<usize> = (0..position.len())
+            .filter(|&k| (position[k].z - zc).abs() <= band && position[k].y.abs() <= band)
+            .collect();
+        let by_x = |a: &usize, b: &usize| position[*a].x.total_cmp(&position[*b].x);
+        let mut g = LateralGauge::default();
+        if let (Some(a), Some(b)) = (
+            near.iter().copied().min_by(by_x),
+            near.iter().copied().max_by(by_x),
+        ) && a != b
+        {
+            g.diameter_pairs.push([a, b]);
+        }
+        let by_z = |a: &usize, b: &usize| position[*a].z.total_cmp(&position[*b].z);
+        let all: Vec<usize> = (0..position.len()).collect();
+        g.top = all.iter().copied().max_by(by_z).unwrap_or(0);
+        g.bottom = all.iter().copied().min_by(by_z).unwrap_or(0);
+        g.d0 = g.diameter(position);
+        g.h0 = position[g.top].z - position[g.bottom].z;
+        g
+    }
+
     /// The mean diameter D (m) of the gauge pairs.
     pub fn diameter(&self, position: &[Vec3]) -> f64 {
         let n = self.diameter_pairs.len().max(1) as f64;
@@ -116,7 +147,11 @@ impl LateralGauge {
             let r = (position[k].x.powi(2) + position[k].y.powi(2)).sqrt();
             s += r / r0 - 1.0;
         }
-        let eps_surface = s / self.surface.len().max(1) as f64;
+        let eps_surface = if self.surface.is_empty() {
+            f64::NAN
+        } else {
+            s / self.surface.len() as f64
+        };
         (eps_r, eps_h, eps_surface)
     }
 }
