@@ -48,6 +48,9 @@ enum Command {
     /// The Brazilian (splitting) test: a disc loaded across a diameter between two
     /// flat plates; tensile strength σt = 2P/(πDt) (docs/lab.md).
     Brazilian(BrazilianArgs),
+    /// Triaxial compression of the cylinder in a flexible membrane at each confining
+    /// pressure given; with several, the failure envelope (docs/lab.md).
+    Triaxial(TriaxialArgs),
     /// Generate a packing.
     Pack(crate::cli::pack::PackArgs),
     /// Run a scene file (RON; see docs/scenes.md).
@@ -411,6 +414,26 @@ struct BrazilianArgs {
     test: TestArgs,
 }
 
+#[derive(clap::Args)]
+struct TriaxialArgs {
+    /// Confining pressures (MPa), e.g. `0,5,10,20`: one run each (in --out/p-P-MPa
+    /// when more than one), then the Mohr–Coulomb and Richart envelopes fitted to the
+    /// peaks in --out/triaxial_summary.json.
+    #[arg(long, value_delimiter = ',', num_args = 1.., required = true)]
+    confining_mpa: Vec<f64>,
+    /// Specimen height (mm).
+    #[arg(long)]
+    height_mm: Option<f64>,
+    /// Specimen radius (mm).
+    #[arg(long)]
+    specimen_radius_mm: Option<f64>,
+    /// Output folder [default: out/triaxial].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    test: TestArgs,
+}
+
 /// `--jaws`.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum JawsArg {
@@ -434,6 +457,12 @@ enum Shape {
         thickness_mm: Option<f64>,
         jaws: Option<JawsArg>,
     },
+    /// `triaxial`: height and radius (mm) when given, and the confining pressure (Pa).
+    Triaxial {
+        height_mm: Option<f64>,
+        radius_mm: Option<f64>,
+        confining_pa: f64,
+    },
 }
 
 /// A `cylinder` or `brazilian` command: its name, options, output folder and
@@ -454,6 +483,19 @@ impl LabCommand<'_> {
             shape: Shape::Cylinder {
                 height_mm: c.height_mm,
                 radius_mm: c.specimen_radius_mm,
+            },
+        }
+    }
+
+    fn triaxial(c: &TriaxialArgs, confining_mpa: f64, out: PathBuf) -> LabCommand<'_> {
+        LabCommand {
+            name: "triaxial",
+            a: &c.test,
+            out,
+            shape: Shape::Triaxial {
+                height_mm: c.height_mm,
+                radius_mm: c.specimen_radius_mm,
+                confining_pa: confining_mpa * 1e6,
             },
         }
     }
@@ -568,6 +610,20 @@ fn cylinder_test(c: &LabCommand) -> crate::Result<CylinderTest> {
 fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) {
     let a = c.a;
     match c.shape {
+        Shape::Triaxial {
+            height_mm,
+            radius_mm,
+            confining_pa,
+        } => {
+            t.loading = cylinder::Loading::Triaxial;
+            t.confining_pa = confining_pa;
+            if let Some(h) = height_mm {
+                t.specimen_height_m = h * 1e-3;
+            }
+            if let Some(r) = radius_mm {
+                t.specimen_radius_m = r * 1e-3;
+            }
+        }
         Shape::Cylinder {
             height_mm,
             radius_mm,
@@ -711,6 +767,85 @@ fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
     Ok(())
 }
 
+/// `triaxial`: one run per confining pressure; with more than one, each in
+/// OUT/p-P-MPa and the envelopes fitted in OUT/triaxial_summary.json.
+fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
+    use crate::lab::cylinder::{TriaxialPoint, fit_envelope};
+    let root = a.out.clone().unwrap_or_else(|| "out/triaxial".into());
+    let mut bad = Vec::new();
+    for (k, &p) in a.confining_mpa.iter().enumerate() {
+        crate::check_non_negative(&mut bad, "--confining-mpa", p);
+        if a.confining_mpa[..k].contains(&p) {
+            bad.push(crate::Problem::new(
+                "--confining-mpa",
+                format!("{:?}", a.confining_mpa),
+                &format!("{p} MPa is given twice"),
+            ));
+        }
+    }
+    if !bad.is_empty() {
+        return Err(crate::DembondError::Invalid(bad));
+    }
+    if a.confining_mpa.len() == 1 {
+        return run_cylinder(&LabCommand::triaxial(a, a.confining_mpa[0], root));
+    }
+    if a.test.resume || !a.test.seeds.is_empty() {
+        return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+            "--confining-mpa",
+            format!("{:?}", a.confining_mpa),
+            "a series of pressures takes neither --resume nor --seeds: resume or repeat one run with a single --confining-mpa and its --out (OUT/p-P-MPa)",
+        )]));
+    }
+    crate::cli::interrupt::install();
+    // Every pressure's test is checked before anything runs.
+    let runs: Vec<LabCommand> = a
+        .confining_mpa
+        .iter()
+        .map(|&p| LabCommand::triaxial(a, p, root.join(format!("p-{p}-MPa"))))
+        .collect();
+    for c in &runs {
+        cylinder_test(c)?;
+    }
+    let _root = RunFolder::claim(&root, "--out", false, a.test.overwrite)?;
+    let mut points = Vec::new();
+    for c in &runs {
+        let t = cylinder_test(c)?;
+        let _folder = RunFolder::claim(&c.out, "--out", false, a.test.overwrite)?;
+        Manifest::new(c.name, &t, Vec::new())?.write(&c.out)?;
+        let out = run_one_cylinder(&t, &c.out, a.test.quiet, None)?;
+        if out.summary.stop_reason == "interrupted" {
+            return Err(interrupted_cylinder(&out, c));
+        }
+        points.push(TriaxialPoint::of(&out.summary));
+    }
+    let env = fit_envelope(&points);
+    let path = root.join("triaxial_summary.json");
+    let json = serde_json::to_string_pretty(&env)
+        .map_err(|e| crate::DembondError::Other(format!("triaxial_summary.json: {e}")))?;
+    crate::atomic::write_atomic(&path, json.as_bytes())
+        .map_err(|e| crate::DembondError::Other(format!("{}: {e}", path.display())))?;
+    println!("σ3 (MPa)  q peak (MPa)  σ1 (MPa)  axial strain at peak");
+    for p in &env.points {
+        println!(
+            "{:8.2}  {:12.2}  {:8.2}  {:.5}",
+            p.sigma3_pa / 1e6,
+            p.deviator_peak_pa / 1e6,
+            p.sigma1_pa / 1e6,
+            p.strain_at_peak
+        );
+    }
+    println!(
+        "Richart: σ1 = {:.2} MPa + {:.3} σ3; Mohr–Coulomb: cohesion {:.2} MPa, friction angle {:.1}° (fit rms {:.2} MPa)\nsummary in {}",
+        env.richart_fc_pa / 1e6,
+        env.richart_k,
+        env.cohesion_pa / 1e6,
+        env.friction_angle_deg,
+        env.rms_residual_pa / 1e6,
+        path.display()
+    );
+    Ok(())
+}
+
 /// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
 /// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
 fn run_cylinder_seeds(c: &LabCommand) -> crate::Result<()> {
@@ -845,10 +980,20 @@ fn run_one_cylinder(
         )
     } else {
         format!(
-            "cylinder{}: {:.0} × {:.1} mm specimen",
+            "{}{}: {:.0} × {:.1} mm specimen{}",
+            if t.loading == cylinder::Loading::Triaxial {
+                "triaxial"
+            } else {
+                "cylinder"
+            },
             if resume { " (resumed)" } else { "" },
             t.specimen_height_m * 1e3,
-            t.specimen_radius_m * 1e3
+            t.specimen_radius_m * 1e3,
+            if t.loading == cylinder::Loading::Triaxial {
+                format!(", confining pressure {} MPa", t.confining_pa / 1e6)
+            } else {
+                String::new()
+            }
         )
     };
     eprintln!(
@@ -935,6 +1080,18 @@ fn run_one_cylinder(
             s.peak_load_n / 1e3,
             s.strain_at_peak,
             100.0 * s.broken_bonds_central_band_fraction
+        )
+    } else if t.loading == cylinder::Loading::Triaxial {
+        format!(
+            "confining σ3 {:.2} MPa ({} steps to settle); peak deviator q {:.2} MPa (σ1 {:.2} MPa) at axial strain {:.5}; secant modulus of q {:.2} GPa; Poisson's ratio {:.3} (thesis gauge), {:.3} (surface fit)",
+            s.confining_pa / 1e6,
+            s.consolidation_steps,
+            s.peak_stress_pa / 1e6,
+            (s.peak_stress_pa + s.confining_pa) / 1e6,
+            s.strain_at_peak,
+            s.young_modulus_pa / 1e9,
+            s.poisson_ratio,
+            s.poisson_ratio_surface,
         )
     } else {
         format!(
@@ -1038,6 +1195,7 @@ pub fn main() -> ExitCode {
     let r = pool.install(|| match &cli.command {
         Command::Cylinder(a) => run_cylinder(&LabCommand::cylinder(a)),
         Command::Brazilian(a) => run_cylinder(&LabCommand::brazilian(a)),
+        Command::Triaxial(a) => run_triaxial(a),
         Command::Pack(a) => crate::cli::pack::run(a).map_err(crate::DembondError::Other),
         Command::Run(a) => run_scene(a),
         Command::Calibrate(a) => run_calibrate(a),

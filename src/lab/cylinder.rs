@@ -112,6 +112,12 @@ pub enum Loading {
     /// lies with its axis along y and is loaded across a diameter, along z, between
     /// flat platens; stress σt = 2P / (π D t).
     Brazilian,
+    /// Triaxial compression: the cylinder in a flexible membrane at
+    /// [`CylinderTest::confining_pa`] ([`crate::lab::membrane`]), first brought to
+    /// that pressure all round (the top plate held at p A₀ by a servo), then loaded
+    /// axially at the loading rate with the membrane kept at p; stress is the deviator
+    /// q = F / A₀ − p, strain and the gauge count from the start of axial loading.
+    Triaxial,
 }
 
 /// The Brazilian test's loading platens.
@@ -142,6 +148,8 @@ pub struct CylinderTest {
     pub loading: Loading,
     /// The Brazilian test's platens (flat for uniaxial compression).
     pub jaws: Jaws,
+    /// Confining pressure p of the triaxial test (Pa).
+    pub confining_pa: f64,
     /// Specimen radius (m). Thesis: 25 mm. For the Brazilian test, half the disc's
     /// diameter D.
     pub specimen_radius_m: f64,
@@ -234,6 +242,7 @@ impl CylinderTest {
             preset: "thesis".into(),
             loading: Loading::Uniaxial,
             jaws: Jaws::Flat,
+            confining_pa: 0.0,
             specimen_radius_m: 25e-3,
             specimen_height_m: 80e-3,
             particle_radius_m: r,
@@ -319,7 +328,7 @@ impl CylinderTest {
     /// Brazilian disc's diameter.
     pub fn loaded_length_m(&self) -> f64 {
         match self.loading {
-            Loading::Uniaxial => self.specimen_height_m,
+            Loading::Uniaxial | Loading::Triaxial => self.specimen_height_m,
             Loading::Brazilian => 2.0 * self.specimen_radius_m,
         }
     }
@@ -330,7 +339,7 @@ impl CylinderTest {
     pub fn stress_area_m2(&self) -> f64 {
         let pi = std::f64::consts::PI;
         match self.loading {
-            Loading::Uniaxial => pi * self.specimen_radius_m.powi(2),
+            Loading::Uniaxial | Loading::Triaxial => pi * self.specimen_radius_m.powi(2),
             Loading::Brazilian => pi * self.specimen_radius_m * self.specimen_height_m,
         }
     }
@@ -378,6 +387,14 @@ impl CylinderTest {
                     "two caps would fill the specimen (need less than half its height)",
                 ));
             }
+        }
+        crate::check_non_negative(&mut e, "confining_pa", self.confining_pa);
+        if self.confining_pa != 0.0 && self.loading != Loading::Triaxial {
+            e.push(crate::Problem::new(
+                "confining_pa",
+                self.confining_pa,
+                "a confining pressure needs the triaxial test (`dembond triaxial`)",
+            ));
         }
         if self.jaws == Jaws::Curved && self.loading != Loading::Brazilian {
             e.push(crate::Problem::new(
@@ -482,7 +499,7 @@ pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
     // Brazilian disc is turned onto its side, its axis along y through z = R, so the
     // plates load it across a diameter.
     let centers = match t.loading {
-        Loading::Uniaxial => p.centers,
+        Loading::Uniaxial | Loading::Triaxial => p.centers,
         Loading::Brazilian => {
             let (h, r) = (t.specimen_height_m, t.specimen_radius_m);
             p.centers
@@ -621,9 +638,14 @@ pub struct Summary {
     /// share of the specimen's height that band covers is its value for damage spread
     /// evenly.
     pub broken_bonds_near_plates_fraction: f64,
-    /// The plate force at the peak (N): the peak stress times the stress area (P of
-    /// the Brazilian test).
+    /// The plate force at the peak (N): the peak stress (plus the confining pressure
+    /// of a triaxial test) times the stress area (P of the Brazilian test).
     pub peak_load_n: f64,
+    /// Triaxial test: the confining pressure σ3 = p (Pa); the peak stress is then the
+    /// deviator q, and σ1 = q + p. 0 for the other tests.
+    pub confining_pa: f64,
+    /// Triaxial test: steps of the confining stage before axial loading.
+    pub consolidation_steps: u64,
     /// Brazilian test: the share of broken bonds within D/6 of the loaded diameter
     /// ([`central_band_fraction`]; about 0.42 for damage spread evenly); NaN for
     /// uniaxial compression.
@@ -643,6 +665,89 @@ impl Record {
         } else {
             f64::NAN
         }
+    }
+}
+
+/// One triaxial test's peak: σ3 = p, the deviator q and σ1 = q + p at the peak.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TriaxialPoint {
+    /// Confining pressure σ3 (Pa).
+    pub sigma3_pa: f64,
+    /// Peak deviator q (Pa).
+    pub deviator_peak_pa: f64,
+    /// σ1 = q + σ3 at the peak (Pa).
+    pub sigma1_pa: f64,
+    /// Axial strain at the peak.
+    pub strain_at_peak: f64,
+}
+
+impl TriaxialPoint {
+    /// The point of a triaxial test's summary.
+    pub fn of(s: &Summary) -> Self {
+        TriaxialPoint {
+            sigma3_pa: s.confining_pa,
+            deviator_peak_pa: s.peak_stress_pa,
+            sigma1_pa: s.peak_stress_pa + s.confining_pa,
+            strain_at_peak: s.strain_at_peak,
+        }
+    }
+}
+
+/// The failure envelope fitted to triaxial peaks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    /// The peaks.
+    pub points: Vec<TriaxialPoint>,
+    /// Richart's σ1 = fc + k σ3: fc (Pa), by least squares.
+    pub richart_fc_pa: f64,
+    /// Richart's k (about 4 for normal concrete, Richart, Brandtzaeg & Brown 1928).
+    pub richart_k: f64,
+    /// Mohr–Coulomb friction angle φ (degrees) from k = (1 + sin φ) / (1 − sin φ).
+    pub friction_angle_deg: f64,
+    /// Mohr–Coulomb cohesion c (Pa) from fc = 2c cos φ / (1 − sin φ).
+    pub cohesion_pa: f64,
+    /// Root mean square of the fit's residuals in σ1 (Pa).
+    pub rms_residual_pa: f64,
+}
+
+/// Fits σ1 = fc + k σ3 by least squares to two or more peaks and turns it into
+/// Mohr–Coulomb's c and φ (the principal-stress form of τ = c + σ tan φ). With fewer
+/// than two distinct pressures, or k ≤ 1, the fit's numbers are NaN.
+pub fn fit_envelope(points: &[TriaxialPoint]) -> Envelope {
+    let n = points.len() as f64;
+    let mx = points.iter().map(|p| p.sigma3_pa).sum::<f64>() / n;
+    let my = points.iter().map(|p| p.sigma1_pa).sum::<f64>() / n;
+    let sxx: f64 = points.iter().map(|p| (p.sigma3_pa - mx).powi(2)).sum();
+    let sxy: f64 = points
+        .iter()
+        .map(|p| (p.sigma3_pa - mx) * (p.sigma1_pa - my))
+        .sum();
+    let (k, fc) = if points.len() >= 2 && sxx > 0.0 {
+        let k = sxy / sxx;
+        (k, my - k * mx)
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    let rms = (points
+        .iter()
+        .map(|p| (p.sigma1_pa - fc - k * p.sigma3_pa).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let (phi, c) = if k > 1.0 {
+        let sin = (k - 1.0) / (k + 1.0);
+        let phi = sin.asin();
+        (phi.to_degrees(), fc * (1.0 - sin) / (2.0 * phi.cos()))
+    } else {
+        (f64::NAN, f64::NAN)
+    };
+    Envelope {
+        points: points.to_vec(),
+        richart_fc_pa: fc,
+        richart_k: k,
+        friction_angle_deg: phi,
+        cohesion_pa: c,
+        rms_residual_pa: rms,
     }
 }
 
@@ -865,7 +970,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
     // The thesis's 80 × 80 × 5 mm plates; wide enough for a larger disc on its side.
     let r_disc = t.specimen_radius_m;
     let half = match (t.loading, t.jaws) {
-        (Loading::Uniaxial, _) => Vec3::new(40e-3, 40e-3, 2.5e-3),
+        (Loading::Uniaxial | Loading::Triaxial, _) => Vec3::new(40e-3, 40e-3, 2.5e-3),
         (Loading::Brazilian, Jaws::Flat) => Vec3::new(
             (1.2 * r_disc).max(40e-3),
             (0.6 * t.specimen_height_m).max(40e-3),
@@ -1042,6 +1147,13 @@ pub struct RunProgress {
     pub wall_s: f64,
     /// Why the run stopped, once it has (`None` while it can go on).
     pub stopped: Option<String>,
+    /// The triaxial test's membrane (`None` for the other tests).
+    pub membrane: Option<crate::lab::membrane::Membrane>,
+    /// The top plate's z displacement when axial loading started (m): strains count
+    /// from there (0 but after a triaxial test's confining stage).
+    pub displacement_at_start_m: f64,
+    /// Steps of the triaxial test's confining stage.
+    pub consolidation_steps: u64,
 }
 
 impl Observer for () {}
@@ -1073,14 +1185,32 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
 
 /// Builds the world of a test and the state of a run that has not taken a step yet.
 pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
-    let (w, l0) = build_world(t, s)?;
+    let (mut w, mut l0) = build_world(t, s)?;
     let area = t.stress_area_m2();
+    let membrane = (t.loading == Loading::Triaxial).then(|| {
+        crate::lab::membrane::Membrane::new(
+            t.confining_pa,
+            t.specimen_radius_m,
+            l0,
+            t.particle_radius_m,
+        )
+    });
+    let mut consolidation_steps = 0;
+    if let Some(m) = &membrane
+        && m.pressure_pa > 0.0
+    {
+        consolidation_steps = consolidate(&mut w, m, t, area)?;
+        l0 = top_face_z(&w) - bottom_face_z(&w);
+    }
     let z0 = bottom_face_z(&w);
     let (x, r) = (&w.state().position, &w.model().radius);
     let gauge = match t.loading {
-        Loading::Uniaxial => LateralGauge::new(x, r, t.specimen_radius_m, z0, z0 + l0),
+        Loading::Uniaxial | Loading::Triaxial => {
+            LateralGauge::new(x, r, t.specimen_radius_m, z0, z0 + l0)
+        }
         Loading::Brazilian => LateralGauge::across_disc(x, r, z0, z0 + l0),
     };
+    let displacement_at_start_m = w.plates()[1].displacement.z;
     let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt())
         .ceil()
         .max(1.0) as u64;
@@ -1120,8 +1250,87 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
         packing_wall_s: s.wall_s,
         wall_s: 0.0,
         stopped: None,
+        membrane,
+        displacement_at_start_m,
+        consolidation_steps,
     };
     Ok((w, p))
+}
+
+/// The top plate's face (m).
+pub fn top_face_z(w: &World) -> f64 {
+    let p = &w.plates()[1];
+    p.center.z - p.half_extents.z
+}
+
+/// Sets the membrane's forces for the world's current state (the triaxial test's
+/// loads), reusing the world's external-force buffer.
+fn apply_membrane(w: &mut World, m: &crate::lab::membrane::Membrane, cells: &mut Vec<(f64, u32)>) {
+    let (force, torque) = w.take_external_loads();
+    let mut force = force.unwrap_or_else(|| vec![Vec3::zeros(); w.len()]);
+    let (zb, zt) = (bottom_face_z(w), top_face_z(w));
+    m.apply(
+        &w.state().position,
+        &w.model().radius,
+        zb,
+        zt,
+        &mut force,
+        cells,
+    );
+    w.set_external_loads(Some(force), torque);
+}
+
+/// The triaxial test's first stage: the membrane at p on the mantle and the top plate
+/// held at p A₀ by a servo until both plates' forces stay within 1 % of p A₀ for 200
+/// steps. The top plate then moves at the loading rate. The servo's speed is capped at
+/// the loading rate and reaches it at a 200 % force error: a stiffer servo (full speed
+/// at 5 %) rang with the specimen's stress waves and never settled at 5 MPa on the
+/// quick specimen. Returns the steps taken; an error if the specimen has not settled
+/// within four times the steps the axial loading may take.
+fn consolidate(
+    w: &mut World,
+    m: &crate::lab::membrane::Membrane,
+    t: &CylinderTest,
+    area: f64,
+) -> Result<u64> {
+    let target = m.pressure_pa * area;
+    w.set_plate_motion(
+        1,
+        PlateMotion::ForceControlled {
+            axis: 2,
+            target_force_n: target,
+            gain_m_per_n_s: t.loading_rate_m_s / (2.0 * target),
+            max_speed_m_s: t.loading_rate_m_s,
+        },
+    );
+    let l0 = top_face_z(w) - bottom_face_z(w);
+    let max_steps = 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
+    let mut cells = Vec::new();
+    let mut settled = 0;
+    let mut steps = 0;
+    while settled < 200 {
+        if steps >= max_steps {
+            return Err(DembondError::Other(format!(
+                "confining_pa = {}: the specimen did not settle at that pressure within {steps} steps (top plate {:.4e} N, bottom {:.4e} N, target {target:.4e} N)",
+                m.pressure_pa,
+                w.plates()[1].reaction.z,
+                -w.plates()[0].reaction.z
+            )));
+        }
+        apply_membrane(w, m, &mut cells);
+        w.step()?;
+        steps += 1;
+        let top = w.plates()[1].reaction.z;
+        let bottom = -w.plates()[0].reaction.z;
+        let close = |f: f64| (f - target).abs() < 0.01 * target;
+        settled = if close(top) && close(bottom) {
+            settled + 1
+        } else {
+            0
+        };
+    }
+    w.set_plate_motion(1, PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]));
+    Ok(steps)
 }
 
 /// Runs to the stop rule from where `p` left off (a fresh [`start`] or a checkpoint):
@@ -1141,6 +1350,15 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     // A resumed run, or one that wrote a checkpoint, marks its last one as stopped.
     let mut checkpointed = p.step > 0;
     let brazilian = t.loading == Loading::Brazilian;
+    // The triaxial test's deviator: the confining pressure off both plates' stresses.
+    let confining = if t.loading == Loading::Triaxial {
+        t.confining_pa
+    } else {
+        0.0
+    };
+    let start_z = p.displacement_at_start_m;
+    let membrane = p.membrane.clone();
+    let mut cells = Vec::new();
     let record = |w: &World, gauge: &LateralGauge| -> Record {
         let top = &w.plates()[1];
         let bottom = &w.plates()[0];
@@ -1152,9 +1370,9 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
         let e = w.energies();
         Record {
             time_s: w.state().time_s,
-            axial_strain: -top.displacement.z / l0,
-            stress_pa: top.reaction.z / area,
-            stress_bottom_pa: -bottom.reaction.z / area,
+            axial_strain: -(top.displacement.z - start_z) / l0,
+            stress_pa: top.reaction.z / area - confining,
+            stress_bottom_pa: -bottom.reaction.z / area - confining,
             radial_strain: er,
             gauge_axial_strain: eh,
             radial_strain_surface: es,
@@ -1166,6 +1384,9 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
         }
     };
     while p.step < p.max_steps {
+        if let Some(m) = &membrane {
+            apply_membrane(&mut w, m, &mut cells);
+        }
         w.step()?;
         p.step += 1;
         let mut interrupted = false;
@@ -1238,11 +1459,13 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
     summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
-    summary.peak_load_n = summary.peak_stress_pa * area;
+    summary.peak_load_n = (summary.peak_stress_pa + confining) * area;
     summary.broken_bonds_central_band_fraction = match t.loading {
         Loading::Brazilian => central_band_fraction(&w.bonds().broken, t.specimen_radius_m),
-        Loading::Uniaxial => f64::NAN,
+        Loading::Uniaxial | Loading::Triaxial => f64::NAN,
     };
+    summary.confining_pa = confining;
+    summary.consolidation_steps = p.consolidation_steps;
     summary.stage_wall_s = w.timers().seconds();
     Ok(Outcome {
         records: p.records,

@@ -9,6 +9,7 @@ pub mod cylinder;
 pub mod cylinder_checkpoint;
 pub mod cylinder_output;
 pub mod measure;
+pub mod membrane;
 pub mod three_particle;
 
 pub use crate::stop::StopFlag;

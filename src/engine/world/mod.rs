@@ -304,6 +304,18 @@ impl World {
         &self.data.plates
     }
 
+    /// Changes how plate `k` moves from the next step on (its velocity set from a
+    /// `Velocity` motion, zero otherwise until a servo sets it): a test's stage change,
+    /// e.g. a force-held plate that then moves at the loading rate.
+    pub fn set_plate_motion(&mut self, k: usize, motion: crate::engine::plates::PlateMotion) {
+        let p = &mut self.data.plates[k];
+        p.motion = motion;
+        p.velocity = match motion {
+            crate::engine::plates::PlateMotion::Velocity(v) => Vec3::from(v),
+            _ => Vec3::zeros(),
+        };
+    }
+
     /// The contact law the kernels were chosen for.
     pub fn law(&self) -> &ContactModel {
         &self.data.law
@@ -355,6 +367,11 @@ impl World {
     pub fn set_external_loads(&mut self, force: Option<Vec<Vec3>>, torque: Option<Vec<Vec3>>) {
         self.data.external_force = force;
         self.data.external_torque = torque;
+    }
+
+    /// The external forces per particle (N) added after the gather, if any.
+    pub fn external_forces(&self) -> Option<&[Vec3]> {
+        self.data.external_force.as_deref()
     }
 
     /// The external forces and torques, taken out of the world (left `None`).
