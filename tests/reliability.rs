@@ -540,7 +540,10 @@ fn small_input_items_of_list_10() {
     ]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("seed 1 is given twice"), "{stderr}");
+    assert!(
+        stderr.contains("--seeds") && stderr.contains("1 is given twice"),
+        "{stderr}"
+    );
     assert!(!out.exists());
     // Rolling resistance without rotation.
     let scene = write_scene(

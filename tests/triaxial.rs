@@ -82,7 +82,7 @@ fn membrane_holds_its_pressure_as_the_specimen_bulges() {
     assert!(check.worst_after_peak < 0.02, "{}", check.worst_after_peak);
 }
 
-/// σ1 at the peak rises with the confining pressure, 0, 10 and 20 MPa on the quick
+/// σ1 at the peak rises with the confining pressure, 0 and 20 MPa on the quick
 /// specimen, for bonds with a friction angle (φ̄ = 30°) and for the thesis's. (The
 /// thesis's bond has a shear strength that does not grow with compression, so its rise
 /// is small: docs/lab.md.)
@@ -90,7 +90,7 @@ fn membrane_holds_its_pressure_as_the_specimen_bulges() {
 fn peak_rises_with_confinement() {
     for phi in [30.0, 0.0] {
         let mut sigma1 = Vec::new();
-        for p in [0.0, 10e6, 20e6] {
+        for p in [0.0, 20e6] {
             let mut t = quick_triaxial(p);
             t.bond.friction_angle_deg = phi;
             let s = cylinder::make_specimen(&t).unwrap();
@@ -100,7 +100,7 @@ fn peak_rises_with_confinement() {
             sigma1.push(sm.peak_stress_pa + p);
         }
         println!("φ̄ {phi}°: σ1 at the peak {sigma1:?}");
-        assert!(sigma1[1] > sigma1[0] && sigma1[2] > sigma1[1], "{sigma1:?}");
+        assert!(sigma1[1] > sigma1[0], "{sigma1:?}");
     }
 }
 

@@ -51,6 +51,9 @@ enum Command {
     /// Triaxial compression of the cylinder in a flexible membrane at each confining
     /// pressure given; with several, the failure envelope (docs/lab.md).
     Triaxial(TriaxialArgs),
+    /// A parametric study: the cylinder test at each value of λ or MAXGAP, with the
+    /// results table and plots (docs/lab.md).
+    Sweep(SweepArgs),
     /// Generate a packing.
     Pack(crate::cli::pack::PackArgs),
     /// Run a scene file (RON; see docs/scenes.md).
@@ -380,14 +383,30 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
     Ok(())
 }
 
-#[derive(clap::Args)]
-struct CylinderArgs {
+/// The cylinder's size, where a command takes it.
+#[derive(clap::Args, Clone, Copy)]
+struct CylinderSize {
     /// Specimen height (mm).
     #[arg(long)]
     height_mm: Option<f64>,
     /// Specimen radius (mm).
     #[arg(long)]
     specimen_radius_mm: Option<f64>,
+}
+
+impl CylinderSize {
+    fn shape(self) -> Shape {
+        Shape::Cylinder {
+            height_mm: self.height_mm,
+            radius_mm: self.specimen_radius_mm,
+        }
+    }
+}
+
+#[derive(clap::Args)]
+struct CylinderArgs {
+    #[command(flatten)]
+    specimen: CylinderSize,
     /// Output folder [default: out/cylinder].
     #[arg(long)]
     out: Option<PathBuf>,
@@ -421,17 +440,40 @@ struct TriaxialArgs {
     /// peaks in --out/triaxial_summary.json.
     #[arg(long, value_delimiter = ',', num_args = 1.., required = true)]
     confining_mpa: Vec<f64>,
-    /// Specimen height (mm).
-    #[arg(long)]
-    height_mm: Option<f64>,
-    /// Specimen radius (mm).
-    #[arg(long)]
-    specimen_radius_mm: Option<f64>,
+    #[command(flatten)]
+    specimen: CylinderSize,
     /// Output folder [default: out/triaxial].
     #[arg(long)]
     out: Option<PathBuf>,
     #[command(flatten)]
     test: TestArgs,
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// The parameter varied.
+    #[arg(long, value_enum)]
+    parameter: SweepParameterArg,
+    /// Its values (λ, or MAXGAP in mm), e.g. `0.6,0.8,1.0`: one cylinder run each, in
+    /// --out/PARAMETER-VALUE.
+    #[arg(long, value_delimiter = ',', num_args = 1.., required = true)]
+    values: Vec<f64>,
+    #[command(flatten)]
+    specimen: CylinderSize,
+    /// Output folder [default: out/sweep]: sweep.csv and the plots.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    test: TestArgs,
+}
+
+/// `--parameter`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum SweepParameterArg {
+    /// The bond radius multiplier λ (SFA).
+    RadiusMultiplier,
+    /// The bonding gap MAXGAP (mm).
+    MaxGapMm,
 }
 
 /// `--jaws`.
@@ -475,15 +517,22 @@ struct LabCommand<'a> {
 }
 
 impl LabCommand<'_> {
+    /// The same command (name, options, specimen) with its output folder to be set.
+    fn clone_shape(&self) -> Self {
+        LabCommand {
+            name: self.name,
+            a: self.a,
+            out: self.out.clone(),
+            shape: self.shape,
+        }
+    }
+
     fn cylinder(c: &CylinderArgs) -> LabCommand<'_> {
         LabCommand {
             name: "cylinder",
             a: &c.test,
             out: c.out.clone().unwrap_or_else(|| "out/cylinder".into()),
-            shape: Shape::Cylinder {
-                height_mm: c.height_mm,
-                radius_mm: c.specimen_radius_mm,
-            },
+            shape: c.specimen.shape(),
         }
     }
 
@@ -493,8 +542,8 @@ impl LabCommand<'_> {
             a: &c.test,
             out,
             shape: Shape::Triaxial {
-                height_mm: c.height_mm,
-                radius_mm: c.specimen_radius_mm,
+                height_mm: c.specimen.height_mm,
+                radius_mm: c.specimen.specimen_radius_mm,
                 confining_pa: confining_mpa * 1e6,
             },
         }
@@ -514,11 +563,18 @@ impl LabCommand<'_> {
     }
 }
 
-/// The options `cylinder` and `brazilian` share.
+/// The options `cylinder`, `brazilian` and `triaxial` share.
 #[derive(clap::Args)]
 struct TestArgs {
     #[command(flatten)]
     preset: PresetArgs,
+    /// Poly-disperse particles: a size distribution in RON, SI units, as `dembond pack
+    /// --distribution` takes it, e.g. a sieve curve `Grading(points: [(diameter_m:
+    /// 1.5e-3, passing: 0), (diameter_m: 3e-3, passing: 1)], basis: Volume)`; the
+    /// nominal radius (skin, plate springs, membrane cells) is then the mean of its
+    /// smallest and largest unless --radius-mm gives it.
+    #[arg(long)]
+    distribution: Option<String>,
     /// Packing solid fraction (default: the thesis's for the radius).
     #[arg(long)]
     density: Option<f64>,
@@ -599,7 +655,7 @@ enum PlateSpringsArg {
 
 fn cylinder_test(c: &LabCommand) -> crate::Result<CylinderTest> {
     let mut t = c.a.preset.test()?;
-    apply_cylinder_args(c, &mut t);
+    apply_cylinder_args(c, &mut t)?;
     t.validate()?;
     Ok(t)
 }
@@ -607,8 +663,21 @@ fn cylinder_test(c: &LabCommand) -> crate::Result<CylinderTest> {
 /// Applies the options given (other than those of [`PresetArgs`]) to `t`; a
 /// `brazilian` command turns a uniaxial test into a Brazilian one on the default disc
 /// (50 × 25 mm, or 25 × 12.5 mm for the quick preset) where its size is not given.
-fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) {
+fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()> {
     let a = c.a;
+    if let Some(src) = &a.distribution {
+        let d: crate::pack::SizeDistribution = ron::from_str(src).map_err(|e| {
+            crate::DembondError::Invalid(vec![crate::Problem::new(
+                "--distribution",
+                src,
+                &format!("not a size distribution in RON: {e}"),
+            )])
+        })?;
+        if a.preset.radius_mm.is_none() {
+            t.particle_radius_m = 0.5 * (d.min_radius_m() + d.max_radius_m());
+        }
+        t.sizes = Some(d);
+    }
     match c.shape {
         Shape::Triaxial {
             height_mm,
@@ -706,6 +775,7 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) {
     if let Some(m) = a.checkpoint_every_minutes {
         t.checkpoint_every_minutes = m;
     }
+    Ok(())
 }
 
 /// `--resume`: the checkpoint must be the folder's run, and options given with it must
@@ -725,7 +795,7 @@ fn check_cylinder_resume(
         given.preset = p.clone();
     }
     a.preset.apply(&mut given);
-    apply_cylinder_args(c, &mut given);
+    apply_cylinder_args(c, &mut given)?;
     manifest::check_resume(
         &c.out,
         c.name,
@@ -767,25 +837,41 @@ fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
     Ok(())
 }
 
+/// Refuses a list option (`option`) that gives a value twice, saying `why` it matters.
+fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
+    option: &str,
+    values: &[T],
+    why: &str,
+) -> crate::Result<()> {
+    for (k, v) in values.iter().enumerate() {
+        if values[..k].contains(v) {
+            return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+                option,
+                format!("{values:?}"),
+                &format!("{v} is given twice: {why}"),
+            )]));
+        }
+    }
+    Ok(())
+}
+
 /// `triaxial`: one run per confining pressure; with more than one, each in
 /// OUT/p-P-MPa and the envelopes fitted in OUT/triaxial_summary.json.
 fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
     use crate::lab::cylinder::{TriaxialPoint, fit_envelope};
     let root = a.out.clone().unwrap_or_else(|| "out/triaxial".into());
     let mut bad = Vec::new();
-    for (k, &p) in a.confining_mpa.iter().enumerate() {
+    for &p in &a.confining_mpa {
         crate::check_non_negative(&mut bad, "--confining-mpa", p);
-        if a.confining_mpa[..k].contains(&p) {
-            bad.push(crate::Problem::new(
-                "--confining-mpa",
-                format!("{:?}", a.confining_mpa),
-                &format!("{p} MPa is given twice"),
-            ));
-        }
     }
     if !bad.is_empty() {
         return Err(crate::DembondError::Invalid(bad));
     }
+    given_once(
+        "--confining-mpa",
+        &a.confining_mpa,
+        "each pressure's run would be repeated",
+    )?;
     if a.confining_mpa.len() == 1 {
         return run_cylinder(&LabCommand::triaxial(a, a.confining_mpa[0], root));
     }
@@ -846,22 +932,89 @@ fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
     Ok(())
 }
 
+/// `sweep`: the cylinder at each value, in OUT/PARAMETER-VALUE, then OUT/sweep.csv
+/// and its plots.
+fn run_sweep(a: &SweepArgs) -> crate::Result<()> {
+    use crate::lab::sweep::{SweepParameter, SweepRow, write_sweep};
+    let param = match a.parameter {
+        SweepParameterArg::RadiusMultiplier => SweepParameter::RadiusMultiplier,
+        SweepParameterArg::MaxGapMm => SweepParameter::MaxGapMm,
+    };
+    let root = a.out.clone().unwrap_or_else(|| "out/sweep".into());
+    if a.test.resume || !a.test.seeds.is_empty() {
+        return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+            "--values",
+            format!("{:?}", a.values),
+            "a sweep takes neither --resume nor --seeds: resume or repeat one value with `dembond cylinder` and its --out (OUT/PARAMETER-VALUE)",
+        )]));
+    }
+    given_once("--values", &a.values, "each value's run would be repeated")?;
+    crate::cli::interrupt::install();
+    let base = LabCommand {
+        name: "cylinder",
+        a: &a.test,
+        out: root.clone(),
+        shape: a.specimen.shape(),
+    };
+    let base_test = cylinder_test(&base)?;
+    // Every value's test is checked before anything runs.
+    let tests: Vec<CylinderTest> = a
+        .values
+        .iter()
+        .map(|&v| param.apply(&base_test, v))
+        .collect();
+    for t in &tests {
+        t.validate()?;
+    }
+    let _root = RunFolder::claim(&root, "--out", false, a.test.overwrite)?;
+    let mut rows = Vec::new();
+    for (t, &v) in tests.iter().zip(&a.values) {
+        let dir = root.join(format!("{}-{v}", param.name()));
+        let c = LabCommand {
+            out: dir.clone(),
+            ..base.clone_shape()
+        };
+        let _folder = RunFolder::claim(&dir, "--out", false, a.test.overwrite)?;
+        Manifest::new("cylinder", t, Vec::new())?.write(&dir)?;
+        let out = run_one_cylinder(t, &dir, a.test.quiet, None)?;
+        if out.summary.stop_reason == "interrupted" {
+            write_sweep(&root, param, &rows)?;
+            return Err(interrupted_cylinder(&out, &c));
+        }
+        rows.push(SweepRow::of(v, &out.summary));
+        // The table is rewritten after every value, so an interrupted sweep keeps it.
+        write_sweep(&root, param, &rows)?;
+    }
+    println!(
+        "{:>10}  peak (MPa)  strain at peak  E (GPa)  ν gauge  bonds/particle  wall (s)",
+        param.name()
+    );
+    for r in &rows {
+        println!(
+            "{:>10}  {:10.2}  {:14.5}  {:7.2}  {:7.3}  {:14.2}  {:8.1}",
+            r.value,
+            r.peak_stress_pa / 1e6,
+            r.strain_at_peak,
+            r.young_modulus_pa / 1e9,
+            r.poisson_ratio,
+            r.mean_bond_coordination,
+            r.wall_s
+        );
+    }
+    println!("table and plots in {}", root.display());
+    Ok(())
+}
+
 /// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
 /// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
 fn run_cylinder_seeds(c: &LabCommand) -> crate::Result<()> {
     use crate::lab::cylinder::SeedStatistics;
     let a = c.a;
-    for (k, s) in a.seeds.iter().enumerate() {
-        if a.seeds[..k].contains(s) {
-            return Err(crate::DembondError::Invalid(vec![crate::Problem::new(
-                "--seeds",
-                format!("{:?}", a.seeds),
-                &format!(
-                    "seed {s} is given twice: the same seed gives the same specimen, and would count twice in the statistics"
-                ),
-            )]));
-        }
-    }
+    given_once(
+        "--seeds",
+        &a.seeds,
+        "the same seed gives the same specimen, and would count twice in the statistics",
+    )?;
     let base = cylinder_test(c)?;
     let _root = RunFolder::claim(&c.out, "--out", false, a.overwrite)?;
     let mut done = Vec::new();
@@ -997,14 +1150,22 @@ fn run_one_cylinder(
         )
     };
     eprintln!(
-        "{specimen}, preset {} ({}), particle radius {} mm, {} mm/ms; output {}",
+        "{specimen}, preset {} ({}), {}, {} mm/ms; output {}",
         t.preset,
         if t.preset == "default" {
             "bonds and particles calibrated at 1.25 mm to the thesis's Table 15 targets, docs/calibration.md; --preset thesis-parameters for its Table 13"
         } else {
             "the thesis's Table 11-13 parameters"
         },
-        t.particle_radius_m * 1e3,
+        match &t.sizes {
+            None => format!("particle radius {} mm", t.particle_radius_m * 1e3),
+            Some(d) => format!(
+                "particle radii {}–{} mm from --distribution (nominal {} mm)",
+                d.min_radius_m() * 1e3,
+                d.max_radius_m() * 1e3,
+                t.particle_radius_m * 1e3
+            ),
+        },
         t.loading_rate_m_s,
         out_dir.display()
     );
@@ -1196,6 +1357,7 @@ pub fn main() -> ExitCode {
         Command::Cylinder(a) => run_cylinder(&LabCommand::cylinder(a)),
         Command::Brazilian(a) => run_cylinder(&LabCommand::brazilian(a)),
         Command::Triaxial(a) => run_triaxial(a),
+        Command::Sweep(a) => run_sweep(a),
         Command::Pack(a) => crate::cli::pack::run(a).map_err(crate::DembondError::Other),
         Command::Run(a) => run_scene(a),
         Command::Calibrate(a) => run_calibrate(a),

@@ -157,7 +157,13 @@ pub struct CylinderTest {
     /// thickness t.
     pub specimen_height_m: f64,
     /// Particle radius (m), mono-disperse. Thesis: 0.5–1.25 mm, reference 0.75 mm.
+    /// With [`CylinderTest::sizes`], the nominal radius: the skin, the bond-equivalent
+    /// plate springs, the membrane's cells, the default density and the stop rule's
+    /// distances are drawn from it.
     pub particle_radius_m: f64,
+    /// Poly-disperse sizes (any [`crate::pack::SizeDistribution`], a sieve curve as
+    /// `Grading`); `None`: every particle has `particle_radius_m`.
+    pub sizes: Option<crate::pack::SizeDistribution>,
     /// Packing solid fraction; `None`: the thesis's value for the radius (Table 16).
     pub packing_density: Option<f64>,
     /// Packing seed.
@@ -246,6 +252,7 @@ impl CylinderTest {
             specimen_radius_m: 25e-3,
             specimen_height_m: 80e-3,
             particle_radius_m: r,
+            sizes: None,
             packing_density: None,
             seed: 1,
             loading_rate_m_s: v,
@@ -403,6 +410,19 @@ impl CylinderTest {
                 "curved jaws load a disc across its diameter: only with the Brazilian test",
             ));
         }
+        if let Some(d) = &self.sizes
+            && let Err(crate::pack::PackError::Invalid {
+                field,
+                value,
+                reason,
+            }) = d.validate()
+        {
+            e.push(crate::Problem::new(
+                format!("sizes.{field}"),
+                value,
+                &reason,
+            ));
+        }
         if let Some(d) = self.packing_density {
             crate::check_range(&mut e, "packing_density", d, 0.01, 0.74);
         }
@@ -466,13 +486,10 @@ fn pack_spec(t: &CylinderTest) -> crate::pack::PackSpec {
         radius_m: t.specimen_radius_m,
         height_m: t.specimen_height_m,
     };
-    let mut spec = PackSpec::new(
-        domain,
-        SizeDistribution::Mono {
-            radius_m: t.particle_radius_m,
-        },
-        Method::Rearrange,
-    );
+    let sizes = t.sizes.clone().unwrap_or(SizeDistribution::Mono {
+        radius_m: t.particle_radius_m,
+    });
+    let mut spec = PackSpec::new(domain, sizes, Method::Rearrange);
     spec.seed = t.seed;
     spec.target_density = Some(
         t.packing_density
