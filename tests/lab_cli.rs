@@ -1,0 +1,113 @@
+//! The lab commands on the command line: bad input gets exit status 1 and a message
+//! naming the option or field and its value, and nothing is written; a quick sweep
+//! writes its table.
+
+use std::process::{Command, Output};
+
+fn dembond(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// Each bad input names what is wrong, exits 1 and leaves no output folder.
+#[test]
+fn bad_lab_input_names_the_field_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    for (args, expected) in [
+        (
+            vec!["triaxial", "--confining-mpa=-5", "--out", o],
+            "--confining-mpa",
+        ),
+        (
+            vec!["triaxial", "--confining-mpa", "5,5", "--out", o],
+            "5 is given twice",
+        ),
+        (
+            vec![
+                "sweep",
+                "--parameter",
+                "max-gap-mm",
+                "--values",
+                "0.01,0.01",
+                "--out",
+                o,
+            ],
+            "0.01 is given twice",
+        ),
+        (
+            vec![
+                "sweep",
+                "--parameter",
+                "max-gap-mm",
+                "--values",
+                "0.01,5",
+                "--out",
+                o,
+            ],
+            "bond.max_gap_m",
+        ),
+        (
+            vec!["brazilian", "--diameter-mm", "0", "--out", o],
+            "specimen_radius_m",
+        ),
+        (
+            vec!["brazilian", "--moment-factor", "2", "--out", o],
+            "bond.moment_factor",
+        ),
+        (
+            vec!["cylinder", "--bond-friction-deg", "95", "--out", o],
+            "bond.friction_angle_deg",
+        ),
+        (
+            vec!["cylinder", "--distribution", "Mono()", "--out", o],
+            "--distribution",
+        ),
+    ] {
+        let r = dembond(&args);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+}
+
+/// A two-value sweep on the quick preset writes one run per value and the table, and
+/// λ = 1 is the quick cylinder's own result.
+#[test]
+fn quick_sweep_writes_its_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let r = dembond(&[
+        "sweep",
+        "--preset",
+        "quick",
+        "--quiet",
+        "--parameter",
+        "radius-multiplier",
+        "--values",
+        "0.8,1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let table = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = table.lines().collect();
+    assert_eq!(rows.len(), 3, "{table}");
+    assert!(rows[0].starts_with("parameter,value,peak_stress_pa"));
+    let peak = |row: &str| row.split(',').nth(2).unwrap().parse::<f64>().unwrap();
+    // A thinner bond is weaker (strength about λ²).
+    assert!(peak(rows[1]) < peak(rows[2]));
+    for d in ["radius_multiplier-0.8", "radius_multiplier-1"] {
+        assert!(out.join(d).join("summary.json").exists(), "{d}");
+    }
+    assert!(out.join("sweep_peak.png").exists());
+}
