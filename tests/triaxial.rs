@@ -130,3 +130,59 @@ fn bad_pressures_name_their_field() {
     let e = t.validate().unwrap_err().to_string();
     assert!(e.contains("confining_pa") && e.contains("triaxial"), "{e}");
 }
+
+/// A triaxial run (membrane and all) and a Brazilian run with curved jaws, saved to a
+/// checkpoint in the middle of loading and resumed from it, end with the records of
+/// the uninterrupted run, bit for bit.
+#[test]
+fn resumed_triaxial_and_brazilian_runs_match_uninterrupted_ones() {
+    use dembond::lab::cylinder_checkpoint as ckpt;
+    struct SaveOnce {
+        dir: std::path::PathBuf,
+        saved_at: Option<u64>,
+    }
+    impl cylinder::Observer for SaveOnce {
+        fn checkpoint(&mut self, w: &World, p: &cylinder::RunProgress) -> dembond::Result<()> {
+            if self.saved_at.is_none() {
+                ckpt::save(&self.dir, w, p, 0)?;
+                self.saved_at = Some(p.step);
+            }
+            Ok(())
+        }
+    }
+    let mut brazilian = CylinderTest::preset("quick")
+        .unwrap()
+        .brazilian(25e-3, 12.5e-3);
+    brazilian.jaws = cylinder::Jaws::Curved;
+    for mut t in [quick_triaxial(5e6), brazilian] {
+        t.checkpoint_every_steps = 1500;
+        t.checkpoint_every_minutes = 0.0;
+        let s = cylinder::make_specimen(&t).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut obs = SaveOnce {
+            dir: dir.path().to_path_buf(),
+            saved_at: None,
+        };
+        let straight = cylinder::run(&t, &s, &mut obs).unwrap();
+        let at = obs.saved_at.expect("a checkpoint mid-run");
+        let (w, saved) = ckpt::load(dir.path()).unwrap();
+        assert_eq!(saved.progress.step, at);
+        assert!(at < straight.summary.steps);
+        let resumed = cylinder::continue_run(w, saved.progress, &mut ()).unwrap();
+        assert_eq!(
+            straight.records.len(),
+            resumed.records.len(),
+            "{:?}",
+            t.loading
+        );
+        for (a, b) in straight.records.iter().zip(&resumed.records) {
+            for (x, y) in dembond::lab::cylinder_output::record_values(a)
+                .iter()
+                .zip(dembond::lab::cylinder_output::record_values(b).iter())
+            {
+                assert_eq!(x.to_bits(), y.to_bits(), "{:?}", t.loading);
+            }
+        }
+        assert_eq!(straight.world.bonds().broken, resumed.world.bonds().broken);
+    }
+}
