@@ -244,7 +244,22 @@ pub fn write_final(dir: &Path, out: &Outcome) -> Result<()> {
     let save = |name: &str, r: std::io::Result<[PathBuf; 2]>| {
         r.map(|_| ()).map_err(io("writing", &dir.join(name)))
     };
-    let chart = LineChart::new("Stress–strain", "axial strain [µε]", "stress [MPa]")
+    // Each test's own names for the two axes of its curve.
+    let loading = out.summary.test.as_ref().map(|t| t.loading);
+    let (title, x_label, y_label) = match loading {
+        Some(crate::lab::cylinder::Loading::Brazilian) => (
+            "Brazilian test: splitting stress against the plates' approach",
+            "δ / D [µε]",
+            "σt = 2P / (π D t) [MPa]",
+        ),
+        Some(crate::lab::cylinder::Loading::Triaxial) => (
+            "Triaxial test: deviator stress",
+            "axial strain from the start of axial loading [µε]",
+            "deviator q = σ1 − σ3 [MPa]",
+        ),
+        _ => ("Stress–strain", "axial strain [µε]", "stress [MPa]"),
+    };
+    let chart = LineChart::new(title, x_label, y_label)
         .with(Series::line(
             "top plate",
             pts(|r| (r.axial_strain * 1e6, r.stress_pa / 1e6)),
