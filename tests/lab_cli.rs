@@ -111,3 +111,34 @@ fn quick_sweep_writes_its_table() {
     }
     assert!(out.join("sweep_peak.png").exists());
 }
+
+/// `dembond brazilian` loads at the preset's rate but at most 0.05 mm/ms (the default
+/// preset's 0.3 mm/ms is not quasi-static on a disc), unless the rate is given.
+#[test]
+fn brazilian_rate_is_capped_unless_given() {
+    let dir = tempfile::tempdir().unwrap();
+    for (extra, expected) in [(vec![], 0.05), (vec!["--rate-mm-per-ms", "0.2"], 0.2)] {
+        let out = dir.path().join(format!("b-{expected}"));
+        let mut args = vec![
+            "brazilian",
+            "--preset",
+            "quick",
+            "--quiet",
+            "--max-strain",
+            "0.0002",
+        ];
+        args.extend(extra);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let r = dembond(&args);
+        assert_eq!(
+            r.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
+        assert_eq!(json["test"]["loading_rate_m_s"].as_f64(), Some(expected));
+        assert_eq!(json["test"]["loading"].as_str(), Some("Brazilian"));
+    }
+}

@@ -416,7 +416,8 @@ struct CylinderArgs {
 
 #[derive(clap::Args)]
 struct BrazilianArgs {
-    /// Disc diameter D (mm) [default: 50; 25 with --preset quick].
+    /// Disc diameter D (mm) [default: 50; 25 with --preset quick]. The loading rate is
+    /// the preset's but at most 0.05 mm/ms unless --rate-mm-per-ms is given.
     #[arg(long)]
     diameter_mm: Option<f64>,
     /// Disc thickness t (mm) [default: 25; 12.5 with --preset quick].
@@ -475,6 +476,10 @@ enum SweepParameterArg {
     /// The bonding gap MAXGAP (mm).
     MaxGapMm,
 }
+
+/// The Brazilian test's loading rate unless `--rate-mm-per-ms` gives one: the
+/// preset's, at most this (m/s).
+const BRAZILIAN_RATE_M_S: f64 = 0.05;
 
 /// `--jaws`.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -712,6 +717,12 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()
             if t.loading != cylinder::Loading::Brazilian {
                 let scale = if t.preset == "quick" { 0.5 } else { 1.0 };
                 *t = t.clone().brazilian(50e-3 * scale, 25e-3 * scale);
+                // The disc peaks at a few hundredths of a millimetre: at the default
+                // preset's 0.3 mm/ms its plates' forces differed by 16 % rms (not
+                // quasi-static), at 0.05 mm/ms by 4 % (docs/lab.md).
+                if a.preset.rate_mm_per_ms.is_none() {
+                    t.loading_rate_m_s = t.loading_rate_m_s.min(BRAZILIAN_RATE_M_S);
+                }
             }
             if let Some(d) = diameter_mm {
                 t.specimen_radius_m = 0.5 * d * 1e-3;
