@@ -327,3 +327,27 @@ fn every_scene_in_the_docs_parses() {
         }
     }
 }
+
+/// A scene plate may be a curved jaw (`jaw`), checked with its path: a radius not
+/// above the plate's half width is refused, naming `plates[0].jaw.radius_m`.
+#[test]
+fn a_curved_jaw_plate_is_built_and_checked() {
+    let with_plate = |jaw: &str| {
+        GOOD.replace(
+            "poisson_ratio: 0.15),\n    ],",
+            "poisson_ratio: 0.15),\n        (name: \"steel\", density_kg_m3: 7830, young_modulus_pa: 200e9, poisson_ratio: 0.3),\n    ],",
+        )
+        .replace(
+            "    contact: HertzMindlin",
+            &format!(
+                "    plates: [(name: \"jaw\", center_m: (1e-3, 0, -3e-3), half_extents_m: (3e-3, 3e-3, 1e-3), material: \"steel\", jaw: {jaw})],\n    contact: HertzMindlin"
+            ),
+        )
+    };
+    let sc = parse_scene(&with_plate("(radius_m: 5e-3, face: 1)"), "jaw.ron").unwrap();
+    let w = scene::build_world(&sc, Path::new(".")).unwrap();
+    let jaw = w.plates()[0].jaw.expect("a jaw");
+    assert_eq!((jaw.radius_m, jaw.face), (5e-3, 1));
+    let ps = problems(&with_plate("(radius_m: 1e-3, face: 1)"));
+    has(&ps, "plates[0].jaw.radius_m", "0.001");
+}

@@ -538,6 +538,7 @@ fn build_parts(
         });
         plate.contact.restitution = p.restitution;
         plate.contact.rigid = p.rigid;
+        plate.jaw = p.jaw;
         plates.push(plate);
     }
     sound &= e.len() == n_before;

@@ -344,6 +344,11 @@ pub struct PlateDef {
     /// ([`crate::engine::contact::PlateContact::rigid`]).
     #[serde(default)]
     pub rigid: bool,
+    /// One z face cut to a concave arc, a curved loading jaw (ISRM's for the
+    /// Brazilian test; [`crate::engine::contact::CurvedJaw`]): e.g.
+    /// `jaw: (radius_m: 0.0375, face: -1)` on a top plate. Default flat.
+    #[serde(default)]
+    pub jaw: Option<crate::engine::contact::CurvedJaw>,
 }
 
 fn default_plate_friction() -> f64 {
