@@ -512,8 +512,9 @@ enum Shape {
     },
 }
 
-/// A `cylinder` or `brazilian` command: its name, options, output folder and
-/// specimen.
+/// A `cylinder`, `brazilian` or `triaxial` command (or one run of a series): its name,
+/// options, output folder and specimen.
+#[derive(Clone)]
 struct LabCommand<'a> {
     name: &'static str,
     a: &'a TestArgs,
@@ -522,16 +523,6 @@ struct LabCommand<'a> {
 }
 
 impl LabCommand<'_> {
-    /// The same command (name, options, specimen) with its output folder to be set.
-    fn clone_shape(&self) -> Self {
-        LabCommand {
-            name: self.name,
-            a: self.a,
-            out: self.out.clone(),
-            shape: self.shape,
-        }
-    }
-
     fn cylinder(c: &CylinderArgs) -> LabCommand<'_> {
         LabCommand {
             name: "cylinder",
@@ -907,9 +898,7 @@ fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
     let mut points = Vec::new();
     for c in &runs {
         let t = cylinder_test(c)?;
-        let _folder = RunFolder::claim(&c.out, "--out", false, a.test.overwrite)?;
-        Manifest::new(c.name, &t, Vec::new())?.write(&c.out)?;
-        let out = run_one_cylinder(&t, &c.out, a.test.quiet, None)?;
+        let out = run_in_own_folder(c.name, &t, &c.out, &a.test)?;
         if out.summary.stop_reason == "interrupted" {
             return Err(interrupted_cylinder(&out, c));
         }
@@ -983,11 +972,9 @@ fn run_sweep(a: &SweepArgs) -> crate::Result<()> {
         let dir = root.join(format!("{}-{v}", param.name()));
         let c = LabCommand {
             out: dir.clone(),
-            ..base.clone_shape()
+            ..base.clone()
         };
-        let _folder = RunFolder::claim(&dir, "--out", false, a.test.overwrite)?;
-        Manifest::new("cylinder", t, Vec::new())?.write(&dir)?;
-        let out = run_one_cylinder(t, &dir, a.test.quiet, None)?;
+        let out = run_in_own_folder("cylinder", t, &dir, &a.test)?;
         if out.summary.stop_reason == "interrupted" {
             write_sweep(&root, param, &rows)?;
             return Err(interrupted_cylinder(&out, &c));
@@ -1016,6 +1003,20 @@ fn run_sweep(a: &SweepArgs) -> crate::Result<()> {
     Ok(())
 }
 
+/// One run of a series (seeds, pressures, sweep values) in its own folder `dir`: the
+/// folder claimed (held for the run), its manifest written as command `name`, the
+/// test run with its outputs and progress.
+fn run_in_own_folder(
+    name: &str,
+    t: &CylinderTest,
+    dir: &std::path::Path,
+    a: &TestArgs,
+) -> crate::Result<cylinder::Outcome> {
+    let _folder = RunFolder::claim(dir, "--out", false, a.overwrite)?;
+    Manifest::new(name, t, Vec::new())?.write(dir)?;
+    run_one_cylinder(t, dir, a.quiet, None)
+}
+
 /// `--seeds`: one run per seed in OUT/seed-S, then the statistics in
 /// OUT/seeds_summary.json. An interrupt ends the series with the seeds done so far.
 fn run_cylinder_seeds(c: &LabCommand) -> crate::Result<()> {
@@ -1036,9 +1037,7 @@ fn run_cylinder_seeds(c: &LabCommand) -> crate::Result<()> {
             ..base.clone()
         };
         let dir = c.out.join(format!("seed-{seed}"));
-        let _folder = RunFolder::claim(&dir, "--out", false, a.overwrite)?;
-        Manifest::new(c.name, &t, Vec::new())?.write(&dir)?;
-        let out = run_one_cylinder(&t, &dir, a.quiet, None)?;
+        let out = run_in_own_folder(c.name, &t, &dir, a)?;
         if out.summary.stop_reason == "interrupted" {
             interrupted = Some(crate::DembondError::Interrupted(format!(
                 "seed {seed} left out of the statistics (resume it with `dembond {} --resume --out {}`)",

@@ -331,15 +331,6 @@ impl CylinderTest {
         self
     }
 
-    /// The specimen's loaded length L₀'s nominal value (m): the height, or the
-    /// Brazilian disc's diameter.
-    pub fn loaded_length_m(&self) -> f64 {
-        match self.loading {
-            Loading::Uniaxial | Loading::Triaxial => self.specimen_height_m,
-            Loading::Brazilian => 2.0 * self.specimen_radius_m,
-        }
-    }
-
     /// The area the plate force is divided by (m²): the cross-section π R² for
     /// uniaxial compression; π D t / 2 for the Brazilian test, so that the stress is
     /// σt = 2P / (π D t).
@@ -955,21 +946,35 @@ impl Specimen {
 /// origin. The bottom plate is fixed, so this holds for the whole run.
 pub fn bottom_face_z(w: &World) -> f64 {
     let p = &w.plates()[0];
-    let sag = p.jaw.map_or(0.0, |j| {
-        j.radius_m - (j.radius_m.powi(2) - p.half_extents.x.powi(2)).sqrt()
-    });
-    p.center.z + p.half_extents.z - sag
+    p.center.z + p.half_extents.z - jaw_depth(p)
 }
 
-/// The depth of a curved jaw's arc for a disc of radius `r_disc_m` (m):
-/// R_j − √(R_j² − h_x²) with R_j and h_x from [`JAW_RADIUS_OVER_DISC`] and
-/// [`JAW_HALF_WIDTH_OVER_DISC`].
+/// The top plate's face (m), a jaw's apex.
+pub fn top_face_z(w: &World) -> f64 {
+    let p = &w.plates()[1];
+    p.center.z - p.half_extents.z + jaw_depth(p)
+}
+
+/// How far a plate's face towards the specimen lies inside its box (m): a jaw's
+/// sagitta, 0 for a flat plate.
+fn jaw_depth(p: &Plate) -> f64 {
+    p.jaw.map_or(0.0, |j| j.sagitta_m(p.half_extents.x))
+}
+
+/// ISRM's jaw for a disc of radius `r_disc_m` ([`JAW_RADIUS_OVER_DISC`]) on the face
+/// `face`, and its plate's half width ([`JAW_HALF_WIDTH_OVER_DISC`]).
+fn isrm_jaw(r_disc_m: f64, face: i8) -> (crate::engine::contact::CurvedJaw, f64) {
+    let jaw = crate::engine::contact::CurvedJaw {
+        radius_m: JAW_RADIUS_OVER_DISC * r_disc_m,
+        face,
+    };
+    (jaw, JAW_HALF_WIDTH_OVER_DISC * r_disc_m)
+}
+
+/// The depth of ISRM's jaw's arc for a disc of radius `r_disc_m` (m).
 pub fn jaw_sagitta(r_disc_m: f64) -> f64 {
-    let (rj, hx) = (
-        JAW_RADIUS_OVER_DISC * r_disc_m,
-        JAW_HALF_WIDTH_OVER_DISC * r_disc_m,
-    );
-    rj - (rj * rj - hx * hx).sqrt()
+    let (jaw, half_width) = isrm_jaw(r_disc_m, 1);
+    jaw.sagitta_m(half_width)
 }
 
 /// Builds the world of a test from a specimen: plates touching the highest and
@@ -1006,12 +1011,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
     } else {
         0.0
     };
-    let jaw = |face: i8| {
-        (t.jaws == Jaws::Curved).then_some(crate::engine::contact::CurvedJaw {
-            radius_m: JAW_RADIUS_OVER_DISC * r_disc,
-            face,
-        })
-    };
+    let jaw = |face: i8| (t.jaws == Jaws::Curved).then_some(isrm_jaw(r_disc, face).0);
     let mut plate_contact = t.plate_contact;
     if t.plate_springs == PlateSprings::BondEquivalent {
         plate_contact.stiffness = plate_penalty(&t.bond, t.particle_radius_m);
@@ -1272,12 +1272,6 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
         consolidation_steps,
     };
     Ok((w, p))
-}
-
-/// The top plate's face (m).
-pub fn top_face_z(w: &World) -> f64 {
-    let p = &w.plates()[1];
-    p.center.z - p.half_extents.z
 }
 
 /// Sets the membrane's forces for the world's current state (the triaxial test's

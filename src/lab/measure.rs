@@ -65,12 +65,7 @@ impl LateralGauge {
                 }
             }
         }
-        let top = (0..position.len())
-            .max_by(|&a, &b| position[a].z.total_cmp(&position[b].z))
-            .unwrap_or(0);
-        let bottom = (0..position.len())
-            .min_by(|&a, &b| position[a].z.total_cmp(&position[b].z))
-            .unwrap_or(0);
+        let (top, bottom) = topmost_and_bottommost(position);
         let surface: Vec<usize> = (0..position.len())
             .filter(|&k| {
                 let x = &position[k];
@@ -118,10 +113,7 @@ impl LateralGauge {
         {
             g.diameter_pairs.push([a, b]);
         }
-        let by_z = |a: &usize, b: &usize| position[*a].z.total_cmp(&position[*b].z);
-        let all: Vec<usize> = (0..position.len()).collect();
-        g.top = all.iter().copied().max_by(by_z).unwrap_or(0);
-        g.bottom = all.iter().copied().min_by(by_z).unwrap_or(0);
+        (g.top, g.bottom) = topmost_and_bottommost(position);
         g.d0 = g.diameter(position);
         g.h0 = position[g.top].z - position[g.bottom].z;
         g
@@ -154,6 +146,15 @@ impl LateralGauge {
         };
         (eps_r, eps_h, eps_surface)
     }
+}
+
+/// The indices of the topmost and bottommost particles (0 for none).
+fn topmost_and_bottommost(position: &[Vec3]) -> (usize, usize) {
+    let by_z = |a: &usize, b: &usize| position[*a].z.total_cmp(&position[*b].z);
+    (
+        (0..position.len()).max_by(by_z).unwrap_or(0),
+        (0..position.len()).min_by(by_z).unwrap_or(0),
+    )
 }
 
 /// Linear interpolation of `ys` at the first crossing of `xs` through `x` on the way

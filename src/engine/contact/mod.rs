@@ -889,6 +889,20 @@ pub struct CurvedJaw {
     pub face: i8,
 }
 
+impl CurvedJaw {
+    /// How far the arc's axis lies beyond the plate's face (m): √(R_j² − h_x²) for a
+    /// plate of half width `half_width_m` along x.
+    #[inline(always)]
+    pub fn axis_depth_m(&self, half_width_m: f64) -> f64 {
+        (self.radius_m * self.radius_m - half_width_m * half_width_m).sqrt()
+    }
+
+    /// The arc's depth into the plate at its apex, the sagitta R_j − √(R_j² − h_x²) (m).
+    pub fn sagitta_m(&self, half_width_m: f64) -> f64 {
+        self.radius_m - self.axis_depth_m(half_width_m)
+    }
+}
+
 /// Gap geometry between a sphere centre and a plate, flat ([`sphere_box`]) or with a
 /// curved jaw ([`sphere_jaw`]).
 #[inline(always)]
@@ -914,8 +928,7 @@ pub fn sphere_jaw(x: &Vec3, plate: &PlateView, jaw: &CurvedJaw) -> (Vec3, f64) {
     // In the frame where the curved face is the lower one (z mirrored for face +1).
     let flip = -f64::from(jaw.face.signum());
     let (px, pz) = (rel.x, rel.z * flip);
-    let chord = (rj * rj - h.x * h.x).sqrt();
-    let axis_z = -h.z - chord;
+    let axis_z = -h.z - jaw.axis_depth_m(h.x);
     let (qx, qz) = (px, pz - axis_z);
     let rho = (qx * qx + qz * qz).sqrt();
     let (mut nx, mut nz, mut d_xz) = if rho > 0.0 && (qx * rj / rho).abs() <= h.x {

@@ -234,7 +234,7 @@ impl WorldBuilder {
                             h.x
                         ),
                     ));
-                } else if j.radius_m - (j.radius_m.powi(2) - h.x.powi(2)).sqrt() >= 2.0 * h.z {
+                } else if j.sagitta_m(h.x) >= 2.0 * h.z {
                     e.push(Problem::new(
                         format!("{path}.jaw.radius_m"),
                         j.radius_m,
