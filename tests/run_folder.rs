@@ -143,6 +143,16 @@ fn calibrate_refuses_bad_inputs_before_any_trial() {
             "0",
         ),
         (&[][..], "targets", "none"),
+        (
+            &["--tensile-mpa=-4"][..],
+            "targets.tensile_strength_pa",
+            "-4000000",
+        ),
+        (
+            &["--tensile-mpa", "4", "--disc-thickness-mm", "0"][..],
+            "tensile_test.specimen_height_m",
+            "0",
+        ),
     ] {
         let t0 = std::time::Instant::now();
         let (code, stderr) = calibrate(args, &out);

@@ -87,6 +87,23 @@ struct PresetArgs {
     /// [default: 0, the thesis's bond].
     #[arg(long)]
     bond_friction_deg: Option<f64>,
+    /// Bond tensile strength σ̄c (MPa), PFC 5's pb_ten [default: the preset's].
+    #[arg(long)]
+    bond_tensile_mpa: Option<f64>,
+    /// Bond shear strength τ̄c (MPa); with --bond-friction-deg it is the cohesion c̄,
+    /// PFC 5's pb_coh [default: the preset's].
+    #[arg(long)]
+    bond_cohesion_mpa: Option<f64>,
+    /// Bond modulus G_b (GPa): k̄n = G_b / (r_a + r_b) [default: the preset's].
+    #[arg(long)]
+    bond_modulus_gpa: Option<f64>,
+    /// Bond stiffness ratio k̄s/k̄n [default: the preset's].
+    #[arg(long)]
+    bond_stiffness_ratio: Option<f64>,
+    /// Particles' Young's modulus (GPa), which sets the contact springs [default: the
+    /// preset's].
+    #[arg(long)]
+    particle_modulus_gpa: Option<f64>,
     /// Physics checks to turn off (docs/reliability.md), comma-separated; an allowed
     /// above-critical step becomes a warning in the summary.
     #[arg(long, value_enum, value_delimiter = ',')]
@@ -149,7 +166,36 @@ impl PresetArgs {
         if let Some(f) = self.bond_friction_deg {
             t.bond.friction_angle_deg = f;
         }
+        if let Some(s) = self.bond_tensile_mpa {
+            t.bond.tensile_strength_pa = s * 1e6;
+        }
+        if let Some(c) = self.bond_cohesion_mpa {
+            t.bond.shear_strength_pa = c * 1e6;
+        }
+        if let Some(g) = self.bond_modulus_gpa {
+            t.bond.modulus_pa = g * 1e9;
+        }
+        if let Some(r) = self.bond_stiffness_ratio {
+            t.bond.stiffness_ratio = r;
+        }
+        if let Some(e) = self.particle_modulus_gpa {
+            t.particle.young_modulus_pa = e * 1e9;
+        }
         add_allowed(&mut t.checks.allow, &self.allow);
+    }
+}
+
+/// A calibration trial's Brazilian result, for its progress line: strength, ratio and
+/// where the disc broke.
+fn tensile_note(m: &crate::lab::calibrate::Measured) -> String {
+    match (m.tensile_strength_pa, m.tensile_near_plates_fraction) {
+        (Some(bts), near) => format!(
+            ", σt {:.2} MPa (UCS/σt {:.2}; {:.0} % of its broken bonds near a plate)",
+            bts / 1e6,
+            m.strength_pa / bts,
+            100.0 * near.unwrap_or(f64::NAN)
+        ),
+        (None, _) => String::new(),
     }
 }
 
@@ -170,6 +216,26 @@ struct CalibrateArgs {
     /// Target strain at peak.
     #[arg(long)]
     strain_at_peak: Option<f64>,
+    /// Target Brazilian tensile strength σt = 2P/(πDt) (MPa): each trial then runs a
+    /// disc beside the cylinder and moves σ̄c and c̄ apart. A disc splits (rather than
+    /// crushing at its loading points, which no σ̄c changes) only with a bond friction
+    /// angle: give --bond-friction-deg (docs/lab.md).
+    #[arg(long)]
+    tensile_mpa: Option<f64>,
+    /// The full-size disc's diameter (mm) for --tensile-mpa; the small trials scale it
+    /// with the small cylinder.
+    #[arg(long, default_value_t = 50.0)]
+    disc_diameter_mm: f64,
+    /// The full-size disc's thickness (mm) for --tensile-mpa.
+    #[arg(long, default_value_t = 25.0)]
+    disc_thickness_mm: f64,
+    /// The disc's platens for --tensile-mpa. Curved jaws with bond-equivalent springs
+    /// by default: with flat Hertz platens the disc crushed under them (docs/lab.md).
+    #[arg(long, value_enum, default_value = "curved")]
+    disc_jaws: JawsArg,
+    /// The disc's plate springs for --tensile-mpa.
+    #[arg(long, value_enum, default_value = "bond-equivalent")]
+    disc_plate_springs: PlateSpringsArg,
     /// Multiply the starting bond modulus, strengths and particle modulus by this (to
     /// start deliberately off).
     #[arg(long, default_value_t = 1.0)]
@@ -194,6 +260,21 @@ struct CalibrateArgs {
     out: PathBuf,
 }
 
+/// The Brazilian test of a calibration with a tensile target: the cylinder's test
+/// on the disc `--disc-*` give, at the Brazilian command's rate cap unless
+/// `--rate-mm-per-ms` gives one.
+fn calibration_disc(a: &CalibrateArgs, t: &CylinderTest) -> CylinderTest {
+    let mut d = t
+        .clone()
+        .brazilian(a.disc_diameter_mm * 1e-3, a.disc_thickness_mm * 1e-3);
+    if a.preset.rate_mm_per_ms.is_none() {
+        d.loading_rate_m_s = d.loading_rate_m_s.min(BRAZILIAN_RATE_M_S);
+    }
+    d.jaws = a.disc_jaws.jaws();
+    a.disc_plate_springs.apply(&mut d);
+    d
+}
+
 fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
     use crate::lab::calibrate::{Calibration, Targets, Tolerances, calibrate};
     let mut t = a.preset.test()?;
@@ -205,6 +286,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         t.bond.stiffness_ratio = r;
     }
     t.validate()?;
+    let tensile_test = a.tensile_mpa.map(|_| calibration_disc(a, &t));
     let c = Calibration {
         test: t,
         targets: Targets {
@@ -212,8 +294,10 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
             young_modulus_pa: a.young_gpa.map(|v| v * 1e9),
             poisson_ratio: a.poisson,
             strain_at_peak: a.strain_at_peak,
+            tensile_strength_pa: a.tensile_mpa.map(|v| v * 1e6),
         },
         tolerances: Tolerances::default(),
+        tensile_test,
         calibration_height_m: a.small_height_mm * 1e-3,
         calibration_radius_m: a.small_radius_mm * 1e-3,
         max_trials_per_pass: a.max_trials,
@@ -238,7 +322,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         &a.out,
         &mut |tr| {
             eprintln!(
-                "trial {:2} ({}, pass {}): G_b {:.1} GPa, E_p {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5} ({:.0} s)",
+                "trial {:2} ({}, pass {}): G_b {:.1} GPa, E_p {:.1} GPa, ks/kn {:.3}, σc {:.3} GPa, τc {:.3} GPa → {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}{} ({:.0} s)",
                 tr.index,
                 tr.specimen,
                 tr.pass,
@@ -251,19 +335,21 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
                 tr.measured.young_modulus_pa / 1e9,
                 tr.measured.poisson_ratio,
                 tr.measured.strain_at_peak,
+                tensile_note(&tr.measured),
                 tr.wall_s
             );
         },
         &stop,
     )?;
     println!(
-        "{} trials in {:.0} s; verification: {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}; {}\n{}",
+        "{} trials in {:.0} s; verification: {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}{}; {}\n{}",
         rep.trials.len(),
         rep.wall_s,
         rep.verification.strength_pa / 1e6,
         rep.verification.young_modulus_pa / 1e9,
         rep.verification.poisson_ratio,
         rep.verification.strain_at_peak,
+        tensile_note(&rep.verification),
         if rep.converged {
             "within tolerance"
         } else {
@@ -490,6 +576,16 @@ enum JawsArg {
     Curved,
 }
 
+impl JawsArg {
+    /// The test's jaws.
+    fn jaws(self) -> cylinder::Jaws {
+        match self {
+            JawsArg::Flat => cylinder::Jaws::Flat,
+            JawsArg::Curved => cylinder::Jaws::Curved,
+        }
+    }
+}
+
 /// The specimen of a lab command, as its options give it.
 #[derive(Clone, Copy)]
 enum Shape {
@@ -574,6 +670,11 @@ struct TestArgs {
     /// Packing solid fraction (default: the thesis's for the radius).
     #[arg(long)]
     density: Option<f64>,
+    /// Compact the packing isotropically at this stress (MPa) before the bonds form:
+    /// membrane and frictionless servoed plates, the test's contact law, until at rest
+    /// (docs/lab.md, "Coordination along the axis").
+    #[arg(long)]
+    compaction_mpa: Option<f64>,
     /// Packing seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -649,6 +750,19 @@ enum PlateSpringsArg {
     BondEquivalent,
 }
 
+impl PlateSpringsArg {
+    /// Gives `t` these plate springs.
+    fn apply(self, t: &mut CylinderTest) {
+        t.plate_springs = match self {
+            PlateSpringsArg::Hertz => {
+                t.plate_contact.stiffness = crate::engine::contact::PlateStiffness::Law;
+                cylinder::PlateSprings::AsGiven
+            }
+            PlateSpringsArg::BondEquivalent => cylinder::PlateSprings::BondEquivalent,
+        };
+    }
+}
+
 fn cylinder_test(c: &LabCommand) -> crate::Result<CylinderTest> {
     let mut t = c.a.preset.test()?;
     apply_cylinder_args(c, &mut t)?;
@@ -722,10 +836,7 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()
                 t.specimen_height_m = h * 1e-3;
             }
             if let Some(j) = jaws {
-                t.jaws = match j {
-                    JawsArg::Flat => cylinder::Jaws::Flat,
-                    JawsArg::Curved => cylinder::Jaws::Curved,
-                };
+                t.jaws = j.jaws();
             }
         }
     }
@@ -751,13 +862,12 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()
         t.plate_contact.friction = f;
     }
     if let Some(p) = a.plate_springs {
-        t.plate_springs = match p {
-            PlateSpringsArg::Hertz => {
-                t.plate_contact.stiffness = crate::engine::contact::PlateStiffness::Law;
-                crate::lab::cylinder::PlateSprings::AsGiven
-            }
-            PlateSpringsArg::BondEquivalent => crate::lab::cylinder::PlateSprings::BondEquivalent,
-        };
+        p.apply(t);
+    }
+    if let Some(p) = a.compaction_mpa {
+        t.compaction = Some(cylinder::Compaction {
+            pressure_pa: p * 1e6,
+        });
     }
     if let Some(g) = a.bond_gap_mm {
         t.bond.max_gap_m = g * 1e-3;

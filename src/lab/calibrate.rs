@@ -23,6 +23,19 @@
 //! are corrected by it and the loop runs again, up to `max_passes` times, until a
 //! full-size run — the verification — meets every target.
 //!
+//! A tensile-strength target (`Targets::tensile_strength_pa`) adds a Brazilian test
+//! to every trial (`Calibration::tensile_test`, the full-size disc; the small trials
+//! use a disc scaled with the small cylinder). σ̄c and c̄ then move apart: the two
+//! strengths are solved for together by Broyden's method on their logarithms,
+//! ln(UCS, BTS) as a function of ln(c̄, σ̄c), starting from the Jacobian
+//! [[½, ½], [0, 1]] (the uniaxial strength set by both bond strengths, the splitting
+//! strength by σ̄c alone: a disc that splits opens its bonds in tension) and updated
+//! after each trial of the pass (`strength_step`). The ratio UCS/BTS is only
+//! reachable with a bond that can split a disc at all: with the thesis's bond
+//! (φ̄ = 0) the disc crushes at its loading points and its peak follows c̄, not σ̄c
+//! (docs/lab.md); a friction angle φ̄ (`--bond-friction-deg`) is the user's choice
+//! that makes it reachable.
+//!
 //! Every trial is appended to `trials.jsonl` in the output folder; a calibration
 //! started again in the same folder continues from its last trial.
 
@@ -45,6 +58,10 @@ pub struct Targets {
     pub poisson_ratio: Option<f64>,
     /// Axial strain at the peak.
     pub strain_at_peak: Option<f64>,
+    /// Brazilian (splitting) tensile strength σt = 2P/(πDt) (Pa); needs
+    /// [`Calibration::tensile_test`].
+    #[serde(default)]
+    pub tensile_strength_pa: Option<f64>,
 }
 
 /// Tolerances: relative for strength, modulus and strain, absolute for ν.
@@ -58,6 +75,13 @@ pub struct Tolerances {
     pub poisson_ratio: f64,
     /// Relative tolerance on strain at peak.
     pub strain_at_peak: f64,
+    /// Relative tolerance on the Brazilian tensile strength.
+    #[serde(default = "default_tensile_tolerance")]
+    pub tensile_strength: f64,
+}
+
+fn default_tensile_tolerance() -> f64 {
+    0.05
 }
 
 impl Default for Tolerances {
@@ -67,6 +91,7 @@ impl Default for Tolerances {
             young_modulus: 0.10,
             poisson_ratio: 0.02,
             strain_at_peak: 0.10,
+            tensile_strength: default_tensile_tolerance(),
         }
     }
 }
@@ -98,6 +123,14 @@ pub struct Measured {
     pub poisson_ratio: f64,
     /// Strain at peak.
     pub strain_at_peak: f64,
+    /// Brazilian tensile strength (Pa), when the trial ran the disc.
+    #[serde(default)]
+    pub tensile_strength_pa: Option<f64>,
+    /// The disc's share of broken bonds within two particle diameters of a plate: a
+    /// split puts few there (11 % on the 50 mm disc), crushing at the loading points
+    /// most (85–96 %, docs/lab.md).
+    #[serde(default)]
+    pub tensile_near_plates_fraction: Option<f64>,
 }
 
 impl Measured {
@@ -107,6 +140,8 @@ impl Measured {
             young_modulus_pa: s.young_modulus_pa,
             poisson_ratio: s.poisson_ratio_surface,
             strain_at_peak: s.strain_at_peak,
+            tensile_strength_pa: None,
+            tensile_near_plates_fraction: None,
         }
     }
 }
@@ -148,6 +183,11 @@ pub struct Calibration {
     /// Largest number of passes (each ends with a full-size run that re-measures the
     /// size effect).
     pub max_passes: usize,
+    /// The full-size Brazilian test run beside the cylinder when there is a tensile
+    /// target (its bonds and particles are replaced by each trial's; the small trials
+    /// scale its diameter and thickness by `calibration_radius_m` / the test's radius).
+    #[serde(default)]
+    pub tensile_test: Option<CylinderTest>,
 }
 
 impl Calibration {
@@ -207,7 +247,46 @@ impl Calibration {
                 p
             }));
         }
+        if let Some(v) = t.tensile_strength_pa {
+            crate::check_positive(&mut e, "targets.tensile_strength_pa", v);
+        }
+        crate::check_positive(&mut e, "tolerances.tensile_strength", tol.tensile_strength);
+        match (&self.tensile_test, t.tensile_strength_pa) {
+            (None, Some(_)) => e.push(crate::Problem::new(
+                "tensile_test",
+                "none",
+                "a tensile-strength target needs the Brazilian test that measures it",
+            )),
+            (Some(d), _) => {
+                if d.loading != cylinder::Loading::Brazilian {
+                    e.push(crate::Problem::new(
+                        "tensile_test.loading",
+                        format!("{:?}", d.loading),
+                        "must be Brazilian",
+                    ));
+                }
+                if let Err(DembondError::Invalid(ps)) = d.validate() {
+                    e.extend(ps.into_iter().map(|mut p| {
+                        p.path = format!("tensile_test.{}", p.path);
+                        p
+                    }));
+                }
+            }
+            (None, None) => {}
+        }
         e
+    }
+
+    /// The Brazilian disc of the small trials: the full-size disc scaled by the small
+    /// cylinder's radius over the full one's.
+    fn small_tensile_test(&self) -> Option<CylinderTest> {
+        self.tensile_test.as_ref().map(|d| {
+            let f = self.calibration_radius_m / self.test.specimen_radius_m;
+            let mut d = d.clone();
+            d.specimen_radius_m *= f;
+            d.specimen_height_m *= f;
+            d
+        })
     }
 }
 
@@ -241,6 +320,10 @@ fn knobs_of(t: &CylinderTest) -> BondKnobs {
     }
 }
 
+fn with_knobs_opt(t: &Option<CylinderTest>, k: &BondKnobs) -> Option<CylinderTest> {
+    t.as_ref().map(|t| with_knobs(t, k))
+}
+
 fn with_knobs(t: &CylinderTest, k: &BondKnobs) -> CylinderTest {
     let mut t = t.clone();
     t.bond.modulus_pa = k.modulus_pa;
@@ -262,6 +345,80 @@ pub fn meets(m: &Measured, t: &Targets, tol: &Tolerances) -> bool {
             .is_none_or(|v| rel(m.strain_at_peak, v) <= tol.strain_at_peak)
         && t.poisson_ratio
             .is_none_or(|v| (m.poisson_ratio - v).abs() <= tol.poisson_ratio)
+        && t.tensile_strength_pa.is_none_or(|v| {
+            m.tensile_strength_pa
+                .is_some_and(|m| rel(m, v) <= tol.tensile_strength)
+        })
+}
+
+/// The Jacobian of ln(UCS, BTS) over ln(c̄, σ̄c) assumed before a pass has two
+/// comparable trials: the uniaxial strength scales with both bond strengths (scaling
+/// both by f scales it by f), a quarter of it through σ̄c; the splitting strength
+/// with σ̄c alone. Measured on the default specimen with φ̄ = 50°, β̄ = 0: halving
+/// σ̄c from 150 to 75 MPa at c̄ = 324 MPa took the UCS from 170.43 to 145.84 MPa
+/// (exponent 0.22) and the disc's σt from 34.46 to 17.91 MPa (0.94).
+pub const STRENGTH_JACOBIAN_START: [[f64; 2]; 2] = [[0.75, 0.25], [0.0, 1.0]];
+
+/// The next bond strengths (c̄, σ̄c) for compressive and tensile targets together:
+/// one step of Broyden's method on the logarithms, the Jacobian started at
+/// [`STRENGTH_JACOBIAN_START`] and updated by each consecutive pair of `history`
+/// (this pass's trials, oldest first; the last is the one stepped from) whose other
+/// parameters (G_b, E, k̄s/k̄n) are the same within 1 %: a change of k̄s/k̄n moves
+/// both strengths too (k̄s/k̄n 0.21 → 0.08 took the UCS from 41.4 to 31.4 MPa), and
+/// learning it as an effect of the bond strengths sent σ̄c down fourfold in the
+/// first calibration. Each bond strength moves by a factor in [¼, 4]; a
+/// near-singular Jacobian (the disc's peak not following σ̄c, as when it crushes)
+/// falls back to scaling both by the compressive ratio.
+pub fn strength_step(history: &[&Trial], target_ucs_pa: f64, target_bts_pa: f64) -> (f64, f64) {
+    let ln_x = |t: &Trial| {
+        [
+            t.knobs.shear_strength_pa.ln(),
+            t.knobs.tensile_strength_pa.ln(),
+        ]
+    };
+    let ln_y = |t: &Trial| {
+        let bts = t.measured.tensile_strength_pa.unwrap_or(f64::NAN);
+        [t.measured.strength_pa.ln(), bts.ln()]
+    };
+    let mut j = STRENGTH_JACOBIAN_START;
+    let same = |a: f64, b: f64| (a - b).abs() <= 0.01 * a.abs().max(b.abs());
+    for w in history.windows(2) {
+        let (k0, k1) = (&w[0].knobs, &w[1].knobs);
+        if !(same(k0.modulus_pa, k1.modulus_pa)
+            && same(k0.particle_modulus_pa, k1.particle_modulus_pa)
+            && same(k0.stiffness_ratio, k1.stiffness_ratio))
+        {
+            continue;
+        }
+        let (x0, x1, y0, y1) = (ln_x(w[0]), ln_x(w[1]), ln_y(w[0]), ln_y(w[1]));
+        let dx = [x1[0] - x0[0], x1[1] - x0[1]];
+        let dy = [y1[0] - y0[0], y1[1] - y0[1]];
+        let dxx = dx[0] * dx[0] + dx[1] * dx[1];
+        if !(dxx > 1e-12 && dy.iter().all(|v| v.is_finite())) {
+            continue;
+        }
+        for (r, row) in j.iter_mut().enumerate() {
+            let miss = dy[r] - (row[0] * dx[0] + row[1] * dx[1]);
+            row[0] += miss * dx[0] / dxx;
+            row[1] += miss * dx[1] / dxx;
+        }
+    }
+    let last = history.last().expect("a trial to step from");
+    let (x, y) = (ln_x(last), ln_y(last));
+    let r = [target_ucs_pa.ln() - y[0], target_bts_pa.ln() - y[1]];
+    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+    let lim = 4f64.ln();
+    let dx = if det.abs() > 0.05 && r.iter().all(|v| v.is_finite()) {
+        [
+            ((j[1][1] * r[0] - j[0][1] * r[1]) / det).clamp(-lim, lim),
+            ((j[0][0] * r[1] - j[1][0] * r[0]) / det).clamp(-lim, lim),
+        ]
+    } else {
+        let f = r[0].clamp(-lim, lim);
+        let f = if f.is_finite() { f } else { 0.0 };
+        [f, f]
+    };
+    ((x[0] + dx[0]).exp(), (x[1] + dx[1]).exp())
 }
 
 /// The next parameters from the last trial (and the one before, for the secant on ν).
@@ -307,11 +464,96 @@ pub fn next_knobs(last: &Trial, prev: Option<&Trial>, t: &Targets) -> BondKnobs 
     k
 }
 
-fn run_trial(t: &CylinderTest, stop: &crate::lab::StopFlag) -> Result<(Measured, f64)> {
+/// The next parameters from this pass's trials (oldest first): [`next_knobs`] from
+/// the last two; with a tensile target the bond strengths from [`strength_step`]
+/// (both targets) or σ̄c scaled by the tensile ratio (no compressive target); k̄s/k̄n
+/// from [`bracketed_stiffness_ratio`] once trials lie on both sides of the Poisson
+/// target.
+pub fn next_knobs_of_pass(history: &[&Trial], t: &Targets) -> BondKnobs {
+    let mut k = next_knobs_strengths(history, t);
+    if let Some(nu) = t.poisson_ratio
+        && let Some(r) = bracketed_stiffness_ratio(history, nu)
+    {
+        k.stiffness_ratio = r;
+    }
+    k
+}
+
+/// k̄s/k̄n for the Poisson target `nu` interpolated between the two trials of
+/// `history` closest to it on either side (ν above and below), as strong as the last
+/// within 20 % and with k̄s/k̄n 1 % apart or more, when there are such:
+/// ν(k̄s/k̄n) is convex (0.31, 0.16, 0.14 at 0.05, 0.21, 0.30 in the first
+/// calibration with a tensile target), so the secant through the last two trials
+/// overshoots where the bracket does not.
+pub fn bracketed_stiffness_ratio(history: &[&Trial], nu: f64) -> Option<f64> {
+    // Only trials as strong as the last, within 20 %: ν depends on the strengths too
+    // (the first trial of a calibration from 146 MPa down to 40 had ν 0.21, the later
+    // ones 0.12 at the same k̄s/k̄n).
+    let last = history.last()?.measured.strength_pa;
+    let closest = |above: bool| {
+        history
+            .iter()
+            .filter(|t| {
+                let m = t.measured.poisson_ratio;
+                let s = t.measured.strength_pa;
+                m.is_finite()
+                    && (s - last).abs() <= 0.2 * last.abs()
+                    && if above { m >= nu } else { m < nu }
+            })
+            .min_by(|a, b| {
+                let d = |t: &&&Trial| (t.measured.poisson_ratio - nu).abs();
+                d(a).total_cmp(&d(b))
+            })
+    };
+    let (a, b) = (closest(true)?, closest(false)?);
+    let (na, nb) = (a.measured.poisson_ratio, b.measured.poisson_ratio);
+    let (ra, rb) = (a.knobs.stiffness_ratio, b.knobs.stiffness_ratio);
+    (na - nb > 1e-6 && (ra - rb).abs() > 0.01 * ra.max(rb))
+        .then(|| (rb + (nu - nb) * (ra - rb) / (na - nb)).clamp(0.05, 2.0))
+}
+
+/// [`next_knobs`] from the last two trials of `history`, with the bond strengths of
+/// a tensile target.
+fn next_knobs_strengths(history: &[&Trial], t: &Targets) -> BondKnobs {
+    let last = history.last().expect("a trial to step from");
+    let prev = history.len().checked_sub(2).map(|i| history[i]);
+    let Some(bts) = t.tensile_strength_pa else {
+        return next_knobs(last, prev, t);
+    };
+    let mut k = next_knobs(
+        last,
+        prev,
+        &Targets {
+            strength_pa: None,
+            ..*t
+        },
+    );
+    if let Some(ucs) = t.strength_pa {
+        (k.shear_strength_pa, k.tensile_strength_pa) = strength_step(history, ucs, bts);
+    } else if let Some(m) = last.measured.tensile_strength_pa
+        && m > 0.0
+    {
+        k.tensile_strength_pa *= (bts / m).clamp(0.25, 4.0);
+    }
+    k
+}
+
+fn run_trial(
+    t: &CylinderTest,
+    disc: Option<&CylinderTest>,
+    stop: &crate::lab::StopFlag,
+) -> Result<(Measured, f64)> {
     let t0 = Instant::now();
     let s = cylinder::make_specimen(t)?;
     let out = cylinder::run(t, &s, &mut stop.clone())?;
-    Ok((Measured::of(&out.summary), t0.elapsed().as_secs_f64()))
+    let mut m = Measured::of(&out.summary);
+    if let Some(d) = disc {
+        let s = cylinder::make_specimen(d)?;
+        let out = cylinder::run(d, &s, &mut stop.clone())?;
+        m.tensile_strength_pa = Some(out.summary.peak_stress_pa);
+        m.tensile_near_plates_fraction = Some(out.summary.broken_bonds_near_plates_fraction);
+    }
+    Ok((m, t0.elapsed().as_secs_f64()))
 }
 
 /// Runs (or continues) a calibration in `dir`; `progress` is told about each trial.
@@ -337,9 +579,13 @@ pub fn calibrate(
         .map_err(|e| DembondError::Other(format!("{TARGETS_FILE}: {e}")))?;
     match std::fs::read_to_string(&targets_path) {
         Ok(text) => {
-            let logged: serde_json::Value = serde_json::from_str(&text)
+            // Compared as targets, so that a log written before a target existed
+            // (its file lacks the field) still matches the same targets.
+            let logged: Targets = serde_json::from_str(&text)
                 .map_err(|e| DembondError::Other(format!("{}: {e}", targets_path.display())))?;
-            if logged != asked {
+            if logged != c.targets {
+                let logged = serde_json::to_value(logged)
+                    .map_err(|e| DembondError::Other(format!("{TARGETS_FILE}: {e}")))?;
                 return Err(DembondError::Invalid(vec![crate::Problem::new(
                     "targets",
                     asked,
@@ -372,6 +618,7 @@ pub fn calibrate(
     let mut small = c.test.clone();
     small.specimen_height_m = c.calibration_height_m;
     small.specimen_radius_m = c.calibration_radius_m;
+    let small_disc = c.small_tensile_test();
     let mut aimed = c.targets;
     let mut knobs = trials.last().map_or_else(|| knobs_of(&c.test), |t| t.knobs);
     let mut record = |trials: &mut Vec<Trial>, tr: Trial| -> Result<()> {
@@ -416,6 +663,12 @@ pub fn calibrate(
                         .targets
                         .strain_at_peak
                         .map(|v| v * ratio(m_f.strain_at_peak, m_s.strain_at_peak)),
+                    tensile_strength_pa: c.targets.tensile_strength_pa.map(|v| {
+                        v * ratio(
+                            m_f.tensile_strength_pa.unwrap_or(f64::NAN),
+                            m_s.tensile_strength_pa.unwrap_or(f64::NAN),
+                        )
+                    }),
                 };
                 knobs = f.knobs;
             }
@@ -436,7 +689,11 @@ pub fn calibrate(
                     "calibration: run it again in the same folder to continue".into(),
                 ));
             }
-            let (m, wall) = run_trial(&with_knobs(&small, &knobs), stop)?;
+            let (m, wall) = run_trial(
+                &with_knobs(&small, &knobs),
+                with_knobs_opt(&small_disc, &knobs).as_ref(),
+                stop,
+            )?;
             let tr = Trial {
                 index: trials.len() + 1,
                 specimen: "small".into(),
@@ -447,16 +704,15 @@ pub fn calibrate(
                 wall_s: wall,
             };
             let ok = meets(&m, &aimed, &c.tolerances);
-            let prev = trials
-                .iter()
-                .rev()
-                .find(|t| t.specimen == "small" && t.pass == pass)
-                .cloned();
             record(&mut trials, tr.clone())?;
             if ok {
                 break;
             }
-            knobs = next_knobs(&tr, prev.as_ref(), &aimed);
+            let history: Vec<&Trial> = trials
+                .iter()
+                .filter(|t| t.specimen == "small" && t.pass == pass)
+                .collect();
+            knobs = next_knobs_of_pass(&history, &aimed);
         }
         if let Some(best) = trials
             .iter()
@@ -466,7 +722,22 @@ pub fn calibrate(
         {
             knobs = best.knobs;
         }
-        let (m, wall) = run_trial(&with_knobs(&c.test, &knobs), stop)?;
+        // A "small" specimen as large as the full one (a calibration at full size)
+        // has already run these parameters: the run is deterministic, so its result
+        // is the verification's.
+        let same_size = small == c.test && small_disc == c.tensile_test;
+        let done = trials
+            .iter()
+            .rev()
+            .find(|t| same_size && t.specimen == "small" && t.pass == pass && t.knobs == knobs);
+        let (m, wall) = match done {
+            Some(t) => (t.measured, 0.0),
+            None => run_trial(
+                &with_knobs(&c.test, &knobs),
+                with_knobs_opt(&c.tensile_test, &knobs).as_ref(),
+                stop,
+            )?,
+        };
         let index = trials.len() + 1;
         record(
             &mut trials,
@@ -489,7 +760,7 @@ pub fn calibrate(
         .unwrap();
     let k = last_full.knobs;
     let snippet = format!(
-        "materials: [(name: \"concrete\", density_kg_m3: {}, young_modulus_pa: {:.4e}, poisson_ratio: {})],\nbond: (modulus_pa: {:.4e}, stiffness_ratio: {:.4}, tensile_strength_pa: {:.4e}, shear_strength_pa: {:.4e}, radius_multiplier: {}, max_gap_m: {:e}),",
+        "materials: [(name: \"concrete\", density_kg_m3: {}, young_modulus_pa: {:.4e}, poisson_ratio: {})],\nbond: (modulus_pa: {:.4e}, stiffness_ratio: {:.4}, tensile_strength_pa: {:.4e}, shear_strength_pa: {:.4e}, moment_factor: {}, friction_angle_deg: {}, radius_multiplier: {}, max_gap_m: {:e}),",
         c.test.particle.density_kg_m3,
         k.particle_modulus_pa,
         c.test.particle.poisson_ratio,
@@ -497,6 +768,8 @@ pub fn calibrate(
         k.stiffness_ratio,
         k.tensile_strength_pa,
         k.shear_strength_pa,
+        c.test.bond.moment_factor,
+        c.test.bond.friction_angle_deg,
         c.test.bond.radius_multiplier,
         c.test.bond.max_gap_m
     );
@@ -595,6 +868,7 @@ mod tests {
             young_modulus_pa: 10e9,
             poisson_ratio: 0.1,
             strain_at_peak: 0.004,
+            ..Default::default()
         };
         let t = Targets {
             strength_pa: Some(30e6),
@@ -635,6 +909,144 @@ mod tests {
         assert!((k3.stiffness_ratio - 0.45).abs() < 1e-9);
     }
 
+    /// A closed-form material: UCS = 2e-3 c̄^0.8 σ̄c^0.25, BTS = 0.3 σ̄c^0.95 c̄^0.05
+    /// (SI units), cross terms included, neither exponent pair the starting guess.
+    fn power_law(k: &BondKnobs) -> Measured {
+        let (c, s) = (k.shear_strength_pa, k.tensile_strength_pa);
+        Measured {
+            strength_pa: 2e-3 * c.powf(0.8) * s.powf(0.25),
+            tensile_strength_pa: Some(0.3 * s.powf(0.95) * c.powf(0.05)),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn strength_step_reaches_both_strengths_of_a_power_law_material() {
+        let (ucs, bts) = (40e6, 4e6);
+        let mut history: Vec<Trial> = Vec::new();
+        let mut k = K;
+        for _ in 0..8 {
+            let mut tr = trial(k, power_law(&k));
+            tr.index = history.len() + 1;
+            let m = tr.measured;
+            history.push(tr);
+            let rel_ucs = (m.strength_pa / ucs - 1.0).abs();
+            let rel_bts = (m.tensile_strength_pa.unwrap() / bts - 1.0).abs();
+            if rel_ucs < 0.01 && rel_bts < 0.01 {
+                break;
+            }
+            let refs: Vec<&Trial> = history.iter().collect();
+            let targets = Targets {
+                strength_pa: Some(ucs),
+                tensile_strength_pa: Some(bts),
+                ..Default::default()
+            };
+            k = next_knobs_of_pass(&refs, &targets);
+        }
+        let m = history.last().unwrap().measured;
+        // Converged within 1 % on both, from 0.5/0.25 GPa (UCS 20×, BTS 10× too high),
+        // in at most 8 trials.
+        assert!((m.strength_pa / ucs - 1.0).abs() < 0.01, "{m:?}");
+        assert!(
+            (m.tensile_strength_pa.unwrap() / bts - 1.0).abs() < 0.01,
+            "{m:?}"
+        );
+        assert!(history.len() <= 8, "{} trials", history.len());
+    }
+
+    #[test]
+    fn a_step_moves_each_bond_strength_by_at_most_four_times() {
+        let m = Measured {
+            strength_pa: 4e9,
+            tensile_strength_pa: Some(4e3),
+            ..Default::default()
+        };
+        let (c, s) = strength_step(&[&trial(K, m)], 40e6, 4e6);
+        assert!((c / K.shear_strength_pa - 0.25).abs() < 1e-12, "{c}");
+        assert!((s / K.tensile_strength_pa - 4.0).abs() < 1e-12, "{s}");
+    }
+
+    #[test]
+    fn a_tensile_target_alone_moves_only_the_tensile_strength() {
+        let m = Measured {
+            strength_pa: 60e6,
+            tensile_strength_pa: Some(8e6),
+            ..Default::default()
+        };
+        let t = Targets {
+            tensile_strength_pa: Some(4e6),
+            ..Default::default()
+        };
+        let k = next_knobs_of_pass(&[&trial(K, m)], &t);
+        assert_eq!(k.shear_strength_pa, K.shear_strength_pa);
+        assert!((k.tensile_strength_pa - 0.25e9).abs() < 1.0);
+        // Without a Brazilian result a tensile target is not met.
+        let no_disc = Measured {
+            tensile_strength_pa: None,
+            ..m
+        };
+        assert!(!meets(&no_disc, &t, &Tolerances::default()));
+    }
+
+    #[test]
+    fn a_tensile_target_needs_a_brazilian_test() {
+        let test = CylinderTest::preset("quick").unwrap();
+        let mut c = Calibration {
+            test: test.clone(),
+            targets: Targets {
+                tensile_strength_pa: Some(4e6),
+                ..Default::default()
+            },
+            tolerances: Tolerances::default(),
+            calibration_height_m: 40e-3,
+            calibration_radius_m: 12.5e-3,
+            max_trials_per_pass: 4,
+            max_passes: 1,
+            tensile_test: None,
+        };
+        let paths =
+            |c: &Calibration| -> Vec<String> { c.validate().into_iter().map(|p| p.path).collect() };
+        assert_eq!(paths(&c), ["tensile_test"]);
+        // A cylinder in its place is refused by its loading.
+        c.tensile_test = Some(test.clone());
+        assert_eq!(paths(&c), ["tensile_test.loading"]);
+        c.tensile_test = Some(test.brazilian(25e-3, 12.5e-3));
+        assert!(paths(&c).is_empty());
+        // The small trials' disc is the full one scaled by the small cylinder's
+        // radius over the full one's (12.5 / 12.5 here: the same disc).
+        assert_eq!(c.small_tensile_test(), c.tensile_test);
+        c.calibration_radius_m = 6.25e-3;
+        let small = c.small_tensile_test().unwrap();
+        assert_eq!(small.specimen_radius_m, 6.25e-3);
+        assert_eq!(small.specimen_height_m, 6.25e-3);
+    }
+
+    #[test]
+    fn the_poisson_bracket_interpolates_between_comparable_trials() {
+        let at = |ratio: f64, strength: f64, nu: f64| {
+            let mut k = K;
+            k.stiffness_ratio = ratio;
+            trial(
+                k,
+                Measured {
+                    strength_pa: strength,
+                    poisson_ratio: nu,
+                    ..Default::default()
+                },
+            )
+        };
+        // ν = 0.31 at 0.05 and 0.16 at 0.21: 0.2 lies at 0.05 + 0.11/0.15 × 0.16.
+        let (a, b) = (at(0.05, 40e6, 0.31), at(0.21, 41e6, 0.16));
+        let r = bracketed_stiffness_ratio(&[&a, &b], 0.2).unwrap();
+        assert!((r - (0.05 + 0.11 / 0.15 * 0.16)).abs() < 1e-12, "{r}");
+        // A trial three times as strong is no bracket for one at 40 MPa.
+        let strong = at(0.4, 146e6, 0.21);
+        assert_eq!(bracketed_stiffness_ratio(&[&strong, &b], 0.2), None);
+        // Nor are two trials at the same k̄s/k̄n.
+        let (c, d) = (at(0.4, 40e6, 0.21), at(0.4, 40e6, 0.12));
+        assert_eq!(bracketed_stiffness_ratio(&[&c, &d], 0.2), None);
+    }
+
     #[test]
     fn meets_uses_relative_and_absolute_tolerances() {
         let m = Measured {
@@ -642,12 +1054,14 @@ mod tests {
             young_modulus_pa: 17e9,
             poisson_ratio: 0.125,
             strain_at_peak: 0.0029,
+            ..Default::default()
         };
         let t = Targets {
             strength_pa: Some(47.56e6),
             poisson_ratio: Some(0.11),
             strain_at_peak: Some(0.0028),
             young_modulus_pa: None,
+            tensile_strength_pa: None,
         };
         assert!(meets(&m, &t, &Tolerances::default()));
         let t2 = Targets {

@@ -75,6 +75,26 @@ pub fn plate_penalty(bond: &ParallelBond, r: f64) -> crate::engine::contact::Pla
     }
 }
 
+/// An isotropic compaction of the unbonded packing (PFC's "install isotropic stress"
+/// step of material genesis, Potyondy & Cundall 2004 §3.1): the rearranged spheres,
+/// without bonds and with the test's own contact law, are pressed at `pressure_pa` on
+/// every face, by the triaxial test's membrane on the mantle and frictionless plates
+/// servoed to the same stress at the ends, until both plates hold it within 2 % for
+/// 200 steps with a kinetic energy below 1 % of the contacts' strain energy; the bonds
+/// then form at MAXGAP in the compacted packing.
+///
+/// Why: the rearrangement ends when every overlap is below its tolerance, so the
+/// pairs left touching are those its last moves left there, unevenly (bonds per
+/// particle 3.68–4.23 from tenth to tenth of the default specimen's height,
+/// docs/lab.md). A packing in equilibrium under a uniform stress carries it through
+/// contacts spread as evenly as the stress.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Compaction {
+    /// The isotropic stress (Pa), small beside the strength (PFC: about 0.1 % of
+    /// it) so the contacts' overlaps stay far inside MAXGAP.
+    pub pressure_pa: f64,
+}
+
 /// Which springs the plates use in a compression test.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PlateSprings {
@@ -166,6 +186,10 @@ pub struct CylinderTest {
     pub sizes: Option<crate::pack::SizeDistribution>,
     /// Packing solid fraction; `None`: the thesis's value for the radius (Table 16).
     pub packing_density: Option<f64>,
+    /// An isotropic compaction of the packing before the bonds form (`None`: the
+    /// rearranged packing is bonded as it is, the thesis's protocol).
+    #[serde(default)]
+    pub compaction: Option<Compaction>,
     /// Packing seed.
     pub seed: u64,
     /// Top plate speed (m/s). Thesis: 0.03 mm/ms = 0.03 m/s.
@@ -254,6 +278,7 @@ impl CylinderTest {
             particle_radius_m: r,
             sizes: None,
             packing_density: None,
+            compaction: None,
             seed: 1,
             loading_rate_m_s: v,
             particle: Material::THESIS_CONCRETE,
@@ -351,6 +376,9 @@ impl CylinderTest {
         pos(&mut e, "specimen_height_m", self.specimen_height_m);
         pos(&mut e, "particle_radius_m", self.particle_radius_m);
         pos(&mut e, "loading_rate_m_s", self.loading_rate_m_s);
+        if let Some(c) = &self.compaction {
+            pos(&mut e, "compaction.pressure_pa", c.pressure_pa);
+        }
         pos(&mut e, "density_scale", self.density_scale);
         pos(&mut e, "skin_over_radius", self.skin_over_radius);
         pos(&mut e, "max_strain", self.max_strain);
@@ -501,8 +529,14 @@ fn pack_spec(t: &CylinderTest) -> crate::pack::PackSpec {
 pub fn make_specimen(t: &CylinderTest) -> Result<Specimen> {
     let t0 = Instant::now();
     let spec = pack_spec(t);
-    let p = crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
-    let density = p.solid_volume_m3() / spec.domain.volume_m3();
+    let mut p =
+        crate::pack::pack(&spec).map_err(|e| DembondError::Other(format!("packing: {e}")))?;
+    let mut density = p.solid_volume_m3() / spec.domain.volume_m3();
+    if let Some(c) = &t.compaction {
+        let (centers, volume) = compact(t, &p.centers, &p.radii, c)?;
+        p.centers = centers;
+        density = p.solid_volume_m3() / volume;
+    }
     // Centre the specimen on x = y = 0 with its base at z = 0 (the packer's frame); a
     // Brazilian disc is turned onto its side, its axis along y through z = R, so the
     // plates load it across a diameter.
@@ -980,6 +1014,11 @@ pub fn jaw_sagitta(r_disc_m: f64) -> f64 {
 /// Builds the world of a test from a specimen: plates touching the highest and
 /// lowest particles.
 pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
+    build_world_with(t, s, true)
+}
+
+/// [`build_world`], bonded or not (the compaction's world is not).
+fn build_world_with(t: &CylinderTest, s: &Specimen, bonded: bool) -> Result<(World, f64)> {
     let mut b = WorldBuilder::new();
     let mut particle = t.particle;
     particle.density_kg_m3 *= t.density_scale;
@@ -1061,7 +1100,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
     b.plate(bottom);
     b.plate(top);
     b.law = t.contact;
-    b.bond = Some(t.bond);
+    b.bond = bonded.then_some(t.bond);
     b.effects = Effects {
         gravity: None,
         rotation: true,
@@ -1070,7 +1109,7 @@ pub fn build_world(t: &CylinderTest, s: &Specimen) -> Result<(World, f64)> {
         friction: true,
         rolling_resistance: t.contact.rolling_friction() > 0.0,
         twisting_resistance: t.contact.twisting_friction() > 0.0,
-        bonds: true,
+        bonds: bonded,
         local_damping: Some(t.local_damping),
         viscous_damping_per_s: None,
         plates: true,
@@ -1342,6 +1381,97 @@ fn consolidate(
     }
     w.set_plate_motion(1, PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]));
     Ok(steps)
+}
+
+/// The isotropic compaction of [`Compaction`] on the packing `centers`, `radii`
+/// (the packer's frame, axis z, base at z = 0): the centres in equilibrium at the
+/// pressure, base again at z = 0, and the volume they then fill (m³: the plates' gap
+/// × π × the square of the mantle's mean radius).
+fn compact(
+    t: &CylinderTest,
+    centers: &[[f64; 3]],
+    radii: &[f64],
+    c: &Compaction,
+) -> Result<(Vec<[f64; 3]>, f64)> {
+    let mut tc = t.clone();
+    tc.loading = Loading::Triaxial;
+    tc.confining_pa = c.pressure_pa;
+    tc.jaws = Jaws::Flat;
+    tc.end_caps = None;
+    tc.plate_contact.friction = 0.0;
+    let s = Specimen {
+        centers: centers.to_vec(),
+        radii: radii.to_vec(),
+        density: 0.0,
+        wall_s: 0.0,
+    };
+    let (mut w, l0) = build_world_with(&tc, &s, false)?;
+    let m = crate::lab::membrane::Membrane::new(
+        c.pressure_pa,
+        tc.specimen_radius_m,
+        l0,
+        tc.particle_radius_m,
+    );
+    let area = tc.stress_area_m2();
+    let target = c.pressure_pa * area;
+    w.set_plate_motion(
+        1,
+        PlateMotion::ForceControlled {
+            axis: 2,
+            target_force_n: target,
+            gain_m_per_n_s: tc.loading_rate_m_s / (2.0 * target),
+            max_speed_m_s: tc.loading_rate_m_s,
+        },
+    );
+    let mut cells = Vec::new();
+    let max_steps = 2_000_000u64;
+    let mut steps = 0u64;
+    let mut settled = 0;
+    while settled < 200 {
+        if steps >= max_steps {
+            return Err(DembondError::Other(format!(
+                "compaction.pressure_pa = {}: the packing did not come to rest at that pressure within {steps} steps",
+                c.pressure_pa
+            )));
+        }
+        apply_membrane(&mut w, &m, &mut cells);
+        w.step()?;
+        steps += 1;
+        let top = w.plates()[1].reaction.z;
+        let bottom = -w.plates()[0].reaction.z;
+        let close = |f: f64| (f - target).abs() < 0.02 * target;
+        // The energies are a pass over every particle and contact: looked at once the
+        // plates hold the stress, every 20 steps.
+        let at_rest = |w: &World| {
+            let e = w.energies();
+            e.kinetic_j() < 1e-2 * e.contact_strain_j
+        };
+        let holds = close(top) && close(bottom);
+        settled = if holds && (settled % 20 != 0 || at_rest(&w)) {
+            settled + 1
+        } else {
+            0
+        };
+    }
+    let (zb, zt) = (bottom_face_z(&w), top_face_z(&w));
+    let x = &w.state().position;
+    let r = &w.model().radius;
+    // The mantle's radius: the mean over sectors about one diameter wide of each
+    // sector's farthest reach (one sphere squeezed out between two the membrane
+    // pressed stood 0.29 mm proud on the quick specimen).
+    let sectors = ((std::f64::consts::PI * t.specimen_radius_m / t.particle_radius_m).round()
+        as usize)
+        .max(8);
+    let mut reach = vec![0.0f64; sectors];
+    for (p, &r) in x.iter().zip(r) {
+        let a = p.y.atan2(p.x) + std::f64::consts::PI;
+        let k = ((a / std::f64::consts::TAU * sectors as f64) as usize).min(sectors - 1);
+        reach[k] = reach[k].max((p.x * p.x + p.y * p.y).sqrt() + r);
+    }
+    let radius = reach.iter().sum::<f64>() / sectors as f64;
+    let volume = std::f64::consts::PI * radius * radius * (zt - zb);
+    let out = x.iter().map(|p| [p.x, p.y, p.z - zb]).collect();
+    Ok((out, volume))
 }
 
 /// Runs to the stop rule from where `p` left off (a fresh [`start`] or a checkpoint):
