@@ -1337,6 +1337,30 @@ fn apply_membrane(w: &mut World, m: &crate::lab::membrane::Membrane, cells: &mut
 /// at 5 %) rang with the specimen's stress waves and never settled at 5 MPa on the
 /// quick specimen. Returns the steps taken; an error if the specimen has not settled
 /// within four times the steps the axial loading may take.
+/// Holds the top plate at `target_n` by a servo: full speed, `rate_m_s`, at a 200 %
+/// force error (see [`consolidate`] for why so soft).
+fn servo_top_plate(w: &mut World, target_n: f64, rate_m_s: f64) {
+    w.set_plate_motion(
+        1,
+        PlateMotion::ForceControlled {
+            axis: 2,
+            target_force_n: target_n,
+            gain_m_per_n_s: rate_m_s / (2.0 * target_n),
+            max_speed_m_s: rate_m_s,
+        },
+    );
+}
+
+/// The top plate's top speed in a [`Compaction`] (m/s): the default preset's loading
+/// rate, whatever the test's, so that the packing does not depend on the rate it is
+/// then loaded at (at 0.05 mm/ms the compaction took twice as long and ended 0.08 %
+/// less dense).
+const COMPACTION_SERVO_SPEED_M_S: f64 = 0.3;
+
+/// The most steps a [`Compaction`] may take (the default specimen's plates held the
+/// pressure within 2 % after about 30,000 steps).
+const COMPACTION_MAX_STEPS: u64 = 2_000_000;
+
 fn consolidate(
     w: &mut World,
     m: &crate::lab::membrane::Membrane,
@@ -1344,15 +1368,7 @@ fn consolidate(
     area: f64,
 ) -> Result<u64> {
     let target = m.pressure_pa * area;
-    w.set_plate_motion(
-        1,
-        PlateMotion::ForceControlled {
-            axis: 2,
-            target_force_n: target,
-            gain_m_per_n_s: t.loading_rate_m_s / (2.0 * target),
-            max_speed_m_s: t.loading_rate_m_s,
-        },
-    );
+    servo_top_plate(w, target, t.loading_rate_m_s);
     let l0 = top_face_z(w) - bottom_face_z(w);
     let max_steps = 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
     let mut cells = Vec::new();
@@ -1414,17 +1430,9 @@ fn compact(
     );
     let area = tc.stress_area_m2();
     let target = c.pressure_pa * area;
-    w.set_plate_motion(
-        1,
-        PlateMotion::ForceControlled {
-            axis: 2,
-            target_force_n: target,
-            gain_m_per_n_s: tc.loading_rate_m_s / (2.0 * target),
-            max_speed_m_s: tc.loading_rate_m_s,
-        },
-    );
+    servo_top_plate(&mut w, target, COMPACTION_SERVO_SPEED_M_S);
     let mut cells = Vec::new();
-    let max_steps = 2_000_000u64;
+    let max_steps = COMPACTION_MAX_STEPS;
     let mut steps = 0u64;
     let mut settled = 0;
     while settled < 200 {
