@@ -185,8 +185,26 @@ impl PresetArgs {
     }
 }
 
-/// A calibration trial's Brazilian result, for its progress line: strength, ratio and
-/// where the disc broke.
+/// The end of a calibration trial's progress line: the Brazilian result and, when
+/// either test was not quasi-static, a warning.
+fn trial_note(m: &crate::lab::calibrate::Measured) -> String {
+    let dynamic = if m.quasi_static() {
+        String::new()
+    } else {
+        format!(
+            "; NOT quasi-static: plates {:.1} % apart (rms){}; try a slower --rate-mm-per-ms",
+            100.0 * m.plate_force_imbalance_rms,
+            m.tensile_plate_force_imbalance_rms
+                .map_or(String::new(), |v| format!(
+                    ", the disc's {:.1} %",
+                    100.0 * v
+                ))
+        )
+    };
+    tensile_note(m) + &dynamic
+}
+
+/// A calibration trial's Brazilian result: strength, ratio and where the disc broke.
 fn tensile_note(m: &crate::lab::calibrate::Measured) -> String {
     match (m.tensile_strength_pa, m.tensile_near_plates_fraction) {
         (Some(bts), near) => format!(
@@ -236,6 +254,10 @@ struct CalibrateArgs {
     /// The disc's plate springs for --tensile-mpa.
     #[arg(long, value_enum, default_value = "bond-equivalent")]
     disc_plate_springs: PlateSpringsArg,
+    /// The disc's loading rate (mm/ms) for --tensile-mpa [default: the cylinder's, at
+    /// most 0.05: at 0.1 mm/ms the calibrated disc's plates were 17.9 % apart (rms)].
+    #[arg(long)]
+    disc_rate_mm_per_ms: Option<f64>,
     /// Multiply the starting bond modulus, strengths and particle modulus by this (to
     /// start deliberately off).
     #[arg(long, default_value_t = 1.0)]
@@ -261,15 +283,16 @@ struct CalibrateArgs {
 }
 
 /// The Brazilian test of a calibration with a tensile target: the cylinder's test
-/// on the disc `--disc-*` give, at the Brazilian command's rate cap unless
-/// `--rate-mm-per-ms` gives one.
+/// on the disc `--disc-*` give, at the cylinder's rate capped at the Brazilian
+/// command's unless `--disc-rate-mm-per-ms` gives one.
 fn calibration_disc(a: &CalibrateArgs, t: &CylinderTest) -> CylinderTest {
     let mut d = t
         .clone()
         .brazilian(a.disc_diameter_mm * 1e-3, a.disc_thickness_mm * 1e-3);
-    if a.preset.rate_mm_per_ms.is_none() {
-        d.loading_rate_m_s = d.loading_rate_m_s.min(BRAZILIAN_RATE_M_S);
-    }
+    d.loading_rate_m_s = match a.disc_rate_mm_per_ms {
+        Some(v) => v,
+        None => d.loading_rate_m_s.min(BRAZILIAN_RATE_M_S),
+    };
     d.jaws = a.disc_jaws.jaws();
     a.disc_plate_springs.apply(&mut d);
     d
@@ -335,7 +358,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
                 tr.measured.young_modulus_pa / 1e9,
                 tr.measured.poisson_ratio,
                 tr.measured.strain_at_peak,
-                tensile_note(&tr.measured),
+                trial_note(&tr.measured),
                 tr.wall_s
             );
         },
@@ -349,7 +372,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         rep.verification.young_modulus_pa / 1e9,
         rep.verification.poisson_ratio,
         rep.verification.strain_at_peak,
-        tensile_note(&rep.verification),
+        trial_note(&rep.verification),
         if rep.converged {
             "within tolerance"
         } else {

@@ -131,6 +131,29 @@ pub struct Measured {
     /// most (85–96 %, docs/lab.md).
     #[serde(default)]
     pub tensile_near_plates_fraction: Option<f64>,
+    /// The cylinder's top and bottom plate stresses apart, rms over the loading
+    /// branch ([`Summary::plate_force_imbalance_rms`]): above 0.1 the trial was not
+    /// quasi-static and calibrates a dynamic response.
+    #[serde(default)]
+    pub plate_force_imbalance_rms: f64,
+    /// The same for the disc.
+    #[serde(default)]
+    pub tensile_plate_force_imbalance_rms: Option<f64>,
+}
+
+/// Plates further apart than this (rms) mark a trial as not quasi-static, as
+/// `dembond cylinder` warns.
+pub const QUASI_STATIC_IMBALANCE: f64 = 0.1;
+
+impl Measured {
+    /// Whether both tests of the trial were quasi-static (plates within
+    /// [`QUASI_STATIC_IMBALANCE`] rms).
+    pub fn quasi_static(&self) -> bool {
+        self.plate_force_imbalance_rms <= QUASI_STATIC_IMBALANCE
+            && self
+                .tensile_plate_force_imbalance_rms
+                .is_none_or(|v| v <= QUASI_STATIC_IMBALANCE)
+    }
 }
 
 impl Measured {
@@ -142,6 +165,8 @@ impl Measured {
             strain_at_peak: s.strain_at_peak,
             tensile_strength_pa: None,
             tensile_near_plates_fraction: None,
+            plate_force_imbalance_rms: s.plate_force_imbalance_rms,
+            tensile_plate_force_imbalance_rms: None,
         }
     }
 }
@@ -552,6 +577,7 @@ fn run_trial(
         let out = cylinder::run(d, &s, &mut stop.clone())?;
         m.tensile_strength_pa = Some(out.summary.peak_stress_pa);
         m.tensile_near_plates_fraction = Some(out.summary.broken_bonds_near_plates_fraction);
+        m.tensile_plate_force_imbalance_rms = Some(out.summary.plate_force_imbalance_rms);
     }
     Ok((m, t0.elapsed().as_secs_f64()))
 }

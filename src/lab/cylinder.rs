@@ -1330,13 +1330,6 @@ fn apply_membrane(w: &mut World, m: &crate::lab::membrane::Membrane, cells: &mut
     w.set_external_loads(Some(force), torque);
 }
 
-/// The triaxial test's first stage: the membrane at p on the mantle and the top plate
-/// held at p A₀ by a servo until both plates' forces stay within 1 % of p A₀ for 200
-/// steps. The top plate then moves at the loading rate. The servo's speed is capped at
-/// the loading rate and reaches it at a 200 % force error: a stiffer servo (full speed
-/// at 5 %) rang with the specimen's stress waves and never settled at 5 MPa on the
-/// quick specimen. Returns the steps taken; an error if the specimen has not settled
-/// within four times the steps the axial loading may take.
 /// Holds the top plate at `target_n` by a servo: full speed, `rate_m_s`, at a 200 %
 /// force error (see [`consolidate`] for why so soft).
 fn servo_top_plate(w: &mut World, target_n: f64, rate_m_s: f64) {
@@ -1357,10 +1350,33 @@ fn servo_top_plate(w: &mut World, target_n: f64, rate_m_s: f64) {
 /// less dense).
 const COMPACTION_SERVO_SPEED_M_S: f64 = 0.3;
 
+/// The steps over which [`consolidate`] ramps the confining pressure up: 20 times the
+/// time a compression wave takes along the specimen, L / √(E/ρ) with the particles' E
+/// and (scaled) density (the default specimen: 80 mm / 4,470 m/s = 17.9 µs, 436 steps
+/// of 4.1e-8 s, so a ramp of 8,720 steps).
+pub fn confining_ramp_steps(t: &CylinderTest, height_m: f64, dt_s: f64) -> u64 {
+    let c = (t.particle.young_modulus_pa / (t.particle.density_kg_m3 * t.density_scale)).sqrt();
+    ((CONFINING_RAMP_TRANSITS * height_m / c / dt_s).ceil() as u64).max(1)
+}
+
+/// Wave transits over which the confining pressure is ramped up.
+const CONFINING_RAMP_TRANSITS: f64 = 20.0;
+
 /// The most steps a [`Compaction`] may take (the default specimen's plates held the
 /// pressure within 2 % after about 30,000 steps).
 const COMPACTION_MAX_STEPS: u64 = 2_000_000;
 
+/// The triaxial test's first stage: the membrane's pressure and the top plate's
+/// target p A₀ ramped up together from zero over [`confining_ramp_steps`], then held
+/// until both plates' forces stay within 1 % of p A₀ for 200 steps. The top plate then
+/// moves at the loading rate. The servo's speed is capped at the loading rate and
+/// reaches it at a 200 % force error: a stiffer servo (full speed at 5 %) rang with the
+/// specimen's stress waves and never settled at 5 MPa on the quick specimen. Returns
+/// the steps taken; an error if the specimen has not settled within four times the
+/// steps the axial loading may take.
+///
+/// Why the ramp: put on at once, 10 MPa is a shock. Its stress wave broke 1,859 of the
+/// fc 40 calibration's 18,455 bonds (docs/lab.md) before the axial loading began.
 fn consolidate(
     w: &mut World,
     m: &crate::lab::membrane::Membrane,
@@ -1368,12 +1384,25 @@ fn consolidate(
     area: f64,
 ) -> Result<u64> {
     let target = m.pressure_pa * area;
-    servo_top_plate(w, target, t.loading_rate_m_s);
     let l0 = top_face_z(w) - bottom_face_z(w);
-    let max_steps = 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
+    let ramp = confining_ramp_steps(t, l0, w.dt());
+    let max_steps =
+        ramp + 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
     let mut cells = Vec::new();
     let mut settled = 0;
     let mut steps = 0;
+    while steps < ramp {
+        let f = (steps + 1) as f64 / ramp as f64;
+        servo_top_plate(w, f * target, t.loading_rate_m_s);
+        let part = crate::lab::membrane::Membrane {
+            pressure_pa: f * m.pressure_pa,
+            ..*m
+        };
+        apply_membrane(w, &part, &mut cells);
+        w.step()?;
+        steps += 1;
+    }
+    servo_top_plate(w, target, t.loading_rate_m_s);
     while settled < 200 {
         if steps >= max_steps {
             return Err(DembondError::Other(format!(
