@@ -1376,7 +1376,8 @@ const COMPACTION_MAX_STEPS: u64 = 2_000_000;
 /// steps the axial loading may take.
 ///
 /// Why the ramp: put on at once, 10 MPa is a shock. Its stress wave broke 1,859 of the
-/// fc 40 calibration's 18,455 bonds (docs/lab.md) before the axial loading began.
+/// fc 40 calibration's 18,455 bonds (docs/lab.md) before the axial loading began;
+/// ramped, 351.
 fn consolidate(
     w: &mut World,
     m: &crate::lab::membrane::Membrane,
