@@ -1352,8 +1352,8 @@ const COMPACTION_SERVO_SPEED_M_S: f64 = 0.3;
 
 /// The steps over which [`consolidate`] ramps the confining pressure up: 20 times the
 /// time a compression wave takes along the specimen, L / √(E/ρ) with the particles' E
-/// and (scaled) density (the default specimen: 80 mm / 4,470 m/s = 17.9 µs, 436 steps
-/// of 4.1e-8 s, so a ramp of 8,720 steps).
+/// and (scaled) density (the default specimen: 80 mm / 4,475 m/s = 17.9 µs, 433 steps
+/// of 4.13e-8 s, so a ramp of 8,656 steps).
 pub fn confining_ramp_steps(t: &CylinderTest, height_m: f64, dt_s: f64) -> u64 {
     let c = (t.particle.young_modulus_pa / (t.particle.density_kg_m3 * t.density_scale)).sqrt();
     ((CONFINING_RAMP_TRANSITS * height_m / c / dt_s).ceil() as u64).max(1)
