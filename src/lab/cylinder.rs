@@ -1390,7 +1390,6 @@ fn consolidate(
     let max_steps =
         ramp + 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
     let mut cells = Vec::new();
-    let mut settled = 0;
     let mut steps = 0;
     while steps < ramp {
         let f = (steps + 1) as f64 / ramp as f64;
@@ -1404,29 +1403,55 @@ fn consolidate(
         steps += 1;
     }
     servo_top_plate(w, target, t.loading_rate_m_s);
+    if !hold_at_pressure(w, m, target, 0.01, false, max_steps, &mut steps, &mut cells)? {
+        return Err(DembondError::Other(format!(
+            "confining_pa = {}: the specimen did not settle at that pressure within {steps} steps (top plate {:.4e} N, bottom {:.4e} N, target {target:.4e} N)",
+            m.pressure_pa,
+            w.plates()[1].reaction.z,
+            -w.plates()[0].reaction.z
+        )));
+    }
+    w.set_plate_motion(1, PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]));
+    Ok(steps)
+}
+
+/// Steps `w` with the membrane `m` on and the top plate's servo at `target_n` until both
+/// plates' forces have stayed within `band` × `target_n` for 200 steps (and, with
+/// `at_rest`, the kinetic energy below 1 % of the contacts' strain energy, looked at
+/// every 20 of those steps: the energies are a pass over every particle and
+/// contact). `steps` counts on from its value; false if it reaches `max_steps` first.
+#[allow(clippy::too_many_arguments)]
+fn hold_at_pressure(
+    w: &mut World,
+    m: &crate::lab::membrane::Membrane,
+    target_n: f64,
+    band: f64,
+    at_rest: bool,
+    max_steps: u64,
+    steps: &mut u64,
+    cells: &mut Vec<(f64, u32)>,
+) -> Result<bool> {
+    let resting = |w: &World| {
+        let e = w.energies();
+        e.kinetic_j() < 1e-2 * e.contact_strain_j
+    };
+    let mut settled = 0;
     while settled < 200 {
-        if steps >= max_steps {
-            return Err(DembondError::Other(format!(
-                "confining_pa = {}: the specimen did not settle at that pressure within {steps} steps (top plate {:.4e} N, bottom {:.4e} N, target {target:.4e} N)",
-                m.pressure_pa,
-                w.plates()[1].reaction.z,
-                -w.plates()[0].reaction.z
-            )));
+        if *steps >= max_steps {
+            return Ok(false);
         }
-        apply_membrane(w, m, &mut cells);
+        apply_membrane(w, m, cells);
         w.step()?;
-        steps += 1;
-        let top = w.plates()[1].reaction.z;
-        let bottom = -w.plates()[0].reaction.z;
-        let close = |f: f64| (f - target).abs() < 0.01 * target;
-        settled = if close(top) && close(bottom) {
+        *steps += 1;
+        let close = |f: f64| (f - target_n).abs() < band * target_n;
+        let holds = close(w.plates()[1].reaction.z) && close(-w.plates()[0].reaction.z);
+        settled = if holds && (!at_rest || settled % 20 != 0 || resting(w)) {
             settled + 1
         } else {
             0
         };
     }
-    w.set_plate_motion(1, PlateMotion::Velocity([0.0, 0.0, -t.loading_rate_m_s]));
-    Ok(steps)
+    Ok(true)
 }
 
 /// The isotropic compaction of [`Compaction`] on the packing `centers`, `radii`
@@ -1440,8 +1465,9 @@ fn compact(
     c: &Compaction,
 ) -> Result<(Vec<[f64; 3]>, f64)> {
     let mut tc = t.clone();
+    // Axis z and the cross-section π R² whatever the test (a Brazilian disc is turned
+    // after it).
     tc.loading = Loading::Triaxial;
-    tc.confining_pa = c.pressure_pa;
     tc.jaws = Jaws::Flat;
     tc.end_caps = None;
     tc.plate_contact.friction = 0.0;
@@ -1462,44 +1488,29 @@ fn compact(
     let target = c.pressure_pa * area;
     servo_top_plate(&mut w, target, COMPACTION_SERVO_SPEED_M_S);
     let mut cells = Vec::new();
-    let max_steps = COMPACTION_MAX_STEPS;
     let mut steps = 0u64;
-    let mut settled = 0;
-    while settled < 200 {
-        if steps >= max_steps {
-            return Err(DembondError::Other(format!(
-                "compaction.pressure_pa = {}: the packing did not come to rest at that pressure within {steps} steps",
-                c.pressure_pa
-            )));
-        }
-        apply_membrane(&mut w, &m, &mut cells);
-        w.step()?;
-        steps += 1;
-        let top = w.plates()[1].reaction.z;
-        let bottom = -w.plates()[0].reaction.z;
-        let close = |f: f64| (f - target).abs() < 0.02 * target;
-        // The energies are a pass over every particle and contact: looked at once the
-        // plates hold the stress, every 20 steps.
-        let at_rest = |w: &World| {
-            let e = w.energies();
-            e.kinetic_j() < 1e-2 * e.contact_strain_j
-        };
-        let holds = close(top) && close(bottom);
-        settled = if holds && (settled % 20 != 0 || at_rest(&w)) {
-            settled + 1
-        } else {
-            0
-        };
+    if !hold_at_pressure(
+        &mut w,
+        &m,
+        target,
+        0.02,
+        true,
+        COMPACTION_MAX_STEPS,
+        &mut steps,
+        &mut cells,
+    )? {
+        return Err(DembondError::Other(format!(
+            "compaction.pressure_pa = {}: the packing did not come to rest at that pressure within {steps} steps",
+            c.pressure_pa
+        )));
     }
     let (zb, zt) = (bottom_face_z(&w), top_face_z(&w));
     let x = &w.state().position;
     let r = &w.model().radius;
-    // The mantle's radius: the mean over sectors about one diameter wide of each
-    // sector's farthest reach (one sphere squeezed out between two the membrane
-    // pressed stood 0.29 mm proud on the quick specimen).
-    let sectors = ((std::f64::consts::PI * t.specimen_radius_m / t.particle_radius_m).round()
-        as usize)
-        .max(8);
+    // The mantle's radius: the mean over the membrane's sectors (about one diameter
+    // wide) of each sector's farthest reach (one sphere squeezed out between two the
+    // membrane pressed stood 0.29 mm proud on the quick specimen).
+    let sectors = m.n_theta;
     let mut reach = vec![0.0f64; sectors];
     for (p, &r) in x.iter().zip(r) {
         let a = p.y.atan2(p.x) + std::f64::consts::PI;
