@@ -28,7 +28,7 @@
 //! // started from (one step of 1 mm/s earlier).
 //! let stretch = w.state().position[1].x - 2e-3 - 1e-3 * w.dt();
 //! let kn_a = 320e9 / 2e-3 * std::f64::consts::PI * 1e-6;
-//! assert!((w.bonds().loads[0].normal_force - kn_a * stretch).abs() < 1e-6 * kn_a * stretch);
+//! assert!((w.bonds().load(0).normal_force - kn_a * stretch).abs() < 1e-6 * kn_a * stretch);
 //! ```
 //!
 //! Layers (each depends only on those before it; `docs/architecture.md` has one line

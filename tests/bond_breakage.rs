@@ -97,7 +97,7 @@ fn pure_tension_breaks_at_sigma_c_times_area() {
         w.state_mut().velocity[1] = Vec3::zeros();
         w.run(10_000).unwrap();
         assert_eq!(w.bonds().len(), 1, "broke below σc·A");
-        let fn_now = w.bonds().loads[0].normal_force;
+        let fn_now = w.bonds().load(0).normal_force;
         assert!(fn_now > 0.985 * f_c && fn_now < f_c);
     }
 }

@@ -71,7 +71,7 @@ fn bits(w: &World) -> Vec<u64> {
             out.push(s.angular_velocity[k][c].to_bits());
         }
     }
-    for l in &w.bonds().loads {
+    for l in w.bonds().loads() {
         out.push(l.normal_force.to_bits());
         for c in 0..3 {
             out.push(l.shear_force[c].to_bits());

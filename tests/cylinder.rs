@@ -196,8 +196,8 @@ fn end_caps_strengthen_only_the_bonds_near_the_plates() {
         .bonds()
         .pairs
         .iter()
-        .zip(&capped.bonds().props)
-        .zip(&plain.bonds().props)
+        .zip(capped.bonds().props())
+        .zip(plain.bonds().props())
     {
         let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z) - z0;
         assert_eq!(b.tensile_strength, sigma);

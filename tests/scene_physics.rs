@@ -252,7 +252,7 @@ fn a_tip_load_on_a_clamped_bonded_chain_from_a_scene_file() {
     let mut w = build_world(&sc, path.parent().unwrap()).unwrap();
     assert_eq!(w.bonds().len(), 9);
     assert!(w.model().inv_mass[0] == 0.0 && w.model().inv_mass[1] == 0.0);
-    let b = w.bonds().props[1];
+    let b = w.bonds().props()[1];
     let (n, r, f) = (10, 1e-3, 1e-3);
     let want = discrete_cantilever_tip(n, r, f, b.kn_inertia, b.ks_area);
     let z0 = w.state().position[n - 1].z;

@@ -841,7 +841,7 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
         let mut w = b.build().unwrap();
         assert_eq!(w.bonds().len(), n - 1);
         let mass = w.model().mass[0];
-        let kn = w.bonds().props[0].kn_area;
+        let kn = w.bonds().props()[0].kn_area;
         let c = Material::THESIS_CONCRETE;
         // Static closed form. Bond k (above particle k) carries the weight above it,
         // (n − 1 − k) m g, shared with the Hertz contact of the same touching pair:
@@ -869,8 +869,7 @@ fn bonded_column_under_gravity_holds_the_static_solution_for_1e6_steps() {
             (
                 w.state().position.iter().map(|x| x.z).collect::<Vec<f64>>(),
                 w.bonds()
-                    .loads
-                    .iter()
+                    .loads()
                     .map(|l| l.normal_force)
                     .collect::<Vec<f64>>(),
                 w.energies(),
@@ -1093,7 +1092,7 @@ fn rigid_spin_of_a_bonded_pair_loads_only_the_centripetal_tension() {
         // 15 % of the stretch here, and the bond then breathes, which is no longer a
         // rigid rotation.) The bond's tension k̄n A (d − d₀) balances m Ω² d / 2 (the
         // bond formed at d₀ = 2R).
-        let (mass, kn, dt) = (w.model().mass[0], w.bonds().props[0].kn_area, w.dt());
+        let (mass, kn, dt) = (w.model().mass[0], w.bonds().props()[0].kn_area, w.dt());
         let theta = (omega0 * dt).asin();
         let big_omega2 = 2.0 * (1.0 - theta.cos()) / (dt * dt);
         let d0 = 2.0 * R;
@@ -1112,7 +1111,7 @@ fn rigid_spin_of_a_bonded_pair_loads_only_the_centripetal_tension() {
             (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for _ in 0..steps {
             w.step().unwrap();
-            let l = &w.bonds().loads[0];
+            let l = &w.bonds().load(0);
             fn_err = fn_err.max(rel(l.normal_force, f_c));
             fs_max = fs_max.max(l.shear_force.norm() / f_c);
             mb_max = mb_max.max(l.bend_moment.norm() / (f_c * R));

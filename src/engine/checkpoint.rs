@@ -124,8 +124,9 @@ impl WorldData {
             return Err(format!("plate {k} has a material out of range"));
         }
         let nb = self.bonds.pairs.len();
-        same("bond_props", self.bonds.props.len(), nb)?;
-        same("bond_loads", self.bonds.loads.len(), nb)?;
+        let (n_props, n_loads) = self.bonds.stored_lengths();
+        same("bond_props", n_props, nb)?;
+        same("bond_loads", n_loads, nb)?;
         same("bond_out", self.bonds.out.len(), nb)?;
         let sphere_pairs_ok = |name: &str, pairs: &[[u32; 2]]| match pairs
             .iter()

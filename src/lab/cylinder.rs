@@ -1134,7 +1134,7 @@ pub fn strengthen_end_caps(w: &mut World, c: &EndCaps, zmin_m: f64, zmax_m: f64)
         let pair = w.bonds().pairs[b];
         let z = 0.5 * (x[pair[0] as usize].z + x[pair[1] as usize].z);
         if z - zmin_m < c.thickness_m || zmax_m - z < c.thickness_m {
-            let props = w.bonds().props[b];
+            let props = w.bonds().props()[b];
             w.set_bond_strengths(
                 b,
                 props.tensile_strength * c.strength_factor,

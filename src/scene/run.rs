@@ -164,11 +164,11 @@ pub fn centre_of_mass(w: &World) -> [f64; 3] {
 /// Largest max(σ/σ̄c, τ/τ̄c) over intact bonds.
 pub fn max_bond_stress_ratio(w: &World) -> f64 {
     w.bonds()
-        .props
+        .props()
         .iter()
-        .zip(&w.bonds().loads)
+        .zip(w.bonds().loads())
         .map(|(p, l)| {
-            let (s, t) = bond_stresses(p, l);
+            let (s, t) = bond_stresses(p, &l);
             (s / p.tensile_strength).max(t / p.shear_strength)
         })
         .fold(0.0, f64::max)
@@ -407,11 +407,11 @@ impl Recorders {
         let bname = format!("vtk/bonds_{step:08}.vtp");
         let ratio: Vec<f64> = w
             .bonds()
-            .props
+            .props()
             .iter()
-            .zip(&w.bonds().loads)
+            .zip(w.bonds().loads())
             .map(|(p, l)| {
-                let (s, t) = bond_stresses(p, l);
+                let (s, t) = bond_stresses(p, &l);
                 (s / p.tensile_strength).max(t / p.shear_strength)
             })
             .collect();

@@ -1,20 +1,27 @@
 //! Bonds: the bond graph and its pass (model.md §3).
 //!
 //! Storage is dense (one entry per intact bond, arrays of particle indices, constant
-//! properties and evolving loads); the public lookups are keyed by rapier
+//! properties and evolving loads; the loads, and a copy of the constants the pass
+//! reads, in structure-of-arrays blocks of four, [`blocks`]); the public lookups are keyed by rapier
 //! [`RigidBodyHandle`] pairs so a host application can ask which bonds a body has,
 //! whether a pair is bonded and which bonds broke.
 //!
 //! A bond law implements [`BondLaw`] (its update from the relative motion, its
 //! stresses and failure test, its strain energy and stiffness for the critical step);
-//! the pass is generic over it and [`crate::engine::kernels`] picks the instance.
+//! the pass is generic over it and [`crate::engine::kernels`] picks the instance. A
+//! law may bring a pass over whole blocks ([`BondLaw::block_pass`]; the parallel
+//! bond's is [`lanes`]); without one the pass runs its scalar update bond by bond.
 //!
 //! Included: the graph, formation by the MAXGAP rule ([`form`]), the per-step pass
 //! with failure detection, removal with a failure log. Not included: the law itself
 //! ([`parallel`]).
 
+pub mod blocks;
 pub mod form;
+pub mod lanes;
 pub mod parallel;
+
+use blocks::{LANES, LoadBlock, PropBlock};
 
 pub use parallel::{BondLoad, BondProps, BondStrength, FailureMode};
 
@@ -187,6 +194,12 @@ pub trait BondLaw: Send + Sync + 'static {
     fn strain_energy(p: &BondProps, load: &BondLoad) -> f64;
     /// The bond's linear springs, as the critical step sees them.
     fn springs(p: &BondProps) -> crate::engine::timestep::Springs;
+    /// The law's pass over whole blocks of bonds, if it has one; it must give the
+    /// bits of [`BondLaw::update`] lane by lane. None: the pass calls `update` bond by
+    /// bond.
+    fn block_pass() -> Option<lanes::RunFn> {
+        None
+    }
 }
 
 impl BondLaw for ParallelBond {
@@ -212,6 +225,11 @@ impl BondLaw for ParallelBond {
             + safe_div(l.shear_force.norm_squared(), p.ks_area)
             + safe_div(l.twist_moment.powi(2), p.ks_polar)
             + l.bend_moment.norm_squared() / p.kn_inertia)
+    }
+    /// Four bonds per instruction where the CPU allows ([`lanes`]).
+    fn block_pass() -> Option<lanes::RunFn> {
+        static CHOSEN: std::sync::OnceLock<lanes::RunFn> = std::sync::OnceLock::new();
+        Some(*CHOSEN.get_or_init(lanes::chosen))
     }
     /// k̄n A, k̄s A, k̄n I (bending), k̄s J (twist).
     fn springs(p: &BondProps) -> crate::engine::timestep::Springs {
@@ -244,32 +262,94 @@ pub struct BondFailure {
 }
 
 /// The bond graph: dense storage of intact bonds and the failure log. The gather
-/// lists and handle lookups are derived (not saved in checkpoints).
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+/// lists, handle lookups and the pass's blocks of constants are derived (not saved in
+/// checkpoints, which hold one [`BondLoad`] per bond as before the blocks existed).
+#[derive(Clone, Debug, Default)]
 pub struct BondGraph {
     /// Particle index pairs (a < b).
     pub pairs: Vec<[u32; 2]>,
-    /// Constant properties per bond.
-    pub props: Vec<BondProps>,
-    /// Evolving load per bond.
-    pub loads: Vec<BondLoad>,
+    /// Constant properties per bond (change them through [`BondGraph::set_props`],
+    /// which keeps the pass's copy in step).
+    props: Vec<BondProps>,
+    /// Evolving loads, bond `b` in lane `b % LANES` of block `b / LANES`.
+    loads: Vec<LoadBlock>,
+    /// Number of loads (bonds) the blocks hold; checked against the pairs when a
+    /// checkpoint is read.
+    n_loads: usize,
     /// Result of the last pass per bond.
     pub out: Vec<PairForce>,
     /// Bonds that failed in the last pass (indices, ascending; empty between steps).
-    #[serde(skip)]
     failed: Vec<u32>,
+    /// The last pass's failures, one mask per block (bit l: lane l).
+    failed_mask: Vec<u8>,
+    /// The constants the pass reads, in blocks (derived from `props`).
+    prop_blocks: Vec<PropBlock>,
     /// Gather lists.
-    #[serde(skip)]
     pub csr: Csr,
     /// Bonds that broke, in order.
     pub broken: Vec<BondFailure>,
     /// Handle of each particle (for the public, handle-keyed API).
-    #[serde(skip)]
     pub handles: Vec<RigidBodyHandle>,
-    #[serde(skip)]
     index_of_handle: HashMap<RigidBodyHandle, u32>,
-    #[serde(skip)]
     n_particles: usize,
+}
+
+/// What a checkpoint holds of a graph, field for field as the graph held it before
+/// its loads moved into blocks (so the format did not change).
+#[derive(Serialize)]
+struct GraphOut<'a> {
+    pairs: &'a [[u32; 2]],
+    props: &'a [BondProps],
+    loads: LoadsOut<'a>,
+    out: &'a [PairForce],
+    broken: &'a [BondFailure],
+}
+
+struct LoadsOut<'a>(&'a BondGraph);
+
+impl Serialize for LoadsOut<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq((0..self.0.n_loads).map(|b| self.0.load(b)))
+    }
+}
+
+#[derive(Deserialize)]
+struct GraphIn {
+    pairs: Vec<[u32; 2]>,
+    props: Vec<BondProps>,
+    loads: Vec<BondLoad>,
+    out: Vec<PairForce>,
+    broken: Vec<BondFailure>,
+}
+
+impl Serialize for BondGraph {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        GraphOut {
+            pairs: &self.pairs,
+            props: &self.props,
+            loads: LoadsOut(self),
+            out: &self.out,
+            broken: &self.broken,
+        }
+        .serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for BondGraph {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let g = GraphIn::deserialize(d)?;
+        Ok(BondGraph {
+            pairs: g.pairs,
+            prop_blocks: blocks::prop_blocks(&g.props),
+            failed_mask: vec![0; blocks::blocks_for(g.props.len())],
+            props: g.props,
+            loads: blocks::load_blocks(&g.loads),
+            n_loads: g.loads.len(),
+            out: g.out,
+            broken: g.broken,
+            ..BondGraph::default()
+        })
+    }
 }
 
 impl BondGraph {
@@ -314,7 +394,12 @@ impl BondGraph {
         for (p, props) in bonds {
             self.pairs.push(p);
             self.props.push(props);
-            self.loads.push(BondLoad::default());
+            let b = self.n_loads;
+            if b.is_multiple_of(LANES) {
+                self.loads.push(LoadBlock::default());
+            }
+            self.loads[b / LANES].set(b % LANES, &BondLoad::default());
+            self.n_loads += 1;
         }
         self.rebuild();
     }
@@ -322,7 +407,44 @@ impl BondGraph {
     fn rebuild(&mut self) {
         self.out = vec![PairForce::default(); self.pairs.len()];
         self.failed.clear();
+        self.prop_blocks = blocks::prop_blocks(&self.props);
+        self.failed_mask = vec![0; self.prop_blocks.len()];
         self.rebuild_lists();
+    }
+
+    /// Constant properties per bond.
+    pub fn props(&self) -> &[BondProps] {
+        &self.props
+    }
+
+    /// Replaces bond `b`'s properties (the pass's copy with them).
+    pub fn set_props(&mut self, b: usize, p: BondProps) {
+        self.props[b] = p;
+        self.prop_blocks[b / LANES].set(b % LANES, &p);
+        if b / LANES == self.props.len() / LANES {
+            // The last block's spare lanes repeat its first bond.
+            self.prop_blocks = blocks::prop_blocks(&self.props);
+        }
+    }
+
+    /// The load of bond `b`.
+    pub fn load(&self, b: usize) -> BondLoad {
+        self.loads[b / LANES].get(b % LANES)
+    }
+
+    /// The load of every bond, in bond order.
+    pub fn loads(&self) -> impl ExactSizeIterator<Item = BondLoad> + '_ {
+        (0..self.n_loads).map(|b| self.load(b))
+    }
+
+    /// Sets bond `b`'s load (a test or a host application prestressing a bond).
+    pub fn set_load(&mut self, b: usize, load: &BondLoad) {
+        self.loads[b / LANES].set(b % LANES, load);
+    }
+
+    /// The number of props and loads held, for a checkpoint's consistency check.
+    pub(crate) fn stored_lengths(&self) -> (usize, usize) {
+        (self.props.len(), self.n_loads)
     }
 
     /// The bonds of the body `h`: the other body's handle and the bond index.
@@ -381,37 +503,72 @@ impl BondGraph {
         radius: &[f64],
         dt: f64,
     ) -> u64 {
-        let pairs = &self.pairs;
-        let props = &self.props;
-        // Failing bonds are collected in index order (rayon's collect keeps it), so
-        // the failure log is the same whatever the thread count.
-        self.failed = self
-            .out
-            .par_iter_mut()
-            .zip(self.loads.par_iter_mut())
-            .enumerate()
-            .with_min_len(512)
-            .filter_map(|(b, (o, load))| {
-                let [i, j] = pairs[b];
-                let (i, j) = (i as usize, j as usize);
-                let ends = parallel::BondEnds {
-                    x: [position[i], position[j]],
-                    v: [velocity[i], velocity[j]],
-                    w: [angular_velocity[i], angular_velocity[j]],
-                    r: [radius[i], radius[j]],
-                };
-                let p = &props[b];
-                let u = B::update(p, load, &ends, dt);
-                if u.failing {
-                    *o = PairForce::default();
-                    Some(b as u32)
-                } else {
-                    *o = u.out;
-                    None
+        let s = lanes::Particles {
+            position,
+            velocity,
+            angular_velocity,
+            radius,
+        };
+        match B::block_pass() {
+            Some(f) => lanes::pass(
+                f,
+                &self.pairs,
+                &self.prop_blocks,
+                &mut self.loads,
+                &mut self.out,
+                &mut self.failed_mask,
+                s,
+                dt,
+            ),
+            None => self.scalar_pass::<B>(s, dt),
+        }
+        // Failing bonds in index order whatever the thread count, so the failure log
+        // is too.
+        self.failed.clear();
+        for (k, &m) in self.failed_mask.iter().enumerate() {
+            if m != 0 {
+                for l in 0..LANES {
+                    if m >> l & 1 == 1 {
+                        self.failed.push((k * LANES + l) as u32);
+                    }
                 }
-            })
-            .collect();
+            }
+        }
         self.pairs.len() as u64
+    }
+
+    /// The pass of a law without a block pass: its scalar update, lane by lane.
+    fn scalar_pass<B: BondLaw>(&mut self, s: lanes::Particles, dt: f64) {
+        let (pairs, props) = (&self.pairs, &self.props);
+        self.loads
+            .par_iter_mut()
+            .zip(self.out.par_chunks_mut(LANES))
+            .zip(self.failed_mask.par_iter_mut())
+            .enumerate()
+            .with_min_len(128)
+            .for_each(|(k, ((block, out), mask))| {
+                *mask = 0;
+                for (l, o) in out.iter_mut().enumerate() {
+                    let b = k * LANES + l;
+                    let [i, j] = pairs[b];
+                    let (i, j) = (i as usize, j as usize);
+                    let ends = parallel::BondEnds {
+                        x: [s.position[i], s.position[j]],
+                        v: [s.velocity[i], s.velocity[j]],
+                        w: [s.angular_velocity[i], s.angular_velocity[j]],
+                        r: [s.radius[i], s.radius[j]],
+                    };
+                    let mut load = block.get(l);
+                    let u = B::update(&props[b], &mut load, &ends, dt);
+                    block.set(l, &load);
+                    if u.failing {
+                        *o = PairForce::default();
+                        *mask |= 1 << l;
+                    } else {
+                        *o = u.out;
+                    }
+                }
+            });
     }
 
     /// Removes the bonds that failed in the last pass, logging them with their mode
@@ -430,8 +587,9 @@ impl BondGraph {
         for &b in &failed {
             let b = b as usize;
             let p = &self.props[b];
-            let (sigma, tau) = parallel::bond_stresses(p, &self.loads[b]);
-            let mode = parallel::failure(p, &self.loads[b]).unwrap_or(FailureMode::Tension);
+            let load = self.load(b);
+            let (sigma, tau) = parallel::bond_stresses(p, &load);
+            let mode = parallel::failure(p, &load).unwrap_or(FailureMode::Tension);
             let [i, j] = self.pairs[b];
             let (xi, xj) = (position[i as usize], position[j as usize]);
             let n = (xj - xi).normalize();
@@ -457,12 +615,14 @@ impl BondGraph {
             }
             self.pairs[keep] = self.pairs[b];
             self.props[keep] = self.props[b];
-            self.loads[keep] = self.loads[b];
+            let load = self.load(b);
+            self.set_load(keep, &load);
             keep += 1;
         }
         self.pairs.truncate(keep);
         self.props.truncate(keep);
-        self.loads.truncate(keep);
+        self.loads.truncate(blocks::blocks_for(keep));
+        self.n_loads = keep;
         self.rebuild();
         failed.len()
     }

@@ -128,7 +128,7 @@ pub(crate) fn linear_springs(inp: &StepInputs) -> Vec<LinearSpring> {
             normal: axis / d,
             lever_i: ri,
             lever_j: d - ri,
-            k: ParallelBond::springs(&inp.bonds.props[b]),
+            k: ParallelBond::springs(&inp.bonds.props()[b]),
         });
     }
     if let Some(ck) = inp.contacts {

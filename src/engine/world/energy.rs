@@ -41,8 +41,8 @@ impl World {
         let mut e = self.particle_energies();
         e.plate_work_j = d.plate_work_j;
         if d.effects.bonds {
-            for (p, l) in d.bonds.props.iter().zip(&d.bonds.loads) {
-                e.bond_strain_j += ParallelBond::strain_energy(p, l);
+            for (p, l) in d.bonds.props().iter().zip(d.bonds.loads()) {
+                e.bond_strain_j += ParallelBond::strain_energy(p, &l);
             }
         }
         e.contact_strain_j = self.contact_strain_energy();

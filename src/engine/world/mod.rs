@@ -285,8 +285,8 @@ impl World {
     /// Gives bond `bond` tensile strength σ̄c and shear strength τ̄c (Pa); the
     /// stiffnesses, and so the time step, are unchanged.
     pub fn set_bond_strengths(&mut self, bond: usize, tensile_pa: f64, shear_pa: f64) {
-        let p = &mut self.data.bonds.props[bond];
-        *p = p.with_strengths(tensile_pa, shear_pa);
+        let p = self.data.bonds.props()[bond].with_strengths(tensile_pa, shear_pa);
+        self.data.bonds.set_props(bond, p);
     }
 
     /// Sphere–sphere candidate pairs, their histories and last results.

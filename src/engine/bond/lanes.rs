@@ -1,0 +1,751 @@
+//! The parallel-bond update ([`super::parallel::update`]) on [`LANES`] bonds at once,
+//! over the structure-of-arrays blocks of [`super::blocks`], and its pass.
+//!
+//! Every operation is the scalar law's, in the scalar law's order, lane by lane
+//! (the same sums of the same products, the same square roots and divisions; the
+//! scalar branches become selects), so each lane gives the scalar law's bits: IEEE
+//! arithmetic rounds a vector lane as it rounds a scalar, and nothing here fuses a
+//! multiply with an add. `tests` checks it against the scalar law on random bonds.
+//!
+//! The arithmetic is written on `[f64; LANES]` arrays, which the compiler turns into
+//! vector instructions; the pass is compiled twice, for the x86-64 baseline (SSE2,
+//! two lanes per instruction) and with AVX2 (four), and [`chosen`] picks the one the
+//! CPU running it has. Both give the same bits, so a checkpoint resumes identically
+//! on either.
+//!
+//! Not here: the layout and conversions ([`super::blocks`]), the graph and failure
+//! log ([`super::BondGraph`]).
+
+use super::blocks::{LANES, Lanes, LoadBlock, PropBlock};
+use crate::engine::contact::PairForce;
+use crate::engine::state::Vec3;
+use rayon::prelude::*;
+
+/// The operations the update needs on [`LANES`] f64 lanes: one implementation on
+/// plain arrays (the portable one, which the compiler vectorises as the target
+/// allows) and one on AVX registers. Each is IEEE's correctly rounded operation per
+/// lane, so both give the scalar law's bits.
+trait Lane: Copy {
+    /// Per-lane booleans.
+    type Mask: Copy;
+    fn splat(a: f64) -> Self;
+    fn load(a: &Lanes) -> Self;
+    fn store(self, a: &mut Lanes);
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn div(self, o: Self) -> Self;
+    fn sqrt(self) -> Self;
+    fn abs(self) -> Self;
+    fn neg(self) -> Self;
+    fn lt(self, o: Self) -> Self::Mask;
+    fn gt(self, o: Self) -> Self::Mask;
+    fn le(self, o: Self) -> Self::Mask;
+    fn ge(self, o: Self) -> Self::Mask;
+    fn eq(self, o: Self) -> Self::Mask;
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// `if m { a } else { b }`, lane by lane.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// Bit `l` set where lane `l` is true.
+    fn bits(m: Self::Mask) -> u8;
+    /// |x| < ∞ (false for NaN), as `f64::is_finite`.
+    #[inline(always)]
+    fn is_finite(self) -> Self::Mask {
+        self.abs().lt(Self::splat(f64::INFINITY))
+    }
+}
+
+macro_rules! lanewise {
+    ($x:expr, |$a:ident| $e:expr) => {{
+        let x = $x;
+        let mut r = [Default::default(); LANES];
+        for l in 0..LANES {
+            let $a = x[l];
+            r[l] = $e;
+        }
+        r
+    }};
+    ($x:expr, $y:expr, |$a:ident, $b:ident| $e:expr) => {{
+        let (x, y) = ($x, $y);
+        let mut r = [Default::default(); LANES];
+        for l in 0..LANES {
+            let ($a, $b) = (x[l], y[l]);
+            r[l] = $e;
+        }
+        r
+    }};
+}
+
+impl Lane for Lanes {
+    type Mask = [bool; LANES];
+    #[inline(always)]
+    fn splat(a: f64) -> Self {
+        [a; LANES]
+    }
+    #[inline(always)]
+    fn load(a: &Lanes) -> Self {
+        *a
+    }
+    #[inline(always)]
+    fn store(self, a: &mut Lanes) {
+        *a = self;
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        lanewise!(self, o, |a, b| a + b)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        lanewise!(self, o, |a, b| a - b)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        lanewise!(self, o, |a, b| a * b)
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        lanewise!(self, o, |a, b| a / b)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        lanewise!(self, |a| a.sqrt())
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        lanewise!(self, |a| a.abs())
+    }
+    #[inline(always)]
+    fn neg(self) -> Self {
+        lanewise!(self, |a| -a)
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> Self::Mask {
+        lanewise!(self, o, |a, b| a < b)
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> Self::Mask {
+        lanewise!(self, o, |a, b| a > b)
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> Self::Mask {
+        lanewise!(self, o, |a, b| a <= b)
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> Self::Mask {
+        lanewise!(self, o, |a, b| a >= b)
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> Self::Mask {
+        lanewise!(self, o, |a, b| a == b)
+    }
+    #[inline(always)]
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        lanewise!(a, b, |a, b| a && b)
+    }
+    #[inline(always)]
+    fn or(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        lanewise!(a, b, |a, b| a || b)
+    }
+    #[inline(always)]
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self {
+        let mut r = [0.0; LANES];
+        for l in 0..LANES {
+            r[l] = if m[l] { a[l] } else { b[l] };
+        }
+        r
+    }
+    #[inline(always)]
+    fn bits(m: Self::Mask) -> u8 {
+        let mut b = 0;
+        for (l, &m) in m.iter().enumerate() {
+            b |= (m as u8) << l;
+        }
+        b
+    }
+}
+
+/// Four lanes in one AVX register. The methods are only ever inlined into the AVX2
+/// instance of the pass ([`run_avx2_unchecked`]), which the CPU check guards.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{LANES, Lane, Lanes};
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy)]
+    pub(super) struct F4(__m256d);
+
+    macro_rules! op2 {
+        ($name:ident, $f:ident) => {
+            #[inline(always)]
+            fn $name(self, o: Self) -> Self {
+                // SAFETY: reached only through the AVX2 instance (module docs).
+                F4(unsafe { $f(self.0, o.0) })
+            }
+        };
+    }
+    macro_rules! cmp {
+        ($name:ident, $imm:ident) => {
+            #[inline(always)]
+            fn $name(self, o: Self) -> Self::Mask {
+                // SAFETY: as above.
+                F4(unsafe { _mm256_cmp_pd::<$imm>(self.0, o.0) })
+            }
+        };
+    }
+
+    impl Lane for F4 {
+        type Mask = F4;
+        #[inline(always)]
+        fn splat(a: f64) -> Self {
+            // SAFETY: as above.
+            F4(unsafe { _mm256_set1_pd(a) })
+        }
+        #[inline(always)]
+        fn load(a: &Lanes) -> Self {
+            // SAFETY: as above; `a` is LANES = 4 readable f64.
+            F4(unsafe { _mm256_loadu_pd(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn store(self, a: &mut Lanes) {
+            // SAFETY: as above; `a` is 4 writable f64.
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) }
+        }
+        op2!(add, _mm256_add_pd);
+        op2!(sub, _mm256_sub_pd);
+        op2!(mul, _mm256_mul_pd);
+        op2!(div, _mm256_div_pd);
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            // SAFETY: as above.
+            F4(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            // SAFETY: as above. Clears the sign bit, as `f64::abs`.
+            F4(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        #[inline(always)]
+        fn neg(self) -> Self {
+            // SAFETY: as above. Flips the sign bit, as `-x`.
+            F4(unsafe { _mm256_xor_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        cmp!(lt, _CMP_LT_OQ);
+        cmp!(gt, _CMP_GT_OQ);
+        cmp!(le, _CMP_LE_OQ);
+        cmp!(ge, _CMP_GE_OQ);
+        cmp!(eq, _CMP_EQ_OQ);
+        #[inline(always)]
+        fn and(a: Self, b: Self) -> Self {
+            // SAFETY: as above.
+            F4(unsafe { _mm256_and_pd(a.0, b.0) })
+        }
+        #[inline(always)]
+        fn or(a: Self, b: Self) -> Self {
+            // SAFETY: as above.
+            F4(unsafe { _mm256_or_pd(a.0, b.0) })
+        }
+        #[inline(always)]
+        fn select(m: Self, a: Self, b: Self) -> Self {
+            // SAFETY: as above. Takes `a` where the mask's lane is set.
+            F4(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
+        }
+        #[inline(always)]
+        fn bits(m: Self) -> u8 {
+            // SAFETY: as above.
+            (unsafe { _mm256_movemask_pd(m.0) }) as u8 & ((1 << LANES) - 1)
+        }
+    }
+}
+
+/// A vector per lane, by components.
+#[derive(Clone, Copy)]
+struct V<F> {
+    x: F,
+    y: F,
+    z: F,
+}
+
+impl<F: Lane> V<F> {
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        V {
+            x: self.x.add(o.x),
+            y: self.y.add(o.y),
+            z: self.z.add(o.z),
+        }
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        V {
+            x: self.x.sub(o.x),
+            y: self.y.sub(o.y),
+            z: self.z.sub(o.z),
+        }
+    }
+    /// Each lane's vector times that lane's scalar.
+    #[inline(always)]
+    fn scale(self, s: F) -> Self {
+        V {
+            x: self.x.mul(s),
+            y: self.y.mul(s),
+            z: self.z.mul(s),
+        }
+    }
+    #[inline(always)]
+    fn neg(self) -> Self {
+        V {
+            x: self.x.neg(),
+            y: self.y.neg(),
+            z: self.z.neg(),
+        }
+    }
+    /// nalgebra's order: (x x' + y y') + z z'.
+    #[inline(always)]
+    fn dot(self, o: Self) -> F {
+        self.x.mul(o.x).add(self.y.mul(o.y)).add(self.z.mul(o.z))
+    }
+    #[inline(always)]
+    fn norm_squared(self) -> F {
+        self.dot(self)
+    }
+    /// nalgebra's cross product, component by component.
+    #[inline(always)]
+    fn cross(self, b: Self) -> Self {
+        V {
+            x: self.y.mul(b.z).sub(self.z.mul(b.y)),
+            y: self.z.mul(b.x).sub(self.x.mul(b.z)),
+            z: self.x.mul(b.y).sub(self.y.mul(b.x)),
+        }
+    }
+    #[inline(always)]
+    fn select(m: F::Mask, a: Self, b: Self) -> Self {
+        V {
+            x: F::select(m, a.x, b.x),
+            y: F::select(m, a.y, b.y),
+            z: F::select(m, a.z, b.z),
+        }
+    }
+    #[inline(always)]
+    fn load(c: &[Lanes; 3]) -> Self {
+        V {
+            x: F::load(&c[0]),
+            y: F::load(&c[1]),
+            z: F::load(&c[2]),
+        }
+    }
+    #[inline(always)]
+    fn store(self, c: &mut [Lanes; 3]) {
+        self.x.store(&mut c[0]);
+        self.y.store(&mut c[1]);
+        self.z.store(&mut c[2]);
+    }
+}
+
+/// [`crate::engine::contact::rotate_into_plane`] lane by lane: both of its branches
+/// computed, the taken one selected.
+#[inline(always)]
+fn rotate_into_plane<F: Lane>(v: V<F>, n: V<F>, spin: F) -> V<F> {
+    let len2 = v.norm_squared();
+    let p = v.sub(n.scale(v.dot(n)));
+    let p = p.add(n.cross(p).scale(spin));
+    let plen2 = p.norm_squared();
+    let q = len2.div(plen2);
+    let newton = F::splat(0.5).mul(F::splat(1.0).add(q));
+    let near = q.sub(F::splat(1.0)).abs().lt(F::splat(1e-4));
+    let scale = F::select(near, newton, q.sqrt());
+    let scaled = V::select(plen2.gt(F::splat(0.0)), p.scale(scale), p);
+    V::select(len2.eq(F::splat(0.0)), v, scaled)
+}
+
+/// Both particles' state for the bonds of one block.
+struct Ends<F> {
+    x: [V<F>; 2],
+    v: [V<F>; 2],
+    w: [V<F>; 2],
+    r: [F; 2],
+}
+
+/// Force on B and torques on A and B of each lane.
+struct Out<F> {
+    force_j: V<F>,
+    torque_i: V<F>,
+    torque_j: V<F>,
+}
+
+/// [`super::parallel::update`] on the [`LANES`] bonds of a block: updates their loads
+/// and returns their results and which of them fail.
+#[inline(always)]
+fn update<F: Lane>(p: &PropBlock, load: &mut LoadBlock, e: &Ends<F>, dt: f64) -> (Out<F>, u8) {
+    let dt = F::splat(dt);
+    let one = F::splat(1.0);
+    let d = e.x[1].sub(e.x[0]);
+    let dist = d.norm_squared().sqrt();
+    let n = d.scale(one.div(dist));
+    let ra = e.r[0].add(F::splat(0.5).mul(dist.sub(e.r[0]).sub(e.r[1])));
+    let rb = dist.sub(ra);
+    let (wa, wb) = (e.w[0], e.w[1]);
+    let vc = e.v[1]
+        .sub(e.v[0])
+        .sub(wa.scale(ra).add(wb.scale(rb)).cross(n));
+    let du = vc.scale(dt);
+    let du_s = du.sub(n.scale(du.dot(n)));
+    let spin = F::splat(0.5).mul(wa.add(wb).dot(n)).mul(dt);
+    let dtheta = wb.sub(wa).scale(dt);
+    let dtheta_n = dtheta.dot(n);
+    let dtheta_s = dtheta.sub(n.scale(dtheta_n));
+
+    let normal = F::load(&p.kn_area).mul(dist.sub(F::load(&p.rest_length)));
+    let shear =
+        rotate_into_plane(V::load(&load.shear_force), n, spin).sub(du_s.scale(F::load(&p.ks_area)));
+    let twist = F::load(&load.twist_moment).sub(F::load(&p.ks_polar).mul(dtheta_n));
+    let bend = rotate_into_plane(V::load(&load.bend_moment), n, spin)
+        .sub(dtheta_s.scale(F::load(&p.kn_inertia)));
+    normal.store(&mut load.normal_force);
+    shear.store(&mut load.shear_force);
+    twist.store(&mut load.twist_moment);
+    bend.store(&mut load.bend_moment);
+
+    // The scalar law's square-root-free failure test (its comments say why).
+    let rest_t = one.sub(normal.mul(F::load(&p.tension_per_n)));
+    let rest_s = one
+        .sub(twist.abs().mul(F::load(&p.twist_per_nm)))
+        .sub(normal.mul(F::load(&p.friction_per_n)));
+    let bend2 = bend.norm_squared().mul(F::load(&p.bending2_per_nm2));
+    let shear2 = shear.norm_squared().mul(F::load(&p.shear2_per_n2));
+    let finite = F::and(
+        F::and(rest_t.is_finite(), rest_s.is_finite()),
+        F::and(bend2.is_finite(), shear2.is_finite()),
+    );
+    let zero = F::splat(0.0);
+    let exceeded = F::or(
+        F::or(rest_t.le(zero), bend2.ge(rest_t.mul(rest_t))),
+        F::or(rest_s.le(zero), shear2.ge(rest_s.mul(rest_s))),
+    );
+    let failing = F::bits(F::and(finite, exceeded));
+    let f_b = shear.sub(n.scale(normal));
+    let m_b = n.scale(twist).add(bend);
+    let nxf = n.cross(f_b).neg();
+    (
+        Out {
+            force_j: f_b,
+            torque_i: nxf.scale(ra).sub(m_b),
+            torque_j: nxf.scale(rb).add(m_b),
+        },
+        failing,
+    )
+}
+
+/// The particle state the pass reads.
+#[derive(Clone, Copy)]
+pub struct Particles<'a> {
+    /// Positions (m).
+    pub position: &'a [Vec3],
+    /// Velocities (m/s).
+    pub velocity: &'a [Vec3],
+    /// Angular velocities (rad/s).
+    pub angular_velocity: &'a [Vec3],
+    /// Radii (m).
+    pub radius: &'a [f64],
+}
+
+/// One contiguous run of blocks: `pairs`, `out` and `failed` (a mask per block, bit
+/// `l` for lane `l`) hold exactly its bonds and blocks.
+pub struct Run<'a> {
+    /// Particle index pairs of the run's bonds.
+    pub pairs: &'a [[u32; 2]],
+    /// The run's constant blocks.
+    pub props: &'a [PropBlock],
+    /// The run's load blocks.
+    pub loads: &'a mut [LoadBlock],
+    /// One result per bond.
+    pub out: &'a mut [PairForce],
+    /// One failure mask per block.
+    pub failed: &'a mut [u8],
+}
+
+#[inline(always)]
+fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
+    let blocks = run.props.iter().zip(run.loads.iter_mut()).zip(run.failed);
+    for (k, ((p, load), mask)) in blocks.enumerate() {
+        let first = k * LANES;
+        let pairs = &run.pairs[first..(first + LANES).min(run.pairs.len())];
+        let out = &mut run.out[first..first + pairs.len()];
+        let mut idx = [[pairs[0][0] as usize, pairs[0][1] as usize]; LANES];
+        for (l, p) in pairs.iter().enumerate() {
+            idx[l] = [p[0] as usize, p[1] as usize];
+        }
+        let gather = |end: usize, of: &[Vec3]| {
+            let mut c = [[0.0; LANES]; 3];
+            for l in 0..LANES {
+                let a = &of[idx[l][end]];
+                c[0][l] = a.x;
+                c[1][l] = a.y;
+                c[2][l] = a.z;
+            }
+            V::<F>::load(&c)
+        };
+        let radius = |end: usize| {
+            let mut r = [0.0; LANES];
+            for (l, r) in r.iter_mut().enumerate() {
+                *r = s.radius[idx[l][end]];
+            }
+            F::load(&r)
+        };
+        let ends = Ends {
+            x: [gather(0, s.position), gather(1, s.position)],
+            v: [gather(0, s.velocity), gather(1, s.velocity)],
+            w: [gather(0, s.angular_velocity), gather(1, s.angular_velocity)],
+            r: [radius(0), radius(1)],
+        };
+        let (o, failing) = update(p, load, &ends, dt);
+        let lanes = |v: V<F>| {
+            let mut c = [[0.0; LANES]; 3];
+            v.store(&mut c);
+            c
+        };
+        let (f, ti, tj) = (lanes(o.force_j), lanes(o.torque_i), lanes(o.torque_j));
+        let mut m = 0u8;
+        for (l, out) in out.iter_mut().enumerate() {
+            if failing >> l & 1 == 1 {
+                *out = PairForce::default();
+                m |= 1 << l;
+            } else {
+                *out = PairForce {
+                    force_j: Vec3::new(f[0][l], f[1][l], f[2][l]),
+                    torque_i: Vec3::new(ti[0][l], ti[1][l], ti[2][l]),
+                    torque_j: Vec3::new(tj[0][l], tj[1][l], tj[2][l]),
+                };
+            }
+        }
+        *mask = m;
+    }
+}
+
+/// A compiled instance of the pass over one run of blocks.
+pub type RunFn = fn(Run, Particles, f64);
+
+/// The x86-64 baseline instance.
+fn run_baseline(run: Run, s: Particles, dt: f64) {
+    run_blocks::<Lanes>(run, s, dt)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn run_avx2_unchecked(run: Run, s: Particles, dt: f64) {
+    run_blocks::<avx::F4>(run, s, dt)
+}
+
+/// The AVX2 instance; [`chosen`] returns it only where the CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+fn run_avx2(run: Run, s: Particles, dt: f64) {
+    // SAFETY: `chosen` hands this out only after `is_x86_feature_detected!("avx2")`.
+    unsafe { run_avx2_unchecked(run, s, dt) }
+}
+
+/// Which instruction set the pass uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The x86-64 baseline, or the target's own (SSE2 on x86-64).
+    Baseline,
+    /// AVX2, where the CPU has it.
+    Avx2,
+}
+
+/// The instance for `isa` (AVX2 falls back to the baseline where the CPU lacks it).
+pub fn instance(isa: Isa) -> RunFn {
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Avx2 && std::arch::is_x86_feature_detected!("avx2") {
+        return run_avx2;
+    }
+    let _ = isa;
+    run_baseline
+}
+
+/// The best instance for this CPU (AVX2 where present), unless `DEMBOND_BOND_ISA=baseline`
+/// asks for the baseline (benchmarks compare the two).
+pub fn chosen() -> RunFn {
+    match std::env::var("DEMBOND_BOND_ISA").as_deref() {
+        Ok("baseline") => instance(Isa::Baseline),
+        _ => instance(Isa::Avx2),
+    }
+}
+
+/// Blocks per task handed to a thread.
+const BLOCKS_PER_TASK: usize = 256;
+
+/// The pass over every block, on the threads of the current pool; each lane's result
+/// into `out`, each block's failure mask into `failed`.
+#[allow(clippy::too_many_arguments)]
+pub fn pass(
+    f: RunFn,
+    pairs: &[[u32; 2]],
+    props: &[PropBlock],
+    loads: &mut [LoadBlock],
+    out: &mut [PairForce],
+    failed: &mut [u8],
+    s: Particles,
+    dt: f64,
+) {
+    let bonds = BLOCKS_PER_TASK * LANES;
+    pairs
+        .par_chunks(bonds)
+        .zip(out.par_chunks_mut(bonds))
+        .zip(props.par_chunks(BLOCKS_PER_TASK))
+        .zip(loads.par_chunks_mut(BLOCKS_PER_TASK))
+        .zip(failed.par_chunks_mut(BLOCKS_PER_TASK))
+        .for_each(|((((pairs, out), props), loads), failed)| {
+            f(
+                Run {
+                    pairs,
+                    props,
+                    loads,
+                    out,
+                    failed,
+                },
+                s,
+                dt,
+            )
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::bond::blocks::{load_blocks, prop_blocks};
+    use crate::engine::bond::parallel::{self, BondEnds};
+    use crate::engine::bond::{BondLoad, ParallelBond};
+
+    /// SplitMix64 in [-1, 1).
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+        }
+        fn vec(&mut self, s: f64) -> Vec3 {
+            Vec3::new(self.next() * s, self.next() * s, self.next() * s)
+        }
+    }
+
+    /// Every lane of both instances gives the scalar law's bits (loads, results,
+    /// failure flags) over random bonds walked past both thresholds, with and without
+    /// the remedies, a zero stored shear (the rotation's first branch) and large turns
+    /// (its exact root); 4,003 bonds, so the last block has spare lanes.
+    #[test]
+    fn lanes_give_the_scalar_law_bit_for_bit() {
+        for (beta, phi) in [(1.0, 0.0), (0.0, 50.0), (0.3, 20.0)] {
+            let bond = ParallelBond {
+                moment_factor: beta,
+                friction_angle_deg: phi,
+                ..ParallelBond::default()
+            };
+            let mut rng = Rng(11);
+            let nb = 4_003;
+            let mut position = Vec::new();
+            let mut velocity = Vec::new();
+            let mut spin = Vec::new();
+            let mut radius = Vec::new();
+            let mut pairs = Vec::new();
+            let mut props = Vec::new();
+            let mut loads = Vec::new();
+            for b in 0..nb {
+                let r = [
+                    0.75e-3 * (1.0 + 0.3 * rng.next()),
+                    0.75e-3 * (1.0 + 0.3 * rng.next()),
+                ];
+                let d0 = r[0] + r[1] + 1e-5 * rng.next();
+                let dir = rng.vec(1.0).normalize();
+                let xa = rng.vec(1e-2);
+                position.push(xa);
+                position.push(xa + dir * (d0 * (1.0 + 2e-3 * rng.next())));
+                let big = if b % 7 == 0 { 1e6 } else { 1e3 };
+                for _ in 0..2 {
+                    velocity.push(rng.vec(1.0));
+                    spin.push(rng.vec(big));
+                }
+                radius.extend(r);
+                pairs.push([2 * b as u32, 2 * b as u32 + 1]);
+                props.push(bond.props(r[0], r[1], d0));
+                loads.push(if b % 5 == 0 {
+                    BondLoad::default()
+                } else {
+                    BondLoad {
+                        normal_force: 0.0,
+                        shear_force: rng.vec(300.0),
+                        twist_moment: 0.2 * rng.next(),
+                        bend_moment: rng.vec(0.2),
+                    }
+                });
+            }
+            let dt = 1e-6;
+            let s = Particles {
+                position: &position,
+                velocity: &velocity,
+                angular_velocity: &spin,
+                radius: &radius,
+            };
+            for isa in [Isa::Baseline, Isa::Avx2] {
+                let pb = prop_blocks(&props);
+                let mut lb = load_blocks(&loads);
+                let mut out = vec![PairForce::default(); nb];
+                let mut failed = vec![0u8; pb.len()];
+                let mut scalar = loads.clone();
+                let mut fails = 0;
+                for _ in 0..3 {
+                    pass(
+                        instance(isa),
+                        &pairs,
+                        &pb,
+                        &mut lb,
+                        &mut out,
+                        &mut failed,
+                        s,
+                        dt,
+                    );
+                    for b in 0..nb {
+                        let (i, j) = (2 * b, 2 * b + 1);
+                        let ends = BondEnds {
+                            x: [position[i], position[j]],
+                            v: [velocity[i], velocity[j]],
+                            w: [spin[i], spin[j]],
+                            r: [radius[i], radius[j]],
+                        };
+                        let u = parallel::update(&props[b], &mut scalar[b], &ends, dt);
+                        let lane_fails = failed[b / LANES] >> (b % LANES) & 1 == 1;
+                        assert_eq!(lane_fails, u.failing, "bond {b} ({isa:?})");
+                        fails += u.failing as usize;
+                        let got = lb[b / LANES].get(b % LANES);
+                        let bits = |l: &BondLoad| {
+                            let mut v = vec![l.normal_force.to_bits(), l.twist_moment.to_bits()];
+                            v.extend(l.shear_force.iter().map(|c| c.to_bits()));
+                            v.extend(l.bend_moment.iter().map(|c| c.to_bits()));
+                            v
+                        };
+                        assert_eq!(bits(&got), bits(&scalar[b]), "load of bond {b} ({isa:?})");
+                        let want = if u.failing {
+                            PairForce::default()
+                        } else {
+                            u.out
+                        };
+                        for (x, y) in [
+                            (out[b].force_j, want.force_j),
+                            (out[b].torque_i, want.torque_i),
+                            (out[b].torque_j, want.torque_j),
+                        ] {
+                            for c in 0..3 {
+                                assert_eq!(x[c].to_bits(), y[c].to_bits(), "bond {b} ({isa:?})");
+                            }
+                        }
+                    }
+                }
+                // The sample fails some bonds and keeps most.
+                assert!(fails > 100 && fails < 3 * nb - 100, "{fails} failures");
+            }
+        }
+    }
+}
