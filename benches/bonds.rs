@@ -6,7 +6,9 @@
 //! real work (zero motion would take the early exits); the time step is tiny so no
 //! bond ever nears failure. Runs inside a rayon pool, as the CLI does.
 //!
-//! `cargo bench --bench bonds` (one thread: `RAYON_NUM_THREADS=1`).
+//! `cargo bench --bench bonds` (one thread: `RAYON_NUM_THREADS=1`; the paper preset's
+//! 46,933-particle specimen: `BONDS_PRESET=paper`; the x86-64 baseline instance of
+//! the pass instead of AVX2: `DEMBOND_BOND_ISA=baseline`).
 
 use dembond::engine::bond::ParallelBond;
 use dembond::engine::state::Vec3;
@@ -15,7 +17,8 @@ use dembond::pack::lattice::SplitMix64;
 use std::time::Instant;
 
 fn main() {
-    let t = CylinderTest::preset("thesis-parameters").unwrap();
+    let preset = std::env::var("BONDS_PRESET").unwrap_or_else(|_| "thesis-parameters".into());
+    let t = CylinderTest::preset(&preset).unwrap();
     let s = make_specimen(&t).unwrap();
     let (mut w, _) = build_world(&t, &s).unwrap();
     let mut rng = SplitMix64(3);
@@ -52,8 +55,9 @@ fn main() {
     });
     rounds.sort_by(f64::total_cmp);
     println!(
-        "bond pass, {} particles, {n_bonds} bonds, {threads} thread(s): fastest {:.1} ns/bond-step, median {:.1}",
+        "bond pass, {preset} specimen, {} particles, {n_bonds} bonds, {threads} thread(s), {}: fastest {:.1} ns/bond-step, median {:.1}",
         w.len(),
+        std::env::var("DEMBOND_BOND_ISA").unwrap_or_else(|_| "best ISA".into()),
         rounds[0],
         rounds[rounds.len() / 2]
     );

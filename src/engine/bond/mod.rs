@@ -606,24 +606,38 @@ impl BondGraph {
                 particles: self.pairs[b],
             });
         }
-        let mut keep = 0;
+        // Everything before the first failed bond stays where it is; the rest moves
+        // down over the gaps, in order (the gather's sums keep their order).
+        let first = failed[0] as usize;
+        let mut keep = first;
         let mut next = 0;
-        for b in 0..self.pairs.len() {
+        for b in first..self.pairs.len() {
             if next < failed.len() && failed[next] as usize == b {
                 next += 1;
                 continue;
             }
             self.pairs[keep] = self.pairs[b];
             self.props[keep] = self.props[b];
+            self.out[keep] = self.out[b];
             let load = self.load(b);
             self.set_load(keep, &load);
             keep += 1;
         }
         self.pairs.truncate(keep);
         self.props.truncate(keep);
-        self.loads.truncate(blocks::blocks_for(keep));
+        self.out.truncate(keep);
+        let nb = blocks::blocks_for(keep);
+        self.loads.truncate(nb);
         self.n_loads = keep;
-        self.rebuild();
+        self.prop_blocks.truncate(nb);
+        self.failed_mask.truncate(nb);
+        for k in first / LANES..nb {
+            let chunk = &self.props[k * LANES..(k * LANES + LANES).min(keep)];
+            for l in 0..LANES {
+                self.prop_blocks[k].set(l, chunk.get(l).unwrap_or(&chunk[0]));
+            }
+        }
+        self.rebuild_lists();
         failed.len()
     }
 
@@ -632,5 +646,57 @@ impl BondGraph {
         (0..self.n_particles)
             .map(|k| self.csr.of(k).len() as u32)
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Removal moves the bonds after the first failed one down in order, keeps their
+    /// loads and last results, and leaves the pass's blocks as a fresh build from the
+    /// remaining properties would be (the last block's spare lanes included).
+    #[test]
+    fn removal_keeps_order_loads_results_and_blocks() {
+        let n = 12;
+        let mut g = BondGraph::new(vec![RigidBodyHandle::invalid(); n]);
+        let bond = ParallelBond::default();
+        g.add(
+            (0..11u32)
+                .map(|b| {
+                    (
+                        [b, b + 1],
+                        bond.props(1e-3, 1e-3 * (1.0 + b as f64 / 20.0), 2.1e-3),
+                    )
+                })
+                .collect(),
+        );
+        for b in 0..11 {
+            let load = BondLoad {
+                normal_force: b as f64,
+                shear_force: Vec3::new(1.0, 2.0, 3.0) * b as f64,
+                twist_moment: -(b as f64),
+                bend_moment: Vec3::new(0.5, 0.0, -1.0) * b as f64,
+            };
+            g.set_load(b, &load);
+            g.out[b].force_j = Vec3::new(b as f64, 0.0, 0.0);
+        }
+        let x: Vec<Vec3> = (0..n)
+            .map(|k| Vec3::new(2.1e-3 * k as f64, 0.0, 0.0))
+            .collect();
+        g.failed = vec![2, 7, 10];
+        assert_eq!(g.remove_failed(1, 1e-6, &x, &[1e-3; 12]), 3);
+        let kept = [0u32, 1, 3, 4, 5, 6, 8, 9];
+        assert_eq!(g.len(), kept.len());
+        for (k, &b) in kept.iter().enumerate() {
+            assert_eq!(g.pairs[k], [b, b + 1]);
+            assert_eq!(g.load(k).normal_force, b as f64);
+            assert_eq!(g.load(k).bend_moment.z, -(b as f64));
+            assert_eq!(g.out[k].force_j.x, b as f64);
+        }
+        assert_eq!(g.prop_blocks, blocks::prop_blocks(&g.props));
+        assert_eq!(g.failed_mask.len(), g.prop_blocks.len());
+        assert_eq!(g.broken.len(), 3);
+        assert_eq!(g.broken[1].particles, [7, 8]);
     }
 }

@@ -50,7 +50,9 @@ pub struct StageTimers {
     pub bonds: Duration,
     /// Contact passes (spheres and plates).
     pub contacts: Duration,
-    /// Gather and integration.
+    /// Gathering the pair results per particle (and external loads).
+    pub gather: Duration,
+    /// Integration (and the plates' motion).
     pub integrate: Duration,
     /// Bond removal.
     pub failures: Duration,
@@ -68,7 +70,11 @@ pub struct StageSeconds {
     pub bonds: f64,
     /// Contact passes.
     pub contacts: f64,
-    /// Gather and integration.
+    /// Gathering the pair results per particle (summaries before it was timed apart
+    /// counted it in `integrate`).
+    #[serde(default)]
+    pub gather: f64,
+    /// Integration.
     pub integrate: f64,
     /// Bond removal.
     pub failures: f64,
@@ -82,6 +88,7 @@ impl StageTimers {
             critical_step: self.critical_step.as_secs_f64(),
             bonds: self.bonds.as_secs_f64(),
             contacts: self.contacts.as_secs_f64(),
+            gather: self.gather.as_secs_f64(),
             integrate: self.integrate.as_secs_f64(),
             failures: self.failures.as_secs_f64(),
         }
@@ -132,6 +139,9 @@ pub struct World {
     dt_unchecked: bool,
     /// The allowed above-critical step has been warned about.
     warned_above_critical: bool,
+    /// The state may have been set from outside since the last step's input check
+    /// ([`World::state_mut`], or a world just assembled): the next step checks it.
+    inputs_unchecked: bool,
     warnings: Vec<String>,
     /// What set the time step, as summaries report it.
     dt_rule: String,
@@ -166,6 +176,7 @@ impl World {
             fixed,
             dt_unchecked: false,
             warned_above_critical: false,
+            inputs_unchecked: true,
             warnings: Vec::new(),
             dt_rule: String::new(),
         }
@@ -274,6 +285,7 @@ impl World {
     /// The evolving state, to set positions or velocities between steps (a
     /// non-finite value is refused by the next step, naming it).
     pub fn state_mut(&mut self) -> &mut State {
+        self.inputs_unchecked = true;
         &mut self.data.state
     }
 
@@ -523,6 +535,25 @@ impl World {
         let props = params.props(r[i], r[j], d0);
         self.data.bonds.add(vec![([i as u32, j as u32], props)]);
         if !self.data.effects.bonds {
+            self.data.effects.bonds = true;
+            self.choose_kernels();
+        }
+    }
+
+    /// [`World::add_bond`] for each pair of `pairs`, at once.
+    pub fn add_bonds(&mut self, pairs: &[[usize; 2]], params: &ParallelBond) {
+        let s = &self.data.state;
+        let r = &self.data.model.radius;
+        let new = pairs
+            .iter()
+            .map(|&[i, j]| {
+                let (i, j) = (i.min(j), i.max(j));
+                let d0 = (s.position[j] - s.position[i]).norm();
+                ([i as u32, j as u32], params.props(r[i], r[j], d0))
+            })
+            .collect();
+        self.data.bonds.add(new);
+        if !self.data.effects.bonds && !pairs.is_empty() {
             self.data.effects.bonds = true;
             self.choose_kernels();
         }

@@ -15,7 +15,12 @@ use std::time::Instant;
 impl World {
     /// Advances the world by one time step.
     pub fn step(&mut self) -> Result<()> {
-        self.check_inputs()?;
+        // Only what was set from outside needs the check: the step's own results are
+        // checked where they are made (the integration's finiteness test).
+        if self.inputs_unchecked {
+            self.check_inputs()?;
+            self.inputs_unchecked = false;
+        }
         let watch_energy = !self.sanity.allows(Allow::EnergyGrowth);
         if watch_energy && self.watch.baseline.is_none() {
             self.take_energy_baseline();
@@ -109,6 +114,7 @@ impl World {
                 *t += e;
             }
         }
+        let t_gathered = Instant::now();
         let damping = Damping {
             local: data.effects.local_damping.unwrap_or(0.0),
             viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
@@ -155,7 +161,8 @@ impl World {
         let t4 = Instant::now();
         self.timers.bonds += t1 - t0;
         self.timers.contacts += t2 - t1;
-        self.timers.integrate += t3 - t2;
+        self.timers.gather += t_gathered - t2;
+        self.timers.integrate += t3 - t_gathered;
         self.timers.failures += t4 - t3;
         if !max_d2.is_finite() {
             return Err(self.non_finite());
