@@ -62,3 +62,39 @@ fn a_compaction_pressure_must_be_positive() {
         "{e}"
     );
 }
+
+/// `CylinderTest::equalize_coordination` on the compacted quick specimen: the tenths
+/// short of the best-bonded one get bonds between their closest unbonded neighbours
+/// until each is within 0.02 of it, so every tenth, the ends included, lies within
+/// ±0.05 of the mean (the uniformity); the best tenth is left as it was, and
+/// no tenth passes it.
+#[test]
+fn equalized_coordination_is_uniform_along_the_axis() {
+    let mut t = CylinderTest::preset("quick").unwrap();
+    t.compaction = Some(Compaction { pressure_pa: 0.1e6 });
+    let (before, _) = coordination_by_tenth(&t);
+    t.equalize_coordination = true;
+    let (after, _) = coordination_by_tenth(&t);
+    eprintln!("before {before:.3?}, after {after:.3?}");
+    let best = before.iter().copied().fold(0.0, f64::max);
+    let mean = after.iter().sum::<f64>() / 10.0;
+    for (k, (&b, &a)) in before.iter().zip(&after).enumerate() {
+        assert!(
+            a >= best - cylinder::EQUALIZE_BELOW_BEST,
+            "tenth {k}: {a} (best {best})"
+        );
+        assert!(a <= best + 1e-12, "tenth {k}: {a} passes the best {best}");
+        assert!(
+            (a - mean).abs() <= 0.05,
+            "tenth {k}: {a} against the mean {mean}"
+        );
+        if b == best {
+            assert_eq!(a, b, "the best tenth {k} changed");
+        }
+    }
+    // The ends were the short ones.
+    assert!(
+        before[0] < best - 0.1 && before[9] < best - 0.1,
+        "{before:?}"
+    );
+}

@@ -737,6 +737,11 @@ struct TestArgs {
     /// Strength factor of the bonds in the end caps (with `--end-caps-mm`; default 2).
     #[arg(long, requires = "end_caps_mm")]
     end_cap_strength: Option<f64>,
+    /// Bond coordination uniform along the axis: each tenth of the height short of the
+    /// best-bonded tenth gets bonds between its closest unbonded neighbours until it is
+    /// within 0.02 of it (default: the MAXGAP rule alone, as the thesis).
+    #[arg(long)]
+    equalize_coordination: bool,
     /// VTK frames over the run.
     #[arg(long)]
     vtk_frames: Option<usize>,
@@ -894,6 +899,9 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()
     }
     if let Some(g) = a.bond_gap_mm {
         t.bond.max_gap_m = g * 1e-3;
+    }
+    if a.equalize_coordination {
+        t.equalize_coordination = true;
     }
     if let Some(mm) = a.end_caps_mm {
         t.end_caps = Some(crate::lab::cylinder::EndCaps {

@@ -56,7 +56,7 @@ use std::path::Path;
 pub const MAGIC: [u8; 8] = *b"DEMBCKPT";
 /// The format version this build writes and reads. Bump it whenever the payload's
 /// layout changes (a field added, removed, reordered or retyped anywhere in it).
-pub const FORMAT_VERSION: u32 = 8;
+pub const FORMAT_VERSION: u32 = 9;
 /// Length of the fixed header (magic, version, length, checksum).
 pub const HEADER_LEN: usize = 24;
 /// The `kind` of a checkpoint written by [`World::save_checkpoint`].

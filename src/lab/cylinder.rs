@@ -206,6 +206,12 @@ pub struct CylinderTest {
     pub plate_springs: PlateSprings,
     /// Stronger bonds at both ends (`None`: every bond as `bond` says, the thesis's).
     pub end_caps: Option<EndCaps>,
+    /// Bonds added, least gap first, in the tenths of the height whose bond
+    /// coordination falls short of the best-bonded tenth's, until each is within
+    /// [`EQUALIZE_BELOW_BEST`] of it ([`equalize_coordination`]); `false`: the MAXGAP
+    /// rule alone, the thesis's protocol.
+    #[serde(default)]
+    pub equalize_coordination: bool,
     /// Bond parameters (Table 13).
     pub bond: ParallelBond,
     /// Local damping α (Table 13: 0.2).
@@ -297,6 +303,7 @@ impl CylinderTest {
             },
             plate_springs: PlateSprings::AsGiven,
             end_caps: None,
+            equalize_coordination: false,
             bond: ParallelBond::default(),
             local_damping: 0.2,
             time_step_safety: crate::engine::world::DEFAULT_SAFETY,
@@ -1120,10 +1127,85 @@ fn build_world_with(t: &CylinderTest, s: &Specimen, bonded: bool) -> Result<(Wor
     b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
     b.sanity = t.checks.clone();
     let mut w = b.build()?;
+    if bonded && t.equalize_coordination {
+        equalize_coordination(&mut w, &t.bond, zmin, zmax);
+        w.set_time_step(TimeStep::Auto {
+            safety: t.time_step_safety,
+        })?;
+    }
     if let Some(c) = &t.end_caps {
         strengthen_end_caps(&mut w, c, zmin, zmax);
     }
     Ok((w, zmax - zmin))
+}
+
+/// How far below the best-bonded tenth's coordination [`equalize_coordination`]
+/// leaves a tenth (bonds per particle): every tenth then lies within this of the best,
+/// so within ±0.05 of their mean.
+pub const EQUALIZE_BELOW_BEST: f64 = 0.02;
+
+/// Makes the bond coordination uniform along the axis: for each tenth of the height
+/// between `zmin_m` and `zmax_m` whose bonds per particle fall more than
+/// [`EQUALIZE_BELOW_BEST`] short of the best tenth's, bonds `params` between unbonded
+/// candidate pairs with both particles in that tenth, least gap first (ties by pair),
+/// until it is within [`EQUALIZE_BELOW_BEST`]. A flat end makes its tenth the least
+/// bonded (its first layer has no neighbours beyond the face); the added bonds, at
+/// gaps up to the skin, make up for it. The bonds form at the pair's distance (rest
+/// length) with the stiffness the MAXGAP rule gives. Returns the bonds added and each
+/// tenth's coordination after (a tenth whose candidates ran out stays short: the
+/// summary's `bond_coordination_by_height` shows it). The time step is not
+/// re-derived: the caller does it, as after [`World::add_bond`].
+pub fn equalize_coordination(
+    w: &mut World,
+    params: &ParallelBond,
+    zmin_m: f64,
+    zmax_m: f64,
+) -> (usize, [f64; 10]) {
+    let l0 = zmax_m - zmin_m;
+    let x = &w.state().position;
+    let r = &w.model().radius;
+    let slice: Vec<usize> = x.iter().map(|p| tenth_of_height(p.z, zmin_m, l0)).collect();
+    let mut particles = [0usize; 10];
+    for &s in &slice {
+        particles[s] += 1;
+    }
+    let mut ends = [0usize; 10];
+    for &[a, b] in &w.bonds().pairs {
+        ends[slice[a as usize]] += 1;
+        ends[slice[b as usize]] += 1;
+    }
+    let coordination = |ends: &[usize; 10]| -> [f64; 10] {
+        std::array::from_fn(|s| ends[s] as f64 / particles[s].max(1) as f64)
+    };
+    let best = coordination(&ends)
+        .iter()
+        .zip(&particles)
+        .filter(|(_, n)| **n > 0)
+        .map(|(c, _)| *c)
+        .fold(0.0, f64::max);
+    let target = best - EQUALIZE_BELOW_BEST;
+    let bonded: std::collections::HashSet<[u32; 2]> = w.bonds().pairs.iter().copied().collect();
+    let mut candidates: Vec<(f64, [u32; 2])> = w
+        .contacts()
+        .pairs
+        .iter()
+        .filter(|p| !bonded.contains(*p) && slice[p[0] as usize] == slice[p[1] as usize])
+        .map(|&[a, b]| {
+            let (a_, b_) = (a as usize, b as usize);
+            ((x[b_] - x[a_]).norm() - r[a_] - r[b_], [a, b])
+        })
+        .collect();
+    candidates.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+    let mut new = Vec::new();
+    for (_, [a, b]) in candidates {
+        let s = slice[a as usize];
+        if (ends[s] as f64) < target * particles[s] as f64 {
+            ends[s] += 2;
+            new.push([a as usize, b as usize]);
+        }
+    }
+    w.add_bonds(&new, params);
+    (new.len(), coordination(&ends))
 }
 
 /// Scales σ̄c and τ̄c of every bond whose midpoint lies within `c.thickness_m` of
