@@ -613,24 +613,9 @@ pub fn pass(
 mod tests {
     use super::*;
     use crate::engine::bond::blocks::{load_blocks, prop_blocks};
+    use crate::engine::bond::parallel::tests::Rng;
     use crate::engine::bond::parallel::{self, BondEnds};
     use crate::engine::bond::{BondLoad, ParallelBond};
-
-    /// SplitMix64 in [-1, 1).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-        }
-        fn vec(&mut self, s: f64) -> Vec3 {
-            Vec3::new(self.next() * s, self.next() * s, self.next() * s)
-        }
-    }
 
     /// Every lane of both instances gives the scalar law's bits (loads, results,
     /// failure flags) over random bonds walked past both thresholds, with and without

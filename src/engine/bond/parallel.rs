@@ -275,7 +275,7 @@ pub fn update(p: &BondProps, load: &mut BondLoad, e: &BondEnds, dt: f64) -> Bond
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// The law as it was before β̄ and φ̄ existed (commit 5762c5c), kept verbatim as
@@ -334,10 +334,10 @@ mod tests {
         (sigma, tau)
     }
 
-    /// SplitMix64 in [-1, 1).
-    struct Rng(u64);
+    /// SplitMix64 in [-1, 1) (the bond tests' random bonds).
+    pub(crate) struct Rng(pub(crate) u64);
     impl Rng {
-        fn next(&mut self) -> f64 {
+        pub(crate) fn next(&mut self) -> f64 {
             self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
             let mut z = self.0;
             z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -345,7 +345,7 @@ mod tests {
             z ^= z >> 31;
             (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
         }
-        fn vec(&mut self, s: f64) -> Vec3 {
+        pub(crate) fn vec(&mut self, s: f64) -> Vec3 {
             Vec3::new(self.next() * s, self.next() * s, self.next() * s)
         }
     }
