@@ -827,21 +827,16 @@ fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
 /// positions, over every bond formed (intact and broken).
 fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
     let x0 = &w.state().initial_position;
-    let slice = |k: usize| tenth_of_height(x0[k].z, z0_m, l0_m);
-    let mut particles = [0usize; 10];
-    for k in 0..w.len() {
-        particles[slice(k)] += 1;
-    }
-    let mut ends = [0usize; 10];
+    let slice: Vec<usize> = x0
+        .iter()
+        .map(|x| tenth_of_height(x.z, z0_m, l0_m))
+        .collect();
     let pairs = w
         .bonds()
         .pairs
         .iter()
         .chain(w.bonds().broken.iter().map(|f| &f.particles));
-    for &[a, b] in pairs {
-        ends[slice(a as usize)] += 1;
-        ends[slice(b as usize)] += 1;
-    }
+    let (particles, ends) = bond_ends_by_tenth(&slice, pairs);
     std::array::from_fn(|s| {
         if particles[s] > 0 {
             ends[s] as f64 / particles[s] as f64
@@ -849,6 +844,24 @@ fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
             f64::NAN
         }
     })
+}
+
+/// Particles and bond ends in each tenth, for particles in the tenths `slice` and the
+/// bonds `pairs`.
+fn bond_ends_by_tenth<'a>(
+    slice: &[usize],
+    pairs: impl Iterator<Item = &'a [u32; 2]>,
+) -> ([usize; 10], [usize; 10]) {
+    let mut particles = [0usize; 10];
+    for &s in slice {
+        particles[s] += 1;
+    }
+    let mut ends = [0usize; 10];
+    for &[a, b] in pairs {
+        ends[slice[a as usize]] += 1;
+        ends[slice[b as usize]] += 1;
+    }
+    (particles, ends)
 }
 
 /// Where the bonds broke along the axis: counts in ten equal slices of the initial
@@ -1165,15 +1178,7 @@ pub fn equalize_coordination(
     let x = &w.state().position;
     let r = &w.model().radius;
     let slice: Vec<usize> = x.iter().map(|p| tenth_of_height(p.z, zmin_m, l0)).collect();
-    let mut particles = [0usize; 10];
-    for &s in &slice {
-        particles[s] += 1;
-    }
-    let mut ends = [0usize; 10];
-    for &[a, b] in &w.bonds().pairs {
-        ends[slice[a as usize]] += 1;
-        ends[slice[b as usize]] += 1;
-    }
+    let (particles, mut ends) = bond_ends_by_tenth(&slice, w.bonds().pairs.iter());
     let coordination = |ends: &[usize; 10]| -> [f64; 10] {
         std::array::from_fn(|s| ends[s] as f64 / particles[s].max(1) as f64)
     };

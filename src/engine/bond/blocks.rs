@@ -111,12 +111,23 @@ pub fn blocks_for(n: usize) -> usize {
 /// The constant blocks of `props` (the last block's spare lanes repeat its first bond).
 pub fn prop_blocks(props: &[BondProps]) -> Vec<PropBlock> {
     let mut blocks = vec![PropBlock::default(); blocks_for(props.len())];
-    for (k, chunk) in props.chunks(LANES).enumerate() {
+    fill_prop_blocks(&mut blocks, props, 0..blocks_for(props.len()));
+    blocks
+}
+
+/// Rewrites the blocks `range` of `blocks` from `props` (the last block's spare lanes
+/// repeat its first bond), leaving the others as they are.
+pub fn fill_prop_blocks(
+    blocks: &mut [PropBlock],
+    props: &[BondProps],
+    range: std::ops::Range<usize>,
+) {
+    for k in range {
+        let chunk = &props[k * LANES..(k * LANES + LANES).min(props.len())];
         for l in 0..LANES {
             blocks[k].set(l, chunk.get(l).unwrap_or(&chunk[0]));
         }
     }
-    blocks
 }
 
 /// The load blocks of `loads` (spare lanes zero).

@@ -420,11 +420,8 @@ impl BondGraph {
     /// Replaces bond `b`'s properties (the pass's copy with them).
     pub fn set_props(&mut self, b: usize, p: BondProps) {
         self.props[b] = p;
-        self.prop_blocks[b / LANES].set(b % LANES, &p);
-        if b / LANES == self.props.len() / LANES {
-            // The last block's spare lanes repeat its first bond.
-            self.prop_blocks = blocks::prop_blocks(&self.props);
-        }
+        let k = b / LANES;
+        blocks::fill_prop_blocks(&mut self.prop_blocks, &self.props, k..k + 1);
     }
 
     /// The load of bond `b`.
@@ -631,12 +628,7 @@ impl BondGraph {
         self.n_loads = keep;
         self.prop_blocks.truncate(nb);
         self.failed_mask.truncate(nb);
-        for k in first / LANES..nb {
-            let chunk = &self.props[k * LANES..(k * LANES + LANES).min(keep)];
-            for l in 0..LANES {
-                self.prop_blocks[k].set(l, chunk.get(l).unwrap_or(&chunk[0]));
-            }
-        }
+        blocks::fill_prop_blocks(&mut self.prop_blocks, &self.props, first / LANES..nb);
         self.rebuild_lists();
         failed.len()
     }

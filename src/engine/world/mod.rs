@@ -528,16 +528,7 @@ impl World {
     /// turning bonds on if they were off. The time step is not changed: call
     /// [`World::set_time_step`] after, since a bond stiffens the model.
     pub fn add_bond(&mut self, i: usize, j: usize, params: &ParallelBond) {
-        let (i, j) = (i.min(j), i.max(j));
-        let s = &self.data.state;
-        let r = &self.data.model.radius;
-        let d0 = (s.position[j] - s.position[i]).norm();
-        let props = params.props(r[i], r[j], d0);
-        self.data.bonds.add(vec![([i as u32, j as u32], props)]);
-        if !self.data.effects.bonds {
-            self.data.effects.bonds = true;
-            self.choose_kernels();
-        }
+        self.add_bonds(&[[i, j]], params);
     }
 
     /// [`World::add_bond`] for each pair of `pairs`, at once.
