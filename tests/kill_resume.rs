@@ -172,6 +172,7 @@ fn assert_same_outputs(a: &Path, b: &Path) {
             "particle_steps_per_s",
             "packing_wall_s",
             "stage_wall_s",
+            "pair_list_updates",
         ] {
             v.as_object_mut().unwrap().remove(k);
         }

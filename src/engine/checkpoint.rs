@@ -30,7 +30,8 @@
 //!
 //! What is not saved, and why it does not matter:
 //! - the pair source (rapier bodies, broad phase): it holds no history, and is rebuilt
-//!   from the saved positions; the saved candidate pairs and the saved Verlet reference
+//!   at the saved Verlet reference positions (where an uninterrupted run's broad phase
+//!   has its particles after partial refreshes); the saved candidate pairs and the saved Verlet reference
 //!   keep the next rebuild at the same step as in an uninterrupted run;
 //! - the gather lists (CSR): rebuilt from the pair lists, they are a pure function of
 //!   them;
@@ -193,6 +194,17 @@ impl WorldData {
         }
         same("reference", self.reference.len(), n)?;
         same("plate_reference", self.plate_reference.len(), np)?;
+        // The rapier pair source is rebuilt at the references.
+        if let Some(k) = (0..n).position(|k| !self.reference[k].iter().all(|&c| usable(c))) {
+            return Err(format!("particle {k} has a non-finite Verlet reference"));
+        }
+        if let Some(k) = self
+            .plate_reference
+            .iter()
+            .position(|r| !r.iter().all(|&c| usable(c)))
+        {
+            return Err(format!("plate {k} has a non-finite Verlet reference"));
+        }
         Ok(())
     }
 }
@@ -312,13 +324,19 @@ pub fn decode(
     let source: Box<dyn PairSource> = match source {
         Some(s) => s,
         None => {
+            // At the Verlet references, where an uninterrupted run's broad phase has
+            // them (a partial refresh moves only some of them).
             let d = &env.world;
-            let views: Vec<PlateView> = d.plates.iter().map(|p| p.view()).collect();
-            Box::new(RapierPairSource::new(
-                &d.state.position,
-                &d.model.radius,
-                &views,
-            ))
+            let views: Vec<PlateView> = d
+                .plates
+                .iter()
+                .zip(&d.plate_reference)
+                .map(|(p, r)| PlateView {
+                    center: *r,
+                    ..p.view()
+                })
+                .collect();
+            Box::new(RapierPairSource::new(&d.reference, &d.model.radius, &views))
         }
     };
     Ok((World::assemble(env.world, source), env.extra))
@@ -368,7 +386,7 @@ impl World {
     }
 
     /// Loads a world from a checkpoint (of any kind: a run's checkpoint gives its
-    /// world), with a rapier pair source rebuilt from the saved positions.
+    /// world), with a rapier pair source rebuilt at the saved Verlet references.
     pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
         let path = path.as_ref();
         Ok(decode(path, &read(path)?, None, None)?.0)

@@ -96,7 +96,7 @@ impl Effects {
 /// Items processed by each pass and slot since the world was built.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PassCounters {
-    /// Pair-list rebuilds.
+    /// Pair-list updates: full rebuilds and partial refreshes ([`crate::engine::world::PairListUpdates`] tells them apart).
     pub pair_rebuilds: u64,
     /// Contacts (sphere–sphere and sphere–plate) that ended, by steps they lasted.
     pub contact_durations: crate::engine::contact::ContactDurations,

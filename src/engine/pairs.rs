@@ -13,7 +13,9 @@
 //! passes compute every gap and force themselves, in f64, every step.
 //!
 //! The pair list stays valid while no particle or plate has moved more than half the
-//! skin since it was built (a Verlet list); [`crate::engine::world::World`] checks that.
+//! skin since its reference position (a Verlet list, with a reference per particle:
+//! a partial refresh, [`PairSource::refresh`], moves only some of them);
+//! [`crate::engine::world::World`] checks that.
 //!
 //! [`BvhPairSource`] uses only the broad-phase structure rapier's pipeline is built on
 //! (parry's BVH, built afresh at each call) over the particles' and plates' boxes, tests
@@ -70,6 +72,23 @@ pub trait PairSource: Send {
         skin_m: f64,
     ) -> Candidates;
 
+    /// The same list after only the particles `moved` changed position since the
+    /// last call (a partial Verlet refresh, [`crate::engine::world::World`]): every
+    /// pair whose gap between the positions given is below `skin_m`. Plates have not
+    /// moved. A source that keeps no state lists the pairs afresh (the default); the
+    /// rapier source hands the broad phase only the moved colliders.
+    fn refresh(
+        &mut self,
+        moved: &[u32],
+        position: &[Vec3],
+        radius: &[f64],
+        plates: &[PlateView],
+        skin_m: f64,
+    ) -> Candidates {
+        let _ = moved;
+        self.candidates(position, radius, plates, skin_m)
+    }
+
     /// Rapier handle of each particle's body, if the source has rapier bodies.
     fn particle_handles(&self) -> Vec<RigidBodyHandle>;
 }
@@ -95,6 +114,9 @@ pub struct RapierPairSource {
     /// as `(a << 32) | b` of the colliders' indices with a < b.
     overlapping: HashSet<u64>,
     events: Vec<BroadPhasePairEvent>,
+    /// Whether the broad phase holds every collider (after the first full listing): a
+    /// refresh of a source just made, as after a checkpoint's load, lists in full.
+    primed: bool,
 }
 
 fn to_rapier(x: &Vec3) -> Vector {
@@ -145,6 +167,7 @@ impl RapierPairSource {
             collider_handles,
             overlapping: HashSet::new(),
             events: Vec::new(),
+            primed: false,
         }
     }
 
@@ -184,15 +207,18 @@ fn pair_key(a: u32, b: u32) -> u64 {
     ((a as u64) << 32) | b as u64
 }
 
-impl PairSource for RapierPairSource {
-    fn candidates(
+impl RapierPairSource {
+    /// Runs the broad phase over the colliders `modified` (moved since the last call)
+    /// and lists the overlapping boxes' pairs whose exact gap at `position` is within
+    /// the reach.
+    fn update(
         &mut self,
+        modified: &[ColliderHandle],
         position: &[Vec3],
         radius: &[f64],
         plates: &[PlateView],
         skin_m: f64,
     ) -> Candidates {
-        self.sync_positions(position, plates);
         let reach = prediction_m(skin_m);
         // Boxes grown by half the prediction distance on each side overlap for every
         // pair closer than it (in this exact form: see `prediction_m`).
@@ -203,7 +229,7 @@ impl PairSource for RapierPairSource {
             &self.params,
             &self.colliders,
             &self.bodies,
-            &self.collider_handles,
+            modified,
             &[],
             &mut self.events,
         );
@@ -238,6 +264,50 @@ impl PairSource for RapierPairSource {
             }
         }
         out.sorted()
+    }
+}
+
+impl PairSource for RapierPairSource {
+    fn candidates(
+        &mut self,
+        position: &[Vec3],
+        radius: &[f64],
+        plates: &[PlateView],
+        skin_m: f64,
+    ) -> Candidates {
+        self.sync_positions(position, plates);
+        let all = std::mem::take(&mut self.collider_handles);
+        let c = self.update(&all, position, radius, plates, skin_m);
+        self.collider_handles = all;
+        self.primed = true;
+        c
+    }
+
+    fn refresh(
+        &mut self,
+        moved: &[u32],
+        position: &[Vec3],
+        radius: &[f64],
+        plates: &[PlateView],
+        skin_m: f64,
+    ) -> Candidates {
+        if !self.primed {
+            return self.candidates(position, radius, plates, skin_m);
+        }
+        let mut modified = Vec::with_capacity(moved.len());
+        for &k in moved {
+            let k = k as usize;
+            let x = to_rapier(&position[k]);
+            if let Some(b) = self.bodies.get_mut(self.particle_bodies[k]) {
+                b.set_translation(x, false);
+            }
+            let c = self.collider_handles[k];
+            if let Some(c) = self.colliders.get_mut(c) {
+                c.set_translation(x);
+            }
+            modified.push(c);
+        }
+        self.update(&modified, position, radius, plates, skin_m)
     }
 
     fn particle_handles(&self) -> Vec<RigidBodyHandle> {

@@ -26,7 +26,9 @@ use crate::engine::effects::Effects;
 use crate::engine::model::Material;
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::state::Vec3;
-use crate::engine::world::{ParticleSpec, StageSeconds, TimeStep, World, WorldBuilder};
+use crate::engine::world::{
+    PairListUpdates, ParticleSpec, StageSeconds, TimeStep, World, WorldBuilder,
+};
 use crate::error::{DembondError, Result};
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
 use serde::{Deserialize, Serialize};
@@ -679,6 +681,10 @@ pub struct Summary {
     /// Wall time per stage of the loading (s): pair rebuilds, bonds, contacts,
     /// gather + integration, bond removal.
     pub stage_wall_s: StageSeconds,
+    /// How the pair list was brought up to date in this session of the loading (full
+    /// rebuilds, partial refreshes; a resumed run counts from its resume).
+    #[serde(default)]
+    pub pair_list_updates: PairListUpdates,
     /// Broken bonds in ten equal slices of the initial height, bottom to top, by
     /// the height of the failure point ([`crack_distribution`]).
     pub broken_bonds_by_height: [usize; 10],
@@ -1744,6 +1750,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     summary.confining_pa = confining;
     summary.consolidation_steps = p.consolidation_steps;
     summary.stage_wall_s = w.timers().seconds();
+    summary.pair_list_updates = w.pair_list_updates();
     Ok(Outcome {
         records: p.records,
         summary,

@@ -8,7 +8,7 @@
 use super::schema::{Outputs, Scene, Stop};
 use crate::engine::bond::parallel::bond_stresses;
 use crate::engine::effects::PassCounters;
-use crate::engine::world::{Energies, StageSeconds, World};
+use crate::engine::world::{Energies, PairListUpdates, StageSeconds, World};
 use crate::error::{DembondError, Result};
 use crate::io::csv::Field;
 use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
@@ -63,6 +63,9 @@ pub struct SceneReport {
     pub wall_s: f64,
     /// Wall time per stage of the step loop (s).
     pub stage_wall_s: StageSeconds,
+    /// How the pair list was brought up to date (full rebuilds, partial refreshes).
+    #[serde(default)]
+    pub pair_list_updates: PairListUpdates,
     /// Sphere–sphere pairs touching (overlap > 0) at the end.
     pub touching_contacts: usize,
     /// Sphere–plate pairs touching at the end.
@@ -636,6 +639,7 @@ pub fn run_world_with(
             .collect(),
         wall_s,
         stage_wall_s: world.timers().seconds(),
+        pair_list_updates: world.pair_list_updates(),
         touching_contacts: touching_contacts(&world),
         touching_plate_contacts: touching_plate_contacts(&world),
         centre_of_mass_m: centre_of_mass(&world),

@@ -1,8 +1,9 @@
 //! The world: model + state + bonds + contacts + plates + pair source, and the step.
 //!
 //! One step (model.md §1, design.md; [`step`]):
-//! 1. rebuild the candidate pairs if some particle or plate has moved more than half
-//!    the skin since the last rebuild (contact history is carried over);
+//! 1. bring the candidate pairs up to date if some particle or plate has moved more
+//!    than half the skin since its Verlet reference: a partial refresh of the few
+//!    particles that did, or a full rebuild (contact history is carried over);
 //! 2. bond pass, sphere–sphere contact pass, sphere–plate pass (those the scene
 //!    enables), each writing one result per pair;
 //! 3. gather per particle (fixed order), damping, leapfrog integration; plates move;
@@ -42,7 +43,7 @@ use std::time::{Duration, Instant};
 /// Wall time spent in each stage.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct StageTimers {
-    /// Pair-list rebuilds (rapier pipeline + history merge).
+    /// Pair-list rebuilds and partial refreshes (rapier pipeline + history merge).
     pub pairs: Duration,
     /// Critical-step estimates at the rebuilds (the Lanczos iteration).
     pub critical_step: Duration,
@@ -58,10 +59,27 @@ pub struct StageTimers {
     pub failures: Duration,
 }
 
+/// How the pair list was brought up to date since the world was built or loaded
+/// (not saved: a diagnostic, like the timers).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PairListUpdates {
+    /// Full rebuilds: every particle's Verlet reference reset, the critical step
+    /// re-estimated.
+    pub full: u64,
+    /// Partial refreshes ([`World::set_partial_refresh`]).
+    pub partial: u64,
+    /// Particles the partial refreshes moved the reference of, in all.
+    pub refreshed_particles: u64,
+}
+
+/// A partial refresh is taken when at most this fraction of the particles has used
+/// half its allowance (half of half the skin); more, and the pair list is rebuilt.
+pub const PARTIAL_REFRESH_MAX_FRACTION: f64 = 1.0 / 16.0;
+
 /// Wall time per stage in seconds, as summaries report it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageSeconds {
-    /// Pair-list rebuilds (rapier).
+    /// Pair-list rebuilds and partial refreshes (rapier).
     pub pairs: f64,
     /// Critical-step estimates at the rebuilds.
     #[serde(default)]
@@ -145,6 +163,9 @@ pub struct World {
     warnings: Vec<String>,
     /// What set the time step, as summaries report it.
     dt_rule: String,
+    /// Whether a few fast particles refresh only their own pairs (the default).
+    partial_refresh: bool,
+    updates: PairListUpdates,
 }
 
 impl World {
@@ -179,6 +200,8 @@ impl World {
             inputs_unchecked: true,
             warnings: Vec::new(),
             dt_rule: String::new(),
+            partial_refresh: true,
+            updates: PairListUpdates::default(),
         }
     }
 
@@ -361,6 +384,18 @@ impl World {
     /// Wall time per stage since the world was built or loaded.
     pub fn timers(&self) -> &StageTimers {
         &self.timers
+    }
+
+    /// How the pair list was brought up to date since the world was built or loaded.
+    pub fn pair_list_updates(&self) -> PairListUpdates {
+        self.updates
+    }
+
+    /// Whether a pair list whose Verlet criterion is broken by a few particles is
+    /// refreshed for those particles only (`true`, the default) or rebuilt whole.
+    /// Either gives the same bits: see [`World::refresh_pairs`].
+    pub fn set_partial_refresh(&mut self, on: bool) {
+        self.partial_refresh = on;
     }
 
     /// Sets the stage timers back to zero.
@@ -570,7 +605,108 @@ impl World {
             self.data.critical = critical;
         }
         self.data.needs_rebuild = false;
+        self.updates.full += 1;
         self.timers.pairs += t1 - t0;
         self.timers.critical_step += t1.elapsed();
+    }
+
+    /// The particles a partial refresh would move the Verlet reference of: those that
+    /// moved more than half their allowance (a quarter of the skin) since theirs, if
+    /// partial refreshes are on, no plate moved more than half the skin since its
+    /// reference, and they are at most [`PARTIAL_REFRESH_MAX_FRACTION`] of the
+    /// particles. `None`: rebuild the whole list. A function of the saved state only,
+    /// so a resumed run refreshes at the same steps, the same particles.
+    fn refresh_set(&self) -> Option<Vec<u32>> {
+        if !self.partial_refresh {
+            return None;
+        }
+        let d = &self.data;
+        let half = 0.5 * d.skin_m;
+        if d.plates
+            .iter()
+            .zip(&d.plate_reference)
+            .any(|(p, r)| (p.center - r).norm_squared() > half * half)
+        {
+            return None;
+        }
+        let most = (PARTIAL_REFRESH_MAX_FRACTION * d.model.len() as f64) as usize;
+        let limit2 = 0.25 * half * half;
+        let mut moved = Vec::new();
+        for (k, (x, r)) in d.state.position.iter().zip(&d.reference).enumerate() {
+            if (x - r).norm_squared() > limit2 {
+                if moved.len() == most {
+                    return None;
+                }
+                moved.push(k as u32);
+            }
+        }
+        (!moved.is_empty()).then_some(moved)
+    }
+
+    /// A partial Verlet refresh: the particles `moved` take their current positions as
+    /// their references and the pair list becomes every pair whose gap between the
+    /// references is below the skin (the plates' references stay).
+    ///
+    /// Why the list stays valid: a pair left out has a gap of at least the skin s
+    /// between its references, and each particle is within s/2 of its own (the
+    /// rebuild criterion, per particle), so it cannot touch before the next refresh;
+    /// a pair touching now is within s of its references and stays listed, with its
+    /// history.
+    ///
+    /// Why the bits are the same as a full rebuild's: lists that hold every touching
+    /// pair differ only in pairs that do not touch, whose history is zero in both (a
+    /// contact's history is reset when it ends, and a new pair starts from zero) and
+    /// whose results the gather skips; the touching pairs keep their relative order
+    /// (pairs are sorted), so every particle's sum runs in the same order. The time
+    /// step is fixed after the build. The critical step is re-estimated at the next
+    /// full rebuild (the stiffest contact a particle may form is already in the
+    /// estimate, [`crate::engine::timestep`]), at the latest when a plate has moved
+    /// half the skin.
+    fn refresh_pairs(&mut self, moved: &[u32]) {
+        let t0 = Instant::now();
+        let d = &mut self.data;
+        for &k in moved {
+            d.reference[k as usize] = d.state.position[k as usize];
+        }
+        let views: Vec<PlateView> = d
+            .plates
+            .iter()
+            .zip(&d.plate_reference)
+            .map(|(p, r)| PlateView {
+                center: *r,
+                ..p.view()
+            })
+            .collect();
+        let c = self
+            .source
+            .refresh(moved, &d.reference, &d.model.radius, &views, d.skin_m);
+        let n = d.model.len();
+        d.contacts.sync(n, c.spheres);
+        d.plate_contacts.sync(
+            n,
+            if d.effects.plates {
+                c.plates
+            } else {
+                Vec::new()
+            },
+        );
+        d.counters.pair_rebuilds += 1;
+        d.needs_rebuild = false;
+        self.updates.partial += 1;
+        self.updates.refreshed_particles += moved.len() as u64;
+        self.timers.pairs += t0.elapsed();
+    }
+
+    /// Brings the pair list up to date: a partial refresh where
+    /// [`World::refresh_set`] allows one, else a full rebuild.
+    pub(crate) fn update_pairs(&mut self) -> Result<()> {
+        match self.refresh_set() {
+            Some(moved) => self.refresh_pairs(&moved),
+            None => {
+                self.rebuild_pairs();
+                self.check_critical_step()?;
+            }
+        }
+        Ok(())
     }
 }

@@ -26,8 +26,7 @@ impl World {
             self.take_energy_baseline();
         }
         if self.data.needs_rebuild {
-            self.rebuild_pairs();
-            self.check_critical_step()?;
+            self.update_pairs()?;
         }
         let dt = self.data.dt;
         let t0 = Instant::now();
@@ -323,7 +322,7 @@ impl World {
 
     /// After a rebuild: the time step against the critical step, which contacts
     /// formed since the build may have lowered.
-    fn check_critical_step(&mut self) -> Result<()> {
+    pub(super) fn check_critical_step(&mut self) -> Result<()> {
         let (dt, c) = (self.data.dt, &self.data.critical);
         if dt <= c.critical_s || self.dt_unchecked {
             return Ok(());
