@@ -12,13 +12,13 @@ fn main() {
     let repeats: u32 = args.next().map_or(3, |s| s.parse().expect("REPEATS"));
     let (mut w, _) = load(std::path::Path::new(&dir)).unwrap();
     println!(
-        "{} particles, {} bonds, {} sphere candidates, {} plate candidates, {} rebuilds so far, {} integrations",
+        "{} particles, {} bonds, {} sphere candidates, {} plate candidates, {} pair-list updates so far, at step {}",
         w.len(),
         w.bonds().len(),
         w.contacts().pairs.len(),
         w.plate_contacts().pairs.len(),
         w.counters().pair_rebuilds,
-        w.counters().integrate
+        w.state().step
     );
     let t = Instant::now();
     let c = w.critical_time_step();
@@ -33,7 +33,12 @@ fn main() {
         w.reset_timers();
         let c0 = *w.counters();
         let t = Instant::now();
-        w.run(steps).unwrap();
+        if std::env::var("INSTALL").is_ok() {
+            let pool = rayon::ThreadPoolBuilder::new().build().unwrap();
+            pool.install(|| w.run(steps)).unwrap();
+        } else {
+            w.run(steps).unwrap();
+        }
         let c = w.counters();
         println!(
             "{steps} steps in {:.2} s: {:?}; {:?}; contact evaluations {}, touching {}",
@@ -49,11 +54,12 @@ fn main() {
         w.rebuild_pairs();
         let s = w.timers().seconds();
         println!(
-            "rebuild: pairs {:.1} ms, critical step {:.1} ms ({} iterations, {:e} s)",
+            "rebuild: pairs {:.1} ms, critical step {:.1} ms ({} iterations, {:e} s), {} sphere candidates",
             s.pairs * 1e3,
             s.critical_step * 1e3,
             w.critical().lanczos_iterations,
-            w.critical().critical_s
+            w.critical().critical_s,
+            w.contacts().pairs.len()
         );
     }
 }
