@@ -45,7 +45,6 @@
 //! magic, another format version, checksum mismatch, a payload that does not decode or
 //! whose arrays disagree in length or index out of range, or another kind of run.
 
-use crate::engine::contact::PlateView;
 use crate::engine::pairs::{PairSource, RapierPairSource};
 use crate::engine::world::{World, WorldData};
 use crate::error::{DembondError, Result};
@@ -327,15 +326,7 @@ pub fn decode(
             // At the Verlet references, where an uninterrupted run's broad phase has
             // them (a partial refresh moves only some of them).
             let d = &env.world;
-            let views: Vec<PlateView> = d
-                .plates
-                .iter()
-                .zip(&d.plate_reference)
-                .map(|(p, r)| PlateView {
-                    center: *r,
-                    ..p.view()
-                })
-                .collect();
+            let views = d.plate_views_at_reference();
             Box::new(RapierPairSource::new(&d.reference, &d.model.radius, &views))
         }
     };

@@ -140,6 +140,21 @@ pub(crate) struct WorldData {
     pub(crate) external_torque: Option<Vec<Vec3>>,
 }
 
+impl WorldData {
+    /// The plates as the passes see them, each at its Verlet reference (where the pair
+    /// list last listed its pairs).
+    pub(crate) fn plate_views_at_reference(&self) -> Vec<PlateView> {
+        self.plates
+            .iter()
+            .zip(&self.plate_reference)
+            .map(|(p, r)| PlateView {
+                center: *r,
+                ..p.view()
+            })
+            .collect()
+    }
+}
+
 /// A DEM world.
 pub struct World {
     data: WorldData,
@@ -668,15 +683,7 @@ impl World {
         for &k in moved {
             d.reference[k as usize] = d.state.position[k as usize];
         }
-        let views: Vec<PlateView> = d
-            .plates
-            .iter()
-            .zip(&d.plate_reference)
-            .map(|(p, r)| PlateView {
-                center: *r,
-                ..p.view()
-            })
-            .collect();
+        let views = d.plate_views_at_reference();
         let c = self
             .source
             .refresh(moved, &d.reference, &d.model.radius, &views, d.skin_m);
