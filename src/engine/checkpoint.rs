@@ -31,8 +31,9 @@
 //! What is not saved, and why it does not matter:
 //! - the pair source (rapier bodies, broad phase): it holds no history, and is rebuilt
 //!   at the saved Verlet reference positions (where an uninterrupted run's broad phase
-//!   has its particles after partial refreshes); the saved candidate pairs and the saved Verlet reference
-//!   keep the next rebuild at the same step as in an uninterrupted run;
+//!   has its particles after partial refreshes); the saved candidate pairs and the
+//!   saved Verlet references keep the next update at the same step as in an
+//!   uninterrupted run;
 //! - the gather lists (CSR): rebuilt from the pair lists, they are a pure function of
 //!   them;
 //! - the kernels and the law's pair properties: chosen and computed again from the

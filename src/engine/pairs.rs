@@ -180,16 +180,27 @@ impl RapierPairSource {
     pub fn sync_positions(&mut self, position: &[Vec3], plates: &[PlateView]) {
         let centres = position.iter().chain(plates.iter().map(|p| &p.center));
         let bodies = self.particle_bodies.iter().chain(&self.plate_bodies);
-        for ((b, c), x) in bodies.zip(&self.collider_handles).zip(centres) {
-            let x = to_rapier(x);
-            if let Some(b) = self.bodies.get_mut(*b) {
-                b.set_translation(x, false);
-            }
-            // The pipeline would carry the body's move to its collider; without it, the
-            // collider is moved too.
-            if let Some(c) = self.colliders.get_mut(*c) {
-                c.set_translation(x);
-            }
+        for ((&b, &c), x) in bodies.zip(&self.collider_handles).zip(centres) {
+            Self::move_body(&mut self.bodies, &mut self.colliders, b, c, x);
+        }
+    }
+
+    /// Moves one body and its collider to `x` (m).
+    fn move_body(
+        bodies: &mut RigidBodySet,
+        colliders: &mut ColliderSet,
+        b: RigidBodyHandle,
+        c: ColliderHandle,
+        x: &Vec3,
+    ) {
+        let x = to_rapier(x);
+        if let Some(b) = bodies.get_mut(b) {
+            b.set_translation(x, false);
+        }
+        // The pipeline would carry the body's move to its collider; without it, the
+        // collider is moved too.
+        if let Some(c) = colliders.get_mut(c) {
+            c.set_translation(x);
         }
     }
 
@@ -297,14 +308,8 @@ impl PairSource for RapierPairSource {
         let mut modified = Vec::with_capacity(moved.len());
         for &k in moved {
             let k = k as usize;
-            let x = to_rapier(&position[k]);
-            if let Some(b) = self.bodies.get_mut(self.particle_bodies[k]) {
-                b.set_translation(x, false);
-            }
-            let c = self.collider_handles[k];
-            if let Some(c) = self.colliders.get_mut(c) {
-                c.set_translation(x);
-            }
+            let (b, c) = (self.particle_bodies[k], self.collider_handles[k]);
+            Self::move_body(&mut self.bodies, &mut self.colliders, b, c, &position[k]);
             modified.push(c);
         }
         self.update(&modified, position, radius, plates, skin_m)

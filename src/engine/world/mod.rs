@@ -141,6 +141,20 @@ pub(crate) struct WorldData {
 }
 
 impl WorldData {
+    /// Hands the contact stores a new candidate list (histories carried over by pair)
+    /// and counts the update; the caller sets the Verlet references.
+    fn sync_pairs(&mut self, c: Candidates) {
+        let n = self.model.len();
+        self.contacts.sync(n, c.spheres);
+        let plates = if self.effects.plates {
+            c.plates
+        } else {
+            Vec::new()
+        };
+        self.plate_contacts.sync(n, plates);
+        self.counters.pair_rebuilds += 1;
+    }
+
     /// The plates as the passes see them, each at its Verlet reference (where the pair
     /// list last listed its pairs).
     pub(crate) fn plate_views_at_reference(&self) -> Vec<PlateView> {
@@ -463,23 +477,13 @@ impl World {
     }
 
     fn apply_candidates(&mut self, c: Candidates) {
-        let n = self.data.model.len();
-        self.data.contacts.sync(n, c.spheres);
-        self.data.plate_contacts.sync(
-            n,
-            if self.data.effects.plates {
-                c.plates
-            } else {
-                Vec::new()
-            },
-        );
+        self.data.sync_pairs(c);
         self.data
             .reference
             .copy_from_slice(&self.data.state.position);
         for (r, p) in self.data.plate_reference.iter_mut().zip(&self.data.plates) {
             *r = p.center;
         }
-        self.data.counters.pair_rebuilds += 1;
     }
 
     /// The critical time step of the world as it is now (bonds, candidate contacts).
@@ -687,17 +691,7 @@ impl World {
         let c = self
             .source
             .refresh(moved, &d.reference, &d.model.radius, &views, d.skin_m);
-        let n = d.model.len();
-        d.contacts.sync(n, c.spheres);
-        d.plate_contacts.sync(
-            n,
-            if d.effects.plates {
-                c.plates
-            } else {
-                Vec::new()
-            },
-        );
-        d.counters.pair_rebuilds += 1;
+        d.sync_pairs(c);
         d.needs_rebuild = false;
         self.updates.partial += 1;
         self.updates.refreshed_particles += moved.len() as u64;
