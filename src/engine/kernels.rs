@@ -18,10 +18,10 @@
 //! [`crate::engine::integrate`]), when they run ([`crate::engine::world`]).
 
 use crate::engine::bond::{BondGraph, ParallelBond};
+use crate::engine::contact::lanes::{ContactIsa, instance as sphere_instance};
 use crate::engine::contact::{
     ContactHistory, ContactLaw, ContactModel, LawVisitor, PairSlots, ParticleView, PassCount,
     PenaltyPair, PlatePenalty, PlateStiffness, PlateView, SpringLaw, Touch, pair_law, plate_pass,
-    sphere_pass,
 };
 use crate::engine::effects::Effects;
 use crate::engine::integrate::{self, Damping, GatherList, IntegrateCount, Motion};
@@ -234,7 +234,7 @@ impl<L: ContactLaw> LawKernels<L> {
             plate_props,
             penalty_props,
             penalty,
-            sphere: slots!(sphere_pass, [L,], fr, ro, tw),
+            sphere: slots!(sphere_instance, [L,], fr, ro, tw)(ContactIsa::chosen()),
             plate,
         }
     }

@@ -20,6 +20,7 @@ pub mod pairs;
 pub mod plates;
 pub mod resolution;
 pub mod sanity;
+pub mod simd;
 pub mod state;
 pub mod timestep;
 pub mod world;

@@ -14,11 +14,8 @@
 use super::{BondLoad, BondProps};
 use crate::engine::state::Vec3;
 
-/// Bonds per block: four f64 lanes, one AVX2 register.
-pub const LANES: usize = 4;
-
-/// One f64 per lane.
-pub type Lanes = [f64; LANES];
+/// Bonds per block: four f64 lanes, one AVX2 register ([`crate::engine::simd`]).
+pub use crate::engine::simd::{LANES, Lanes};
 
 /// What the pass reads of [`LANES`] bonds' constants: 80 B per bond, where
 /// [`BondProps`] holds 144 (its strengths, radius, area and moments of area are for

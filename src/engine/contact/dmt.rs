@@ -17,9 +17,10 @@
 //!
 //! With plates (R₂ → ∞) R* = R of the particle and the same w.
 
-use super::hertz_mindlin::{HertzPair, hertz_springs, hertz_strain_energy};
+use super::hertz_mindlin::{HertzPair, hertz_springs, hertz_springs_lanes, hertz_strain_energy};
 use super::{ContactLaw, FrictionCoefficients, HertzMindlin, SpringLaw};
 use crate::engine::model::Material;
+use crate::engine::simd::{LANES, Lane};
 use serde::{Deserialize, Serialize};
 
 /// DMT parameters: Hertz–Mindlin's and the work of adhesion.
@@ -70,6 +71,10 @@ impl SpringLaw for Dmt {
     #[inline(always)]
     fn springs(p: &DmtPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
         hertz_springs(&p.hertz, delta, r_star)
+    }
+    #[inline(always)]
+    fn springs_lanes<F: Lane>(p: [&DmtPair; LANES], delta: F, r_star: F, _: F, _: F) -> (F, F, F) {
+        hertz_springs_lanes(p.map(|p| &p.hertz), delta, r_star)
     }
     #[inline(always)]
     fn normal_force(p: &DmtPair, elastic: f64, dashpot: f64, r_star: f64) -> f64 {

@@ -14,6 +14,7 @@
 
 use super::{ContactLaw, FrictionCoefficients, PairCommon, SpringLaw};
 use crate::engine::model::{Material, effective_shear_modulus, effective_young_modulus};
+use crate::engine::simd::{LANES, Lane};
 use serde::{Deserialize, Serialize};
 
 /// Hertz–Mindlin parameters.
@@ -144,6 +145,17 @@ pub fn hertz_springs(p: &HertzPair, delta: f64, r_star: f64) -> (f64, f64, f64) 
 }
 
 /// The Hertz strain energy 8/15 E* √(R* δ) δ² (J).
+/// [`hertz_springs`] of [`LANES`] pairs, in its order (the same bits).
+#[inline(always)]
+pub fn hertz_springs_lanes<F: Lane>(p: [&HertzPair; LANES], delta: F, r_star: F) -> (F, F, F) {
+    let e_star = F::load(&p.map(|p| p.e_star));
+    let g_star = F::load(&p.map(|p| p.g_star));
+    let a = r_star.mul(delta).sqrt();
+    let sn = F::splat(2.0).mul(e_star).mul(a);
+    let st = F::splat(8.0).mul(g_star).mul(a);
+    (sn.mul(delta).mul(F::splat(2.0 / 3.0)), sn, st)
+}
+
 #[inline]
 pub fn hertz_strain_energy(p: &HertzPair, delta: f64, r_star: f64) -> f64 {
     (8.0 / 15.0) * p.e_star * (r_star * delta).sqrt() * delta * delta
@@ -162,6 +174,10 @@ impl SpringLaw for HertzMindlin {
     #[inline(always)]
     fn springs(p: &HertzPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> (f64, f64, f64) {
         hertz_springs(p, delta, r_star)
+    }
+    #[inline(always)]
+    fn springs_lanes<F: Lane>(p: [&HertzPair; LANES], delta: F, r_star: F, _: F, _: F) -> (F, F, F) {
+        hertz_springs_lanes(p, delta, r_star)
     }
     fn strain_energy(p: &HertzPair, delta: f64, r_star: f64, _r1: f64, _r2: f64) -> f64 {
         hertz_strain_energy(p, delta, r_star)

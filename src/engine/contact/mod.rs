@@ -24,6 +24,7 @@
 //! ([`crate::engine::bond`]), choosing kernels ([`crate::engine::kernels`]).
 
 pub mod impact;
+pub mod lanes;
 pub mod penalty;
 pub mod rolling;
 
@@ -31,6 +32,7 @@ pub use penalty::{PenaltyPair, PlatePenalty};
 
 use crate::engine::csr::Csr;
 use crate::engine::model::Material;
+use crate::engine::simd::{LANES, Lane};
 use crate::engine::state::Vec3;
 use rayon::prelude::*;
 use serde::de::DeserializeOwned;
@@ -184,6 +186,32 @@ pub trait SpringLaw: Send + Sync + 'static {
     /// `delta` (m), effective radius `r_star` (m) and particle radii `r1`, `r2`
     /// (`r2 = ∞` for a plate).
     fn springs(p: &Self::Pair, delta: f64, r_star: f64, r1: f64, r2: f64) -> (f64, f64, f64);
+
+    /// [`Self::springs`] of [`LANES`] pairs at once, for the vector pass ([`lanes`]).
+    /// Default: the scalar form lane by lane. A law overrides it with [`Lane`]
+    /// arithmetic in the scalar form's order, which gives the same bits (`lanes`'s
+    /// tests check it for every registered law).
+    #[inline(always)]
+    fn springs_lanes<F: Lane>(
+        p: [&Self::Pair; LANES],
+        delta: F,
+        r_star: F,
+        r1: F,
+        r2: F,
+    ) -> (F, F, F) {
+        let (d, rs, a, b) = (
+            delta.to_array(),
+            r_star.to_array(),
+            r1.to_array(),
+            r2.to_array(),
+        );
+        let mut out = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let (f, sn, st) = Self::springs(p[l], d[l], rs[l], a[l], b[l]);
+            (out[0][l], out[1][l], out[2][l]) = (f, sn, st);
+        }
+        (F::load(&out[0]), F::load(&out[1]), F::load(&out[2]))
+    }
 
     /// The normal force on j (N, repulsion positive) from the elastic force and the
     /// dashpot force `dashpot` = c_n v_n. Default: their difference clamped at zero (no
