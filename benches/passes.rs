@@ -3,7 +3,8 @@
 //! friction and rolling resistance, local damping, gravity) resting on a floor plate,
 //! after 20 steps of motion. The passes: pair-list rebuild (rapier's broad phase and
 //! the exact f64 gaps, every particle moved), critical step (Lanczos), bond pass,
-//! sphere–sphere pass, sphere–plate pass, gather, integration.
+//! sphere–sphere pass (four pairs at once, as the engine runs it, and pair by pair),
+//! sphere–plate pass, gather, integration.
 //!
 //! `cargo bench --bench passes` (threads: `RAYON_NUM_THREADS`, default all). Criterion
 //! reports time per call; the first lines printed give the items per call (bonds,
@@ -12,6 +13,7 @@
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::lanes::{ContactIsa, instance};
 use dembond::engine::contact::{
     ContactLaw, ContactModel, HertzMindlin, ParticleView, PlatePenalty, PlateView, plate_pass,
     sphere_pass,
@@ -120,6 +122,20 @@ fn passes(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
+    let lanes = instance::<HertzMindlin, true, true, false>(ContactIsa::chosen());
+    g.bench_function(
+        "sphere-sphere, four pairs at once (HertzMindlin, friction, rolling)",
+        |b| {
+            b.iter_batched_ref(
+                || contacts.clone(),
+                |s| {
+                    let (pairs, slots) = s.slots();
+                    lanes(&pv, pairs, slots, &sphere_props, nm, dt)
+                },
+                BatchSize::LargeInput,
+            )
+        },
+    );
     g.bench_function("sphere-sphere (HertzMindlin, friction, rolling)", |b| {
         b.iter_batched_ref(
             || contacts.clone(),

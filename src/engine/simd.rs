@@ -19,6 +19,27 @@ pub type Lanes = [f64; LANES];
 
 use crate::engine::state::Vec3;
 
+/// Asks the CPU to bring `x`'s cache line(s) closer: a hint that changes nothing but
+/// when the memory arrives. The passes ask for what they will read out of order a few
+/// items ahead, so the loads overlap the arithmetic instead of waiting in turn.
+#[inline(always)]
+pub fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = x as *const T as *const i8;
+        // SAFETY: a prefetch never faults and reads nothing the program sees; SSE is
+        // part of the x86-64 baseline. The second line covers a value that straddles
+        // one (a 72-byte pair result).
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(p);
+            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(std::mem::size_of::<T>() - 1));
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Which instruction set a vector pass uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {

@@ -20,7 +20,10 @@ use super::blocks::{LANES, LoadBlock, PropBlock};
 use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx;
-use crate::engine::simd::{Lane, Lanes, V, rotate_into_plane};
+use crate::engine::simd::{Lane, Lanes, V, prefetch, rotate_into_plane};
+
+/// How many blocks ahead the pass asks for the second particles' state.
+const AHEAD_BLOCKS: usize = 4;
 use crate::engine::state::Vec3;
 use rayon::prelude::*;
 
@@ -136,6 +139,15 @@ pub struct Run<'a> {
 fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
     let blocks = run.props.iter().zip(run.loads.iter_mut()).zip(run.failed);
     for (k, ((p, load), mask)) in blocks.enumerate() {
+        // The second particles of the bonds a few blocks ahead, which sit out of
+        // order (the first particles come in order, and the hardware sees to them).
+        let ahead = (k + AHEAD_BLOCKS) * LANES;
+        for b in run.pairs.iter().skip(ahead).take(LANES) {
+            let j = b[1] as usize;
+            prefetch(&s.position[j]);
+            prefetch(&s.velocity[j]);
+            prefetch(&s.angular_velocity[j]);
+        }
         let first = k * LANES;
         let pairs = &run.pairs[first..(first + LANES).min(run.pairs.len())];
         let out = &mut run.out[first..first + pairs.len()];

@@ -13,6 +13,11 @@
 //! the scalar pass's bits; `tests` checks that on random pairs for every slot
 //! combination and both instances.
 //!
+//! The scan asks for each touching pair's history and result as it finds it, and for
+//! the second particle's position [`AHEAD`] candidates early ([`prefetch`]): on the
+//! paper specimen these arrays are larger than the caches and their loads, not the
+//! arithmetic, were what the pass waited on.
+//!
 //! Compiled twice, for the x86-64 baseline and with AVX2; [`instance`] picks the one
 //! the CPU has (`DEMBOND_CONTACT_ISA=baseline` asks for the baseline, `scalar` for the
 //! scalar pass, for benchmarks). Not here: the plate pass (a few thousand pairs, left
@@ -25,9 +30,12 @@ use super::{
 };
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx::F4;
-use crate::engine::simd::{Isa, LANES, Lane, Lanes, V, rotate_into_plane};
+use crate::engine::simd::{Isa, LANES, Lane, Lanes, V, prefetch, rotate_into_plane};
 use crate::engine::state::Vec3;
 use rayon::prelude::*;
+
+/// How many candidates ahead the scan asks for the second particle's position.
+const AHEAD: usize = 16;
 
 /// Candidate pairs per task handed to a thread (as the scalar pass).
 const CHUNK: usize = 512;
@@ -60,6 +68,10 @@ fn run_chunk<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bo
     let mut n = 0;
     let mut acc = count_ended();
     for (k, pair) in c.pairs.iter().enumerate() {
+        if let Some(ahead) = c.pairs.get(k + AHEAD) {
+            // The second particle's position, which the scan reads out of order.
+            prefetch(&pv.position[ahead[1] as usize]);
+        }
         let (i, j) = (pair[0] as usize, pair[1] as usize);
         let d = pv.position[j] - pv.position[i];
         let sum = pv.radius[i] + pv.radius[j];
@@ -69,6 +81,12 @@ fn run_chunk<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bo
             d.norm_squared().partial_cmp(&(sum * sum)),
             Some(std::cmp::Ordering::Greater | std::cmp::Ordering::Equal)
         );
+        if touches {
+            // The touching pairs' histories and results are read and written after
+            // the scan, a few per cache line at best: ask for them now.
+            prefetch(&c.history[k]);
+            prefetch(&c.out[k]);
+        }
         idx[n] = k as u16;
         n += touches as usize;
         if !touches && c.touching[k] {
