@@ -247,14 +247,24 @@ fn compute<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bool
     (out, new_history)
 }
 
-/// A compiled instance of the pass over one chunk.
-type ChunkFn<P> = fn(Chunk, Shared<P>) -> (u64, ContactDurations);
+/// A compiled instance of the pass over one chunk: the baseline or AVX2.
+trait ChunkIsa {
+    fn run<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
+        c: Chunk,
+        s: Shared<L::Pair>,
+    ) -> (u64, ContactDurations);
+}
 
-fn chunk_baseline<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
-    c: Chunk,
-    s: Shared<L::Pair>,
-) -> (u64, ContactDurations) {
-    run_chunk::<Lanes, L, FR, RO, TW>(c, s)
+/// The x86-64 baseline (or the target's own) instance.
+struct Baseline;
+
+impl ChunkIsa for Baseline {
+    fn run<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
+        c: Chunk,
+        s: Shared<L::Pair>,
+    ) -> (u64, ContactDurations) {
+        run_chunk::<Lanes, L, FR, RO, TW>(c, s)
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -266,21 +276,25 @@ fn chunk_avx2_unchecked<L: SpringLaw, const FR: bool, const RO: bool, const TW: 
     run_chunk::<F4, L, FR, RO, TW>(c, s)
 }
 
-/// The AVX2 instance; [`instance`] hands it out only where the CPU has AVX2.
+/// The AVX2 instance; [`instance`] hands out its pass only where the CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
-fn chunk_avx2<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
-    c: Chunk,
-    s: Shared<L::Pair>,
-) -> (u64, ContactDurations) {
-    // SAFETY: reached only through `pass_avx2`, which `instance` returns only after
-    // `Isa::avx2_present()`.
-    unsafe { chunk_avx2_unchecked::<L, FR, RO, TW>(c, s) }
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl ChunkIsa for Avx2 {
+    fn run<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
+        c: Chunk,
+        s: Shared<L::Pair>,
+    ) -> (u64, ContactDurations) {
+        // SAFETY: reached only through `pass::<Avx2, ..>`, which `instance` returns
+        // only after `Isa::avx2_present()`.
+        unsafe { chunk_avx2_unchecked::<L, FR, RO, TW>(c, s) }
+    }
 }
 
-/// The pass over every candidate with chunk instance `f`, on the threads of the
-/// current pool.
-fn pass_with<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
-    f: ChunkFn<L::Pair>,
+/// The lane pass over every candidate with chunk instance `I`, on the threads of the
+/// current pool (the signature of [`super::sphere_pass`]).
+fn pass<I: ChunkIsa, L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
     pv: &ParticleView,
     pairs: &[[u32; 2]],
     slots: PairSlots,
@@ -301,59 +315,16 @@ fn pass_with<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
         .zip(slots.touching.par_chunks_mut(CHUNK))
         .zip(pairs.par_chunks(CHUNK))
         .map(|(((out, history), touching), pairs)| {
-            f(
-                Chunk {
-                    pairs,
-                    out,
-                    history,
-                    touching,
-                },
-                s,
-            )
+            let c = Chunk {
+                pairs,
+                out,
+                history,
+                touching,
+            };
+            I::run::<L, FR, RO, TW>(c, s)
         })
         .reduce(count_ended, merge_ended);
     PassCount::of::<FR, RO, TW>(pairs.len(), counts)
-}
-
-/// The lane pass on the x86-64 baseline (the signature of [`super::sphere_pass`]).
-pub fn pass_baseline<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
-    pv: &ParticleView,
-    pairs: &[[u32; 2]],
-    slots: PairSlots,
-    props: &[L::Pair],
-    n_materials: usize,
-    dt: f64,
-) -> PassCount {
-    pass_with::<L, FR, RO, TW>(
-        chunk_baseline::<L, FR, RO, TW>,
-        pv,
-        pairs,
-        slots,
-        props,
-        n_materials,
-        dt,
-    )
-}
-
-/// The lane pass with AVX2; only [`instance`] hands it out, after the CPU check.
-#[cfg(target_arch = "x86_64")]
-fn pass_avx2<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
-    pv: &ParticleView,
-    pairs: &[[u32; 2]],
-    slots: PairSlots,
-    props: &[L::Pair],
-    n_materials: usize,
-    dt: f64,
-) -> PassCount {
-    pass_with::<L, FR, RO, TW>(
-        chunk_avx2::<L, FR, RO, TW>,
-        pv,
-        pairs,
-        slots,
-        props,
-        n_materials,
-        dt,
-    )
 }
 
 /// A sphere–sphere pass with [`super::sphere_pass`]'s signature.
@@ -387,8 +358,8 @@ pub fn instance<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
     match isa {
         ContactIsa::Scalar => super::sphere_pass::<L, FR, RO, TW>,
         #[cfg(target_arch = "x86_64")]
-        ContactIsa::Lanes(Isa::Avx2) if Isa::avx2_present() => pass_avx2::<L, FR, RO, TW>,
-        ContactIsa::Lanes(_) => pass_baseline::<L, FR, RO, TW>,
+        ContactIsa::Lanes(Isa::Avx2) if Isa::avx2_present() => pass::<Avx2, L, FR, RO, TW>,
+        ContactIsa::Lanes(_) => pass::<Baseline, L, FR, RO, TW>,
     }
 }
 
