@@ -18,7 +18,7 @@
 //! [`crate::engine::integrate`]), when they run ([`crate::engine::world`]).
 
 use crate::engine::bond::{BondGraph, ParallelBond};
-use crate::engine::contact::lanes::{ContactIsa, instance as sphere_instance};
+use crate::engine::contact::lanes::{ContactIsa, SpherePassFn, instance as sphere_instance};
 use crate::engine::contact::{
     ContactHistory, ContactLaw, ContactModel, LawVisitor, PairSlots, ParticleView, PassCount,
     PenaltyPair, PlatePenalty, PlateStiffness, PlateView, SpringLaw, Touch, pair_law, plate_pass,
@@ -112,8 +112,7 @@ pub trait HostKernel: Send + Sync {
     ) -> (Vec3, Vec3);
 }
 
-type SphereFn<L> =
-    fn(&ParticleView, &[[u32; 2]], PairSlots, &[<L as SpringLaw>::Pair], usize, f64) -> PassCount;
+type SphereFn<L> = SpherePassFn<<L as SpringLaw>::Pair>;
 
 type PlateFn<A, B> = fn(
     &ParticleView,

@@ -21,13 +21,13 @@ use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx;
 use crate::engine::simd::{Lane, Lanes, V, prefetch, rotate_into_plane};
-
-/// How many blocks ahead the pass asks for the second particles' state.
-const AHEAD_BLOCKS: usize = 4;
 use crate::engine::state::Vec3;
 use rayon::prelude::*;
 
 pub use crate::engine::simd::Isa;
+
+/// How many blocks ahead the pass asks for the second particles' state.
+const AHEAD_BLOCKS: usize = 4;
 
 /// Both particles' state for the bonds of one block.
 struct Ends<F> {

@@ -144,7 +144,6 @@ pub fn hertz_springs(p: &HertzPair, delta: f64, r_star: f64) -> (f64, f64, f64) 
     (sn * delta * (2.0 / 3.0), sn, st)
 }
 
-/// The Hertz strain energy 8/15 E* √(R* δ) δ² (J).
 /// [`hertz_springs`] of [`LANES`] pairs, in its order (the same bits).
 #[inline(always)]
 pub fn hertz_springs_lanes<F: Lane>(p: [&HertzPair; LANES], delta: F, r_star: F) -> (F, F, F) {
@@ -156,6 +155,7 @@ pub fn hertz_springs_lanes<F: Lane>(p: [&HertzPair; LANES], delta: F, r_star: F)
     (sn.mul(delta).mul(F::splat(2.0 / 3.0)), sn, st)
 }
 
+/// The Hertz strain energy 8/15 E* √(R* δ) δ² (J).
 #[inline]
 pub fn hertz_strain_energy(p: &HertzPair, delta: f64, r_star: f64) -> f64 {
     (8.0 / 15.0) * p.e_star * (r_star * delta).sqrt() * delta * delta

@@ -25,14 +25,14 @@
 
 use super::rolling::ROLLING_DAMPING_RATIO;
 use super::{
-    ContactDurations, ContactHistory, PairForce, PairSlots, ParticleView, PassCount, SpringLaw,
-    count_ended, end_contact, merge_ended,
+    ContactDurations, ContactHistory, PairSlots, ParticleView, PassCount, SlotChunk, SpringLaw,
+    by_chunk, count_ended, end_contact,
 };
+use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx::F4;
 use crate::engine::simd::{Isa, LANES, Lane, Lanes, V, prefetch, rotate_into_plane};
 use crate::engine::state::Vec3;
-use rayon::prelude::*;
 
 /// How many candidates ahead the scan asks for the second particle's position.
 const AHEAD: usize = 16;
@@ -41,12 +41,7 @@ const AHEAD: usize = 16;
 const CHUNK: usize = 512;
 
 /// One chunk of candidates with what the pass writes for them.
-struct Chunk<'a> {
-    pairs: &'a [[u32; 2]],
-    out: &'a mut [PairForce],
-    history: &'a mut [ContactHistory],
-    touching: &'a mut [bool],
-}
+type Chunk<'a> = SlotChunk<'a, [u32; 2]>;
 
 /// What every chunk reads.
 #[derive(Clone, Copy)]
@@ -308,22 +303,7 @@ fn pass<I: ChunkIsa, L: SpringLaw, const FR: bool, const RO: bool, const TW: boo
         n_materials,
         dt,
     };
-    let counts = slots
-        .out
-        .par_chunks_mut(CHUNK)
-        .zip(slots.history.par_chunks_mut(CHUNK))
-        .zip(slots.touching.par_chunks_mut(CHUNK))
-        .zip(pairs.par_chunks(CHUNK))
-        .map(|(((out, history), touching), pairs)| {
-            let c = Chunk {
-                pairs,
-                out,
-                history,
-                touching,
-            };
-            I::run::<L, FR, RO, TW>(c, s)
-        })
-        .reduce(count_ended, merge_ended);
+    let counts = by_chunk(slots, pairs, CHUNK, |c| I::run::<L, FR, RO, TW>(c, s));
     PassCount::of::<FR, RO, TW>(pairs.len(), counts)
 }
 

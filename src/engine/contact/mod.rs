@@ -864,23 +864,49 @@ fn chunked<P: Sync>(
     chunk: usize,
     body: impl Fn(&mut PairForce, &mut ContactHistory, bool, &P) -> (u64, u32) + Sync,
 ) -> (u64, ContactDurations) {
+    by_chunk(slots, pairs, chunk, |c| {
+        let mut acc = count_ended();
+        for (((o, h), t), pair) in c.out.iter_mut().zip(c.history).zip(c.touching).zip(c.pairs) {
+            let (touches, ended) = body(o, h, *t, pair);
+            *t = touches != 0;
+            acc.0 += touches;
+            if ended > 0 {
+                acc.1.add(ended);
+            }
+        }
+        acc
+    })
+}
+
+/// One chunk of a pass: its pairs and what the pass writes for them.
+pub(crate) struct SlotChunk<'a, P> {
+    pub(crate) pairs: &'a [P],
+    pub(crate) out: &'a mut [PairForce],
+    pub(crate) history: &'a mut [ContactHistory],
+    pub(crate) touching: &'a mut [bool],
+}
+
+/// Runs `body` on parallel chunks of `chunk` pairs and adds their counts (touching
+/// pairs, ended contacts): the chunking every contact pass shares.
+pub(crate) fn by_chunk<P: Sync>(
+    slots: PairSlots,
+    pairs: &[P],
+    chunk: usize,
+    body: impl Fn(SlotChunk<P>) -> (u64, ContactDurations) + Sync,
+) -> (u64, ContactDurations) {
     slots
         .out
         .par_chunks_mut(chunk)
         .zip(slots.history.par_chunks_mut(chunk))
         .zip(slots.touching.par_chunks_mut(chunk))
         .zip(pairs.par_chunks(chunk))
-        .map(|(((oc, hc), tc), pc)| {
-            let mut acc = count_ended();
-            for (((o, h), t), pair) in oc.iter_mut().zip(hc).zip(tc).zip(pc) {
-                let (touches, ended) = body(o, h, *t, pair);
-                *t = touches != 0;
-                acc.0 += touches;
-                if ended > 0 {
-                    acc.1.add(ended);
-                }
-            }
-            acc
+        .map(|(((out, history), touching), pairs)| {
+            body(SlotChunk {
+                pairs,
+                out,
+                history,
+                touching,
+            })
         })
         .reduce(count_ended, merge_ended)
 }
