@@ -39,6 +39,8 @@
 //!   pair source (rapier), passes, kernel table, stepper, critical step, checkpoints.
 //!   Always compiled; needs nothing of what follows.
 //! - [`embed`]: the engine inside a host's rapier world.
+//! - [`dist`]: the engine split over ranks (threads, or MPI with feature `mpi`), the
+//!   same bits on any number of them.
 //! - [`io`] (feature `io`): CSV, VTK, JSON, and with `plots` PNG/SVG.
 //! - [`pack`] (feature `pack`): packings and lattices.
 //! - [`scene`] (feature `scenes`): RON scene files.
@@ -46,6 +48,7 @@
 //! - [`cli`] (feature `cli`): the `dembond` command.
 
 pub mod atomic;
+pub mod dist;
 pub mod embed;
 pub mod engine;
 pub mod error;

@@ -117,17 +117,25 @@ impl Plate {
     }
 }
 
-/// Sums the reaction of each plate from the per-pair results, in pair order (so the
-/// sum is the same whatever the thread count).
+/// Sums the reaction of each plate from the per-pair results of the pairs that touch,
+/// in pair order (so the sum is the same whatever the thread count, and whatever
+/// pairs that do not touch a candidate list holds: adding their zero could turn a sum
+/// of −0 into +0).
 pub fn gather_reactions(
     plates: &mut [Plate],
     pairs: &[[u32; 2]],
     force_on_plate: &[crate::engine::contact::PairForce],
+    touching: &[bool],
 ) {
     for p in plates.iter_mut() {
         p.reaction = Vec3::zeros();
     }
-    for (pair, o) in pairs.iter().zip(force_on_plate) {
+    for ((pair, o), _) in pairs
+        .iter()
+        .zip(force_on_plate)
+        .zip(touching)
+        .filter(|(_, t)| **t)
+    {
         plates[pair[1] as usize].reaction += o.force_j;
     }
 }

@@ -31,6 +31,7 @@ use crate::engine::world::{
 };
 use crate::error::{DembondError, Result};
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
+use crate::lab::runner::Runner;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -1332,6 +1333,22 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
     continue_run(w, p, obs)
 }
 
+/// [`run`] with the world split over the ranks of `comm` ([`crate::dist`]): every
+/// rank calls it with the same test and specimen; rank 0 measures and hands `obs`
+/// the records, frames and checkpoints (give the others an observer that writes
+/// nothing). The records are those of [`run`], bit for bit.
+pub fn run_split<C: crate::dist::Comm>(
+    t: &CylinderTest,
+    s: &Specimen,
+    comm: C,
+    opts: crate::dist::DistOptions,
+    obs: &mut dyn Observer,
+) -> Result<Outcome> {
+    let (w, p) = start(t, s)?;
+    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    continue_on(crate::lab::runner::SplitRunner::new(d), p, obs)
+}
+
 /// Builds the world of a test and the state of a run that has not taken a step yet.
 pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     let (mut w, mut l0) = build_world(t, s)?;
@@ -1618,7 +1635,18 @@ fn compact(
 
 /// Runs to the stop rule from where `p` left off (a fresh [`start`] or a checkpoint):
 /// the records, frames and final state are those of an uninterrupted run.
-pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) -> Result<Outcome> {
+pub fn continue_run(w: World, p: RunProgress, obs: &mut dyn Observer) -> Result<Outcome> {
+    continue_on(w, p, obs)
+}
+
+/// [`continue_run`] on any [`Runner`]: one world, or a world split over ranks (then
+/// every rank runs this with the same progress; rank 0 measures, writes and decides,
+/// the others only step; a triaxial test's membrane needs one world).
+pub fn continue_on<R: Runner>(
+    mut w: R,
+    mut p: RunProgress,
+    obs: &mut dyn Observer,
+) -> Result<Outcome> {
     if let Some(why) = &p.stopped {
         return Err(DembondError::Other(format!(
             "the run has already stopped ({why}): nothing to continue"
@@ -1666,45 +1694,67 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
             plate_work_j: e.plate_work_j,
         }
     };
+    if membrane.is_some() && w.one_world().is_none() {
+        return Err(DembondError::Other(
+            "a triaxial test's membrane needs the whole world on one rank: run it without mpirun"
+                .into(),
+        ));
+    }
     while p.step < p.max_steps {
-        if let Some(m) = &membrane {
-            apply_membrane(&mut w, m, &mut cells);
+        if let Some(m) = &membrane
+            && let Some(one) = w.one_world()
+        {
+            apply_membrane(one, m, &mut cells);
         }
         w.step()?;
         p.step += 1;
         let mut interrupted = false;
         if p.step.is_multiple_of(p.steps_per_record) {
-            let r = record(&w, &p.gauge);
-            if r.stress_pa > p.peak {
-                p.peak = r.stress_pa;
-                p.peak_idx = p.records.len();
-                p.max_ke_before_peak = p.max_ke_before_peak.max(r.kinetic_energy_j);
+            let mut stop = false;
+            if let Some(whole) = w.whole()? {
+                let r = record(whole, &p.gauge);
+                if r.stress_pa > p.peak {
+                    p.peak = r.stress_pa;
+                    p.peak_idx = p.records.len();
+                    p.max_ke_before_peak = p.max_ke_before_peak.max(r.kinetic_energy_j);
+                }
+                p.records.push(r);
+                obs.record(whole, &r, p.peak)?;
+                // A peak of a bonded material comes with broken bonds: the dips of the
+                // first stress waves (none broken) do not count.
+                let broken = r.broken_tension + r.broken_shear;
+                let min_broken = 10.max(whole.bonds().len() / 500);
+                stop = broken >= min_broken
+                    && p.records.len() > p.peak_idx + 1
+                    && r.stress_pa < t.stop_below_peak * p.peak;
+                interrupted = obs.stop_requested();
             }
-            p.records.push(r);
-            obs.record(&w, &r, p.peak)?;
-            // A peak of a bonded material comes with broken bonds: the dips of the
-            // first stress waves (none broken) do not count.
-            let broken = r.broken_tension + r.broken_shear;
-            let min_broken = 10.max(w.bonds().len() / 500);
-            if broken >= min_broken
-                && p.records.len() > p.peak_idx + 1
-                && r.stress_pa < t.stop_below_peak * p.peak
-            {
+            if w.agree(stop) {
                 stop_reason = format!("stress fell below {} × peak", t.stop_below_peak);
                 break;
             }
-            interrupted = obs.stop_requested();
+            interrupted = w.agree(interrupted);
         }
-        if p.step.is_multiple_of(p.frame_every) {
-            let r = record(&w, &p.gauge);
-            obs.frame(&w, &r)?;
+        if p.step.is_multiple_of(p.frame_every)
+            && let Some(whole) = w.whole()?
+        {
+            let r = record(whole, &p.gauge);
+            obs.frame(whole, &r)?;
         }
         let due = (t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps))
             || (t.checkpoint_every_minutes > 0.0 && last_ckpt.elapsed() >= ckpt_every);
+        // By the clock of rank 0: every rank checkpoints at the same step.
+        let due = if t.checkpoint_every_minutes > 0.0 {
+            w.agree(due)
+        } else {
+            due
+        };
         if due || interrupted {
             let before = p.wall_s;
             p.wall_s = before + t0.elapsed().as_secs_f64();
-            obs.checkpoint(&w, &p)?;
+            if let Some(whole) = w.whole()? {
+                obs.checkpoint(whole, &p)?;
+            }
             p.wall_s = before;
             last_ckpt = Instant::now();
             checkpointed = true;
@@ -1719,8 +1769,12 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
         // The last checkpoint says the run is over, so it is not resumed past its end.
         p.wall_s = wall;
         p.stopped = Some(stop_reason.clone());
-        obs.checkpoint(&w, &p)?;
+        if let Some(whole) = w.whole()? {
+            obs.checkpoint(whole, &p)?;
+        }
     }
+    let stages = w.stage_seconds();
+    let w = w.into_world()?;
     let s = Specimen {
         density: p.packing_density,
         wall_s: p.packing_wall_s,
@@ -1749,7 +1803,7 @@ pub fn continue_run(mut w: World, mut p: RunProgress, obs: &mut dyn Observer) ->
     };
     summary.confining_pa = confining;
     summary.consolidation_steps = p.consolidation_steps;
-    summary.stage_wall_s = w.timers().seconds();
+    summary.stage_wall_s = stages;
     summary.pair_list_updates = w.pair_list_updates();
     Ok(Outcome {
         records: p.records,

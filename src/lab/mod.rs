@@ -11,6 +11,7 @@ pub mod cylinder_checkpoint;
 pub mod cylinder_output;
 pub mod measure;
 pub mod membrane;
+pub mod runner;
 pub mod sweep;
 pub mod three_particle;
 

@@ -588,15 +588,11 @@ impl BondGraph {
             let (sigma, tau) = parallel::bond_stresses(p, &load);
             let mode = parallel::failure(p, &load).unwrap_or(FailureMode::Tension);
             let [i, j] = self.pairs[b];
-            let (xi, xj) = (position[i as usize], position[j as usize]);
-            let n = (xj - xi).normalize();
-            let d = (xj - xi).norm();
-            let ri = radius[i as usize];
-            let point = xi + n * (ri + 0.5 * (d - ri - radius[j as usize]));
+            let (i, j) = (i as usize, j as usize);
             self.broken.push(BondFailure {
                 step,
                 time_s,
-                position: [point.x, point.y, point.z],
+                position: failure_point(position[i], position[j], radius[i], radius[j]),
                 mode,
                 sigma_max_pa: sigma,
                 tau_max_pa: tau,
@@ -639,6 +635,15 @@ impl BondGraph {
             .map(|k| self.csr.of(k).len() as u32)
             .collect()
     }
+}
+
+/// Where a failure is logged: on the line of centres, halfway across the gap between
+/// the two spheres (at the end of the step it broke in).
+pub(crate) fn failure_point(xi: Vec3, xj: Vec3, ri: f64, rj: f64) -> [f64; 3] {
+    let n = (xj - xi).normalize();
+    let d = (xj - xi).norm();
+    let point = xi + n * (ri + 0.5 * (d - ri - rj));
+    [point.x, point.y, point.z]
 }
 
 #[cfg(test)]

@@ -234,6 +234,43 @@ impl World {
         }
     }
 
+    /// A world made of `data` that runs as this one does: the same sanity checks,
+    /// time-step rule and refresh setting (a distributed world's part after its
+    /// particles moved between ranks, [`crate::dist`]). Its rapier pair source is made
+    /// afresh at the Verlet references.
+    pub(crate) fn respawn(&self, data: WorldData) -> World {
+        let views = data.plate_views_at_reference();
+        let source = Box::new(crate::engine::pairs::RapierPairSource::new(
+            &data.reference,
+            &data.model.radius,
+            &views,
+        ));
+        let mut w = World::assemble(data, source);
+        w.sanity = self.sanity.clone();
+        w.dt_unchecked = self.dt_unchecked;
+        w.warned_above_critical = self.warned_above_critical;
+        w.dt_rule = self.dt_rule.clone();
+        w.partial_refresh = self.partial_refresh;
+        w
+    }
+
+    pub(crate) fn data_mut(&mut self) -> &mut WorldData {
+        &mut self.data
+    }
+
+    /// Sets the pair list to be brought up to date before the next step if a
+    /// particle of `particles` moved more than half the skin since its Verlet
+    /// reference (positions set from outside: a distributed world's ghosts).
+    pub(crate) fn note_moved(&mut self, particles: &[u32]) {
+        let d = &mut self.data;
+        let half = 0.5 * d.skin_m;
+        if particles.iter().any(|&k| {
+            (d.state.position[k as usize] - d.reference[k as usize]).norm_squared() > half * half
+        }) {
+            d.needs_rebuild = true;
+        }
+    }
+
     /// The sanity checks this world runs.
     pub fn sanity(&self) -> &Sanity {
         &self.sanity

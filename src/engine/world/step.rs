@@ -4,17 +4,36 @@
 //! energies, checkpoints.
 
 use super::World;
-use crate::engine::contact::{ParticleView, PlateView};
+use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
 use crate::engine::integrate::{Damping, GatherList, Motion};
-use crate::engine::plates::gather_reactions;
+use crate::engine::plates::{Plate, gather_reactions};
 use crate::engine::sanity::{self, Allow, EnergyBaseline, EnergyWatch, Sanity};
 use crate::engine::state::Vec3;
 use crate::error::{DembondError, Result};
 use std::time::Instant;
 
+/// What a caller may do inside a step: a distributed world ([`crate::dist`]) replaces
+/// the plate reactions this world's pairs sum by the sum over every rank's. The unit
+/// type does nothing ([`World::step`]).
+pub(crate) trait StepHook {
+    /// Called once the plate pass has summed each plate's reaction from this world's
+    /// pairs, before anything reads them (the servo, the plate work).
+    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore);
+}
+
+impl StepHook for () {
+    #[inline]
+    fn plate_reactions(&mut self, _: &mut [Plate], _: &PlateContactStore) {}
+}
+
 impl World {
     /// Advances the world by one time step.
     pub fn step(&mut self) -> Result<()> {
+        self.step_with(&mut ())
+    }
+
+    /// [`World::step`] with a hook inside it.
+    pub(crate) fn step_with<H: StepHook>(&mut self, hook: &mut H) -> Result<()> {
         // Only what was set from outside needs the check: the step's own results are
         // checked where they are made (the integration's finiteness test).
         if self.inputs_unchecked {
@@ -64,7 +83,8 @@ impl World {
                 let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
                 data.counters.add_plate_contacts(&n);
                 let c = &data.plate_contacts;
-                gather_reactions(&mut data.plates, &c.pairs, &c.out);
+                gather_reactions(&mut data.plates, &c.pairs, &c.out, &c.touching);
+                hook.plate_reactions(&mut data.plates, c);
             }
         }
         let t2 = Instant::now();

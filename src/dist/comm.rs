@@ -1,0 +1,186 @@
+//! How the ranks of a distributed world talk: one collective, [`Comm::exchange`]
+//! (each rank hands every rank a byte buffer and gets one from each), and the ways to
+//! run it — one rank ([`SingleRank`]), ranks as threads of one process
+//! ([`ThreadComm`], what the tests run without MPI) and, with the `mpi` feature,
+//! MPI processes ([`super::mpi::MpiComm`]). Not here: what the buffers hold.
+
+use std::sync::{Arc, Barrier, Mutex};
+
+/// The ranks' one collective. Every rank calls [`Comm::exchange`] the same number of
+/// times in the same order (it is a barrier).
+pub trait Comm {
+    /// This rank, `0..size()`.
+    fn rank(&self) -> usize;
+    /// Number of ranks.
+    fn size(&self) -> usize;
+    /// Hands `send[r]` to rank `r` (`send.len() == size()`, an empty buffer where
+    /// nothing is to go) and returns what each rank handed this one, in rank order.
+    fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>>;
+
+    /// The same buffer to every rank; every rank's, in rank order.
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        let send = vec![mine; self.size()];
+        self.exchange(send)
+    }
+}
+
+/// One rank: an exchange hands back what it was given.
+#[derive(Debug, Default)]
+pub struct SingleRank;
+
+impl Comm for SingleRank {
+    fn rank(&self) -> usize {
+        0
+    }
+    fn size(&self) -> usize {
+        1
+    }
+    fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        send
+    }
+}
+
+/// Ranks as threads of one process, through a shared mailbox: each exchange fills
+/// this rank's row, waits for every rank, takes this rank's column and waits again
+/// (so no rank refills a slot another has not emptied).
+pub struct ThreadComm {
+    rank: usize,
+    shared: Arc<Mailbox>,
+}
+
+struct Mailbox {
+    /// `slots[from][to]`.
+    slots: Mutex<Vec<Vec<Vec<u8>>>>,
+    barrier: Barrier,
+}
+
+impl ThreadComm {
+    /// `size` connected ranks, one per thread that will run one of them.
+    pub fn group(size: usize) -> Vec<ThreadComm> {
+        let shared = Arc::new(Mailbox {
+            slots: Mutex::new(vec![vec![Vec::new(); size]; size]),
+            barrier: Barrier::new(size),
+        });
+        (0..size)
+            .map(|rank| ThreadComm {
+                rank,
+                shared: shared.clone(),
+            })
+            .collect()
+    }
+}
+
+impl Comm for ThreadComm {
+    fn rank(&self) -> usize {
+        self.rank
+    }
+    fn size(&self) -> usize {
+        self.shared.barrier_size()
+    }
+    fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        assert_eq!(send.len(), self.size(), "one buffer per rank");
+        {
+            let mut s = self.shared.slots.lock().unwrap();
+            for (to, buf) in send.into_iter().enumerate() {
+                s[self.rank][to] = buf;
+            }
+        }
+        self.shared.barrier.wait();
+        let got = {
+            let mut s = self.shared.slots.lock().unwrap();
+            (0..s.len())
+                .map(|from| std::mem::take(&mut s[from][self.rank]))
+                .collect()
+        };
+        self.shared.barrier.wait();
+        got
+    }
+}
+
+impl Mailbox {
+    fn barrier_size(&self) -> usize {
+        self.slots.lock().unwrap().len()
+    }
+}
+
+/// Little-endian packing of the per-step messages (no framing beyond what the reader
+/// knows to expect).
+#[derive(Default)]
+pub(crate) struct Writer(pub(crate) Vec<u8>);
+
+impl Writer {
+    pub(crate) fn u8(&mut self, x: u8) {
+        self.0.push(x);
+    }
+    pub(crate) fn u32(&mut self, x: u32) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    pub(crate) fn f64(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    pub(crate) fn f64s(&mut self, xs: &[f64]) {
+        for &x in xs {
+            self.f64(x);
+        }
+    }
+}
+
+/// Reads what a [`Writer`] wrote, in the same order.
+pub(crate) struct Reader<'a> {
+    buf: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    pub(crate) fn new(buf: &'a [u8]) -> Self {
+        Reader { buf, at: 0 }
+    }
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let b: [u8; N] = self.buf[self.at..self.at + N].try_into().unwrap();
+        self.at += N;
+        b
+    }
+    pub(crate) fn u8(&mut self) -> u8 {
+        self.take::<1>()[0]
+    }
+    pub(crate) fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take())
+    }
+    pub(crate) fn f64(&mut self) -> f64 {
+        f64::from_le_bytes(self.take())
+    }
+    pub(crate) fn done(&self) -> bool {
+        self.at == self.buf.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn threads_exchange_what_each_sent_each() {
+        let n = 3;
+        let got: Vec<Vec<Vec<u8>>> = std::thread::scope(|s| {
+            let hs: Vec<_> = ThreadComm::group(n)
+                .into_iter()
+                .map(|mut c| {
+                    s.spawn(move || {
+                        let mut last = Vec::new();
+                        for round in 0..50u8 {
+                            let me = c.rank() as u8;
+                            let send = (0..n as u8).map(|to| vec![me, to, round]).collect();
+                            last = c.exchange(send);
+                            for (from, b) in last.iter().enumerate() {
+                                assert_eq!(b, &vec![from as u8, me, round]);
+                            }
+                        }
+                        last
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(got.len(), n);
+    }
+}

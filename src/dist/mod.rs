@@ -1,0 +1,865 @@
+//! A world split over ranks (MPI processes, or threads for the tests): spatial domain
+//! decomposition in slabs along one axis, ghost particles, migration, and the same
+//! bits as one [`World`] on any number of ranks. Not here: the transport
+//! ([`comm`], [`mpi`]) and the record formats ([`parts`]).
+//!
+//! ## The design, and why it gives the same bits
+//!
+//! Each rank runs an ordinary [`World`] (its own rapier pair source, its own rayon
+//! threads, the same kernels) over the particles it *owns* (those whose position
+//! along the axis lies in its slab when the decomposition was made) and *ghosts*:
+//! every particle within `2 r_max + s_d` of the slab (`s_d` the decomposition skin)
+//! and every bond partner of an owned particle. Particles keep their global order
+//! (a rank's particles are sorted by global index), bonds theirs (each carries its
+//! place in the global bond order), and every contact pair that touches is sent with
+//! its history to each rank that owns one of its particles.
+//!
+//! What a particle's force is made of is then the same as on one rank, in the same
+//! order: the gather sums a particle's bonds in bond order and its touching contacts
+//! in pair order (pairs sorted by index), and a rank's lists are the global lists
+//! restricted to its particles, in the same relative order. A pair's result is a
+//! function of its two particles' state and its own history, all exact copies; a
+//! bond or contact across a slab boundary is computed by both ranks, with the same
+//! bits, so both know its failure at the same step without a message; the failure is
+//! logged once, by the rank that owns the bond's first particle. Candidate lists
+//! differ from one rank's only in pairs that do not touch, whose history is zero and
+//! which the gather skips (the argument of [`World`]'s partial refresh).
+//!
+//! Per step: the plate reactions are summed over every rank's owned touching plate
+//! contacts, sorted by particle (the order of one rank's sum) — one exchange; after
+//! the integration each owner sends its particles' new position, velocity, spin and
+//! orientation to the ranks holding them as ghosts — one exchange, which also carries
+//! the largest drift since the decomposition. Ghosts are integrated locally with an
+//! incomplete force and overwritten: only owned particles' results are ever used.
+//! When a particle has drifted more than `s_d / 2` from where it was at the
+//! decomposition, a contact with a particle outside a rank's ghosts becomes possible,
+//! and every rank redistributes: new slab cuts at equal particle counts (a histogram
+//! of the positions, summed in rank order), each particle sent by its owner to its
+//! new owner and to the ranks it is a ghost for, each bond and touching contact sent
+//! by the owner of its first particle to the new owners of both. The cuts are
+//! recomputed at every redistribution, which is the rebalance.
+//!
+//! The time step is fixed after the build and the pair lists' updates do not change
+//! bits, so a rank's own rebuild decisions need no agreement. The critical step each
+//! rank re-estimates at its rebuilds is its part's (a diagnostic).
+//!
+//! Left out so far: the energy-growth check (each rank's world sees only part of the
+//! energy; it is switched off in the parts and not yet run globally), the per-stage
+//! rebalance by wall time (the cuts balance particle counts), and redistribution by
+//! neighbour only (an exchange with every rank, empty buffers to most).
+
+pub mod comm;
+#[cfg(feature = "mpi")]
+pub mod mpi;
+pub(crate) mod parts;
+
+pub use comm::{Comm, SingleRank, ThreadComm};
+
+use crate::engine::bond::failure_point;
+use crate::engine::contact::PlateContactStore;
+use crate::engine::plates::Plate;
+use crate::engine::sanity::Allow;
+use crate::engine::state::Vec3;
+use crate::engine::world::step::StepHook;
+use crate::engine::world::{StageTimers, World};
+use crate::error::{DembondError, Problem, Result};
+use comm::{Reader, Writer};
+use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+/// How a world is split.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistOptions {
+    /// The axis the slabs are cut along (0 x, 1 y, 2 z; default 2, a cylinder's
+    /// loading axis: the cut through its cross-section is the smallest).
+    pub axis: usize,
+    /// The decomposition skin s_d (m): how far a particle may drift before the
+    /// particles are redistributed; ghosts reach `2 r_max + s_d` past a slab. `None`:
+    /// twice the world's Verlet skin.
+    pub decomposition_skin_m: Option<f64>,
+}
+
+impl Default for DistOptions {
+    fn default() -> Self {
+        DistOptions {
+            axis: 2,
+            decomposition_skin_m: None,
+        }
+    }
+}
+
+/// Histogram bins for the slab cuts.
+const BINS: usize = 4096;
+
+/// One rank's load, as [`DistWorld::balance`] reports it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct RankLoad {
+    /// The rank.
+    pub rank: usize,
+    /// Particles it owns.
+    pub owned: usize,
+    /// Ghosts it holds.
+    pub ghosts: usize,
+    /// Candidate contact pairs of its world.
+    pub pairs: usize,
+    /// Bonds its world holds (those across a boundary are on both sides).
+    pub bonds: usize,
+    /// Its slab along the axis (m): `[from, to)`.
+    pub slab_m: [f64; 2],
+    /// Wall time per stage since the start (s): its world's stages, then the
+    /// exchanges and redistributions.
+    pub stage_s: crate::engine::world::StageSeconds,
+    /// Waiting in and packing the per-step exchanges (s).
+    pub exchange_s: f64,
+    /// Redistributions (s).
+    pub redistribute_s: f64,
+}
+
+/// A world split over the ranks of `C`.
+pub struct DistWorld<C: Comm> {
+    comm: C,
+    local: World,
+    opts: DistOptions,
+    /// Global index of each of the local world's particles (ascending).
+    ids: Vec<u32>,
+    /// Rank owning each local particle.
+    owner: Vec<u32>,
+    /// Local indices of the ghosts, by owner, in the order the owner sends them.
+    recvs: Vec<Vec<u32>>,
+    /// Local indices of owned particles each rank holds as ghosts.
+    sends: Vec<Vec<u32>>,
+    /// Global place in the bond order of each local bond, by its global pair.
+    serial: HashMap<[u32; 2], u64>,
+    /// Position of each local particle at the decomposition.
+    anchor: Vec<Vec3>,
+    /// Slab cuts along the axis (`size − 1`, ascending).
+    cuts: Vec<f64>,
+    /// Decomposition skin in use (m).
+    skin_d_m: f64,
+    /// Failures of bonds whose first particle this rank owns, since the start.
+    failures: Vec<FailureRecord>,
+    /// The failure log the world had when it was split (kept by rank 0).
+    prior_failures: Vec<crate::engine::bond::BondFailure>,
+    /// The sanity checks the world came with (the parts run without the energy
+    /// check).
+    sanity: crate::engine::sanity::Sanity,
+    n_global: usize,
+    /// Stage timers of the local worlds replaced at redistributions.
+    timers_before: StageTimers,
+    exchange: Duration,
+    redistribute: Duration,
+    redistributions: u64,
+}
+
+/// The plate reactions summed over every rank, inside the step.
+struct PlateSum<'a, C: Comm> {
+    comm: &'a mut C,
+    ids: &'a [u32],
+    owner: &'a [u32],
+    failed: bool,
+    ran: bool,
+    peer_failed: bool,
+    spent: Duration,
+}
+
+impl<C: Comm> PlateSum<'_, C> {
+    /// Sends this rank's owned touching plate contacts (global particle, plate,
+    /// force on the plate) to every rank, and sums every rank's per plate in
+    /// particle order.
+    fn sum(&mut self, plates: &mut [Plate], store: Option<&PlateContactStore>) {
+        let t0 = Instant::now();
+        self.ran = true;
+        let me = self.comm.rank() as u32;
+        let mut w = Writer::default();
+        w.u8(self.failed as u8);
+        if let Some(c) = store {
+            for ((pair, o), t) in c.pairs.iter().zip(&c.out).zip(&c.touching) {
+                if *t && self.owner[pair[0] as usize] == me {
+                    w.u32(self.ids[pair[0] as usize]);
+                    w.u32(pair[1]);
+                    w.f64s(o.force_j.as_slice());
+                }
+            }
+        }
+        let got = self.comm.all_gather(w.0);
+        let mut all: Vec<(u32, u32, Vec3)> = Vec::new();
+        for buf in &got {
+            let mut r = Reader::new(buf);
+            if r.u8() != 0 {
+                self.peer_failed = true;
+            }
+            while !r.done() {
+                let (id, plate) = (r.u32(), r.u32());
+                all.push((id, plate, Vec3::new(r.f64(), r.f64(), r.f64())));
+            }
+        }
+        all.sort_by_key(|e| (e.0, e.1));
+        for p in plates.iter_mut() {
+            p.reaction = Vec3::zeros();
+        }
+        for (_, plate, f) in all {
+            plates[plate as usize].reaction += f;
+        }
+        self.spent += t0.elapsed();
+    }
+}
+
+impl<C: Comm> StepHook for PlateSum<'_, C> {
+    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) {
+        self.sum(plates, Some(pairs));
+    }
+}
+
+impl<C: Comm> DistWorld<C> {
+    /// Splits `world` over the ranks of `comm`. Every rank passes the same world (as
+    /// each builds it from the same scene, or loads it from the same checkpoint); each
+    /// keeps its part. Collective.
+    pub fn new(world: World, comm: C, opts: DistOptions) -> Result<Self> {
+        let mut problems = Vec::new();
+        if opts.axis > 2 {
+            problems.push(Problem::new(
+                "decomposition.axis",
+                opts.axis.to_string(),
+                "must be 0 (x), 1 (y) or 2 (z)",
+            ));
+        }
+        if let Some(s) = opts.decomposition_skin_m
+            && !(s.is_finite() && s > 0.0)
+        {
+            problems.push(Problem::new(
+                "decomposition.skin_m",
+                s.to_string(),
+                "must be a positive length",
+            ));
+        }
+        if !problems.is_empty() {
+            return Err(DembondError::Invalid(problems));
+        }
+        let n = world.len();
+        let size = comm.size();
+        let me = comm.rank();
+        let d = world.data();
+        // Nominal owners for the first redistribution: every rank holds every particle,
+        // so blocks of indices will do.
+        let owner = (0..n).map(|k| (k * size / n.max(1)) as u32).collect();
+        let serial = d
+            .bonds
+            .pairs
+            .iter()
+            .enumerate()
+            .map(|(b, p)| (*p, b as u64))
+            .collect();
+        let prior_failures = if me == 0 {
+            d.bonds.broken.clone()
+        } else {
+            Vec::new()
+        };
+        let skin_d_m = opts.decomposition_skin_m.unwrap_or(2.0 * world.skin_m());
+        let sanity = world.sanity().clone();
+        let mut local = world;
+        let mut parts_sanity = sanity.clone();
+        if !parts_sanity.allows(Allow::EnergyGrowth) {
+            parts_sanity.allow.push(Allow::EnergyGrowth);
+        }
+        local.set_sanity(parts_sanity)?;
+        local.data_mut().bonds.broken.clear();
+        let mut w = DistWorld {
+            comm,
+            anchor: local.state().position.clone(),
+            local,
+            opts,
+            ids: (0..n as u32).collect(),
+            owner,
+            recvs: vec![Vec::new(); size],
+            sends: vec![Vec::new(); size],
+            serial,
+            cuts: Vec::new(),
+            skin_d_m,
+            failures: Vec::new(),
+            prior_failures,
+            sanity,
+            n_global: n,
+            timers_before: StageTimers::default(),
+            exchange: Duration::ZERO,
+            redistribute: Duration::ZERO,
+            redistributions: 0,
+        };
+        w.redistribute()?;
+        Ok(w)
+    }
+
+    /// This rank.
+    pub fn rank(&self) -> usize {
+        self.comm.rank()
+    }
+
+    /// Number of ranks.
+    pub fn size(&self) -> usize {
+        self.comm.size()
+    }
+
+    /// Particles in the whole world.
+    pub fn global_len(&self) -> usize {
+        self.n_global
+    }
+
+    /// This rank's world: its owned particles and ghosts (only owned particles'
+    /// forces are complete).
+    pub fn local(&self) -> &World {
+        &self.local
+    }
+
+    /// This rank's world, to set its particles' state between steps (as
+    /// [`World::state_mut`]: a non-finite value is refused by the next step).
+    pub fn local_mut(&mut self) -> &mut World {
+        &mut self.local
+    }
+
+    /// Whether this rank owns its world's particle `k`.
+    pub fn owns(&self, k: usize) -> bool {
+        self.owner[k] == self.comm.rank() as u32
+    }
+
+    /// The plates (the same on every rank, reactions summed over all).
+    pub fn plates(&self) -> &[Plate] {
+        self.local.plates()
+    }
+
+    /// Redistributions since the split (the first included).
+    pub fn redistributions(&self) -> u64 {
+        self.redistributions
+    }
+
+    /// Advances every rank by one step. Collective: if one rank fails, every rank
+    /// returns an error (the failing one its own).
+    pub fn step(&mut self) -> Result<()> {
+        let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
+        let me = self.comm.rank() as u32;
+        let broken_before = self.local.bonds().broken.len();
+        let mut hook = PlateSum {
+            comm: &mut self.comm,
+            ids: &self.ids,
+            owner: &self.owner,
+            failed: false,
+            ran: false,
+            peer_failed: false,
+            spent: Duration::ZERO,
+        };
+        let result = self.local.step_with(&mut hook);
+        if plates_on && !hook.ran {
+            // Failed before the plate pass: take part in the sum all the same.
+            hook.failed = true;
+            hook.sum(&mut self.local.data_mut().plates, None);
+        }
+        let peer_failed = hook.peer_failed;
+        self.exchange += hook.spent;
+        // Failures of bonds whose first particle is owned here, in global terms.
+        let broken: Vec<_> = self
+            .local
+            .data_mut()
+            .bonds
+            .broken
+            .drain(broken_before..)
+            .collect();
+        let logged = self.failures.len();
+        for mut f in broken {
+            let [i, j] = f.particles;
+            let g = [self.ids[i as usize], self.ids[j as usize]];
+            let serial = self.serial.remove(&g).expect("a local bond has its serial");
+            if self.owner[i as usize] == me {
+                f.particles = g;
+                self.failures.push(FailureRecord {
+                    serial,
+                    failure: f,
+                    across_ranks: self.owner[j as usize] != me,
+                });
+            }
+        }
+        self.local.data_mut().bonds.broken.clear();
+        let (drift2, peer_failed2) = self.update_ghosts(result.is_err())?;
+        // Where a failure is logged needs the ghost's position at the end of the step,
+        // which the ghost update has just brought.
+        let s = self.local.state();
+        let r = &self.local.model().radius;
+        for f in &mut self.failures[logged..] {
+            let [i, j] = f.failure.particles.map(|g| {
+                self.ids
+                    .binary_search(&g)
+                    .expect("a bond's particles are local")
+            });
+            f.failure.position = failure_point(s.position[i], s.position[j], r[i], r[j]);
+        }
+        if let Err(e) = result {
+            return Err(match e {
+                // The particle as the whole world numbers it.
+                DembondError::NonFinite {
+                    quantity,
+                    particle,
+                    step,
+                    time_s,
+                    value,
+                } => DembondError::NonFinite {
+                    quantity,
+                    particle: self.ids[particle] as usize,
+                    step,
+                    time_s,
+                    value,
+                },
+                e => e,
+            });
+        }
+        if peer_failed || peer_failed2 {
+            return Err(DembondError::Other(format!(
+                "rank {}: another rank stopped the run at step {}",
+                me,
+                self.local.state().step
+            )));
+        }
+        let half = 0.5 * self.skin_d_m;
+        if drift2 > half * half {
+            self.redistribute()?;
+        }
+        Ok(())
+    }
+
+    /// Runs `n` steps.
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Sends the owned particles' new state to the ranks holding them as ghosts and
+    /// overwrites this rank's ghosts; returns the largest squared drift since the
+    /// decomposition over every rank and whether another rank failed.
+    fn update_ghosts(&mut self, failed: bool) -> Result<(f64, bool)> {
+        let t0 = Instant::now();
+        let me = self.comm.rank() as u32;
+        let s = self.local.state();
+        let mut drift2: f64 = 0.0;
+        for (k, (x, a)) in s.position.iter().zip(&self.anchor).enumerate() {
+            if self.owner[k] == me {
+                drift2 = drift2.max((x - a).norm_squared());
+            }
+        }
+        let send = self
+            .sends
+            .iter()
+            .map(|ks| {
+                let mut w = Writer(Vec::with_capacity(9 + ks.len() * 13 * 8));
+                w.u8(failed as u8);
+                w.f64(drift2);
+                for &k in ks {
+                    let k = k as usize;
+                    w.f64s(s.position[k].as_slice());
+                    w.f64s(s.velocity[k].as_slice());
+                    w.f64s(s.angular_velocity[k].as_slice());
+                    w.f64s(s.orientation[k].as_ref().coords.as_slice());
+                }
+                w.0
+            })
+            .collect();
+        let got = self.comm.exchange(send);
+        let mut peer_failed = false;
+        let s = self.local.data_mut();
+        let st = &mut s.state;
+        for (from, buf) in got.iter().enumerate() {
+            let mut r = Reader::new(buf);
+            if r.u8() != 0 {
+                peer_failed = true;
+            }
+            drift2 = drift2.max(r.f64());
+            if from as u32 == me {
+                continue;
+            }
+            for &k in &self.recvs[from] {
+                let k = k as usize;
+                st.position[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+                st.velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+                st.angular_velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+                // The quaternion's coordinates as stored, (i, j, k, w).
+                let q = nalgebra::Vector4::new(r.f64(), r.f64(), r.f64(), r.f64());
+                st.orientation[k] = nalgebra::UnitQuaternion::new_unchecked(q.into());
+            }
+            if !r.done() {
+                return Err(DembondError::Other(format!(
+                    "rank {me}: rank {from}'s ghost update has the wrong length"
+                )));
+            }
+        }
+        for ks in &self.recvs {
+            self.local.note_moved(ks);
+        }
+        self.exchange += t0.elapsed();
+        Ok((drift2, peer_failed))
+    }
+
+    /// New slab cuts, and every particle, bond and touching contact to the ranks that
+    /// need it; the local world made afresh from what arrived. Collective.
+    fn redistribute(&mut self) -> Result<()> {
+        let t0 = Instant::now();
+        let size = self.comm.size();
+        let me = self.comm.rank() as u32;
+        let axis = self.opts.axis;
+        let d = self.local.data();
+        let n = self.ids.len();
+        let owned = |k: usize| self.owner[k] == me;
+        // Extent along the axis and the largest radius.
+        let (mut lo, mut hi, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        for k in (0..n).filter(|&k| owned(k)) {
+            let z = d.state.position[k][axis];
+            lo = lo.min(z);
+            hi = hi.max(z);
+            rmax = rmax.max(d.model.radius[k]);
+        }
+        let mut w = Writer::default();
+        w.f64s(&[lo, hi, rmax]);
+        for buf in self.comm.all_gather(w.0) {
+            let mut r = Reader::new(&buf);
+            lo = lo.min(r.f64());
+            hi = hi.max(r.f64());
+            rmax = rmax.max(r.f64());
+        }
+        // Cuts at equal counts from the summed histogram.
+        let width = if hi > lo {
+            (hi - lo) / BINS as f64
+        } else {
+            1.0
+        };
+        let bin = |z: f64| (((z - lo) / width) as usize).min(BINS - 1);
+        let mut counts = vec![0u64; BINS];
+        for k in (0..n).filter(|&k| owned(k)) {
+            counts[bin(d.state.position[k][axis])] += 1;
+        }
+        let mut w = Writer::default();
+        for c in &counts {
+            w.0.extend_from_slice(&c.to_le_bytes());
+        }
+        let mut total = vec![0u64; BINS];
+        for buf in self.comm.all_gather(w.0) {
+            for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
+                *t += u64::from_le_bytes(c.try_into().unwrap());
+            }
+        }
+        let all: u64 = total.iter().sum();
+        let mut cuts = Vec::with_capacity(size.saturating_sub(1));
+        let mut acc = 0u64;
+        let mut b = 0usize;
+        for t in 1..size as u64 {
+            let target = all * t / size as u64;
+            while b < BINS && acc + total[b] <= target {
+                acc += total[b];
+                b += 1;
+            }
+            cuts.push(lo + width * b as f64);
+        }
+        let owner_at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
+        let g = 2.0 * rmax + self.skin_d_m;
+        // Who gets what.
+        let new_owner: Vec<u32> = d.state.position.iter().map(|x| owner_at(x[axis])).collect();
+        let mut to: Vec<(u32, u32)> = Vec::new(); // (rank, local particle)
+        for k in (0..n).filter(|&k| owned(k)) {
+            let z = d.state.position[k][axis];
+            for t in owner_at(z - g)..=owner_at(z + g) {
+                to.push((t, k as u32));
+            }
+        }
+        let mut parts: Vec<Part> = vec![Part::default(); size];
+        for (b, p) in d.bonds.pairs.iter().enumerate() {
+            let (i, j) = (p[0] as usize, p[1] as usize);
+            if !owned(i) {
+                continue;
+            }
+            let pair = [self.ids[i], self.ids[j]];
+            let rec = BondRecord {
+                pair,
+                serial: self.serial[&pair],
+                props: d.bonds.props()[b],
+                load: d.bonds.load(b),
+                out: d.bonds.out[b],
+            };
+            for t in dests(new_owner[i], new_owner[j]) {
+                parts[t as usize].bonds.push(rec.clone());
+                to.push((t, i as u32));
+                to.push((t, j as u32));
+            }
+        }
+        let c = &d.contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            let (i, j) = (p[0] as usize, p[1] as usize);
+            if c.history[k].steps == 0 || !owned(i) {
+                continue;
+            }
+            let rec = PairRecord {
+                pair: [self.ids[i], self.ids[j]],
+                history: c.history[k],
+                out: c.out[k],
+            };
+            for t in dests(new_owner[i], new_owner[j]) {
+                parts[t as usize].contacts.push(rec.clone());
+                to.push((t, i as u32));
+                to.push((t, j as u32));
+            }
+        }
+        let c = &d.plate_contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            let i = p[0] as usize;
+            if c.history[k].steps == 0 || !owned(i) {
+                continue;
+            }
+            parts[new_owner[i] as usize]
+                .plate_contacts
+                .push(PairRecord {
+                    pair: [self.ids[i], p[1]],
+                    history: c.history[k],
+                    out: c.out[k],
+                });
+        }
+        to.sort_unstable();
+        to.dedup();
+        for (t, k) in to {
+            let k = k as usize;
+            parts[t as usize]
+                .particles
+                .push(ParticleRecord::of(d, k, self.ids[k], new_owner[k]));
+        }
+        let got = self.comm.exchange(parts.iter().map(Part::encode).collect());
+        let received = got
+            .iter()
+            .map(|b| Part::decode(b))
+            .collect::<Result<Vec<_>>>()?;
+        let merged = Part::merge(received);
+        let (data, ids) = parts::local_data(d, &merged);
+        self.owner = merged.particles.iter().map(|p| p.owner).collect();
+        self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
+        let fresh = self.local.respawn(data);
+        add_timers(&mut self.timers_before, self.local.timers());
+        self.local = fresh;
+        self.ids = ids;
+        self.anchor = self.local.state().position.clone();
+        self.cuts = cuts;
+        // Ghost lists: tell each owner which of its particles this rank holds.
+        let mut recvs = vec![Vec::new(); size];
+        for (k, &o) in self.owner.iter().enumerate() {
+            if o != me {
+                recvs[o as usize].push(k as u32);
+            }
+        }
+        let asks = recvs
+            .iter()
+            .map(|ks: &Vec<u32>| {
+                let mut w = Writer::default();
+                for &k in ks {
+                    w.u32(self.ids[k as usize]);
+                }
+                w.0
+            })
+            .collect();
+        let got = self.comm.exchange(asks);
+        let mut sends = vec![Vec::new(); size];
+        for (from, buf) in got.iter().enumerate() {
+            let mut r = Reader::new(buf);
+            while !r.done() {
+                let id = r.u32();
+                let k = self.ids.binary_search(&id).map_err(|_| {
+                    DembondError::Other(format!(
+                        "rank {me}: rank {from} holds particle {id} as a ghost of this rank, which does not have it"
+                    ))
+                })?;
+                sends[from].push(k as u32);
+            }
+        }
+        self.recvs = recvs;
+        self.sends = sends;
+        self.redistributions += 1;
+        self.redistribute += t0.elapsed();
+        Ok(())
+    }
+
+    /// The whole world on rank 0 (`None` on the others): every particle, bond and
+    /// touching contact from its owner, the failure log in the order one rank logs it
+    /// (by step, then bond order). Its pair list is rebuilt at its first step; it
+    /// steps, and checkpoints, as the world on one rank would. Collective.
+    pub fn gather(&mut self) -> Result<Option<World>> {
+        let me = self.comm.rank() as u32;
+        let d = self.local.data();
+        let owned = |k: usize| self.owner[k] == me;
+        let mut part = Part::default();
+        for k in (0..self.ids.len()).filter(|&k| owned(k)) {
+            part.particles
+                .push(ParticleRecord::of(d, k, self.ids[k], 0));
+        }
+        for (b, p) in d.bonds.pairs.iter().enumerate() {
+            if owned(p[0] as usize) {
+                let pair = [self.ids[p[0] as usize], self.ids[p[1] as usize]];
+                part.bonds.push(BondRecord {
+                    pair,
+                    serial: self.serial[&pair],
+                    props: d.bonds.props()[b],
+                    load: d.bonds.load(b),
+                    out: d.bonds.out[b],
+                });
+            }
+        }
+        let c = &d.contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            if c.history[k].steps > 0 && owned(p[0] as usize) {
+                part.contacts.push(PairRecord {
+                    pair: [self.ids[p[0] as usize], self.ids[p[1] as usize]],
+                    history: c.history[k],
+                    out: c.out[k],
+                });
+            }
+        }
+        let c = &d.plate_contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            if c.history[k].steps > 0 && owned(p[0] as usize) {
+                part.plate_contacts.push(PairRecord {
+                    pair: [self.ids[p[0] as usize], p[1]],
+                    history: c.history[k],
+                    out: c.out[k],
+                });
+            }
+        }
+        part.failures = self.failures.clone();
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = part.encode();
+        let got = self.comm.exchange(send);
+        if me != 0 {
+            return Ok(None);
+        }
+        let merged = Part::merge(
+            got.iter()
+                .map(|b| Part::decode(b))
+                .collect::<Result<Vec<_>>>()?,
+        );
+        if merged.particles.len() != self.n_global {
+            return Err(DembondError::Other(format!(
+                "gathered {} particles of {}",
+                merged.particles.len(),
+                self.n_global
+            )));
+        }
+        let (mut data, _) = parts::local_data(d, &merged);
+        data.bonds.broken = self.prior_failures.clone();
+        data.bonds
+            .broken
+            .extend(merged.failures.iter().map(|f| f.failure));
+        let mut w = self.local.respawn(data);
+        w.set_sanity(self.sanity.clone())?;
+        Ok(Some(w))
+    }
+
+    /// Rank 0's `decision`, on every rank. Collective.
+    pub fn agree(&mut self, decision: bool) -> bool {
+        let got = self.comm.all_gather(vec![decision as u8]);
+        got[0] == [1]
+    }
+
+    /// This rank's world, taken out of the split.
+    pub fn into_local(self) -> World {
+        self.local
+    }
+
+    /// Wall time per stage of this rank's worlds since the split.
+    pub fn stage_seconds(&self) -> crate::engine::world::StageSeconds {
+        let mut t = self.timers_before;
+        add_timers(&mut t, self.local.timers());
+        t.seconds()
+    }
+
+    /// Bond failures logged so far on every rank, and how many of them had their two
+    /// particles on different ranks; the same on every rank. Collective.
+    pub fn failure_counts(&mut self) -> (u64, u64) {
+        let mut w = Writer::default();
+        w.f64(self.failures.len() as f64);
+        w.f64(self.failures.iter().filter(|f| f.across_ranks).count() as f64);
+        let (mut all, mut across) = (0u64, 0u64);
+        for buf in self.comm.all_gather(w.0) {
+            let mut r = Reader::new(&buf);
+            all += r.f64() as u64;
+            across += r.f64() as u64;
+        }
+        (all, across)
+    }
+
+    /// Every rank's load (on every rank, in rank order). Collective.
+    pub fn balance(&mut self) -> Vec<RankLoad> {
+        let me = self.comm.rank() as u32;
+        let owned = self.owner.iter().filter(|&&o| o == me).count();
+        let s = self.stage_seconds();
+        let r = me as usize;
+        let slab = [
+            if r == 0 {
+                f64::NEG_INFINITY
+            } else {
+                self.cuts[r - 1]
+            },
+            self.cuts.get(r).copied().unwrap_or(f64::INFINITY),
+        ];
+        let mut w = Writer::default();
+        w.f64s(&[
+            owned as f64,
+            (self.ids.len() - owned) as f64,
+            self.local.contacts().pairs.len() as f64,
+            self.local.bonds().len() as f64,
+            slab[0],
+            slab[1],
+            s.pairs,
+            s.critical_step,
+            s.bonds,
+            s.contacts,
+            s.gather,
+            s.integrate,
+            s.failures,
+            self.exchange.as_secs_f64(),
+            self.redistribute.as_secs_f64(),
+        ]);
+        self.comm
+            .all_gather(w.0)
+            .iter()
+            .enumerate()
+            .map(|(rank, buf)| {
+                let mut r = Reader::new(buf);
+                let mut f = || r.f64();
+                RankLoad {
+                    rank,
+                    owned: f() as usize,
+                    ghosts: f() as usize,
+                    pairs: f() as usize,
+                    bonds: f() as usize,
+                    slab_m: [f(), f()],
+                    stage_s: crate::engine::world::StageSeconds {
+                        pairs: f(),
+                        critical_step: f(),
+                        bonds: f(),
+                        contacts: f(),
+                        gather: f(),
+                        integrate: f(),
+                        failures: f(),
+                    },
+                    exchange_s: f(),
+                    redistribute_s: f(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// The ranks a pair's records go to: its particles' owners, once each.
+fn dests(a: u32, b: u32) -> impl Iterator<Item = u32> {
+    std::iter::once(a).chain((b != a).then_some(b))
+}
+
+fn add_timers(sum: &mut StageTimers, t: &StageTimers) {
+    sum.pairs += t.pairs;
+    sum.critical_step += t.critical_step;
+    sum.bonds += t.bonds;
+    sum.contacts += t.contacts;
+    sum.gather += t.gather;
+    sum.integrate += t.integrate;
+    sum.failures += t.failures;
+}

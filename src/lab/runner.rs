@@ -1,0 +1,112 @@
+//! What a laboratory test steps: one [`World`], or a world split over ranks
+//! ([`SplitRunner`] over a [`DistWorld`]). The test's loop asks for the whole world
+//! only where it measures, draws or checkpoints, and takes its decisions from rank 0,
+//! so every rank runs the same steps and only rank 0 writes. Not here: the tests.
+
+use crate::dist::{Comm, DistWorld};
+use crate::engine::world::{StageSeconds, World};
+use crate::error::Result;
+
+/// A world a test can step, measure and stop.
+pub trait Runner {
+    /// One step (collective when split).
+    fn step(&mut self) -> Result<()>;
+    /// The whole world as it is now: `None` on the ranks that do not hold it
+    /// (collective when split: every rank calls it at the same steps).
+    fn whole(&mut self) -> Result<Option<&World>>;
+    /// The one world, where there is one to change between steps (a triaxial test's
+    /// membrane loads): `None` when split.
+    fn one_world(&mut self) -> Option<&mut World>;
+    /// Rank 0's `decision`, on every rank (collective when split).
+    fn agree(&mut self, decision: bool) -> bool;
+    /// Wall time per stage of this rank's world since the run started.
+    fn stage_seconds(&mut self) -> StageSeconds;
+    /// The whole world at the end on the rank that writes (this rank's part on the
+    /// others).
+    fn into_world(self) -> Result<World>;
+}
+
+impl Runner for World {
+    fn step(&mut self) -> Result<()> {
+        World::step(self)
+    }
+    fn whole(&mut self) -> Result<Option<&World>> {
+        Ok(Some(self))
+    }
+    fn one_world(&mut self) -> Option<&mut World> {
+        Some(self)
+    }
+    fn agree(&mut self, decision: bool) -> bool {
+        decision
+    }
+    fn stage_seconds(&mut self) -> StageSeconds {
+        self.timers().seconds()
+    }
+    fn into_world(self) -> Result<World> {
+        Ok(self)
+    }
+}
+
+/// A world split over the ranks of `C`, the whole gathered onto rank 0 when asked
+/// for (once per step, however often asked).
+pub struct SplitRunner<C: Comm> {
+    world: DistWorld<C>,
+    /// The step of the last gather (on every rank) and, on rank 0, its world.
+    gathered_at: Option<u64>,
+    gathered: Option<World>,
+}
+
+impl<C: Comm> SplitRunner<C> {
+    /// Runs `world`.
+    pub fn new(world: DistWorld<C>) -> Self {
+        SplitRunner {
+            world,
+            gathered_at: None,
+            gathered: None,
+        }
+    }
+
+    /// The split world.
+    pub fn split(&mut self) -> &mut DistWorld<C> {
+        &mut self.world
+    }
+}
+
+impl<C: Comm> Runner for SplitRunner<C> {
+    fn step(&mut self) -> Result<()> {
+        self.world.step()
+    }
+    fn whole(&mut self) -> Result<Option<&World>> {
+        let step = self.world.local().state().step;
+        if self.gathered_at != Some(step) {
+            self.gathered = self.world.gather()?;
+            self.gathered_at = Some(step);
+        }
+        Ok(self.gathered.as_ref())
+    }
+    fn one_world(&mut self) -> Option<&mut World> {
+        None
+    }
+    fn agree(&mut self, decision: bool) -> bool {
+        self.world.agree(decision)
+    }
+    fn stage_seconds(&mut self) -> StageSeconds {
+        self.world.stage_seconds()
+    }
+    fn into_world(mut self) -> Result<World> {
+        if let Some(w) = self
+            .gathered
+            .take()
+            .filter(|_| self.gathered_at == Some(self.world.local().state().step))
+        {
+            return Ok(w);
+        }
+        if self.gathered_at == Some(self.world.local().state().step) {
+            return Ok(self.world.into_local());
+        }
+        match self.world.gather()? {
+            Some(w) => Ok(w),
+            None => Ok(self.world.into_local()),
+        }
+    }
+}

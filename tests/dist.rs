@@ -1,0 +1,355 @@
+//! A world split over 1, 2 and 3 ranks (threads of this process, `ThreadComm`) gives
+//! the same bits as the unsplit world: a bonded block with breaking bonds pressed by a
+//! rising plate, its particles redistributed as they drift; a gathered world resumes
+//! on one rank and a checkpoint of one on two, bit for bit.
+
+use dembond::dist::{Comm, DistOptions, DistWorld, ThreadComm};
+use dembond::engine::bond::ParallelBond;
+use dembond::engine::contact::ContactModel;
+use dembond::engine::effects::Effects;
+use dembond::engine::model::Material;
+use dembond::engine::plates::{Plate, PlateMotion};
+use dembond::engine::state::Vec3;
+use dembond::engine::world::{ParticleSpec, World, WorldBuilder};
+use dembond::pack::lattice::{SplitMix64, fcc_block};
+
+/// The determinism test's scene: a bonded FCC block (864 particles, 0.5 mm) with
+/// random velocities and spins, gravity, local damping, rolling resistance, a floor
+/// plate rising into it and weak bonds, so that bonds break and contacts form.
+fn block() -> World {
+    let r = 0.5e-3;
+    let mut b = WorldBuilder::new();
+    let m = b.material(Material::THESIS_CONCRETE);
+    let steel = b.material(Material::STEEL);
+    let mut rng = SplitMix64(7);
+    for x in fcc_block(6, 6, 6, r) {
+        let mut p = ParticleSpec::new(x, r, m);
+        p.velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 0.5;
+        p.angular_velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 100.0;
+        b.particle(p);
+    }
+    b.plate(Plate::new(
+        "floor",
+        Vec3::new(5e-3, 5e-3, -1e-3 + 1e-6),
+        Vec3::new(20e-3, 20e-3, 1e-3),
+        PlateMotion::Velocity([0.0, 0.0, 0.2]),
+        steel,
+    ));
+    b.bond = Some(ParallelBond {
+        tensile_strength_pa: 20e6,
+        shear_strength_pa: 10e6,
+        ..ParallelBond::default()
+    });
+    b.law = ContactModel::default();
+    b.effects = Effects {
+        gravity: Some([0.0, 0.0, -9.81]),
+        rolling_resistance: true,
+        local_damping: Some(0.2),
+        ..Effects::default()
+    };
+    b.build().unwrap()
+}
+
+/// Every bit a step depends on, and the failure log.
+fn bits(w: &World) -> Vec<u64> {
+    let s = w.state();
+    let mut b = Vec::new();
+    for k in 0..w.len() {
+        for c in 0..3 {
+            b.push(s.position[k][c].to_bits());
+            b.push(s.velocity[k][c].to_bits());
+            b.push(s.angular_velocity[k][c].to_bits());
+        }
+    }
+    for p in w.plates() {
+        for c in 0..3 {
+            b.push(p.reaction[c].to_bits());
+            b.push(p.center[c].to_bits());
+        }
+    }
+    b.push(w.plate_work_j().to_bits());
+    for (pair, load) in w.bonds().pairs.iter().zip(w.bonds().loads()) {
+        b.push(u64::from(pair[0]) << 32 | u64::from(pair[1]));
+        b.push(load.normal_force.to_bits());
+        b.push(load.twist_moment.to_bits());
+        for c in 0..3 {
+            b.push(load.shear_force[c].to_bits());
+            b.push(load.bend_moment[c].to_bits());
+        }
+    }
+    for f in &w.bonds().broken {
+        b.push(f.step);
+        b.push(u64::from(f.particles[0]) << 32 | u64::from(f.particles[1]));
+        b.push(f.sigma_max_pa.to_bits());
+        b.push(f.position[0].to_bits());
+    }
+    let c = w.contacts();
+    for (k, p) in c.pairs.iter().enumerate() {
+        if c.history[k].steps > 0 {
+            b.push(u64::from(p[0]) << 32 | u64::from(p[1]));
+            b.push(u64::from(c.history[k].steps));
+            b.push(c.history[k].tangential.x.to_bits());
+            b.push(c.history[k].rolling.y.to_bits());
+        }
+    }
+    b
+}
+
+struct Split {
+    bits: Vec<u64>,
+    broken: usize,
+    across: u64,
+    redistributions: u64,
+    ghosts: usize,
+}
+
+/// `world()` on `ranks` thread ranks for `steps` steps, gathered.
+fn split_run(ranks: usize, steps: u64, world: fn() -> World, opts: DistOptions) -> Split {
+    std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(ranks)
+            .into_iter()
+            .map(|c| {
+                let opts = opts.clone();
+                s.spawn(move || {
+                    let rank = c.rank();
+                    let mut d = DistWorld::new(world(), c, opts).unwrap();
+                    d.run(steps).unwrap();
+                    let (_, across) = d.failure_counts();
+                    let loads = d.balance();
+                    let redistributions = d.redistributions();
+                    let g = d.gather().unwrap();
+                    assert_eq!(g.is_some(), rank == 0);
+                    g.map(|g| Split {
+                        bits: bits(&g),
+                        broken: g.bonds().broken.len(),
+                        across,
+                        redistributions,
+                        ghosts: loads.iter().map(|l| l.ghosts).sum(),
+                    })
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .filter_map(|h| h.join().unwrap())
+            .next()
+            .unwrap()
+    })
+}
+
+const STEPS: u64 = 6_000;
+
+#[test]
+fn one_two_and_three_ranks_give_the_bits_of_one_world() {
+    let mut w = block();
+    w.run(STEPS).unwrap();
+    let serial = bits(&w);
+    let broken = w.bonds().broken.len();
+    assert!(broken > 0, "the scene must break bonds");
+    // Slabs across the plate (the bonds near it break), and a small decomposition
+    // skin, so that particles are redistributed during the run.
+    let opts = DistOptions {
+        axis: 0,
+        decomposition_skin_m: Some(0.02e-3),
+    };
+    for ranks in [1, 2, 3] {
+        let s = split_run(ranks, STEPS, block, opts.clone());
+        println!(
+            "{ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts",
+            s.broken, s.across, s.redistributions, s.ghosts
+        );
+        assert_eq!(s.broken, broken);
+        assert!(s.redistributions > 1, "the run must redistribute");
+        if ranks > 1 {
+            assert!(s.ghosts > 0);
+            assert!(s.across > 0, "a bond across ranks must break");
+        }
+        assert_eq!(s.bits.len(), serial.len());
+        let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
+        assert_eq!(first, None, "{ranks} ranks differ from one world");
+    }
+}
+
+/// Two ranks run the first half, their world is gathered into a checkpoint, and one
+/// rank runs the second half from it; then the other way round, a checkpoint of one
+/// rank resumed on three. Both end with the bits of one uninterrupted world.
+#[test]
+fn checkpoints_resume_on_another_rank_count() {
+    let half = 2_000;
+    let mut w = block();
+    w.run(2 * half).unwrap();
+    let serial = bits(&w);
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("two_ranks.ckpt");
+    let opts = DistOptions {
+        axis: 0,
+        decomposition_skin_m: Some(0.02e-3),
+    };
+    std::thread::scope(|s| {
+        for c in ThreadComm::group(2) {
+            let (opts, path) = (opts.clone(), path.clone());
+            s.spawn(move || {
+                let mut d = DistWorld::new(block(), c, opts).unwrap();
+                d.run(half).unwrap();
+                if let Some(g) = d.gather().unwrap() {
+                    g.save_checkpoint(&path).unwrap();
+                }
+            });
+        }
+    });
+    let mut one = World::load_checkpoint(&path).unwrap();
+    assert_eq!(one.state().step, half);
+    one.run(half).unwrap();
+    assert_eq!(
+        bits(&one),
+        serial,
+        "two ranks, then one, differ from one world"
+    );
+
+    let mut first = block();
+    first.run(half).unwrap();
+    let path = dir.path().join("one_rank.ckpt");
+    first.save_checkpoint(&path).unwrap();
+    let resumed = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(3)
+            .into_iter()
+            .map(|c| {
+                let (opts, path) = (opts.clone(), path.clone());
+                s.spawn(move || {
+                    let w = World::load_checkpoint(&path).unwrap();
+                    let mut d = DistWorld::new(w, c, opts).unwrap();
+                    d.run(half).unwrap();
+                    d.gather().unwrap().map(|g| bits(&g))
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .filter_map(|h| h.join().unwrap())
+            .next()
+            .unwrap()
+    });
+    assert_eq!(
+        resumed, serial,
+        "one rank, then three, differ from one world"
+    );
+}
+
+/// A rank whose step fails stops every rank, each with an error, none hanging.
+#[test]
+fn a_failing_rank_stops_them_all() {
+    let opts = DistOptions {
+        axis: 0,
+        ..DistOptions::default()
+    };
+    let errors: Vec<String> = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(2)
+            .into_iter()
+            .map(|c| {
+                let opts = opts.clone();
+                s.spawn(move || {
+                    let mut d = DistWorld::new(block(), c, opts).unwrap();
+                    d.run(10).unwrap();
+                    if d.rank() == 1 {
+                        // A non-finite velocity set on one rank's particle.
+                        let k = (0..d.local().len()).find(|&k| d.owns(k)).unwrap();
+                        d.local_mut().state_mut().velocity[k].x = f64::NAN;
+                    }
+                    d.run(10).unwrap_err().to_string()
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    println!("{errors:?}");
+    assert!(errors[1].contains("velocity"), "{}", errors[1]);
+    assert!(errors[0].contains("another rank"), "{}", errors[0]);
+}
+
+#[test]
+fn bad_options_are_refused_naming_the_field() {
+    let e = DistWorld::new(
+        block(),
+        dembond::dist::SingleRank,
+        DistOptions {
+            axis: 3,
+            decomposition_skin_m: Some(-1.0),
+        },
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("decomposition.axis") && e.contains('3'), "{e}");
+    assert!(
+        e.contains("decomposition.skin_m") && e.contains("-1"),
+        "{e}"
+    );
+}
+
+/// An observer that keeps nothing.
+struct Quiet;
+impl dembond::lab::cylinder::Observer for Quiet {}
+
+fn record_bits(r: &dembond::lab::cylinder::Record) -> Vec<u64> {
+    vec![
+        r.time_s.to_bits(),
+        r.axial_strain.to_bits(),
+        r.stress_pa.to_bits(),
+        r.stress_bottom_pa.to_bits(),
+        r.radial_strain.to_bits(),
+        r.gauge_axial_strain.to_bits(),
+        r.radial_strain_surface.to_bits(),
+        r.volumetric_strain.to_bits(),
+        r.broken_tension as u64,
+        r.broken_shear as u64,
+        r.kinetic_energy_j.to_bits(),
+        r.plate_work_j.to_bits(),
+    ]
+}
+
+/// The quick cylinder (about 1.2k particles, to 70 % past its peak) on 2 and 3 ranks:
+/// every record of the stress–strain curve, the peak and the broken bonds are those of
+/// the run on one world, bit for bit.
+#[test]
+fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
+    use dembond::lab::cylinder::{self, CylinderTest};
+    let t = CylinderTest::preset("quick").unwrap();
+    let s = cylinder::make_specimen(&t).unwrap();
+    let one = cylinder::run(&t, &s, &mut Quiet).unwrap();
+    let want: Vec<Vec<u64>> = one.records.iter().map(record_bits).collect();
+    assert!(one.summary.stop_reason.contains("below"));
+    for ranks in [2, 3] {
+        let (records, summary) = std::thread::scope(|sc| {
+            let hs: Vec<_> = ThreadComm::group(ranks)
+                .into_iter()
+                .map(|c| {
+                    let (t, s) = (&t, &s);
+                    sc.spawn(move || {
+                        let rank = c.rank();
+                        let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut Quiet)
+                            .unwrap();
+                        (rank == 0).then_some((out.records, out.summary))
+                    })
+                })
+                .collect();
+            hs.into_iter()
+                .filter_map(|h| h.join().unwrap())
+                .next()
+                .unwrap()
+        });
+        let got: Vec<Vec<u64>> = records.iter().map(record_bits).collect();
+        println!(
+            "{ranks} ranks: {} records, peak {:.3} MPa, {} broken",
+            got.len(),
+            summary.peak_stress_pa / 1e6,
+            summary.broken_bonds_tension + summary.broken_bonds_shear
+        );
+        assert_eq!(got.len(), want.len(), "{ranks} ranks: number of records");
+        let first = got.iter().zip(&want).position(|(a, b)| a != b);
+        assert_eq!(first, None, "{ranks} ranks: first record that differs");
+        assert_eq!(summary.stop_reason, one.summary.stop_reason);
+        assert_eq!(
+            summary.peak_stress_pa.to_bits(),
+            one.summary.peak_stress_pa.to_bits()
+        );
+        assert_eq!(summary.broken_bonds_shear, one.summary.broken_bonds_shear);
+    }
+}
