@@ -4,6 +4,8 @@ pub mod interrupt;
 pub mod manifest;
 pub mod pack;
 pub mod run_folder;
+#[cfg(feature = "mpi")]
+mod split;
 
 use manifest::Manifest;
 use run_folder::RunFolder;
@@ -953,6 +955,10 @@ fn check_cylinder_resume(
 fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
     let a = c.a;
     crate::cli::interrupt::install();
+    #[cfg(feature = "mpi")]
+    if crate::dist::mpi::launched_ranks() > 1 {
+        return split::run_cylinder(c);
+    }
     if !a.seeds.is_empty() {
         return run_cylinder_seeds(c);
     }
@@ -1272,6 +1278,21 @@ fn run_one_cylinder(
         crate::lab::cylinder_checkpoint::SavedRun,
     )>,
 ) -> crate::Result<cylinder::Outcome> {
+    run_one_cylinder_on::<crate::dist::SingleRank>(t, out_dir, quiet, checkpoint, None)
+}
+
+/// [`run_one_cylinder`], its world split over the ranks of `split` if given (this is
+/// rank 0's part: it writes everything).
+fn run_one_cylinder_on<C: crate::dist::Comm>(
+    t: &CylinderTest,
+    out_dir: &std::path::Path,
+    quiet: bool,
+    checkpoint: Option<(
+        crate::engine::world::World,
+        crate::lab::cylinder_checkpoint::SavedRun,
+    )>,
+    split: Option<(C, crate::dist::DistOptions)>,
+) -> crate::Result<cylinder::Outcome> {
     use crate::lab::cylinder_checkpoint;
     let resume = checkpoint.is_some();
     let brazilian = t.loading == cylinder::Loading::Brazilian;
@@ -1342,13 +1363,26 @@ fn run_one_cylinder(
             r.broken_shear
         ));
     });
+    if let Some((comm, _)) = &split {
+        eprintln!("split over {} ranks (slabs along z)", comm.size());
+    }
     let out = if let Some(loaded) = checkpoint {
-        cylinder_checkpoint::resume_loaded(
-            out_dir,
-            loaded,
-            Some(progress),
-            &crate::cli::interrupt::install(),
-        )
+        match split {
+            Some((comm, opts)) => cylinder_checkpoint::resume_loaded_split(
+                out_dir,
+                loaded,
+                Some(progress),
+                &crate::cli::interrupt::install(),
+                comm,
+                opts,
+            ),
+            None => cylinder_checkpoint::resume_loaded(
+                out_dir,
+                loaded,
+                Some(progress),
+                &crate::cli::interrupt::install(),
+            ),
+        }
     } else {
         let specimen = cylinder::make_specimen(t)?;
         eprintln!(
@@ -1357,13 +1391,24 @@ fn run_one_cylinder(
             100.0 * specimen.density,
             specimen.wall_s
         );
-        cylinder_checkpoint::run_in_dir(
-            t,
-            &specimen,
-            out_dir,
-            Some(progress),
-            &crate::cli::interrupt::install(),
-        )
+        match split {
+            Some((comm, opts)) => cylinder_checkpoint::run_in_dir_split(
+                t,
+                &specimen,
+                out_dir,
+                Some(progress),
+                &crate::cli::interrupt::install(),
+                comm,
+                opts,
+            ),
+            None => cylinder_checkpoint::run_in_dir(
+                t,
+                &specimen,
+                out_dir,
+                Some(progress),
+                &crate::cli::interrupt::install(),
+            ),
+        }
     };
     bar.finish_and_clear();
     let out = out?;
@@ -1504,6 +1549,15 @@ pub fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    #[cfg(feature = "mpi")]
+    if crate::dist::mpi::launched_ranks() > 1
+        && !matches!(&cli.command, Command::Cylinder(_) | Command::Brazilian(_))
+    {
+        eprintln!(
+            "error: under mpirun only `cylinder` and `brazilian` run split over ranks so far; run this command without mpirun"
+        );
+        return ExitCode::from(crate::error::EXIT_FAILED);
+    }
     let r = pool.install(|| match &cli.command {
         Command::Cylinder(a) => run_cylinder(&LabCommand::cylinder(a)),
         Command::Brazilian(a) => run_cylinder(&LabCommand::brazilian(a)),

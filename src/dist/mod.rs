@@ -755,8 +755,7 @@ impl<C: Comm> DistWorld<C> {
 
     /// Rank 0's `decision`, on every rank. Collective.
     pub fn agree(&mut self, decision: bool) -> bool {
-        let got = self.comm.all_gather(vec![decision as u8]);
-        got[0] == [1]
+        agree(&mut self.comm, decision)
     }
 
     /// This rank's world, taken out of the split.
@@ -847,6 +846,11 @@ impl<C: Comm> DistWorld<C> {
             })
             .collect()
     }
+}
+
+/// Rank 0's `decision`, on every rank of `comm`. Collective.
+pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
+    comm.all_gather(vec![decision as u8])[0] == [1]
 }
 
 /// The ranks a pair's records go to: its particles' owners, once each.

@@ -17,9 +17,11 @@ pub struct MpiComm {
 }
 
 impl MpiComm {
-    /// Initialises MPI; `None` if it already was (one per process).
+    /// Initialises MPI (threads: `Funneled`, every MPI call from the thread that
+    /// called this one; rayon's workers never call it); `None` if it already was
+    /// (one per process).
     pub fn init() -> Option<MpiComm> {
-        let universe = mpi::initialize()?;
+        let (universe, _) = mpi::initialize_with_threading(mpi::Threading::Funneled)?;
         let world = universe.world();
         let (rank, size) = (world.rank() as usize, world.size() as usize);
         Some(MpiComm {
@@ -29,6 +31,16 @@ impl MpiComm {
             size,
         })
     }
+}
+
+/// The number of ranks `mpirun` (Open MPI, MPICH, or a PMI launcher such as Slurm's)
+/// started this process among, from its environment, without initialising MPI; 1
+/// when it was not started by one.
+pub fn launched_ranks() -> usize {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS"]
+        .iter()
+        .find_map(|v| std::env::var(v).ok()?.parse().ok())
+        .unwrap_or(1)
 }
 
 impl Comm for MpiComm {
@@ -48,9 +60,14 @@ impl Comm for MpiComm {
         self.world.all_to_all_into(&counts[..], &mut rcounts[..]);
         let displs = offsets(&counts);
         let rdispls = offsets(&rcounts);
-        let flat: Vec<u8> = send.concat();
+        // Never an empty buffer: an empty Vec's pointer is 0x1, which is Open MPI's
+        // MPI_IN_PLACE (MPI_ERR_ARG for a receive buffer, in-place for a send one).
+        let mut flat: Vec<u8> = send.concat();
+        if flat.is_empty() {
+            flat.push(0);
+        }
         let total: usize = rcounts.iter().map(|&c| c as usize).sum();
-        let mut rflat = vec![0u8; total];
+        let mut rflat = vec![0u8; total.max(1)];
         {
             let s = Partition::new(&flat[..], &counts[..], &displs[..]);
             let mut r = PartitionMut::new(&mut rflat[..], &rcounts[..], &rdispls[..]);

@@ -129,6 +129,68 @@ pub fn resume_loaded(
     finish(dir, &mut obs, out)
 }
 
+/// [`run_in_dir`] with the world split over the ranks of `comm`, on rank 0 (the
+/// other ranks call [`super::cylinder::run_split`] with an observer that writes
+/// nothing).
+pub fn run_in_dir_split<C: crate::dist::Comm>(
+    t: &CylinderTest,
+    s: &Specimen,
+    dir: &Path,
+    progress: Option<ProgressFn>,
+    stop: &StopFlag,
+    comm: C,
+    opts: crate::dist::DistOptions,
+) -> Result<Outcome> {
+    let mut obs = FileObserver::create(dir)?;
+    obs.progress = progress;
+    obs.stop = stop.clone();
+    let out = super::cylinder::run_split(t, s, comm, opts, &mut obs);
+    finish(dir, &mut obs, out)
+}
+
+/// [`resume_loaded`] with the world split over the ranks of `comm`, on rank 0 (the
+/// others call [`resume_split_quietly`]): the checkpoint of one rank count resumes on
+/// any other.
+pub fn resume_loaded_split<C: crate::dist::Comm>(
+    dir: &Path,
+    (mut w, saved): (World, SavedRun),
+    progress: Option<ProgressFn>,
+    stop: &StopFlag,
+    comm: C,
+    opts: crate::dist::DistOptions,
+) -> Result<Outcome> {
+    w.set_sanity(saved.progress.test.checks.clone())?;
+    let mut obs =
+        FileObserver::reopen(dir, &saved.progress.records, saved.frames, w.state().time_s)?;
+    obs.progress = progress;
+    obs.stop = stop.clone();
+    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    let out = super::cylinder::continue_on(
+        crate::lab::runner::SplitRunner::new(d),
+        saved.progress,
+        &mut obs,
+    );
+    finish(dir, &mut obs, out)
+}
+
+/// A rank other than 0 of a split resume: the run from the checkpoint, writing
+/// nothing.
+pub fn resume_split_quietly<C: crate::dist::Comm>(
+    (mut w, saved): (World, SavedRun),
+    comm: C,
+    opts: crate::dist::DistOptions,
+) -> Result<Outcome> {
+    struct Quiet;
+    impl super::cylinder::Observer for Quiet {}
+    w.set_sanity(saved.progress.test.checks.clone())?;
+    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    super::cylinder::continue_on(
+        crate::lab::runner::SplitRunner::new(d),
+        saved.progress,
+        &mut Quiet,
+    )
+}
+
 fn finish(dir: &Path, obs: &mut FileObserver, out: Result<Outcome>) -> Result<Outcome> {
     obs.flush()?;
     let out = out?;
