@@ -3,97 +3,12 @@
 //! rising plate, its particles redistributed as they drift; a gathered world resumes
 //! on one rank and a checkpoint of one on two, bit for bit.
 
+#[path = "common/block.rs"]
+mod common;
+
+use common::{bits, block, split_options};
 use dembond::dist::{Comm, DistOptions, DistWorld, ThreadComm};
-use dembond::engine::bond::ParallelBond;
-use dembond::engine::contact::ContactModel;
-use dembond::engine::effects::Effects;
-use dembond::engine::model::Material;
-use dembond::engine::plates::{Plate, PlateMotion};
-use dembond::engine::state::Vec3;
-use dembond::engine::world::{ParticleSpec, World, WorldBuilder};
-use dembond::pack::lattice::{SplitMix64, fcc_block};
-
-/// The determinism test's scene: a bonded FCC block (864 particles, 0.5 mm) with
-/// random velocities and spins, gravity, local damping, rolling resistance, a floor
-/// plate rising into it and weak bonds, so that bonds break and contacts form.
-fn block() -> World {
-    let r = 0.5e-3;
-    let mut b = WorldBuilder::new();
-    let m = b.material(Material::THESIS_CONCRETE);
-    let steel = b.material(Material::STEEL);
-    let mut rng = SplitMix64(7);
-    for x in fcc_block(6, 6, 6, r) {
-        let mut p = ParticleSpec::new(x, r, m);
-        p.velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 0.5;
-        p.angular_velocity = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric()) * 100.0;
-        b.particle(p);
-    }
-    b.plate(Plate::new(
-        "floor",
-        Vec3::new(5e-3, 5e-3, -1e-3 + 1e-6),
-        Vec3::new(20e-3, 20e-3, 1e-3),
-        PlateMotion::Velocity([0.0, 0.0, 0.2]),
-        steel,
-    ));
-    b.bond = Some(ParallelBond {
-        tensile_strength_pa: 20e6,
-        shear_strength_pa: 10e6,
-        ..ParallelBond::default()
-    });
-    b.law = ContactModel::default();
-    b.effects = Effects {
-        gravity: Some([0.0, 0.0, -9.81]),
-        rolling_resistance: true,
-        local_damping: Some(0.2),
-        ..Effects::default()
-    };
-    b.build().unwrap()
-}
-
-/// Every bit a step depends on, and the failure log.
-fn bits(w: &World) -> Vec<u64> {
-    let s = w.state();
-    let mut b = Vec::new();
-    for k in 0..w.len() {
-        for c in 0..3 {
-            b.push(s.position[k][c].to_bits());
-            b.push(s.velocity[k][c].to_bits());
-            b.push(s.angular_velocity[k][c].to_bits());
-        }
-    }
-    for p in w.plates() {
-        for c in 0..3 {
-            b.push(p.reaction[c].to_bits());
-            b.push(p.center[c].to_bits());
-        }
-    }
-    b.push(w.plate_work_j().to_bits());
-    for (pair, load) in w.bonds().pairs.iter().zip(w.bonds().loads()) {
-        b.push(u64::from(pair[0]) << 32 | u64::from(pair[1]));
-        b.push(load.normal_force.to_bits());
-        b.push(load.twist_moment.to_bits());
-        for c in 0..3 {
-            b.push(load.shear_force[c].to_bits());
-            b.push(load.bend_moment[c].to_bits());
-        }
-    }
-    for f in &w.bonds().broken {
-        b.push(f.step);
-        b.push(u64::from(f.particles[0]) << 32 | u64::from(f.particles[1]));
-        b.push(f.sigma_max_pa.to_bits());
-        b.push(f.position[0].to_bits());
-    }
-    let c = w.contacts();
-    for (k, p) in c.pairs.iter().enumerate() {
-        if c.history[k].steps > 0 {
-            b.push(u64::from(p[0]) << 32 | u64::from(p[1]));
-            b.push(u64::from(c.history[k].steps));
-            b.push(c.history[k].tangential.x.to_bits());
-            b.push(c.history[k].rolling.y.to_bits());
-        }
-    }
-    b
-}
+use dembond::engine::world::World;
 
 struct Split {
     bits: Vec<u64>,
@@ -145,12 +60,7 @@ fn one_two_and_three_ranks_give_the_bits_of_one_world() {
     let serial = bits(&w);
     let broken = w.bonds().broken.len();
     assert!(broken > 0, "the scene must break bonds");
-    // Slabs across the plate (the bonds near it break), and a small decomposition
-    // skin, so that particles are redistributed during the run.
-    let opts = DistOptions {
-        axis: 0,
-        decomposition_skin_m: Some(0.02e-3),
-    };
+    let opts = split_options();
     for ranks in [1, 2, 3] {
         let s = split_run(ranks, STEPS, block, opts.clone());
         println!(
@@ -180,10 +90,7 @@ fn checkpoints_resume_on_another_rank_count() {
     let serial = bits(&w);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("two_ranks.ckpt");
-    let opts = DistOptions {
-        axis: 0,
-        decomposition_skin_m: Some(0.02e-3),
-    };
+    let opts = split_options();
     std::thread::scope(|s| {
         for c in ThreadComm::group(2) {
             let (opts, path) = (opts.clone(), path.clone());

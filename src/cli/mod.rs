@@ -1498,6 +1498,30 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
         },
         out_dir.display()
     );
+    if !s.ranks.is_empty() {
+        eprintln!(
+            "rank  owned  ghosts   pairs   bonds  bonds+contacts+gather+integrate (s)  exchange  gather  redistribute (s, times)"
+        );
+        for r in &s.ranks {
+            let st = &r.stage_s;
+            eprintln!(
+                "{:4} {:6} {:7} {:7} {:7}  {:8.2} {:8.2} {:8.2} {:8.2}  {:9.2} {:7.2} {:7.2} ×{}",
+                r.rank,
+                r.owned,
+                r.ghosts,
+                r.pairs,
+                r.bonds,
+                st.bonds,
+                st.contacts,
+                st.gather,
+                st.integrate,
+                r.exchange_s,
+                r.gather_s,
+                r.redistribute_s,
+                r.redistributions
+            );
+        }
+    }
     Ok(out)
 }
 

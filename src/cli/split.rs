@@ -22,7 +22,13 @@ pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
             "a series of seeds does not run split over ranks yet: run it without mpirun, or one seed per mpirun",
         )]));
     }
-    let opts = DistOptions::default();
+    let mut opts = DistOptions::default();
+    if let Some(mm) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        opts.decomposition_skin_m = Some(mm * 1e-3);
+    }
     if comm.rank() == 0 {
         // Everything that can refuse the run, before any rank starts it.
         let prepared = prepare(c);

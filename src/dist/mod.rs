@@ -93,8 +93,24 @@ impl Default for DistOptions {
 /// Histogram bins for the slab cuts.
 const BINS: usize = 4096;
 
+/// A particle's own work in a step against one bond end's or one candidate
+/// contact end's, for the cuts.
+const PARTICLE_WEIGHT: usize = 6;
+
+/// A ghost update's header (failure flag, drift) and bytes per ghost (position,
+/// velocity, spin, orientation).
+const GHOST_HEADER_BYTES: usize = 1 + 8;
+const GHOST_BYTES: usize = 13 * 8;
+
+/// Steps between two comparisons of the ranks' compute times.
+const BALANCE_CHECK_EVERY_STEPS: u64 = 2000;
+
+/// The slowest rank's compute time over the mean above which the particles are
+/// redistributed (new cuts) at the next check.
+pub const REBALANCE_THRESHOLD: f64 = 1.15;
+
 /// One rank's load, as [`DistWorld::balance`] reports it.
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct RankLoad {
     /// The rank.
     pub rank: usize,
@@ -115,6 +131,10 @@ pub struct RankLoad {
     pub exchange_s: f64,
     /// Redistributions (s).
     pub redistribute_s: f64,
+    /// Gathering the whole world or its particles onto rank 0 (s).
+    pub gather_s: f64,
+    /// Redistributions so far.
+    pub redistributions: u64,
 }
 
 /// A world split over the ranks of `C`.
@@ -150,7 +170,11 @@ pub struct DistWorld<C: Comm> {
     timers_before: StageTimers,
     exchange: Duration,
     redistribute: Duration,
+    gathers: Duration,
     redistributions: u64,
+    /// Redistributions for balance (the compute times' spread), not drift.
+    rebalances: u64,
+    busy_at_check: f64,
 }
 
 /// The plate reactions summed over every rank, inside the step.
@@ -284,7 +308,10 @@ impl<C: Comm> DistWorld<C> {
             timers_before: StageTimers::default(),
             exchange: Duration::ZERO,
             redistribute: Duration::ZERO,
+            gathers: Duration::ZERO,
             redistributions: 0,
+            rebalances: 0,
+            busy_at_check: 0.0,
         };
         w.redistribute()?;
         Ok(w)
@@ -420,8 +447,35 @@ impl<C: Comm> DistWorld<C> {
         let half = 0.5 * self.skin_d_m;
         if drift2 > half * half {
             self.redistribute()?;
+        } else if self
+            .local
+            .state()
+            .step
+            .is_multiple_of(BALANCE_CHECK_EVERY_STEPS)
+            && self.imbalanced()
+        {
+            self.rebalances += 1;
+            self.redistribute()?;
         }
         Ok(())
+    }
+
+    /// Whether the slowest rank's compute time (its world's passes) since the last
+    /// check exceeds the mean by [`REBALANCE_THRESHOLD`]. Collective.
+    fn imbalanced(&mut self) -> bool {
+        let s = self.stage_seconds();
+        let busy = s.bonds + s.contacts + s.gather + s.integrate + s.pairs;
+        let since = busy - self.busy_at_check;
+        self.busy_at_check = busy;
+        let got = self.comm.all_gather(since.to_le_bytes().to_vec());
+        let t: Vec<f64> = got
+            .iter()
+            .map(|b| f64::from_le_bytes(b[..8].try_into().unwrap()))
+            .collect();
+        let mean = t.iter().sum::<f64>() / t.len() as f64;
+        let max = t.iter().fold(0.0f64, |a, &b| a.max(b));
+        // Decided on rank 0's numbers alone would do too; every rank has them all.
+        mean > 0.0 && max > REBALANCE_THRESHOLD * mean
     }
 
     /// Runs `n` steps.
@@ -449,7 +503,9 @@ impl<C: Comm> DistWorld<C> {
             .sends
             .iter()
             .map(|ks| {
-                let mut w = Writer(Vec::with_capacity(9 + ks.len() * 13 * 8));
+                let mut w = Writer(Vec::with_capacity(
+                    GHOST_HEADER_BYTES + ks.len() * GHOST_BYTES,
+                ));
                 w.u8(failed as u8);
                 w.f64(drift2);
                 for &k in ks {
@@ -462,7 +518,13 @@ impl<C: Comm> DistWorld<C> {
                 w.0
             })
             .collect();
-        let got = self.comm.exchange(send);
+        // The lengths follow from the ghost lists: header, then 13 numbers a ghost.
+        let lens: Vec<usize> = self
+            .recvs
+            .iter()
+            .map(|ks| GHOST_HEADER_BYTES + GHOST_BYTES * ks.len())
+            .collect();
+        let got = self.comm.exchange_sized(send, &lens);
         let mut peer_failed = false;
         let s = self.local.data_mut();
         let st = &mut s.state;
@@ -530,9 +592,13 @@ impl<C: Comm> DistWorld<C> {
             1.0
         };
         let bin = |z: f64| (((z - lo) / width) as usize).min(BINS - 1);
+        // Each particle weighs what its share of a step costs: measured on the default
+        // cylinder, a particle's gather and integration about six times a bond end's
+        // or a candidate contact end's work.
         let mut counts = vec![0u64; BINS];
         for k in (0..n).filter(|&k| owned(k)) {
-            counts[bin(d.state.position[k][axis])] += 1;
+            let work = PARTICLE_WEIGHT + d.bonds.csr.of(k).len() + d.contacts.csr.of(k).len();
+            counts[bin(d.state.position[k][axis])] += work as u64;
         }
         let mut w = Writer::default();
         for c in &counts {
@@ -684,6 +750,13 @@ impl<C: Comm> DistWorld<C> {
     /// (by step, then bond order). Its pair list is rebuilt at its first step; it
     /// steps, and checkpoints, as the world on one rank would. Collective.
     pub fn gather(&mut self) -> Result<Option<World>> {
+        let t0 = Instant::now();
+        let w = self.gather_whole();
+        self.gathers += t0.elapsed();
+        w
+    }
+
+    fn gather_whole(&mut self) -> Result<Option<World>> {
         let me = self.comm.rank() as u32;
         let d = self.local.data();
         let owned = |k: usize| self.owner[k] == me;
@@ -770,6 +843,47 @@ impl<C: Comm> DistWorld<C> {
         t.seconds()
     }
 
+    /// The particles of the whole world on rank 0 (`None` on the others), with the
+    /// plates and the failure log but no bonds or contacts: what a record measures
+    /// (positions, velocities, kinetic energy, broken bonds), at a fraction of
+    /// [`DistWorld::gather`]'s cost. Its pair source is a stateless BVH. Collective.
+    pub fn gather_particles(&mut self) -> Result<Option<World>> {
+        let t0 = Instant::now();
+        let me = self.comm.rank() as u32;
+        let d = self.local.data();
+        let mut part = Part::default();
+        for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me) {
+            part.particles
+                .push(ParticleRecord::of(d, k, self.ids[k], 0));
+        }
+        part.failures = self.failures.clone();
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = part.encode();
+        let got = self.comm.exchange(send);
+        let w = if me == 0 {
+            let merged = Part::merge(
+                got.iter()
+                    .map(|b| Part::decode(b))
+                    .collect::<Result<Vec<_>>>()?,
+            );
+            let (mut data, _) = parts::local_data(d, &merged);
+            data.bonds.broken = self.prior_failures.clone();
+            data.bonds
+                .broken
+                .extend(merged.failures.iter().map(|f| f.failure));
+            let n = data.model.len();
+            let source = Box::new(crate::engine::pairs::BvhPairSource::new(vec![
+                rapier3d::prelude::RigidBodyHandle::invalid();
+                n
+            ]));
+            Some(self.local.respawn_with(data, source))
+        } else {
+            None
+        };
+        self.gathers += t0.elapsed();
+        Ok(w)
+    }
+
     /// Bond failures logged so far on every rank, and how many of them had their two
     /// particles on different ranks; the same on every rank. Collective.
     pub fn failure_counts(&mut self) -> (u64, u64) {
@@ -816,6 +930,8 @@ impl<C: Comm> DistWorld<C> {
             s.failures,
             self.exchange.as_secs_f64(),
             self.redistribute.as_secs_f64(),
+            self.gathers.as_secs_f64(),
+            self.redistributions as f64,
         ]);
         self.comm
             .all_gather(w.0)
@@ -842,6 +958,8 @@ impl<C: Comm> DistWorld<C> {
                     },
                     exchange_s: f(),
                     redistribute_s: f(),
+                    gather_s: f(),
+                    redistributions: f() as u64,
                 }
             })
             .collect()

@@ -37,10 +37,15 @@ impl MpiComm {
 /// started this process among, from its environment, without initialising MPI; 1
 /// when it was not started by one.
 pub fn launched_ranks() -> usize {
-    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS"]
-        .iter()
-        .find_map(|v| std::env::var(v).ok()?.parse().ok())
-        .unwrap_or(1)
+    [
+        "OMPI_COMM_WORLD_SIZE",
+        "PMI_SIZE",
+        "PMIX_SIZE",
+        "MPI_LOCALNRANKS",
+    ]
+    .iter()
+    .find_map(|v| std::env::var(v).ok()?.parse().ok())
+    .unwrap_or(1)
 }
 
 impl Comm for MpiComm {
@@ -58,6 +63,31 @@ impl Comm for MpiComm {
             .collect();
         let mut rcounts = vec![0i32; self.size];
         self.world.all_to_all_into(&counts[..], &mut rcounts[..]);
+        self.move_bytes(send, counts, rcounts)
+    }
+
+    fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
+        assert_eq!(send.len(), self.size, "one buffer per rank");
+        let counts: Vec<i32> = send
+            .iter()
+            .map(|b| i32::try_from(b.len()).expect("a message under 2 GiB"))
+            .collect();
+        let rcounts = recv_len
+            .iter()
+            .map(|&n| i32::try_from(n).expect("a message under 2 GiB"))
+            .collect();
+        self.move_bytes(send, counts, rcounts)
+    }
+}
+
+impl MpiComm {
+    /// The `MPI_Alltoallv` of the buffers, their lengths and the lengths to come known.
+    fn move_bytes(
+        &mut self,
+        send: Vec<Vec<u8>>,
+        counts: Vec<i32>,
+        rcounts: Vec<i32>,
+    ) -> Vec<Vec<u8>> {
         let displs = offsets(&counts);
         let rdispls = offsets(&rcounts);
         // Never an empty buffer: an empty Vec's pointer is 0x1, which is Open MPI's

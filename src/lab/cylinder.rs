@@ -682,6 +682,10 @@ pub struct Summary {
     /// Wall time per stage of the loading (s): pair rebuilds, bonds, contacts,
     /// gather + integration, bond removal.
     pub stage_wall_s: StageSeconds,
+    /// Each rank's load when the world was split over ranks (`mpirun`): particles,
+    /// ghosts, pairs, bonds, slab, stage times (rank 0's are `stage_wall_s`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ranks: Vec<crate::dist::RankLoad>,
     /// How the pair list was brought up to date in this session of the loading (full
     /// rebuilds, partial refreshes; a resumed run counts from its resume).
     #[serde(default)]
@@ -1711,7 +1715,7 @@ pub fn continue_on<R: Runner>(
         let mut interrupted = false;
         if p.step.is_multiple_of(p.steps_per_record) {
             let mut stop = false;
-            if let Some(whole) = w.whole()? {
+            if let Some(whole) = w.measured()? {
                 let r = record(whole, &p.gauge);
                 if r.stress_pa > p.peak {
                     p.peak = r.stress_pa;
@@ -1774,6 +1778,7 @@ pub fn continue_on<R: Runner>(
         }
     }
     let stages = w.stage_seconds();
+    let ranks = w.balance();
     let w = w.into_world()?;
     let s = Specimen {
         density: p.packing_density,
@@ -1804,6 +1809,7 @@ pub fn continue_on<R: Runner>(
     summary.confining_pa = confining;
     summary.consolidation_steps = p.consolidation_steps;
     summary.stage_wall_s = stages;
+    summary.ranks = ranks;
     summary.pair_list_updates = w.pair_list_updates();
     Ok(Outcome {
         records: p.records,

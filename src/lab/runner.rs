@@ -14,6 +14,12 @@ pub trait Runner {
     /// The whole world as it is now: `None` on the ranks that do not hold it
     /// (collective when split: every rank calls it at the same steps).
     fn whole(&mut self) -> Result<Option<&World>>;
+    /// The particles of the whole world, for a record (positions, velocities,
+    /// plates, broken bonds: no bonds or contacts when split); `None` on the ranks
+    /// that do not hold it. Collective when split.
+    fn measured(&mut self) -> Result<Option<&World>>;
+    /// Every rank's load (empty for one world). Collective when split.
+    fn balance(&mut self) -> Vec<crate::dist::RankLoad>;
     /// The one world, where there is one to change between steps (a triaxial test's
     /// membrane loads): `None` when split.
     fn one_world(&mut self) -> Option<&mut World>;
@@ -32,6 +38,12 @@ impl Runner for World {
     }
     fn whole(&mut self) -> Result<Option<&World>> {
         Ok(Some(self))
+    }
+    fn measured(&mut self) -> Result<Option<&World>> {
+        Ok(Some(self))
+    }
+    fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
+        Vec::new()
     }
     fn one_world(&mut self) -> Option<&mut World> {
         Some(self)
@@ -54,6 +66,9 @@ pub struct SplitRunner<C: Comm> {
     /// The step of the last gather (on every rank) and, on rank 0, its world.
     gathered_at: Option<u64>,
     gathered: Option<World>,
+    /// The same for the particles-only gather of a record.
+    measured_at: Option<u64>,
+    measured: Option<World>,
 }
 
 impl<C: Comm> SplitRunner<C> {
@@ -63,6 +78,8 @@ impl<C: Comm> SplitRunner<C> {
             world,
             gathered_at: None,
             gathered: None,
+            measured_at: None,
+            measured: None,
         }
     }
 
@@ -83,6 +100,20 @@ impl<C: Comm> Runner for SplitRunner<C> {
             self.gathered_at = Some(step);
         }
         Ok(self.gathered.as_ref())
+    }
+    fn measured(&mut self) -> Result<Option<&World>> {
+        let step = self.world.local().state().step;
+        if self.gathered_at == Some(step) {
+            return Ok(self.gathered.as_ref());
+        }
+        if self.measured_at != Some(step) {
+            self.measured = self.world.gather_particles()?;
+            self.measured_at = Some(step);
+        }
+        Ok(self.measured.as_ref())
+    }
+    fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
+        self.world.balance()
     }
     fn one_world(&mut self) -> Option<&mut World> {
         None

@@ -245,6 +245,11 @@ impl World {
             &data.model.radius,
             &views,
         ));
+        self.respawn_with(data, source)
+    }
+
+    /// [`World::respawn`] with a given pair source.
+    pub(crate) fn respawn_with(&self, data: WorldData, source: Box<dyn PairSource>) -> World {
         let mut w = World::assemble(data, source);
         w.sanity = self.sanity.clone();
         w.dt_unchecked = self.dt_unchecked;

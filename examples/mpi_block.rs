@@ -1,0 +1,59 @@
+//! The split-world test's bonded block on MPI ranks (feature `mpi`), for tests/mpi.rs:
+//!
+//! `mpirun -np N mpi_block STEPS BITS_OUT [--resume CHECKPOINT] [--checkpoint-out PATH]`
+//!
+//! runs the block (or the world of CHECKPOINT) split over the ranks for STEPS steps,
+//! gathers it on rank 0 and writes every bit a step depends on to BITS_OUT (one
+//! hexadecimal u64 per line), and the gathered world to PATH if asked.
+
+#[cfg(feature = "mpi")]
+#[path = "../tests/common/block.rs"]
+mod common;
+
+#[cfg(feature = "mpi")]
+fn main() {
+    use dembond::dist::{Comm, DistWorld};
+    use dembond::engine::world::World;
+    let args: Vec<String> = std::env::args().collect();
+    let usage = "usage: mpi_block STEPS BITS_OUT [--resume CHECKPOINT] [--checkpoint-out PATH]";
+    let steps: u64 = args.get(1).and_then(|s| s.parse().ok()).expect(usage);
+    let out = args.get(2).expect(usage).clone();
+    let opt = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .map(|k| args.get(k + 1).expect(usage).clone())
+    };
+    let world = match opt("--resume") {
+        Some(path) => World::load_checkpoint(path).unwrap(),
+        None => common::block(),
+    };
+    let comm = dembond::dist::mpi::MpiComm::init().unwrap();
+    let ranks = comm.size();
+    let mut d = DistWorld::new(world, comm, common::split_options()).unwrap();
+    d.run(steps).unwrap();
+    let (failures, across) = d.failure_counts();
+    let redistributions = d.redistributions();
+    let loads = d.balance();
+    if let Some(w) = d.gather().unwrap() {
+        let text: String = common::bits(&w)
+            .iter()
+            .map(|b| format!("{b:016x}\n"))
+            .collect();
+        std::fs::write(&out, text).unwrap();
+        if let Some(path) = opt("--checkpoint-out") {
+            w.save_checkpoint(path).unwrap();
+        }
+        let owned: Vec<usize> = loads.iter().map(|l| l.owned).collect();
+        println!(
+            "{ranks} ranks: {failures} failures ({across} across ranks), {redistributions} redistributions, owned {owned:?}"
+        );
+    }
+}
+
+#[cfg(not(feature = "mpi"))]
+fn main() {
+    eprintln!(
+        "mpi_block needs the mpi feature: cargo build --release --features mpi --example mpi_block"
+    );
+    std::process::exit(2);
+}

@@ -1,0 +1,182 @@
+//! The split world over MPI processes (feature `mpi`), where `mpirun` and the MPI
+//! headers are installed (`apt-get install openmpi-bin libopenmpi-dev libclang-dev`;
+//! skipped with a message otherwise): the bonded block with breaking bonds on 1, 2 and
+//! 3 ranks gives the bits of one world; a 2-rank checkpoint resumes on 1 rank and a
+//! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
+//! ranks is byte-identical to one process's.
+//!
+//! The MPI build goes to `target/mpi` (its own target folder: the other tests run the
+//! default build's binary meanwhile).
+
+#[path = "common/block.rs"]
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// Why the MPI tests cannot run here, if they cannot.
+fn missing() -> Option<&'static str> {
+    let runs = |cmd: &str, arg: &str| {
+        Command::new(cmd)
+            .arg(arg)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !runs("mpirun", "--version") {
+        return Some("mpirun not found");
+    }
+    if !runs("mpicc", "--showme:version") && !runs("mpicc", "-show") {
+        return Some("mpicc (the MPI headers and library) not found");
+    }
+    None
+}
+
+/// Builds the MPI binary and example once; their folder.
+fn build() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let target = root.join("target").join("mpi");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .current_dir(root)
+        .args([
+            "build",
+            "--release",
+            "--features",
+            "mpi",
+            "--bin",
+            "dembond",
+        ])
+        .args(["--example", "mpi_block", "--target-dir"])
+        .arg(&target)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "cargo build --features mpi failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    target.join("release")
+}
+
+fn mpirun(ranks: usize, program: &Path, args: &[&str]) -> String {
+    let out = Command::new("mpirun")
+        .args(["--allow-run-as-root", "--oversubscribe", "-np"])
+        .arg(ranks.to_string())
+        .arg(program)
+        .args(args)
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "mpirun -np {ranks} {program:?} {args:?}:\n{text}"
+    );
+    text
+}
+
+fn read_bits(path: &Path) -> Vec<u64> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| u64::from_str_radix(l, 16).unwrap())
+        .collect()
+}
+
+#[test]
+fn mpi_ranks_give_the_bits_of_one_world() {
+    if let Some(why) = missing() {
+        println!("skipped: {why} (apt-get install openmpi-bin libopenmpi-dev libclang-dev)");
+        return;
+    }
+    let bin = build();
+    let example = bin.join("examples").join("mpi_block");
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name);
+    let s = |path: &Path| path.to_str().unwrap().to_string();
+
+    // 1, 2, 3 ranks against one world.
+    let steps = 6_000u64;
+    let mut w = common::block();
+    w.run(steps).unwrap();
+    let serial = common::bits(&w);
+    assert!(!w.bonds().broken.is_empty());
+    for ranks in [1, 2, 3] {
+        let out = p(&format!("bits-{ranks}"));
+        let log = mpirun(ranks, &example, &[&steps.to_string(), &s(&out)]);
+        println!("{}", log.trim());
+        if ranks > 1 {
+            assert!(
+                !log.contains("(0 across ranks)"),
+                "a bond across ranks must break: {log}"
+            );
+        }
+        assert_eq!(
+            read_bits(&out),
+            serial,
+            "{ranks} MPI ranks differ from one world"
+        );
+    }
+
+    // Checkpoints across rank counts: 2 then 1, and 1 then 3.
+    let half = 2_000u64;
+    let mut w = common::block();
+    w.run(2 * half).unwrap();
+    let serial = common::bits(&w);
+    let h = half.to_string();
+    mpirun(
+        2,
+        &example,
+        &[&h, &s(&p("x")), "--checkpoint-out", &s(&p("two.ckpt"))],
+    );
+    mpirun(
+        1,
+        &example,
+        &[&h, &s(&p("two-then-one")), "--resume", &s(&p("two.ckpt"))],
+    );
+    assert_eq!(read_bits(&p("two-then-one")), serial, "2 ranks, then 1");
+    mpirun(
+        1,
+        &example,
+        &[&h, &s(&p("y")), "--checkpoint-out", &s(&p("one.ckpt"))],
+    );
+    mpirun(
+        3,
+        &example,
+        &[&h, &s(&p("one-then-three")), "--resume", &s(&p("one.ckpt"))],
+    );
+    assert_eq!(read_bits(&p("one-then-three")), serial, "1 rank, then 3");
+
+    // The quick cylinder through the command line.
+    let one = p("cyl-1");
+    let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(["cylinder", "--preset", "quick", "--quiet", "--out"])
+        .arg(&one)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let want = std::fs::read(one.join("stress_strain.csv")).unwrap();
+    for ranks in [2, 3] {
+        let d = p(&format!("cyl-{ranks}"));
+        let dembond = bin.join("dembond");
+        mpirun(
+            ranks,
+            &dembond,
+            &[
+                "--threads",
+                "1",
+                "cylinder",
+                "--preset",
+                "quick",
+                "--quiet",
+                "--out",
+                &s(&d),
+            ],
+        );
+        let got = std::fs::read(d.join("stress_strain.csv")).unwrap();
+        assert!(
+            got == want,
+            "the quick cylinder's CSV on {ranks} ranks differs"
+        );
+    }
+}
