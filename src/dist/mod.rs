@@ -106,8 +106,8 @@ const GHOST_BYTES: usize = 13 * 8;
 const BALANCE_CHECK_EVERY_STEPS: u64 = 2000;
 
 /// The slowest rank's compute time over the mean above which the particles are
-/// redistributed (new cuts) at the next check.
-pub const REBALANCE_THRESHOLD: f64 = 1.15;
+/// redistributed at the check, with cuts by the ranks' measured speeds.
+pub const REBALANCE_THRESHOLD: f64 = 1.05;
 
 /// One rank's load, as [`DistWorld::balance`] reports it.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
@@ -175,6 +175,13 @@ pub struct DistWorld<C: Comm> {
     /// Redistributions for balance (the compute times' spread), not drift.
     rebalances: u64,
     busy_at_check: f64,
+    /// Time in the plate sum (waiting for the others, mostly), inside the contact
+    /// stage's timer.
+    plate_wait: Duration,
+    /// Each slab's work at the last redistribution (the cuts' weights).
+    slab_work: Vec<u64>,
+    /// Each rank's measured speed (work per second) at the last check; empty before.
+    speed: Vec<f64>,
 }
 
 /// The plate reactions summed over every rank, inside the step.
@@ -312,6 +319,9 @@ impl<C: Comm> DistWorld<C> {
             redistributions: 0,
             rebalances: 0,
             busy_at_check: 0.0,
+            plate_wait: Duration::ZERO,
+            slab_work: Vec::new(),
+            speed: Vec::new(),
         };
         w.redistribute()?;
         Ok(w)
@@ -382,6 +392,7 @@ impl<C: Comm> DistWorld<C> {
         }
         let peer_failed = hook.peer_failed;
         self.exchange += hook.spent;
+        self.plate_wait += hook.spent;
         // Failures of bonds whose first particle is owned here, in global terms.
         let broken: Vec<_> = self
             .local
@@ -460,11 +471,14 @@ impl<C: Comm> DistWorld<C> {
         Ok(())
     }
 
-    /// Whether the slowest rank's compute time (its world's passes) since the last
-    /// check exceeds the mean by [`REBALANCE_THRESHOLD`]. Collective.
+    /// Whether the slowest rank's compute time (its world's passes, less its wait in
+    /// the plate sum) since the last check exceeds the mean by
+    /// [`REBALANCE_THRESHOLD`]; each rank's speed (its slab's work over that time) is
+    /// kept for the next cuts. Collective.
     fn imbalanced(&mut self) -> bool {
         let s = self.stage_seconds();
-        let busy = s.bonds + s.contacts + s.gather + s.integrate + s.pairs;
+        let busy =
+            s.bonds + s.contacts + s.gather + s.integrate + s.pairs - self.plate_wait.as_secs_f64();
         let since = busy - self.busy_at_check;
         self.busy_at_check = busy;
         let got = self.comm.all_gather(since.to_le_bytes().to_vec());
@@ -474,8 +488,15 @@ impl<C: Comm> DistWorld<C> {
             .collect();
         let mean = t.iter().sum::<f64>() / t.len() as f64;
         let max = t.iter().fold(0.0f64, |a, &b| a.max(b));
-        // Decided on rank 0's numbers alone would do too; every rank has them all.
-        mean > 0.0 && max > REBALANCE_THRESHOLD * mean
+        if !(mean > 0.0 && t.iter().all(|&x| x > 0.0)) {
+            return false;
+        }
+        self.speed = t
+            .iter()
+            .zip(&self.slab_work)
+            .map(|(&secs, &w)| w.max(1) as f64 / secs)
+            .collect();
+        max > REBALANCE_THRESHOLD * mean
     }
 
     /// Runs `n` steps.
@@ -614,8 +635,18 @@ impl<C: Comm> DistWorld<C> {
         let mut cuts = Vec::with_capacity(size.saturating_sub(1));
         let mut acc = 0u64;
         let mut b = 0usize;
-        for t in 1..size as u64 {
-            let target = all * t / size as u64;
+        // Equal work per rank, or work in proportion to each rank's measured speed once
+        // it is known (the same numbers on every rank, so the same cuts).
+        let share: Vec<f64> = if self.speed.len() == size {
+            self.speed.clone()
+        } else {
+            vec![1.0; size]
+        };
+        let share_sum: f64 = share.iter().sum();
+        let mut before = 0.0;
+        for t in 1..size {
+            before += share[t - 1];
+            let target = (all as f64 * (before / share_sum)) as u64;
             while b < BINS && acc + total[b] <= target {
                 acc += total[b];
                 b += 1;
@@ -623,6 +654,11 @@ impl<C: Comm> DistWorld<C> {
             cuts.push(lo + width * b as f64);
         }
         let owner_at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
+        // Each slab's work, for the speeds the next check measures.
+        let mut slab_work = vec![0u64; size];
+        for (k, &c) in total.iter().enumerate() {
+            slab_work[owner_at(lo + width * (k as f64 + 0.5)) as usize] += c;
+        }
         let g = 2.0 * rmax + self.skin_d_m;
         // Who gets what.
         let new_owner: Vec<u32> = d.state.position.iter().map(|x| owner_at(x[axis])).collect();
@@ -634,55 +670,23 @@ impl<C: Comm> DistWorld<C> {
             }
         }
         let mut parts: Vec<Part> = vec![Part::default(); size];
-        for (b, p) in d.bonds.pairs.iter().enumerate() {
-            let (i, j) = (p[0] as usize, p[1] as usize);
-            if !owned(i) {
-                continue;
-            }
-            let pair = [self.ids[i], self.ids[j]];
-            let rec = BondRecord {
-                pair,
-                serial: self.serial[&pair],
-                props: d.bonds.props()[b],
-                load: d.bonds.load(b),
-                out: d.bonds.out[b],
-            };
+        let owned_pairs = self.owned_pair_records();
+        for ([i, j], rec) in owned_pairs.bonds {
             for t in dests(new_owner[i], new_owner[j]) {
                 parts[t as usize].bonds.push(rec.clone());
                 to.push((t, i as u32));
                 to.push((t, j as u32));
             }
         }
-        let c = &d.contacts;
-        for (k, p) in c.pairs.iter().enumerate() {
-            let (i, j) = (p[0] as usize, p[1] as usize);
-            if c.history[k].steps == 0 || !owned(i) {
-                continue;
-            }
-            let rec = PairRecord {
-                pair: [self.ids[i], self.ids[j]],
-                history: c.history[k],
-                out: c.out[k],
-            };
+        for ([i, j], rec) in owned_pairs.contacts {
             for t in dests(new_owner[i], new_owner[j]) {
                 parts[t as usize].contacts.push(rec.clone());
                 to.push((t, i as u32));
                 to.push((t, j as u32));
             }
         }
-        let c = &d.plate_contacts;
-        for (k, p) in c.pairs.iter().enumerate() {
-            let i = p[0] as usize;
-            if c.history[k].steps == 0 || !owned(i) {
-                continue;
-            }
-            parts[new_owner[i] as usize]
-                .plate_contacts
-                .push(PairRecord {
-                    pair: [self.ids[i], p[1]],
-                    history: c.history[k],
-                    out: c.out[k],
-                });
+        for (i, rec) in owned_pairs.plate_contacts {
+            parts[new_owner[i] as usize].plate_contacts.push(rec);
         }
         to.sort_unstable();
         to.dedup();
@@ -740,9 +744,57 @@ impl<C: Comm> DistWorld<C> {
         }
         self.recvs = recvs;
         self.sends = sends;
+        self.slab_work = slab_work;
         self.redistributions += 1;
         self.redistribute += t0.elapsed();
         Ok(())
+    }
+
+    /// The bonds, touching contacts and touching plate contacts whose first particle
+    /// this rank owns, as records, with their local particles.
+    fn owned_pair_records(&self) -> OwnedPairs {
+        let me = self.comm.rank() as u32;
+        let d = self.local.data();
+        let owned = |k: u32| self.owner[k as usize] == me;
+        let global = |p: &[u32; 2]| [self.ids[p[0] as usize], self.ids[p[1] as usize]];
+        let local = |p: &[u32; 2]| [p[0] as usize, p[1] as usize];
+        let mut o = OwnedPairs::default();
+        for (b, p) in d.bonds.pairs.iter().enumerate() {
+            if owned(p[0]) {
+                let pair = global(p);
+                let rec = BondRecord {
+                    pair,
+                    serial: self.serial[&pair],
+                    props: d.bonds.props()[b],
+                    load: d.bonds.load(b),
+                    out: d.bonds.out[b],
+                };
+                o.bonds.push((local(p), rec));
+            }
+        }
+        let c = &d.contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            if c.history[k].steps > 0 && owned(p[0]) {
+                let rec = PairRecord {
+                    pair: global(p),
+                    history: c.history[k],
+                    out: c.out[k],
+                };
+                o.contacts.push((local(p), rec));
+            }
+        }
+        let c = &d.plate_contacts;
+        for (k, p) in c.pairs.iter().enumerate() {
+            if c.history[k].steps > 0 && owned(p[0]) {
+                let rec = PairRecord {
+                    pair: [self.ids[p[0] as usize], p[1]],
+                    history: c.history[k],
+                    out: c.out[k],
+                };
+                o.plate_contacts.push((p[0] as usize, rec));
+            }
+        }
+        o
     }
 
     /// The whole world on rank 0 (`None` on the others): every particle, bond and
@@ -750,58 +802,40 @@ impl<C: Comm> DistWorld<C> {
     /// (by step, then bond order). Its pair list is rebuilt at its first step; it
     /// steps, and checkpoints, as the world on one rank would. Collective.
     pub fn gather(&mut self) -> Result<Option<World>> {
-        let t0 = Instant::now();
-        let w = self.gather_whole();
-        self.gathers += t0.elapsed();
-        w
+        self.gather_onto_root(true)
     }
 
-    fn gather_whole(&mut self) -> Result<Option<World>> {
+    /// The particles of the whole world on rank 0 (`None` on the others), with the
+    /// plates and the failure log but no bonds or contacts: what a record measures
+    /// (positions, velocities, kinetic energy, broken bonds), at a fraction of
+    /// [`DistWorld::gather`]'s cost. Its pair source is a stateless BVH. Collective.
+    pub fn gather_particles(&mut self) -> Result<Option<World>> {
+        self.gather_onto_root(false)
+    }
+
+    /// Every owned particle (and, `with_pairs`, every owned bond and touching contact)
+    /// to rank 0, which makes the world of them.
+    fn gather_onto_root(&mut self, with_pairs: bool) -> Result<Option<World>> {
+        let t0 = Instant::now();
         let me = self.comm.rank() as u32;
         let d = self.local.data();
-        let owned = |k: usize| self.owner[k] == me;
         let mut part = Part::default();
-        for k in (0..self.ids.len()).filter(|&k| owned(k)) {
+        for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me) {
             part.particles
                 .push(ParticleRecord::of(d, k, self.ids[k], 0));
         }
-        for (b, p) in d.bonds.pairs.iter().enumerate() {
-            if owned(p[0] as usize) {
-                let pair = [self.ids[p[0] as usize], self.ids[p[1] as usize]];
-                part.bonds.push(BondRecord {
-                    pair,
-                    serial: self.serial[&pair],
-                    props: d.bonds.props()[b],
-                    load: d.bonds.load(b),
-                    out: d.bonds.out[b],
-                });
-            }
-        }
-        let c = &d.contacts;
-        for (k, p) in c.pairs.iter().enumerate() {
-            if c.history[k].steps > 0 && owned(p[0] as usize) {
-                part.contacts.push(PairRecord {
-                    pair: [self.ids[p[0] as usize], self.ids[p[1] as usize]],
-                    history: c.history[k],
-                    out: c.out[k],
-                });
-            }
-        }
-        let c = &d.plate_contacts;
-        for (k, p) in c.pairs.iter().enumerate() {
-            if c.history[k].steps > 0 && owned(p[0] as usize) {
-                part.plate_contacts.push(PairRecord {
-                    pair: [self.ids[p[0] as usize], p[1]],
-                    history: c.history[k],
-                    out: c.out[k],
-                });
-            }
+        if with_pairs {
+            let owned = self.owned_pair_records();
+            part.bonds = owned.bonds.into_iter().map(|(_, r)| r).collect();
+            part.contacts = owned.contacts.into_iter().map(|(_, r)| r).collect();
+            part.plate_contacts = owned.plate_contacts.into_iter().map(|(_, r)| r).collect();
         }
         part.failures = self.failures.clone();
         let mut send = vec![Vec::new(); self.comm.size()];
         send[0] = part.encode();
         let got = self.comm.exchange(send);
         if me != 0 {
+            self.gathers += t0.elapsed();
             return Ok(None);
         }
         let merged = Part::merge(
@@ -821,8 +855,18 @@ impl<C: Comm> DistWorld<C> {
         data.bonds
             .broken
             .extend(merged.failures.iter().map(|f| f.failure));
-        let mut w = self.local.respawn(data);
+        let mut w = if with_pairs {
+            self.local.respawn(data)
+        } else {
+            let n = data.model.len();
+            let source = Box::new(crate::engine::pairs::BvhPairSource::new(vec![
+                rapier3d::prelude::RigidBodyHandle::invalid();
+                n
+            ]));
+            self.local.respawn_with(data, source)
+        };
         w.set_sanity(self.sanity.clone())?;
+        self.gathers += t0.elapsed();
         Ok(Some(w))
     }
 
@@ -841,47 +885,6 @@ impl<C: Comm> DistWorld<C> {
         let mut t = self.timers_before;
         add_timers(&mut t, self.local.timers());
         t.seconds()
-    }
-
-    /// The particles of the whole world on rank 0 (`None` on the others), with the
-    /// plates and the failure log but no bonds or contacts: what a record measures
-    /// (positions, velocities, kinetic energy, broken bonds), at a fraction of
-    /// [`DistWorld::gather`]'s cost. Its pair source is a stateless BVH. Collective.
-    pub fn gather_particles(&mut self) -> Result<Option<World>> {
-        let t0 = Instant::now();
-        let me = self.comm.rank() as u32;
-        let d = self.local.data();
-        let mut part = Part::default();
-        for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me) {
-            part.particles
-                .push(ParticleRecord::of(d, k, self.ids[k], 0));
-        }
-        part.failures = self.failures.clone();
-        let mut send = vec![Vec::new(); self.comm.size()];
-        send[0] = part.encode();
-        let got = self.comm.exchange(send);
-        let w = if me == 0 {
-            let merged = Part::merge(
-                got.iter()
-                    .map(|b| Part::decode(b))
-                    .collect::<Result<Vec<_>>>()?,
-            );
-            let (mut data, _) = parts::local_data(d, &merged);
-            data.bonds.broken = self.prior_failures.clone();
-            data.bonds
-                .broken
-                .extend(merged.failures.iter().map(|f| f.failure));
-            let n = data.model.len();
-            let source = Box::new(crate::engine::pairs::BvhPairSource::new(vec![
-                rapier3d::prelude::RigidBodyHandle::invalid();
-                n
-            ]));
-            Some(self.local.respawn_with(data, source))
-        } else {
-            None
-        };
-        self.gathers += t0.elapsed();
-        Ok(w)
     }
 
     /// Bond failures logged so far on every rank, and how many of them had their two
@@ -969,6 +972,14 @@ impl<C: Comm> DistWorld<C> {
 /// Rank 0's `decision`, on every rank of `comm`. Collective.
 pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
     comm.all_gather(vec![decision as u8])[0] == [1]
+}
+
+/// What [`DistWorld::owned_pair_records`] finds.
+#[derive(Default)]
+struct OwnedPairs {
+    bonds: Vec<([usize; 2], BondRecord)>,
+    contacts: Vec<([usize; 2], PairRecord)>,
+    plate_contacts: Vec<(usize, PairRecord)>,
 }
 
 /// The ranks a pair's records go to: its particles' owners, once each.
