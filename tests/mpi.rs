@@ -5,8 +5,8 @@
 //! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
 //! ranks is byte-identical to one process's.
 //!
-//! The MPI build goes to `target/mpi` (its own target folder: the other tests run the
-//! default build's binary meanwhile).
+//! The MPI build is `dembond-mpi` beside the default build's `dembond` (the other
+//! tests run that one meanwhile), sharing every dependency's build.
 
 #[path = "common/block.rs"]
 mod common;
@@ -31,10 +31,19 @@ fn missing() -> Option<&'static str> {
     None
 }
 
-/// Builds the MPI binary and example once; their folder.
+/// Builds the MPI binary (`dembond-mpi`) and example; their folder, the one this
+/// test runs from (the default build's dependencies are reused, and its `dembond` is
+/// left as it is).
 fn build() -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let target = root.join("target").join("mpi");
+    // target/release/deps/mpi-HASH → target/release.
+    let release = std::env::current_exe()
+        .unwrap()
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .to_path_buf();
+    let target = release.parent().unwrap();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .current_dir(root)
@@ -44,10 +53,10 @@ fn build() -> PathBuf {
             "--features",
             "mpi",
             "--bin",
-            "dembond",
+            "dembond-mpi",
         ])
         .args(["--example", "mpi_block", "--target-dir"])
-        .arg(&target)
+        .arg(target)
         .output()
         .unwrap();
     assert!(
@@ -55,7 +64,7 @@ fn build() -> PathBuf {
         "cargo build --features mpi failed:\n{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    target.join("release")
+    release
 }
 
 fn mpirun(ranks: usize, program: &Path, args: &[&str]) -> String {
@@ -158,7 +167,7 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     let want = std::fs::read(one.join("stress_strain.csv")).unwrap();
     for ranks in [2, 3] {
         let d = p(&format!("cyl-{ranks}"));
-        let dembond = bin.join("dembond");
+        let dembond = bin.join("dembond-mpi");
         mpirun(
             ranks,
             &dembond,

@@ -766,7 +766,8 @@ struct TestArgs {
     /// Checkpoint every N steps (0 = not by steps).
     #[arg(long)]
     checkpoint_every_steps: Option<u64>,
-    /// Checkpoint every M minutes of wall time (0 = not by time; default 10).
+    /// Checkpoint every M minutes of wall time, at the next record (0 = not by time;
+    /// default 10).
     #[arg(long)]
     checkpoint_every_minutes: Option<f64>,
 }
@@ -1565,6 +1566,12 @@ pub fn main() -> ExitCode {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = cli.threads {
         builder = builder.num_threads(n);
+    }
+    // Ranks of one node share its cores: each takes its share unless told.
+    #[cfg(feature = "mpi")]
+    if cli.threads.is_none() && crate::dist::mpi::launched_ranks() > 1 {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        builder = builder.num_threads((cores / crate::dist::mpi::ranks_on_this_node()).max(1));
     }
     let pool = match builder.build() {
         Ok(p) => p,

@@ -48,6 +48,14 @@ pub fn launched_ranks() -> usize {
     .unwrap_or(1)
 }
 
+/// Ranks on this node (Open MPI's and MPICH's launchers say), 1 when not known.
+pub fn ranks_on_this_node() -> usize {
+    ["OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS"]
+        .iter()
+        .find_map(|v| std::env::var(v).ok()?.parse().ok())
+        .unwrap_or(1)
+}
+
 impl Comm for MpiComm {
     fn rank(&self) -> usize {
         self.rank

@@ -237,7 +237,8 @@ pub struct CylinderTest {
     /// Write a checkpoint every this many steps (0 = not by steps). Only observers that
     /// keep files write checkpoints ([`Observer::checkpoint`]).
     pub checkpoint_every_steps: u64,
-    /// Write a checkpoint every this many minutes of wall time (0 = not by time).
+    /// Write a checkpoint every this many minutes of wall time (0 = not by time), at
+    /// the first record step past it.
     pub checkpoint_every_minutes: f64,
     /// Physics sanity checks (all on by default; [`crate::engine::sanity`]).
     pub checks: crate::engine::sanity::Sanity,
@@ -1745,14 +1746,14 @@ pub fn continue_on<R: Runner>(
             let r = record(whole, &p.gauge);
             obs.frame(whole, &r)?;
         }
-        let due = (t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps))
-            || (t.checkpoint_every_minutes > 0.0 && last_ckpt.elapsed() >= ckpt_every);
-        // By the clock of rank 0: every rank checkpoints at the same step.
-        let due = if t.checkpoint_every_minutes > 0.0 {
-            w.agree(due)
-        } else {
-            due
-        };
+        let by_steps =
+            t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps);
+        // By rank 0's clock, read at record steps: every rank checkpoints at the same
+        // step, without a collective in every step.
+        let by_clock = t.checkpoint_every_minutes > 0.0
+            && p.step.is_multiple_of(p.steps_per_record)
+            && w.agree(last_ckpt.elapsed() >= ckpt_every);
+        let due = by_steps || by_clock;
         if due || interrupted {
             let before = p.wall_s;
             p.wall_s = before + t0.elapsed().as_secs_f64();
