@@ -172,8 +172,6 @@ pub struct DistWorld<C: Comm> {
     redistribute: Duration,
     gathers: Duration,
     redistributions: u64,
-    /// Redistributions for balance (the compute times' spread), not drift.
-    rebalances: u64,
     busy_at_check: f64,
     /// Time in the plate sum (waiting for the others, mostly), inside the contact
     /// stage's timer.
@@ -256,14 +254,8 @@ impl<C: Comm> DistWorld<C> {
                 "must be 0 (x), 1 (y) or 2 (z)",
             ));
         }
-        if let Some(s) = opts.decomposition_skin_m
-            && !(s.is_finite() && s > 0.0)
-        {
-            problems.push(Problem::new(
-                "decomposition.skin_m",
-                s.to_string(),
-                "must be a positive length",
-            ));
+        if let Some(s) = opts.decomposition_skin_m {
+            crate::check_positive(&mut problems, "decomposition.skin_m", s);
         }
         if !problems.is_empty() {
             return Err(DembondError::Invalid(problems));
@@ -317,7 +309,6 @@ impl<C: Comm> DistWorld<C> {
             redistribute: Duration::ZERO,
             gathers: Duration::ZERO,
             redistributions: 0,
-            rebalances: 0,
             busy_at_check: 0.0,
             plate_wait: Duration::ZERO,
             slab_work: Vec::new(),
@@ -374,7 +365,6 @@ impl<C: Comm> DistWorld<C> {
     pub fn step(&mut self) -> Result<()> {
         let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
         let me = self.comm.rank() as u32;
-        let broken_before = self.local.bonds().broken.len();
         let mut hook = PlateSum {
             comm: &mut self.comm,
             ids: &self.ids,
@@ -394,13 +384,8 @@ impl<C: Comm> DistWorld<C> {
         self.exchange += hook.spent;
         self.plate_wait += hook.spent;
         // Failures of bonds whose first particle is owned here, in global terms.
-        let broken: Vec<_> = self
-            .local
-            .data_mut()
-            .bonds
-            .broken
-            .drain(broken_before..)
-            .collect();
+        // The parts' failure logs are emptied here every step: this step's failures.
+        let broken = std::mem::take(&mut self.local.data_mut().bonds.broken);
         let logged = self.failures.len();
         for mut f in broken {
             let [i, j] = f.particles;
@@ -415,7 +400,6 @@ impl<C: Comm> DistWorld<C> {
                 });
             }
         }
-        self.local.data_mut().bonds.broken.clear();
         let (drift2, peer_failed2) = self.update_ghosts(result.is_err())?;
         // Where a failure is logged needs the ghost's position at the end of the step,
         // which the ghost update has just brought.
@@ -456,16 +440,14 @@ impl<C: Comm> DistWorld<C> {
             )));
         }
         let half = 0.5 * self.skin_d_m;
-        if drift2 > half * half {
-            self.redistribute()?;
-        } else if self
+        // Past the drift allowance, or (checked only then, on every rank alike) when
+        // the ranks' compute times have spread.
+        let check = self
             .local
             .state()
             .step
-            .is_multiple_of(BALANCE_CHECK_EVERY_STEPS)
-            && self.imbalanced()
-        {
-            self.rebalances += 1;
+            .is_multiple_of(BALANCE_CHECK_EVERY_STEPS);
+        if drift2 > half * half || (check && self.imbalanced()) {
             self.redistribute()?;
         }
         Ok(())
@@ -481,11 +463,10 @@ impl<C: Comm> DistWorld<C> {
             s.bonds + s.contacts + s.gather + s.integrate + s.pairs - self.plate_wait.as_secs_f64();
         let since = busy - self.busy_at_check;
         self.busy_at_check = busy;
-        let got = self.comm.all_gather(since.to_le_bytes().to_vec());
-        let t: Vec<f64> = got
-            .iter()
-            .map(|b| f64::from_le_bytes(b[..8].try_into().unwrap()))
-            .collect();
+        let mut w = Writer::default();
+        w.f64(since);
+        let got = self.comm.all_gather(w.0);
+        let t: Vec<f64> = got.iter().map(|b| Reader::new(b).f64()).collect();
         let mean = t.iter().sum::<f64>() / t.len() as f64;
         let max = t.iter().fold(0.0f64, |a, &b| a.max(b));
         if !(mean > 0.0 && t.iter().all(|&x| x > 0.0)) {

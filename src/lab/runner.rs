@@ -125,19 +125,12 @@ impl<C: Comm> Runner for SplitRunner<C> {
         self.world.stage_seconds()
     }
     fn into_world(mut self) -> Result<World> {
-        if let Some(w) = self
-            .gathered
-            .take()
-            .filter(|_| self.gathered_at == Some(self.world.local().state().step))
-        {
-            return Ok(w);
-        }
-        if self.gathered_at == Some(self.world.local().state().step) {
-            return Ok(self.world.into_local());
-        }
-        match self.world.gather()? {
-            Some(w) => Ok(w),
-            None => Ok(self.world.into_local()),
-        }
+        // Gathered at this step already (the last record's or checkpoint's), or now.
+        let w = if self.gathered_at == Some(self.world.local().state().step) {
+            self.gathered.take()
+        } else {
+            self.world.gather()?
+        };
+        Ok(w.unwrap_or_else(|| self.world.into_local()))
     }
 }
