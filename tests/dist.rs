@@ -6,7 +6,7 @@
 #[path = "common/block.rs"]
 mod common;
 
-use common::{bits, block, split_options};
+use common::{bits, block, split_options, unstable_block};
 use dembond::dist::{Comm, DistOptions, DistWorld, ThreadComm};
 use dembond::engine::world::World;
 
@@ -169,6 +169,50 @@ fn a_failing_rank_stops_them_all() {
     println!("{errors:?}");
     assert!(errors[1].contains("velocity"), "{}", errors[1]);
     assert!(errors[0].contains("another rank"), "{}", errors[0]);
+}
+
+/// The check (and step) that stops `w` first, within 2,000 steps.
+fn first_error(mut step: impl FnMut() -> dembond::Result<()>) -> (String, u64) {
+    for _ in 0..2_000 {
+        if let Err(e) = step() {
+            return match e {
+                dembond::DembondError::PhysicsCheck { check, step, .. } => {
+                    (check.to_string(), step)
+                }
+                e => (e.to_string(), 0),
+            };
+        }
+    }
+    panic!("no error in 2,000 steps");
+}
+
+/// A blow-up is named by the energy-growth check at the same step in one world and on
+/// every rank of a split one: each part sees only part of the energy, so the check
+/// runs on the sums over every rank.
+#[test]
+fn the_energy_check_stops_a_split_blow_up_where_it_stops_one_world() {
+    let mut w = unstable_block();
+    let one = first_error(|| w.step());
+    println!("one world: {one:?}");
+    assert_eq!(one.0, "energy_growth");
+    for ranks in [2, 3] {
+        let got: Vec<(String, u64)> = std::thread::scope(|s| {
+            let hs: Vec<_> = ThreadComm::group(ranks)
+                .into_iter()
+                .map(|c| {
+                    s.spawn(move || {
+                        let mut d = DistWorld::new(unstable_block(), c, split_options()).unwrap();
+                        first_error(|| d.step())
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        println!("{ranks} ranks: {got:?}");
+        for g in &got {
+            assert_eq!(g, &one, "{ranks} ranks");
+        }
+    }
 }
 
 #[test]

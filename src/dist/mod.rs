@@ -43,8 +43,12 @@
 //! bits, so a rank's own rebuild decisions need no agreement. The critical step each
 //! rank re-estimates at its rebuilds is its part's (a diagnostic).
 //!
-//! Left out so far: the energy-growth check (each rank's world sees only part of the
-//! energy; it is switched off in the parts and not yet run globally), the per-stage
+//! The energy-growth check runs on sums over every rank: each part counts the
+//! particles it owns and the bonds and contacts whose first particle it owns; the
+//! terms travel in the ghost update's header and are summed in rank order, so every
+//! rank decides alike (the parts' own checks are off).
+//!
+//! Left out so far: the per-stage
 //! rebalance by wall time (the cuts balance particle counts), and redistribution by
 //! neighbour only (an exchange with every rank, empty buffers to most).
 
@@ -97,9 +101,10 @@ const BINS: usize = 4096;
 /// contact end's, for the cuts.
 const PARTICLE_WEIGHT: usize = 6;
 
-/// A ghost update's header (failure flag, drift) and bytes per ghost (position,
-/// velocity, spin, orientation).
-const GHOST_HEADER_BYTES: usize = 1 + 8;
+/// A ghost update's header (failure flag, drift, and the sender's owned kinetic
+/// energy, gravity potential and work put in, for the energy check) and bytes per
+/// ghost (position, velocity, spin, orientation).
+const GHOST_HEADER_BYTES: usize = 1 + 8 + 3 * 8;
 const GHOST_BYTES: usize = 13 * 8;
 
 /// Steps between two comparisons of the ranks' compute times.
@@ -180,6 +185,18 @@ pub struct DistWorld<C: Comm> {
     slab_work: Vec<u64>,
     /// Each rank's measured speed (work per second) at the last check; empty before.
     speed: Vec<f64>,
+    /// The energy-growth check over every rank (None: the world's checks allow
+    /// energy growth).
+    energy: Option<GlobalEnergy>,
+}
+
+/// The energy-growth check of a split world: the baseline summed over every rank at
+/// the first step, and this rank's part of the work put in since (fixed particles
+/// and loads it owns).
+#[derive(Clone, Debug, Default)]
+struct GlobalEnergy {
+    baseline: Option<crate::engine::sanity::EnergyBaseline>,
+    work_in_j: f64,
 }
 
 /// The plate reactions summed over every rank, inside the step.
@@ -281,6 +298,7 @@ impl<C: Comm> DistWorld<C> {
         };
         let skin_d_m = opts.decomposition_skin_m.unwrap_or(2.0 * world.skin_m());
         let sanity = world.sanity().clone();
+        let sanity_allows_growth = sanity.allows(Allow::EnergyGrowth);
         let mut local = world;
         let mut parts_sanity = sanity.clone();
         if !parts_sanity.allows(Allow::EnergyGrowth) {
@@ -313,6 +331,7 @@ impl<C: Comm> DistWorld<C> {
             plate_wait: Duration::ZERO,
             slab_work: Vec::new(),
             speed: Vec::new(),
+            energy: (!sanity_allows_growth).then(GlobalEnergy::default),
         };
         w.redistribute()?;
         Ok(w)
@@ -363,6 +382,9 @@ impl<C: Comm> DistWorld<C> {
     /// Advances every rank by one step. Collective: if one rank fails, every rank
     /// returns an error (the failing one its own).
     pub fn step(&mut self) -> Result<()> {
+        if self.energy.as_ref().is_some_and(|e| e.baseline.is_none()) {
+            self.take_energy_baseline();
+        }
         let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
         let me = self.comm.rank() as u32;
         let mut hook = PlateSum {
@@ -400,7 +422,27 @@ impl<C: Comm> DistWorld<C> {
                 });
             }
         }
-        let (drift2, peer_failed2) = self.update_ghosts(result.is_err())?;
+        let check_energy = self.energy.is_some()
+            && self
+                .local
+                .state()
+                .step
+                .is_multiple_of(crate::engine::sanity::ENERGY_CHECK_EVERY_STEPS);
+        let owned = |k: usize| self.owner[k] == me;
+        let mine = if let Some(e) = &mut self.energy {
+            e.work_in_j += self
+                .local
+                .work_of_fixed_and_loads_where(self.local.dt(), owned);
+            if check_energy {
+                let p = self.local.particle_energies_where(owned);
+                [p.kinetic_j(), p.gravity_potential_j, e.work_in_j]
+            } else {
+                [0.0; 3]
+            }
+        } else {
+            [0.0; 3]
+        };
+        let (drift2, peer_failed2, sums) = self.update_ghosts(result.is_err(), mine)?;
         // Where a failure is logged needs the ghost's position at the end of the step,
         // which the ghost update has just brought.
         let s = self.local.state();
@@ -438,6 +480,22 @@ impl<C: Comm> DistWorld<C> {
                 me,
                 self.local.state().step
             )));
+        }
+        if check_energy && let Some(b) = self.energy.as_ref().and_then(|e| e.baseline) {
+            // Every rank holds the same sums (in rank order), so every rank decides
+            // alike.
+            let now = crate::engine::sanity::EnergyNow {
+                kinetic_j: sums[0],
+                gravity_potential_j: sums[1],
+                plate_work_j: self.local.data().plate_work_j,
+                work_in_j: sums[2],
+            };
+            crate::engine::sanity::check_energy_growth(
+                &b,
+                &now,
+                self.sanity.energy_growth_factor,
+                self.local.checked_at(),
+            )?;
         }
         let half = 0.5 * self.skin_d_m;
         // Past the drift allowance, or (checked only then, on every rank alike) when
@@ -488,10 +546,37 @@ impl<C: Comm> DistWorld<C> {
         Ok(())
     }
 
+    /// The energy-growth check's baseline: kinetic and elastic energy and gravity
+    /// potential summed over every rank in rank order, each rank's owned part (its
+    /// particles, and the bonds and contacts whose first particle it owns). Collective.
+    fn take_energy_baseline(&mut self) {
+        let me = self.comm.rank() as u32;
+        let e = self.local.energies_where(|k| self.owner[k] == me);
+        let mut w = Writer::default();
+        w.f64(e.kinetic_j() + e.bond_strain_j + e.contact_strain_j);
+        w.f64(e.gravity_potential_j);
+        let got = self.comm.all_gather(w.0);
+        let (mut stored, mut potential) = (0.0, 0.0);
+        for b in &got {
+            let mut r = Reader::new(b);
+            stored += r.f64();
+            potential += r.f64();
+        }
+        if let Some(g) = &mut self.energy {
+            g.baseline = Some(crate::engine::sanity::EnergyBaseline {
+                stored_j: stored,
+                gravity_potential_j: potential,
+                plate_work_j: self.local.data().plate_work_j,
+            });
+            g.work_in_j = 0.0;
+        }
+    }
+
     /// Sends the owned particles' new state to the ranks holding them as ghosts and
     /// overwrites this rank's ghosts; returns the largest squared drift since the
-    /// decomposition over every rank and whether another rank failed.
-    fn update_ghosts(&mut self, failed: bool) -> Result<(f64, bool)> {
+    /// decomposition over every rank, whether another rank failed, and the sums over
+    /// every rank (in rank order) of `mine`, this rank's energy-check terms.
+    fn update_ghosts(&mut self, failed: bool, mine: [f64; 3]) -> Result<(f64, bool, [f64; 3])> {
         let t0 = Instant::now();
         let me = self.comm.rank() as u32;
         let s = self.local.state();
@@ -510,6 +595,9 @@ impl<C: Comm> DistWorld<C> {
                 ));
                 w.u8(failed as u8);
                 w.f64(drift2);
+                for x in mine {
+                    w.f64(x);
+                }
                 for &k in ks {
                     let k = k as usize;
                     w.f64s(s.position[k].as_slice());
@@ -528,6 +616,7 @@ impl<C: Comm> DistWorld<C> {
             .collect();
         let got = self.comm.exchange_sized(send, &lens);
         let mut peer_failed = false;
+        let mut sums = [0.0; 3];
         let s = self.local.data_mut();
         let st = &mut s.state;
         for (from, buf) in got.iter().enumerate() {
@@ -536,6 +625,9 @@ impl<C: Comm> DistWorld<C> {
                 peer_failed = true;
             }
             drift2 = drift2.max(r.f64());
+            for s in &mut sums {
+                *s += r.f64();
+            }
             if from as u32 == me {
                 continue;
             }
@@ -558,7 +650,7 @@ impl<C: Comm> DistWorld<C> {
             self.local.note_moved(ks);
         }
         self.exchange += t0.elapsed();
-        Ok((drift2, peer_failed))
+        Ok((drift2, peer_failed, sums))
     }
 
     /// New slab cuts, and every particle, bond and touching contact to the ranks that

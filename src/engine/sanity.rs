@@ -133,6 +133,66 @@ pub(crate) struct EnergyBaseline {
     pub(crate) plate_work_j: f64,
 }
 
+/// What the energy-growth check compares with a baseline: the kinetic energy and
+/// gravity potential now, the plate work and the work put in by fixed particles and
+/// loads since the baseline.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct EnergyNow {
+    pub(crate) kinetic_j: f64,
+    pub(crate) gravity_potential_j: f64,
+    pub(crate) plate_work_j: f64,
+    pub(crate) work_in_j: f64,
+}
+
+/// Where and with which step a run is checked, for the message.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct CheckedAt {
+    pub(crate) step: u64,
+    pub(crate) time_s: f64,
+    pub(crate) dt_s: f64,
+    pub(crate) critical_s: f64,
+}
+
+/// The energy-growth check (module docs): kinetic energy against `factor` times all
+/// the energy available since the baseline. One world runs it on its own sums; a world
+/// split over ranks on the sums over every rank ([`crate::dist`]).
+pub(crate) fn check_energy_growth(
+    b: &EnergyBaseline,
+    now: &EnergyNow,
+    factor: f64,
+    at: CheckedAt,
+) -> crate::error::Result<()> {
+    let kinetic = now.kinetic_j;
+    let terms = [
+        b.stored_j,
+        b.gravity_potential_j - now.gravity_potential_j,
+        now.plate_work_j - b.plate_work_j,
+        now.work_in_j,
+    ];
+    let available: f64 = terms.iter().sum();
+    let limit = factor * available.max(0.0);
+    // Near rest the terms nearly cancel and the leapfrog's bookkeeping (forces at
+    // whole steps, velocities at half steps) leaves round-off of their size: a
+    // tolerance of 5 % of their magnitudes keeps that from counting, where a
+    // blow-up grows by orders of magnitude past all of them.
+    let floor = 0.05 * terms.iter().map(|t| t.abs()).sum::<f64>() + 1e-300;
+    if kinetic > limit + floor || !kinetic.is_finite() {
+        return Err(crate::error::DembondError::PhysicsCheck {
+            check: Allow::EnergyGrowth.name(),
+            step: at.step,
+            time_s: at.time_s,
+            message: format!(
+                "kinetic energy {kinetic:e} J is {:.3e} times the energy available ({available:e} J: the kinetic and elastic energy at the run's first step, the gravity potential released and the work of plates, fixed particles and loads since); the integration is unstable (time step {:e} s, critical {:e} s)",
+                kinetic / available.max(f64::MIN_POSITIVE),
+                at.dt_s,
+                at.critical_s
+            ),
+            switch: Sanity::switch(Allow::EnergyGrowth),
+        });
+    }
+    Ok(())
+}
+
 /// The energy-growth watch of a world: its baseline and the work put in by fixed
 /// particles and external loads since the world was built or loaded.
 #[derive(Clone, Debug, Default)]

@@ -11,13 +11,18 @@ use dembond::engine::effects::Effects;
 use dembond::engine::model::Material;
 use dembond::engine::plates::{Plate, PlateMotion};
 use dembond::engine::state::Vec3;
-use dembond::engine::world::{ParticleSpec, World, WorldBuilder};
+use dembond::engine::world::{ParticleSpec, TimeStep, World, WorldBuilder};
 use dembond::pack::lattice::{SplitMix64, fcc_block};
 
 /// The determinism test's scene: a bonded FCC block (864 particles, 0.5 mm) with
 /// random velocities and spins, gravity, local damping, rolling resistance, a floor
 /// plate rising into it and weak bonds, so that bonds break and contacts form.
 pub fn block() -> World {
+    block_builder().build().unwrap()
+}
+
+/// The block's builder.
+pub fn block_builder() -> WorldBuilder {
     let r = 0.5e-3;
     let mut b = WorldBuilder::new();
     let m = b.material(Material::THESIS_CONCRETE);
@@ -48,7 +53,22 @@ pub fn block() -> World {
         local_damping: Some(0.2),
         ..Effects::default()
     };
-    b.build().unwrap()
+    b
+}
+
+/// The block stepped at three times its critical step, with the fast-particle check
+/// off: it blows up, and the energy-growth check is what names it.
+pub fn unstable_block() -> World {
+    let critical = block().critical().critical_s;
+    let mut b = block_builder();
+    b.time_step = TimeStep::Unchecked(3.0 * critical);
+    let mut w = b.build().unwrap();
+    w.set_sanity(dembond::engine::sanity::Sanity {
+        allow: vec![dembond::engine::sanity::Allow::FastParticles],
+        ..Default::default()
+    })
+    .unwrap();
+    w
 }
 
 /// Every bit a step depends on, and the failure log.

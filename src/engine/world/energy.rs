@@ -37,15 +37,30 @@ impl Energies {
 impl World {
     /// Energies, summed in particle and pair order (deterministic).
     pub fn energies(&self) -> Energies {
+        self.energies_where(|_| true)
+    }
+
+    /// [`World::energies`] counting the particles `counted` names, the bonds and
+    /// contacts whose first particle it names (a split world's part counts what it
+    /// owns, so the parts' sums add up to the whole's), and the plate work.
+    pub(crate) fn energies_where(&self, counted: impl Fn(usize) -> bool + Copy) -> Energies {
         let d = self.data();
-        let mut e = self.particle_energies();
+        let mut e = self.particle_energies_where(counted);
         e.plate_work_j = d.plate_work_j;
         if d.effects.bonds {
-            for (p, l) in d.bonds.props().iter().zip(d.bonds.loads()) {
-                e.bond_strain_j += ParallelBond::strain_energy(p, &l);
+            for ((p, l), pair) in d
+                .bonds
+                .props()
+                .iter()
+                .zip(d.bonds.loads())
+                .zip(&d.bonds.pairs)
+            {
+                if counted(pair[0] as usize) {
+                    e.bond_strain_j += ParallelBond::strain_energy(p, &l);
+                }
             }
         }
-        e.contact_strain_j = self.contact_strain_energy();
+        e.contact_strain_j = self.contact_strain_energy(counted);
         e
     }
 
@@ -53,12 +68,17 @@ impl World {
     /// gravity potential of the free particles, one pass over them (the energy-growth
     /// check uses it alone); the pair and plate terms are zero.
     pub(crate) fn particle_energies(&self) -> Energies {
+        self.particle_energies_where(|_| true)
+    }
+
+    /// [`World::particle_energies`] of the particles `counted` names.
+    pub(crate) fn particle_energies_where(&self, counted: impl Fn(usize) -> bool) -> Energies {
         let d = self.data();
         let (m, s) = (&d.model, &d.state);
         let mut e = Energies::default();
         let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
         for k in 0..m.len() {
-            if m.inv_mass[k] == 0.0 {
+            if m.inv_mass[k] == 0.0 || !counted(k) {
                 continue;
             }
             e.kinetic_translation_j += 0.5 * m.mass[k] * s.velocity[k].norm_squared();
@@ -68,7 +88,7 @@ impl World {
         e
     }
 
-    fn contact_strain_energy(&self) -> f64 {
+    fn contact_strain_energy(&self, counted: impl Fn(usize) -> bool) -> f64 {
         let d = self.data();
         let m = &d.model;
         let s = &d.state;
@@ -78,6 +98,9 @@ impl World {
         let mut total = 0.0;
         for &[i, j] in &d.contacts.pairs {
             let (i, j) = (i as usize, j as usize);
+            if !counted(i) {
+                continue;
+            }
             let dist = (s.position[j] - s.position[i]).norm();
             let delta = m.radius[i] + m.radius[j] - dist;
             if delta > 0.0 {
@@ -93,6 +116,9 @@ impl World {
         if self.kernels().plates {
             for &[i, k] in &d.plate_contacts.pairs {
                 let i = i as usize;
+                if !counted(i) {
+                    continue;
+                }
                 let (_, dist) = sphere_plate(&s.position[i], &d.plates[k as usize].view());
                 let delta = m.radius[i] - dist;
                 if delta > 0.0 {

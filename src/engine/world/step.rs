@@ -7,7 +7,9 @@ use super::World;
 use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
 use crate::engine::integrate::{Damping, GatherList, Motion};
 use crate::engine::plates::{Plate, gather_reactions};
-use crate::engine::sanity::{self, Allow, EnergyBaseline, EnergyWatch, Sanity};
+use crate::engine::sanity::{
+    self, Allow, CheckedAt, EnergyBaseline, EnergyNow, EnergyWatch, Sanity,
+};
 use crate::engine::state::Vec3;
 use crate::error::{DembondError, Result};
 use std::time::Instant;
@@ -220,19 +222,29 @@ impl World {
     /// the particles with a prescribed motion through their contacts and bonds,
     /// −(F − m g)·v dt − T·ω dt (F holds what the others exert on them, and gravity).
     fn work_of_fixed_and_loads(&self, dt: f64) -> f64 {
+        self.work_of_fixed_and_loads_where(dt, |_| true)
+    }
+
+    /// [`World::work_of_fixed_and_loads`] of the particles `counted` names (a split
+    /// world's part counts those it owns).
+    pub(crate) fn work_of_fixed_and_loads_where(
+        &self,
+        dt: f64,
+        counted: impl Fn(usize) -> bool,
+    ) -> f64 {
         let d = &self.data;
         let s = &d.state;
         let mut w = 0.0;
         if let Some(ext) = &d.external_force {
             for (k, f) in ext.iter().enumerate() {
-                if d.model.inv_mass[k] != 0.0 {
+                if d.model.inv_mass[k] != 0.0 && counted(k) {
                     w += f.dot(&s.velocity[k]) * dt;
                 }
             }
         }
         if let Some(ext) = &d.external_torque {
             for (k, t) in ext.iter().enumerate() {
-                if d.model.inv_mass[k] != 0.0 {
+                if d.model.inv_mass[k] != 0.0 && counted(k) {
                     w += t.dot(&s.angular_velocity[k]) * dt;
                 }
             }
@@ -241,6 +253,9 @@ impl World {
             let g = d.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
             for &k in &self.fixed {
                 let k = k as usize;
+                if !counted(k) {
+                    continue;
+                }
                 let mut f = s.force[k] - g * d.model.mass[k];
                 if let Some(ext) = &d.external_force {
                     f -= ext[k];
@@ -263,38 +278,30 @@ impl World {
         let Some(b) = self.watch.baseline else {
             return Ok(());
         };
-        let d = &self.data;
-        let s = &d.state;
         let e = self.particle_energies();
-        let (kinetic, potential) = (e.kinetic_j(), e.gravity_potential_j);
-        let terms = [
-            b.stored_j,
-            b.gravity_potential_j - potential,
-            d.plate_work_j - b.plate_work_j,
-            self.watch.work_in_j,
-        ];
-        let available: f64 = terms.iter().sum();
-        let limit = self.sanity.energy_growth_factor * available.max(0.0);
-        // Near rest the terms nearly cancel and the leapfrog's bookkeeping (forces at
-        // whole steps, velocities at half steps) leaves round-off of their size: a
-        // tolerance of 5 % of their magnitudes keeps that from counting, where a
-        // blow-up grows by orders of magnitude past all of them.
-        let floor = 0.05 * terms.iter().map(|t| t.abs()).sum::<f64>() + 1e-300;
-        if kinetic > limit + floor || !kinetic.is_finite() {
-            return Err(DembondError::PhysicsCheck {
-                check: Allow::EnergyGrowth.name(),
-                step: s.step,
-                time_s: s.time_s,
-                message: format!(
-                    "kinetic energy {kinetic:e} J is {:.3e} times the energy available ({available:e} J: the kinetic and elastic energy at the run's first step, the gravity potential released and the work of plates, fixed particles and loads since); the integration is unstable (time step {:e} s, critical {:e} s)",
-                    kinetic / available.max(f64::MIN_POSITIVE),
-                    d.dt,
-                    d.critical.critical_s
-                ),
-                switch: Sanity::switch(Allow::EnergyGrowth),
-            });
+        let now = EnergyNow {
+            kinetic_j: e.kinetic_j(),
+            gravity_potential_j: e.gravity_potential_j,
+            plate_work_j: self.data.plate_work_j,
+            work_in_j: self.watch.work_in_j,
+        };
+        sanity::check_energy_growth(
+            &b,
+            &now,
+            self.sanity.energy_growth_factor,
+            self.checked_at(),
+        )
+    }
+
+    /// The step, time, time step and critical step, for a check's message.
+    pub(crate) fn checked_at(&self) -> CheckedAt {
+        let d = &self.data;
+        CheckedAt {
+            step: d.state.step,
+            time_s: d.state.time_s,
+            dt_s: d.dt,
+            critical_s: d.critical.critical_s,
         }
-        Ok(())
     }
 
     /// A particle that moved more than half the skin and more than
