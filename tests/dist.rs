@@ -7,7 +7,7 @@
 mod common;
 
 use common::{bits, block, split_options, unstable_block};
-use dembond::dist::{Comm, DistOptions, DistWorld, ThreadComm};
+use dembond::dist::{Comm, DistOptions, DistWorld, Layout, ThreadComm};
 use dembond::engine::world::World;
 
 struct Split {
@@ -75,6 +75,30 @@ fn one_two_and_three_ranks_give_the_bits_of_one_world() {
         }
         assert_eq!(s.bits.len(), serial.len());
         let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
+        assert_eq!(first, None, "{ranks} ranks differ from one world");
+    }
+}
+
+/// Recursive bisection on 2, 3 and 4 ranks gives the bits of one world too: the
+/// decomposition changes who computes what, never the sums.
+#[test]
+fn bisection_on_two_three_and_four_ranks_gives_the_bits_of_one_world() {
+    let mut w = block();
+    w.run(STEPS).unwrap();
+    let serial = bits(&w);
+    let opts = DistOptions {
+        layout: Layout::Bisection,
+        ..split_options()
+    };
+    for ranks in [2, 3, 4] {
+        let s = split_run(ranks, STEPS, block, opts.clone());
+        println!(
+            "bisection, {ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts",
+            s.broken, s.across, s.redistributions, s.ghosts
+        );
+        assert!(s.redistributions > 1 && s.ghosts > 0 && s.across > 0);
+        let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
+        assert_eq!(s.bits.len(), serial.len());
         assert_eq!(first, None, "{ranks} ranks differ from one world");
     }
 }
@@ -223,6 +247,7 @@ fn bad_options_are_refused_naming_the_field() {
         DistOptions {
             axis: 3,
             decomposition_skin_m: Some(-1.0),
+            ..DistOptions::default()
         },
     )
     .err()

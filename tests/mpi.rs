@@ -3,7 +3,7 @@
 //! skipped with a message otherwise): the bonded block with breaking bonds on 1, 2 and
 //! 3 ranks gives the bits of one world; a 2-rank checkpoint resumes on 1 rank and a
 //! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
-//! ranks is byte-identical to one process's.
+//! ranks, in slabs and in boxes, is byte-identical to one process's.
 //!
 //! The MPI build is `dembond-mpi` beside the default build's `dembond` (the other
 //! tests run that one meanwhile), sharing every dependency's build.
@@ -165,8 +165,9 @@ fn mpi_ranks_give_the_bits_of_one_world() {
         .unwrap();
     assert!(st.success());
     let want = std::fs::read(one.join("stress_strain.csv")).unwrap();
-    for ranks in [2, 3] {
-        let d = p(&format!("cyl-{ranks}"));
+    // Slabs on 2 and 3 ranks, boxes by recursive bisection on 3.
+    for (ranks, layout) in [(2, "slabs"), (3, "slabs"), (3, "bisection")] {
+        let d = p(&format!("cyl-{ranks}-{layout}"));
         let dembond = bin.join("dembond-mpi");
         mpirun(
             ranks,
@@ -177,6 +178,8 @@ fn mpi_ranks_give_the_bits_of_one_world() {
                 "cylinder",
                 "--preset",
                 "quick",
+                "--decomposition",
+                layout,
                 "--quiet",
                 "--out",
                 &s(&d),
@@ -185,7 +188,7 @@ fn mpi_ranks_give_the_bits_of_one_world() {
         let got = std::fs::read(d.join("stress_strain.csv")).unwrap();
         assert!(
             got == want,
-            "the quick cylinder's CSV on {ranks} ranks differs"
+            "the quick cylinder's CSV on {ranks} ranks ({layout}) differs"
         );
     }
 }

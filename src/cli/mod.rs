@@ -112,6 +112,25 @@ struct PresetArgs {
     allow: Vec<AllowArg>,
 }
 
+/// `--decomposition` ([`crate::dist::Layout`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DecompositionArg {
+    /// Slabs across the loading axis (the default).
+    Slabs,
+    /// Recursive coordinate bisection: boxes.
+    Bisection,
+}
+
+impl DecompositionArg {
+    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
+    fn layout(self) -> crate::dist::Layout {
+        match self {
+            DecompositionArg::Slabs => crate::dist::Layout::Slabs,
+            DecompositionArg::Bisection => crate::dist::Layout::Bisection,
+        }
+    }
+}
+
 /// `--allow`: the physics sanity checks ([`crate::engine::sanity::Allow`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum AllowArg {
@@ -695,6 +714,11 @@ struct TestArgs {
     /// Packing solid fraction (default: the thesis's for the radius).
     #[arg(long)]
     density: Option<f64>,
+    /// Under mpirun: how the space is cut between the ranks, slabs across the loading
+    /// axis or recursive bisection into boxes (docs/scaling.md); the results are the
+    /// same bits either way.
+    #[arg(long, value_enum)]
+    decomposition: Option<DecompositionArg>,
     /// Compact the packing isotropically at this stress (MPa) before the bonds form:
     /// membrane and frictionless servoed plates, the test's contact law, until at rest
     /// (docs/lab.md, "Coordination along the axis").
@@ -960,6 +984,7 @@ fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
     if crate::dist::mpi::launched_ranks() > 1 {
         return split::run_cylinder(c);
     }
+    no_decomposition(a)?;
     if !a.seeds.is_empty() {
         return run_cylinder_seeds(c);
     }
@@ -1007,7 +1032,21 @@ fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
 
 /// `triaxial`: one run per confining pressure; with more than one, each in
 /// OUT/p-P-MPa and the envelopes fitted in OUT/triaxial_summary.json.
+/// `--decomposition` without `mpirun` (or on a command that does not run split) is
+/// refused: it would change nothing.
+fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
+    match a.decomposition {
+        Some(d) => Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+            "--decomposition",
+            format!("{d:?}").to_lowercase(),
+            "cuts a run split over ranks: start `cylinder` or `brazilian` with `mpirun -np N` on a build with --features mpi",
+        )])),
+        None => Ok(()),
+    }
+}
+
 fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
+    no_decomposition(&a.test)?;
     use crate::lab::cylinder::{TriaxialPoint, fit_envelope};
     let root = a.out.clone().unwrap_or_else(|| "out/triaxial".into());
     let mut bad = Vec::new();
@@ -1084,6 +1123,7 @@ fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
 /// and its plots.
 fn run_sweep(a: &SweepArgs) -> crate::Result<()> {
     use crate::lab::sweep::{SweepParameter, SweepRow, write_sweep};
+    no_decomposition(&a.test)?;
     let param = match a.parameter {
         SweepParameterArg::RadiusMultiplier => SweepParameter::RadiusMultiplier,
         SweepParameterArg::MaxGapMm => SweepParameter::MaxGapMm,

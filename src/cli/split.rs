@@ -22,7 +22,12 @@ pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
             "a series of seeds does not run split over ranks yet: run it without mpirun, or one seed per mpirun",
         )]));
     }
-    let mut opts = DistOptions::default();
+    let mut opts = DistOptions {
+        layout: a
+            .decomposition
+            .map_or(crate::dist::Layout::Slabs, |d| d.layout()),
+        ..DistOptions::default()
+    };
     if let Some(mm) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM")
         .ok()
         .and_then(|v| v.parse::<f64>().ok())

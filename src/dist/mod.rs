@@ -1,14 +1,15 @@
 //! A world split over ranks (MPI processes, or threads for the tests): spatial domain
-//! decomposition in slabs along one axis, ghost particles, migration, and the same
-//! bits as one [`World`] on any number of ranks. Not here: the transport
-//! ([`comm`], [`mpi`]) and the record formats ([`parts`]).
+//! decomposition in slabs along one axis or in boxes by recursive bisection
+//! ([`Layout`], [`bisect`]), ghost particles, migration, and the same bits as one
+//! [`World`] on any number of ranks. Not here: the transport ([`comm`], [`mpi`]) and
+//! the record formats ([`parts`]).
 //!
 //! ## The design, and why it gives the same bits
 //!
 //! Each rank runs an ordinary [`World`] (its own rapier pair source, its own rayon
 //! threads, the same kernels) over the particles it *owns* (those whose position
-//! along the axis lies in its slab when the decomposition was made) and *ghosts*:
-//! every particle within `2 r_max + s_d` of the slab (`s_d` the decomposition skin)
+//! lies in its slab, or box, when the decomposition was made) and *ghosts*:
+//! every particle within `2 r_max + s_d` of it (`s_d` the decomposition skin)
 //! and every bond partner of an owned particle. Particles keep their global order
 //! (a rank's particles are sorted by global index), bonds theirs (each carries its
 //! place in the global bond order), and every contact pair that touches is sent with
@@ -52,6 +53,7 @@
 //! rebalance by wall time (the cuts balance particle counts), and redistribution by
 //! neighbour only (an exchange with every rank, empty buffers to most).
 
+pub(crate) mod bisect;
 pub mod comm;
 #[cfg(feature = "mpi")]
 pub mod mpi;
@@ -83,6 +85,8 @@ pub struct DistOptions {
     /// particles are redistributed; ghosts reach `2 r_max + s_d` past a slab. `None`:
     /// twice the world's Verlet skin.
     pub decomposition_skin_m: Option<f64>,
+    /// How the space is cut between the ranks.
+    pub layout: Layout,
 }
 
 impl Default for DistOptions {
@@ -90,6 +94,68 @@ impl Default for DistOptions {
         DistOptions {
             axis: 2,
             decomposition_skin_m: None,
+            layout: Layout::Slabs,
+        }
+    }
+}
+
+/// How a split world's space is cut between its ranks. Either gives the same bits
+/// (the module's design); they differ in the ghosts each rank holds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// Slabs along [`DistOptions::axis`]: the fewest ghosts for a few ranks on a
+    /// specimen cut across its length.
+    #[default]
+    Slabs,
+    /// Recursive coordinate bisection ([`bisect`]): boxes, each cut across its
+    /// longest side, for more ranks than slabs thicker than the ghost reach allow.
+    Bisection,
+}
+
+/// Where each rank's particles are: slab cuts along the axis, or a bisection tree.
+#[derive(Clone, Debug)]
+enum Placement {
+    Slabs(Vec<f64>),
+    Tree(bisect::Tree),
+}
+
+impl Placement {
+    /// The rank that owns a particle at `x`.
+    fn owner(&self, x: &Vec3, axis: usize) -> u32 {
+        match self {
+            Placement::Slabs(cuts) => cuts.partition_point(|&c| c <= x[axis]) as u32,
+            Placement::Tree(t) => t.owner(x),
+        }
+    }
+
+    /// The ranks whose region comes within `g` of `x` (the owner among them),
+    /// ascending, into `out`.
+    fn ranks_near(&self, x: &Vec3, g: f64, axis: usize, out: &mut Vec<u32>) {
+        match self {
+            Placement::Slabs(cuts) => {
+                let at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
+                out.extend(at(x[axis] - g)..=at(x[axis] + g));
+            }
+            Placement::Tree(t) => t.ranks_near(x, g, out),
+        }
+    }
+
+    /// Rank `r`'s extent along `axis`.
+    fn extent(&self, r: usize, axis: usize) -> [f64; 2] {
+        match self {
+            Placement::Slabs(cuts) => [
+                if r == 0 {
+                    f64::NEG_INFINITY
+                } else {
+                    cuts[r - 1]
+                },
+                cuts.get(r).copied().unwrap_or(f64::INFINITY),
+            ],
+            Placement::Tree(t) => {
+                let (lo, hi) = t.rank_box(r as u32);
+                [lo[axis], hi[axis]]
+            }
         }
     }
 }
@@ -159,8 +225,8 @@ pub struct DistWorld<C: Comm> {
     serial: HashMap<[u32; 2], u64>,
     /// Position of each local particle at the decomposition.
     anchor: Vec<Vec3>,
-    /// Slab cuts along the axis (`size − 1`, ascending).
-    cuts: Vec<f64>,
+    /// Where each rank's particles are, from the last redistribution.
+    placement: Placement,
     /// Decomposition skin in use (m).
     skin_d_m: f64,
     /// Failures of bonds whose first particle this rank owns, since the start.
@@ -316,7 +382,7 @@ impl<C: Comm> DistWorld<C> {
             recvs: vec![Vec::new(); size],
             sends: vec![Vec::new(); size],
             serial,
-            cuts: Vec::new(),
+            placement: Placement::Slabs(Vec::new()),
             skin_d_m,
             failures: Vec::new(),
             prior_failures,
@@ -679,35 +745,12 @@ impl<C: Comm> DistWorld<C> {
             hi = hi.max(r.f64());
             rmax = rmax.max(r.f64());
         }
-        // Cuts at equal counts from the summed histogram.
-        let width = if hi > lo {
-            (hi - lo) / BINS as f64
-        } else {
-            1.0
-        };
-        let bin = |z: f64| (((z - lo) / width) as usize).min(BINS - 1);
         // Each particle weighs what its share of a step costs: measured on the default
         // cylinder, a particle's gather and integration about six times a bond end's
         // or a candidate contact end's work.
-        let mut counts = vec![0u64; BINS];
-        for k in (0..n).filter(|&k| owned(k)) {
-            let work = PARTICLE_WEIGHT + d.bonds.csr.of(k).len() + d.contacts.csr.of(k).len();
-            counts[bin(d.state.position[k][axis])] += work as u64;
-        }
-        let mut w = Writer::default();
-        for c in &counts {
-            w.0.extend_from_slice(&c.to_le_bytes());
-        }
-        let mut total = vec![0u64; BINS];
-        for buf in self.comm.all_gather(w.0) {
-            for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
-                *t += u64::from_le_bytes(c.try_into().unwrap());
-            }
-        }
-        let all: u64 = total.iter().sum();
-        let mut cuts = Vec::with_capacity(size.saturating_sub(1));
-        let mut acc = 0u64;
-        let mut b = 0usize;
+        let work_of = |k: usize| {
+            (PARTICLE_WEIGHT + d.bonds.csr.of(k).len() + d.contacts.csr.of(k).len()) as u64
+        };
         // Equal work per rank, or work in proportion to each rank's measured speed once
         // it is known (the same numbers on every rank, so the same cuts).
         let share: Vec<f64> = if self.speed.len() == size {
@@ -715,32 +758,90 @@ impl<C: Comm> DistWorld<C> {
         } else {
             vec![1.0; size]
         };
-        let share_sum: f64 = share.iter().sum();
-        let mut before = 0.0;
-        for t in 1..size {
-            before += share[t - 1];
-            let target = (all as f64 * (before / share_sum)) as u64;
-            while b < BINS && acc + total[b] <= target {
-                acc += total[b];
-                b += 1;
+        let (placement, slab_work) = match self.opts.layout {
+            Layout::Slabs => {
+                // Cuts at equal work from the summed histogram.
+                let width = if hi > lo {
+                    (hi - lo) / BINS as f64
+                } else {
+                    1.0
+                };
+                let bin = |z: f64| (((z - lo) / width) as usize).min(BINS - 1);
+                let mut counts = vec![0u64; BINS];
+                for k in (0..n).filter(|&k| owned(k)) {
+                    counts[bin(d.state.position[k][axis])] += work_of(k);
+                }
+                let mut w = Writer::default();
+                for c in &counts {
+                    w.0.extend_from_slice(&c.to_le_bytes());
+                }
+                let mut total = vec![0u64; BINS];
+                for buf in self.comm.all_gather(w.0) {
+                    for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
+                        *t += u64::from_le_bytes(c.try_into().unwrap());
+                    }
+                }
+                let all: u64 = total.iter().sum();
+                let mut cuts = Vec::with_capacity(size.saturating_sub(1));
+                let mut acc = 0u64;
+                let mut b = 0usize;
+                let share_sum: f64 = share.iter().sum();
+                let mut before = 0.0;
+                for t in 1..size {
+                    before += share[t - 1];
+                    let target = (all as f64 * (before / share_sum)) as u64;
+                    while b < BINS && acc + total[b] <= target {
+                        acc += total[b];
+                        b += 1;
+                    }
+                    cuts.push(lo + width * b as f64);
+                }
+                let owner_at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
+                // Each slab's work, for the speeds the next check measures.
+                let mut slab_work = vec![0u64; size];
+                for (k, &c) in total.iter().enumerate() {
+                    slab_work[owner_at(lo + width * (k as f64 + 0.5)) as usize] += c;
+                }
+                (Placement::Slabs(cuts), slab_work)
             }
-            cuts.push(lo + width * b as f64);
-        }
-        let owner_at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
-        // Each slab's work, for the speeds the next check measures.
-        let mut slab_work = vec![0u64; size];
-        for (k, &c) in total.iter().enumerate() {
-            slab_work[owner_at(lo + width * (k as f64 + 0.5)) as usize] += c;
-        }
+            Layout::Bisection => {
+                let points: Vec<(Vec3, u64)> = (0..n)
+                    .filter(|&k| owned(k))
+                    .map(|k| (d.state.position[k], work_of(k)))
+                    .collect();
+                let tree = bisect::Tree::build(&mut self.comm, &points, &share);
+                // Each box's work, summed over every rank.
+                let mut mine = vec![0u64; size];
+                for (x, work) in &points {
+                    mine[tree.owner(x) as usize] += work;
+                }
+                let mut w = Writer::default();
+                for c in &mine {
+                    w.0.extend_from_slice(&c.to_le_bytes());
+                }
+                let mut slab_work = vec![0u64; size];
+                for buf in self.comm.all_gather(w.0) {
+                    for (t, c) in slab_work.iter_mut().zip(buf.chunks_exact(8)) {
+                        *t += u64::from_le_bytes(c.try_into().unwrap());
+                    }
+                }
+                (Placement::Tree(tree), slab_work)
+            }
+        };
         let g = 2.0 * rmax + self.skin_d_m;
         // Who gets what.
-        let new_owner: Vec<u32> = d.state.position.iter().map(|x| owner_at(x[axis])).collect();
+        let new_owner: Vec<u32> = d
+            .state
+            .position
+            .iter()
+            .map(|x| placement.owner(x, axis))
+            .collect();
         let mut to: Vec<(u32, u32)> = Vec::new(); // (rank, local particle)
+        let mut near = Vec::new();
         for k in (0..n).filter(|&k| owned(k)) {
-            let z = d.state.position[k][axis];
-            for t in owner_at(z - g)..=owner_at(z + g) {
-                to.push((t, k as u32));
-            }
+            near.clear();
+            placement.ranks_near(&d.state.position[k], g, axis, &mut near);
+            to.extend(near.iter().map(|&t| (t, k as u32)));
         }
         let mut parts: Vec<Part> = vec![Part::default(); size];
         let owned_pairs = self.owned_pair_records();
@@ -783,7 +884,7 @@ impl<C: Comm> DistWorld<C> {
         self.local = fresh;
         self.ids = ids;
         self.anchor = self.local.state().position.clone();
-        self.cuts = cuts;
+        self.placement = placement;
         // Ghost lists: tell each owner which of its particles this rank holds.
         let mut recvs = vec![Vec::new(); size];
         for (k, &o) in self.owner.iter().enumerate() {
@@ -980,15 +1081,7 @@ impl<C: Comm> DistWorld<C> {
         let me = self.comm.rank() as u32;
         let owned = self.owner.iter().filter(|&&o| o == me).count();
         let s = self.stage_seconds();
-        let r = me as usize;
-        let slab = [
-            if r == 0 {
-                f64::NEG_INFINITY
-            } else {
-                self.cuts[r - 1]
-            },
-            self.cuts.get(r).copied().unwrap_or(f64::INFINITY),
-        ];
+        let slab = self.placement.extent(me as usize, self.opts.axis);
         let mut w = Writer::default();
         w.f64s(&[
             owned as f64,

@@ -122,5 +122,6 @@ pub fn split_options() -> dembond::dist::DistOptions {
     dembond::dist::DistOptions {
         axis: 0,
         decomposition_skin_m: Some(0.02e-3),
+        ..Default::default()
     }
 }
