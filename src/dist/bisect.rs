@@ -190,16 +190,7 @@ impl Tree {
                     counts[s * bins + bin(s, x[axis[s]])] += work;
                 }
             }
-            let mut w = Writer::default();
-            for c in &counts {
-                w.0.extend_from_slice(&c.to_le_bytes());
-            }
-            let mut total = vec![0u64; counts.len()];
-            for buf in comm.all_gather(w.0) {
-                for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
-                    *t += u64::from_le_bytes(c.try_into().expect("8 bytes"));
-                }
-            }
+            let total = comm.sum_u64s(&counts);
             for (s, &n) in pending.iter().enumerate() {
                 let Node::Pending { from, to } = t.nodes[n] else {
                     unreachable!("a pending node")

@@ -30,6 +30,22 @@ pub trait Comm {
         let send = vec![mine; self.size()];
         self.exchange(send)
     }
+
+    /// Every rank's `mine` summed element by element (integers: exact in any order),
+    /// on every rank. Every rank's `mine` has the same length.
+    fn sum_u64s(&mut self, mine: &[u64]) -> Vec<u64> {
+        let mut w = Writer(Vec::with_capacity(8 * mine.len()));
+        for c in mine {
+            w.0.extend_from_slice(&c.to_le_bytes());
+        }
+        let mut total = vec![0u64; mine.len()];
+        for buf in self.all_gather(w.0) {
+            for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
+                *t += u64::from_le_bytes(c.try_into().expect("8 bytes"));
+            }
+        }
+        total
+    }
 }
 
 /// One rank: an exchange hands back what it was given.

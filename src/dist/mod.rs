@@ -1,8 +1,8 @@
 //! A world split over ranks (MPI processes, or threads for the tests): spatial domain
 //! decomposition in slabs along one axis or in boxes by recursive bisection
-//! ([`Layout`], [`bisect`]), ghost particles, migration, and the same bits as one
-//! [`World`] on any number of ranks. Not here: the transport ([`comm`], [`mpi`]) and
-//! the record formats ([`parts`]).
+//! ([`Layout`], `bisect`), ghost particles, migration, and the same bits as one
+//! [`World`] on any number of ranks. Not here: the transport ([`comm`], `mpi`) and
+//! the record formats (`parts`).
 //!
 //! ## The design, and why it gives the same bits
 //!
@@ -49,9 +49,13 @@
 //! terms travel in the ghost update's header and are summed in rank order, so every
 //! rank decides alike (the parts' own checks are off).
 //!
-//! Left out so far: the per-stage
-//! rebalance by wall time (the cuts balance particle counts), and redistribution by
-//! neighbour only (an exchange with every rank, empty buffers to most).
+//! The cuts put equal work in each region, a particle weighing `PARTICLE_WEIGHT`
+//! bond or contact ends, and once the ranks' speeds are measured, work in proportion
+//! to them (the rebalance past [`REBALANCE_THRESHOLD`]).
+//!
+//! Left out so far: exchanges with neighbours only (each is a collective over every
+//! rank, with empty buffers to most in a redistribution), a start without the whole
+//! world on every rank, and records by reduction (a record gathers the particles).
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -108,7 +112,7 @@ pub enum Layout {
     /// specimen cut across its length.
     #[default]
     Slabs,
-    /// Recursive coordinate bisection ([`bisect`]): boxes, each cut across its
+    /// Recursive coordinate bisection (`dist::bisect`): boxes, each cut across its
     /// longest side, for more ranks than slabs thicker than the ghost reach allow.
     Bisection,
 }
@@ -771,16 +775,7 @@ impl<C: Comm> DistWorld<C> {
                 for k in (0..n).filter(|&k| owned(k)) {
                     counts[bin(d.state.position[k][axis])] += work_of(k);
                 }
-                let mut w = Writer::default();
-                for c in &counts {
-                    w.0.extend_from_slice(&c.to_le_bytes());
-                }
-                let mut total = vec![0u64; BINS];
-                for buf in self.comm.all_gather(w.0) {
-                    for (t, c) in total.iter_mut().zip(buf.chunks_exact(8)) {
-                        *t += u64::from_le_bytes(c.try_into().unwrap());
-                    }
-                }
+                let total = self.comm.sum_u64s(&counts);
                 let all: u64 = total.iter().sum();
                 let mut cuts = Vec::with_capacity(size.saturating_sub(1));
                 let mut acc = 0u64;
@@ -815,17 +810,7 @@ impl<C: Comm> DistWorld<C> {
                 for (x, work) in &points {
                     mine[tree.owner(x) as usize] += work;
                 }
-                let mut w = Writer::default();
-                for c in &mine {
-                    w.0.extend_from_slice(&c.to_le_bytes());
-                }
-                let mut slab_work = vec![0u64; size];
-                for buf in self.comm.all_gather(w.0) {
-                    for (t, c) in slab_work.iter_mut().zip(buf.chunks_exact(8)) {
-                        *t += u64::from_le_bytes(c.try_into().unwrap());
-                    }
-                }
-                (Placement::Tree(tree), slab_work)
+                (Placement::Tree(tree), self.comm.sum_u64s(&mine))
             }
         };
         let g = 2.0 * rmax + self.skin_d_m;
