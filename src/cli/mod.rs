@@ -112,25 +112,6 @@ struct PresetArgs {
     allow: Vec<AllowArg>,
 }
 
-/// `--decomposition` ([`crate::dist::Layout`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum DecompositionArg {
-    /// Slabs across the loading axis (the default).
-    Slabs,
-    /// Recursive coordinate bisection: boxes.
-    Bisection,
-}
-
-impl DecompositionArg {
-    #[cfg_attr(not(feature = "mpi"), allow(dead_code))]
-    fn layout(self) -> crate::dist::Layout {
-        match self {
-            DecompositionArg::Slabs => crate::dist::Layout::Slabs,
-            DecompositionArg::Bisection => crate::dist::Layout::Bisection,
-        }
-    }
-}
-
 /// `--allow`: the physics sanity checks ([`crate::engine::sanity::Allow`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum AllowArg {
@@ -718,7 +699,7 @@ struct TestArgs {
     /// axis or recursive bisection into boxes (docs/scaling.md); the results are the
     /// same bits either way.
     #[arg(long, value_enum)]
-    decomposition: Option<DecompositionArg>,
+    decomposition: Option<crate::dist::Layout>,
     /// Compact the packing isotropically at this stress (MPa) before the bonds form:
     /// membrane and frictionless servoed plates, the test's contact law, until at rest
     /// (docs/lab.md, "Coordination along the axis").
@@ -1030,8 +1011,6 @@ fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
     Ok(())
 }
 
-/// `triaxial`: one run per confining pressure; with more than one, each in
-/// OUT/p-P-MPa and the envelopes fitted in OUT/triaxial_summary.json.
 /// `--decomposition` without `mpirun` (or on a command that does not run split) is
 /// refused: it would change nothing.
 fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
@@ -1045,6 +1024,8 @@ fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
     }
 }
 
+/// `triaxial`: one run per confining pressure; with more than one, each in
+/// OUT/p-P-MPa and the envelopes fitted in OUT/triaxial_summary.json.
 fn run_triaxial(a: &TriaxialArgs) -> crate::Result<()> {
     no_decomposition(&a.test)?;
     use crate::lab::cylinder::{TriaxialPoint, fit_envelope};

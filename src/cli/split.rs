@@ -23,9 +23,7 @@ pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
         )]));
     }
     let mut opts = DistOptions {
-        layout: a
-            .decomposition
-            .map_or(crate::dist::Layout::Slabs, |d| d.layout()),
+        layout: a.decomposition.unwrap_or_default(),
         ..DistOptions::default()
     };
     if let Some(mm) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM")

@@ -218,6 +218,8 @@ impl Tree {
                 t.nodes.push(child(mid, to));
                 t.nodes[n] = Node::Cut {
                     axis: axis[s],
+                    // A node no owned particle falls in has no extent (its bounds
+                    // stay infinite): any finite cut will do, nothing is owned there.
                     at: if cut.is_finite() { cut } else { 0.0 },
                     left,
                     right: left + 1,

@@ -106,14 +106,15 @@ impl Default for DistOptions {
 /// How a split world's space is cut between its ranks. Either gives the same bits
 /// (the module's design); they differ in the ghosts each rank holds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Layout {
-    /// Slabs along [`DistOptions::axis`]: the fewest ghosts for a few ranks on a
-    /// specimen cut across its length.
+    /// Slabs across the axis (z, the loading axis, by default): the fewest ghosts for
+    /// a few ranks on a specimen cut across its length.
     #[default]
     Slabs,
-    /// Recursive coordinate bisection (`dist::bisect`): boxes, each cut across its
-    /// longest side, for more ranks than slabs thicker than the ghost reach allow.
+    /// Recursive coordinate bisection: boxes, each cut across its longest side, for
+    /// more ranks than slabs thicker than the ghost reach allow.
     Bisection,
 }
 
@@ -124,11 +125,17 @@ enum Placement {
     Tree(bisect::Tree),
 }
 
+/// The slab of `cuts` (ascending) that holds `z`: a point on a cut belongs to the slab
+/// above it.
+fn slab_of(cuts: &[f64], z: f64) -> u32 {
+    cuts.partition_point(|&c| c <= z) as u32
+}
+
 impl Placement {
     /// The rank that owns a particle at `x`.
     fn owner(&self, x: &Vec3, axis: usize) -> u32 {
         match self {
-            Placement::Slabs(cuts) => cuts.partition_point(|&c| c <= x[axis]) as u32,
+            Placement::Slabs(cuts) => slab_of(cuts, x[axis]),
             Placement::Tree(t) => t.owner(x),
         }
     }
@@ -138,8 +145,7 @@ impl Placement {
     fn ranks_near(&self, x: &Vec3, g: f64, axis: usize, out: &mut Vec<u32>) {
         match self {
             Placement::Slabs(cuts) => {
-                let at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
-                out.extend(at(x[axis] - g)..=at(x[axis] + g));
+                out.extend(slab_of(cuts, x[axis] - g)..=slab_of(cuts, x[axis] + g));
             }
             Placement::Tree(t) => t.ranks_near(x, g, out),
         }
@@ -791,11 +797,10 @@ impl<C: Comm> DistWorld<C> {
                     }
                     cuts.push(lo + width * b as f64);
                 }
-                let owner_at = |z: f64| cuts.partition_point(|&c| c <= z) as u32;
                 // Each slab's work, for the speeds the next check measures.
                 let mut slab_work = vec![0u64; size];
                 for (k, &c) in total.iter().enumerate() {
-                    slab_work[owner_at(lo + width * (k as f64 + 0.5)) as usize] += c;
+                    slab_work[slab_of(&cuts, lo + width * (k as f64 + 0.5)) as usize] += c;
                 }
                 (Placement::Slabs(cuts), slab_work)
             }
