@@ -26,10 +26,16 @@ pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
         layout: a.decomposition.unwrap_or_default(),
         ..DistOptions::default()
     };
-    if let Some(mm) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM")
-        .ok()
-        .and_then(|v| v.parse::<f64>().ok())
-    {
+    // Every rank reads the same environment, so every rank refuses alike, before any
+    // collective.
+    if let Ok(v) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM") {
+        let mm = v.parse::<f64>().map_err(|_| {
+            DembondError::Invalid(vec![crate::Problem::new(
+                "DEMBOND_DECOMPOSITION_SKIN_MM",
+                &v,
+                "must be a length in mm, such as 0.5",
+            )])
+        })?;
         opts.decomposition_skin_m = Some(mm * 1e-3);
     }
     if comm.rank() == 0 {
