@@ -329,3 +329,61 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
         assert_eq!(summary.broken_bonds_shear, one.summary.broken_bonds_shear);
     }
 }
+
+/// The quick triaxial test at 5 MPa on 2 and 3 ranks: the confining stage (ramp and
+/// servo, the membrane's cells merged over the ranks every step) takes the same steps,
+/// and every record of the deviator curve to 0.6 % axial strain (70 % of the strain at
+/// its peak, bonds breaking) is that of one world, bit for bit.
+#[test]
+fn quick_triaxial_on_two_and_three_ranks_records_what_one_world_does() {
+    use dembond::lab::cylinder::{self, CylinderTest, Loading};
+    let mut t = CylinderTest::preset("quick").unwrap();
+    t.loading = Loading::Triaxial;
+    t.confining_pa = 5e6;
+    t.max_strain = 0.006;
+    let s = cylinder::make_specimen(&t).unwrap();
+    let one = cylinder::run(&t, &s, &mut Quiet).unwrap();
+    let want: Vec<Vec<u64>> = one.records.iter().map(record_bits).collect();
+    assert!(one.summary.consolidation_steps > 0);
+    let broken = one.summary.broken_bonds_tension + one.summary.broken_bonds_shear;
+    println!("one world: {} records, {broken} bonds broken", want.len());
+    assert!(broken > 0, "the records reach the breaking of bonds");
+    for ranks in [2, 3] {
+        let (records, summary) = std::thread::scope(|sc| {
+            let hs: Vec<_> = ThreadComm::group(ranks)
+                .into_iter()
+                .map(|c| {
+                    let (t, s) = (&t, &s);
+                    sc.spawn(move || {
+                        let rank = c.rank();
+                        let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut Quiet)
+                            .unwrap();
+                        (rank == 0).then_some((out.records, out.summary))
+                    })
+                })
+                .collect();
+            hs.into_iter()
+                .filter_map(|h| h.join().unwrap())
+                .next()
+                .unwrap()
+        });
+        let got: Vec<Vec<u64>> = records.iter().map(record_bits).collect();
+        println!(
+            "{ranks} ranks: {} consolidation steps, {} records, q peak {:.3} MPa",
+            summary.consolidation_steps,
+            got.len(),
+            summary.peak_stress_pa / 1e6
+        );
+        assert_eq!(
+            summary.consolidation_steps, one.summary.consolidation_steps,
+            "{ranks} ranks: steps to settle"
+        );
+        assert_eq!(got.len(), want.len(), "{ranks} ranks: number of records");
+        let first = got.iter().zip(&want).position(|(a, b)| a != b);
+        assert_eq!(first, None, "{ranks} ranks: first record that differs");
+        assert_eq!(
+            summary.peak_stress_pa.to_bits(),
+            one.summary.peak_stress_pa.to_bits()
+        );
+    }
+}

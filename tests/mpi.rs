@@ -3,7 +3,8 @@
 //! skipped with a message otherwise): the bonded block with breaking bonds on 1, 2 and
 //! 3 ranks gives the bits of one world; a 2-rank checkpoint resumes on 1 rank and a
 //! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
-//! ranks, in slabs and in boxes, is byte-identical to one process's.
+//! ranks, in slabs and in boxes, is byte-identical to one process's, and so are a
+//! triaxial series' and a calibration's trials on 2 ranks.
 //!
 //! The MPI build is `dembond-mpi` beside the default build's `dembond` (the other
 //! tests run that one meanwhile), sharing every dependency's build.
@@ -191,4 +192,76 @@ fn mpi_ranks_give_the_bits_of_one_world() {
             "the quick cylinder's CSV on {ranks} ranks ({layout}) differs"
         );
     }
+
+    // A series through the command line: the triaxial test at 0 and 5 MPa, each run
+    // split over 2 ranks (the confining stage too), as one process runs them.
+    let dembond = bin.join("dembond-mpi");
+    let series = ["triaxial", "--preset", "quick", "--confining-mpa", "0,5"];
+    let one = p("tri-1");
+    let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(series)
+        .args(["--quiet", "--out"])
+        .arg(&one)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let two = p("tri-2");
+    let mut args = vec!["--threads", "1"];
+    args.extend(series);
+    let two_s = s(&two);
+    args.extend(["--quiet", "--out", &two_s]);
+    mpirun(2, &dembond, &args);
+    for dir in ["p-0-MPa", "p-5-MPa"] {
+        let file = |d: &Path| std::fs::read(d.join(dir).join("stress_strain.csv")).unwrap();
+        assert!(
+            file(&one) == file(&two),
+            "the triaxial test's CSV at {dir} on 2 ranks differs"
+        );
+    }
+
+    // A calibration: every trial split over 2 ranks measures what one process does,
+    // so the trials (and their knobs) are the same.
+    let cal = [
+        "calibrate",
+        "--preset",
+        "quick",
+        "--strength-mpa",
+        "50",
+        "--max-trials",
+        "2",
+        "--max-passes",
+        "1",
+        "--small-height-mm",
+        "24",
+        "--small-radius-mm",
+        "8",
+        "--out",
+    ];
+    let trials = |d: &Path| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(d.join("trials.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("wall_s");
+                v
+            })
+            .collect()
+    };
+    let one = p("cal-1");
+    let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(cal)
+        .arg(&one)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let two = p("cal-2");
+    let mut args = vec!["--threads", "1"];
+    args.extend(cal);
+    let two_s = s(&two);
+    args.push(&two_s);
+    mpirun(2, &dembond, &args);
+    let (a, b) = (trials(&one), trials(&two));
+    assert_eq!(a.len(), 3, "two small trials and the full one");
+    assert_eq!(a, b, "the calibration's trials on 2 ranks differ");
 }

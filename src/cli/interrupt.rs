@@ -5,8 +5,20 @@
 
 use crate::lab::StopFlag;
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 static FLAG: OnceLock<StopFlag> = OnceLock::new();
+
+/// Set on the ranks that follow rank 0 under `mpirun`: they stop where rank 0 says,
+/// and rank 0 alone tells the user.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// [`install`] on a rank that follows rank 0: the first Ctrl-C (which `mpirun` hands
+/// every rank) leaves the run to rank 0's decision and prints nothing.
+pub fn install_quietly() -> StopFlag {
+    QUIET.store(true, Ordering::Relaxed);
+    install()
+}
 
 /// Installs the Ctrl-C handler (once; later calls do nothing) and returns the flag it
 /// sets.
@@ -20,6 +32,9 @@ pub fn install() -> StopFlag {
                 std::process::exit(130);
             }
             f.request();
+            if QUIET.load(Ordering::Relaxed) {
+                return;
+            }
             eprintln!(
                 "\ninterrupt: finishing the current record and writing outputs (Ctrl-C again to quit now)"
             );

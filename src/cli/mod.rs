@@ -301,7 +301,7 @@ fn calibration_disc(a: &CalibrateArgs, t: &CylinderTest) -> CylinderTest {
 }
 
 fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
-    use crate::lab::calibrate::{Calibration, Targets, Tolerances, calibrate};
+    use crate::lab::calibrate::{Calibration, Targets, Tolerances, calibrate_with};
     let mut t = a.preset.test()?;
     t.bond.modulus_pa *= a.start_scale;
     t.particle.young_modulus_pa *= a.start_scale;
@@ -342,7 +342,22 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
     if Manifest::read(&a.out)?.is_none() {
         Manifest::new("calibrate", &c, Vec::new())?.write(&a.out)?;
     }
-    let rep = calibrate(
+    // Under mpirun, rank 0 hands each test to the other ranks and runs it split.
+    let mut run_test = |t: &CylinderTest, stop: &crate::lab::StopFlag| {
+        #[cfg(feature = "mpi")]
+        if split::leading() {
+            let led = split::lead(t, None, |comm, opts| {
+                let s = cylinder::make_specimen(t);
+                // Rank 0's go, as the followers' `run_split_quietly` awaits.
+                crate::dist::agree(comm, s.is_ok());
+                let out = cylinder::run_split(t, &s?, comm, opts, &mut stop.clone())?;
+                Ok(out.summary)
+            });
+            return led.expect("this process leads");
+        }
+        crate::lab::calibrate::run_test_here(t, stop)
+    };
+    let rep = calibrate_with(
         &c,
         &a.out,
         &mut |tr| {
@@ -365,6 +380,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
             );
         },
         &stop,
+        &mut run_test,
     )?;
     println!(
         "{} trials in {:.0} s; verification: {:.2} MPa, E {:.2} GPa, ν {:.3}, ε_peak {:.5}{}; {}\n{}",
@@ -961,10 +977,6 @@ fn check_cylinder_resume(
 fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
     let a = c.a;
     crate::cli::interrupt::install();
-    #[cfg(feature = "mpi")]
-    if crate::dist::mpi::launched_ranks() > 1 {
-        return split::run_cylinder(c);
-    }
     no_decomposition(a)?;
     if !a.seeds.is_empty() {
         return run_cylinder_seeds(c);
@@ -1011,14 +1023,17 @@ fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
     Ok(())
 }
 
-/// `--decomposition` without `mpirun` (or on a command that does not run split) is
-/// refused: it would change nothing.
+/// `--decomposition` without `mpirun` is refused: it would change nothing.
 fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
+    #[cfg(feature = "mpi")]
+    if split::leading() {
+        return Ok(());
+    }
     match a.decomposition {
         Some(d) => Err(crate::DembondError::Invalid(vec![crate::Problem::new(
             "--decomposition",
             format!("{d:?}").to_lowercase(),
-            "cuts a run split over ranks: start `cylinder` or `brazilian` with `mpirun -np N` on a build with --features mpi",
+            "cuts a run split over ranks: start the command with `mpirun -np N` on a build with --features mpi",
         )])),
         None => Ok(()),
     }
@@ -1300,6 +1315,15 @@ fn run_one_cylinder(
         crate::lab::cylinder_checkpoint::SavedRun,
     )>,
 ) -> crate::Result<cylinder::Outcome> {
+    // Under mpirun, rank 0 hands the test to the other ranks and runs it split.
+    #[cfg(feature = "mpi")]
+    if split::leading() {
+        let resume_dir = checkpoint.is_some().then_some(out_dir);
+        let led = split::lead(t, resume_dir, |comm, opts| {
+            run_one_cylinder_on(t, out_dir, quiet, checkpoint, Some((comm, opts)))
+        });
+        return led.expect("this process leads");
+    }
     run_one_cylinder_on::<crate::dist::SingleRank>(t, out_dir, quiet, checkpoint, None)
 }
 
@@ -1385,8 +1409,12 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
             r.broken_shear
         ));
     });
-    if let Some((comm, _)) = &split {
-        eprintln!("split over {} ranks (slabs along z)", comm.size());
+    if let Some((comm, opts)) = &split {
+        let how = match opts.layout {
+            crate::dist::Layout::Slabs => "slabs along z",
+            crate::dist::Layout::Bisection => "boxes by recursive bisection",
+        };
+        eprintln!("split over {} ranks ({how})", comm.size());
     }
     let out = if let Some(loaded) = checkpoint {
         match split {
@@ -1602,15 +1630,25 @@ pub fn main() -> ExitCode {
         }
     };
     #[cfg(feature = "mpi")]
-    if crate::dist::mpi::launched_ranks() > 1
-        && !matches!(&cli.command, Command::Cylinder(_) | Command::Brazilian(_))
-    {
-        eprintln!(
-            "error: under mpirun only `cylinder` and `brazilian` run split over ranks so far; run this command without mpirun"
-        );
-        return ExitCode::from(crate::error::EXIT_FAILED);
-    }
-    let r = pool.install(|| match &cli.command {
+    let layout = if crate::dist::mpi::launched_ranks() > 1 {
+        let layout = match &cli.command {
+            Command::Cylinder(a) => a.test.decomposition,
+            Command::Brazilian(a) => a.test.decomposition,
+            Command::Triaxial(a) => a.test.decomposition,
+            Command::Sweep(a) => a.test.decomposition,
+            Command::Calibrate(_) => None,
+            Command::Pack(_) | Command::Run(_) => {
+                eprintln!(
+                    "error: under mpirun only the lab commands (cylinder, brazilian, triaxial, sweep, calibrate) run split over ranks so far; run this command without mpirun"
+                );
+                return ExitCode::from(crate::error::EXIT_FAILED);
+            }
+        };
+        Some(layout.unwrap_or_default())
+    } else {
+        None
+    };
+    let command = || match &cli.command {
         Command::Cylinder(a) => run_cylinder(&LabCommand::cylinder(a)),
         Command::Brazilian(a) => run_cylinder(&LabCommand::brazilian(a)),
         Command::Triaxial(a) => run_triaxial(a),
@@ -1618,7 +1656,14 @@ pub fn main() -> ExitCode {
         Command::Pack(a) => crate::cli::pack::run(a).map_err(crate::DembondError::Other),
         Command::Run(a) => run_scene(a),
         Command::Calibrate(a) => run_calibrate(a),
+    };
+    #[cfg(feature = "mpi")]
+    let r = pool.install(|| match layout {
+        Some(layout) => split::run_ranks(layout, command),
+        None => command(),
     });
+    #[cfg(not(feature = "mpi"))]
+    let r = pool.install(command);
     match r {
         Ok(()) => ExitCode::from(crate::error::EXIT_FINISHED),
         Err(e @ crate::DembondError::Interrupted(_)) => {

@@ -1,33 +1,55 @@
-//! `mpirun -np N dembond cylinder …` (feature `mpi`): the compression test with its
-//! world split over the MPI ranks. Rank 0 claims the folder, checks the options and a
-//! resume, writes every output and prints; the others build the same specimen (or read
-//! the same checkpoint) and only step. Not here: the split itself ([`crate::dist`]).
+//! `mpirun -np N dembond COMMAND …` (feature `mpi`): every lab command with its tests'
+//! worlds split over the MPI ranks. Rank 0, the leader, runs the command as one
+//! process would (checks, folders, outputs, printing, series of seeds, pressures,
+//! sweep values and calibration trials); each compression, triaxial or Brazilian test
+//! it runs, it first hands to the other ranks as a [`Job`], and the test then runs
+//! split over all of them. The others [`follow`]: they wait for a job, build the same
+//! specimen (or read the same checkpoint), step their part writing nothing, and wait
+//! for the next, until the leader says it is done. Not here: the split itself
+//! ([`crate::dist`]).
 
-use super::{LabCommand, Manifest, RunFolder, check_cylinder_resume, cylinder_test};
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+
 use crate::dist::mpi::MpiComm;
-use crate::dist::{Comm, DistOptions, agree};
+use crate::dist::{Comm, DistOptions, Layout};
 use crate::error::{DembondError, Result};
-use crate::lab::cylinder;
+use crate::lab::cylinder::{self, CylinderTest};
+use serde::{Deserialize, Serialize};
 
-/// The compression (or Brazilian) test of `c` on every rank of `mpirun`.
-pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
-    let a = c.a;
-    let Some(mut comm) = MpiComm::init() else {
-        return Err(DembondError::Other("MPI was already initialised".into()));
-    };
-    if !a.seeds.is_empty() {
-        return Err(DembondError::Invalid(vec![crate::Problem::new(
-            "--seeds",
-            format!("{:?}", a.seeds),
-            "a series of seeds does not run split over ranks yet: run it without mpirun, or one seed per mpirun",
-        )]));
-    }
+/// What the leader hands the other ranks.
+#[derive(Serialize, Deserialize)]
+enum Job {
+    /// A test on a freshly built specimen.
+    Run {
+        test: Box<CylinderTest>,
+        layout: Layout,
+    },
+    /// A test resumed from the checkpoint in this folder.
+    Resume { dir: PathBuf, layout: Layout },
+    /// The command has ended: stop following.
+    Done,
+}
+
+/// Rank 0's ranks and the decomposition its tests use.
+struct Leader {
+    comm: MpiComm,
+    layout: Layout,
+}
+
+thread_local! {
+    /// Set on rank 0 of an `mpirun` for the command's run (MPI calls come from the
+    /// thread that initialised it: this one).
+    static LEADER: RefCell<Option<Leader>> = const { RefCell::new(None) };
+}
+
+/// The decomposition's options every rank reads alike: the layout, and the skin from
+/// `DEMBOND_DECOMPOSITION_SKIN_MM` (a bad value refused, naming the variable).
+fn options(layout: Layout) -> Result<DistOptions> {
     let mut opts = DistOptions {
-        layout: a.decomposition.unwrap_or_default(),
+        layout,
         ..DistOptions::default()
     };
-    // Every rank reads the same environment, so every rank refuses alike, before any
-    // collective.
     if let Ok(v) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM") {
         let mm = v.parse::<f64>().map_err(|_| {
             DembondError::Invalid(vec![crate::Problem::new(
@@ -38,67 +60,101 @@ pub(super) fn run_cylinder(c: &LabCommand) -> Result<()> {
         })?;
         opts.decomposition_skin_m = Some(mm * 1e-3);
     }
-    if comm.rank() == 0 {
-        // Everything that can refuse the run, before any rank starts it.
-        let prepared = prepare(c);
-        if !agree(&mut comm, prepared.is_ok()) {
-            return prepared.map(|_| ());
-        }
-        let (t, checkpoint, _folder) = prepared?;
-        let out = super::run_one_cylinder_on(&t, &c.out, a.quiet, checkpoint, Some((comm, opts)))?;
-        if out.summary.stop_reason == "interrupted" {
-            return Err(super::interrupted_cylinder(&out, c));
-        }
-        return Ok(());
-    }
-    if !agree(&mut comm, false) {
-        return Err(DembondError::Other(format!(
-            "rank {}: rank 0 refused the run",
-            comm.rank()
-        )));
-    }
-    if a.resume {
-        let loaded = crate::lab::cylinder_checkpoint::load(&c.out)?;
-        crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, comm, opts)?;
-    } else {
-        struct Quiet;
-        impl cylinder::Observer for Quiet {}
-        let t = cylinder_test(c)?;
-        let s = cylinder::make_specimen(&t)?;
-        cylinder::run_split(&t, &s, comm, opts, &mut Quiet)?;
-    }
-    Ok(())
+    Ok(opts)
 }
 
-type Checkpoint = (
-    crate::engine::world::World,
-    crate::lab::cylinder_checkpoint::SavedRun,
-);
-
-/// Rank 0's checks: the test, the folder (claimed, held for the run), the manifest,
-/// or the checkpoint to resume.
-fn prepare(c: &LabCommand) -> Result<(cylinder::CylinderTest, Option<Checkpoint>, RunFolder)> {
-    let a = c.a;
-    let t = if a.resume {
-        None
-    } else {
-        Some(cylinder_test(c)?)
+/// Runs `command` under `mpirun`: on rank 0 as the leader (with `layout` for its
+/// tests), on the others by following it. Every rank returns when the command has
+/// ended on rank 0.
+pub(super) fn run_ranks(layout: Layout, command: impl FnOnce() -> Result<()>) -> Result<()> {
+    let Some(mut comm) = MpiComm::init() else {
+        return Err(DembondError::Other("MPI was already initialised".into()));
     };
-    let folder = RunFolder::claim(&c.out, "--out", a.resume, a.overwrite)?;
-    match t {
-        Some(t) => {
-            Manifest::new(c.name, &t, Vec::new())?.write(&c.out)?;
-            Ok((t, None, folder))
-        }
-        None => {
-            let loaded = check_cylinder_resume(c)?;
-            if let Some(why) = &loaded.1.progress.stopped {
-                return Err(DembondError::Other(format!(
-                    "{}: the run had already stopped ({why}): nothing to resume",
-                    c.out.display()
-                )));
-            }
-            Ok((loaded.1.progress.test.clone(), Some(loaded), folder))
+    // Every rank reads the same environment, so every rank refuses alike, before any
+    // collective.
+    options(layout)?;
+    if comm.rank() != 0 {
+        // A Ctrl-C reaches every rank: the followers must outlive it and stop where
+        // rank 0 says (the run's records agree on it).
+        crate::cli::interrupt::install_quietly();
+        return follow(&mut comm);
+    }
+    LEADER.with(|l| *l.borrow_mut() = Some(Leader { comm, layout }));
+    let r = command();
+    let leader = LEADER.with(|l| l.borrow_mut().take());
+    if let Some(mut l) = leader {
+        send(&mut l.comm, Some(&Job::Done));
+    }
+    r
+}
+
+/// Whether this process leads split tests (rank 0 of an `mpirun`).
+pub(super) fn leading() -> bool {
+    LEADER.with(|l| l.borrow().is_some())
+}
+
+/// On the leader: hands the other ranks the test `t` (resumed from `resume_dir` if
+/// given), then runs `f` with the ranks and the options to split it over. `None`
+/// when this process does not lead: `f` is not called.
+pub(super) fn lead<T>(
+    t: &CylinderTest,
+    resume_dir: Option<&Path>,
+    f: impl FnOnce(&mut MpiComm, DistOptions) -> Result<T>,
+) -> Option<Result<T>> {
+    LEADER.with(|l| {
+        let mut guard = l.borrow_mut();
+        let leader = guard.as_mut()?;
+        let layout = leader.layout;
+        let job = match resume_dir {
+            Some(dir) => Job::Resume {
+                dir: dir.to_path_buf(),
+                layout,
+            },
+            None => Job::Run {
+                test: Box::new(t.clone()),
+                layout,
+            },
+        };
+        send(&mut leader.comm, Some(&job));
+        Some(options(layout).and_then(|opts| f(&mut leader.comm, opts)))
+    })
+}
+
+/// Rank 0's job on every rank (`job` given on rank 0 only). Collective.
+fn send(comm: &mut MpiComm, job: Option<&Job>) -> Option<Job> {
+    let mine = job.map_or_else(Vec::new, |j| {
+        postcard::to_allocvec(j).expect("a job always encodes")
+    });
+    let got = comm.all_gather(mine);
+    if job.is_some() {
+        return None;
+    }
+    Some(postcard::from_bytes(&got[0]).expect("rank 0 sends a job"))
+}
+
+/// A rank other than 0: runs each job the leader hands out, writing nothing, until it
+/// is done. A job that fails here has failed on rank 0 too (every rank stops at the
+/// same step), which says why; the first such error is returned at the end.
+fn follow(comm: &mut MpiComm) -> Result<()> {
+    let mut first_error = None;
+    loop {
+        let job = send(comm, None).expect("a follower receives");
+        let r = match job {
+            Job::Done => break,
+            Job::Run { test, layout } => options(layout).and_then(|opts| {
+                let s = cylinder::make_specimen(&test)?;
+                crate::lab::cylinder_checkpoint::run_split_quietly(&test, &s, &mut *comm, opts)
+                    .map(|_| ())
+            }),
+            Job::Resume { dir, layout } => options(layout).and_then(|opts| {
+                let loaded = crate::lab::cylinder_checkpoint::load(&dir)?;
+                crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, &mut *comm, opts)
+                    .map(|_| ())
+            }),
+        };
+        if let Err(e) = r {
+            first_error.get_or_insert(DembondError::Other(format!("rank {}: {e}", comm.rank())));
         }
     }
+    first_error.map_or(Ok(()), Err)
 }

@@ -48,6 +48,23 @@ pub trait Comm {
     }
 }
 
+/// The ranks of `C`, lent: a split world over `&mut comm` leaves `comm` to its owner
+/// for the next (a series of tests on one MPI initialisation).
+impl<C: Comm + ?Sized> Comm for &mut C {
+    fn rank(&self) -> usize {
+        (**self).rank()
+    }
+    fn size(&self) -> usize {
+        (**self).size()
+    }
+    fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
+        (**self).exchange(send)
+    }
+    fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
+        (**self).exchange_sized(send, recv_len)
+    }
+}
+
 /// One rank: an exchange hands back what it was given.
 #[derive(Debug, Default)]
 pub struct SingleRank;

@@ -440,6 +440,18 @@ impl<C: Comm> DistWorld<C> {
         &mut self.local
     }
 
+    /// The global index of each of this rank's particles (ascending: local index k
+    /// is the `k`-th smallest).
+    pub fn global_ids(&self) -> &[u32] {
+        &self.ids
+    }
+
+    /// The ranks, for a collective of a layer above (every rank calls it at the same
+    /// point, as every collective).
+    pub fn comm(&mut self) -> &mut C {
+        &mut self.comm
+    }
+
     /// Whether this rank owns its world's particle `k`.
     pub fn owns(&self, k: usize) -> bool {
         self.owner[k] == self.comm.rank() as u32

@@ -563,21 +563,29 @@ fn next_knobs_strengths(history: &[&Trial], t: &Targets) -> BondKnobs {
     k
 }
 
+/// Runs one test of a trial to its stop rule: its summary.
+pub type RunTest<'a> =
+    dyn FnMut(&CylinderTest, &crate::lab::StopFlag) -> Result<cylinder::Summary> + 'a;
+
+/// A test of a trial on one world, stopped by `stop`.
+pub fn run_test_here(t: &CylinderTest, stop: &crate::lab::StopFlag) -> Result<cylinder::Summary> {
+    let s = cylinder::make_specimen(t)?;
+    Ok(cylinder::run(t, &s, &mut stop.clone())?.summary)
+}
+
 fn run_trial(
     t: &CylinderTest,
     disc: Option<&CylinderTest>,
     stop: &crate::lab::StopFlag,
+    run_test: &mut RunTest<'_>,
 ) -> Result<(Measured, f64)> {
     let t0 = Instant::now();
-    let s = cylinder::make_specimen(t)?;
-    let out = cylinder::run(t, &s, &mut stop.clone())?;
-    let mut m = Measured::of(&out.summary);
+    let mut m = Measured::of(&run_test(t, stop)?);
     if let Some(d) = disc {
-        let s = cylinder::make_specimen(d)?;
-        let out = cylinder::run(d, &s, &mut stop.clone())?;
-        m.tensile_strength_pa = Some(out.summary.peak_stress_pa);
-        m.tensile_near_plates_fraction = Some(out.summary.broken_bonds_near_plates_fraction);
-        m.tensile_plate_force_imbalance_rms = Some(out.summary.plate_force_imbalance_rms);
+        let s = run_test(d, stop)?;
+        m.tensile_strength_pa = Some(s.peak_stress_pa);
+        m.tensile_near_plates_fraction = Some(s.broken_bonds_near_plates_fraction);
+        m.tensile_plate_force_imbalance_rms = Some(s.plate_force_imbalance_rms);
     }
     Ok((m, t0.elapsed().as_secs_f64()))
 }
@@ -588,6 +596,18 @@ pub fn calibrate(
     dir: &Path,
     progress: &mut dyn FnMut(&Trial),
     stop: &crate::lab::StopFlag,
+) -> Result<Report> {
+    calibrate_with(c, dir, progress, stop, &mut run_test_here)
+}
+
+/// [`calibrate`] with each test run by `run_test` (on one world, as
+/// [`run_test_here`], or split over ranks).
+pub fn calibrate_with(
+    c: &Calibration,
+    dir: &Path,
+    progress: &mut dyn FnMut(&Trial),
+    stop: &crate::lab::StopFlag,
+    run_test: &mut RunTest<'_>,
 ) -> Result<Report> {
     let problems = c.validate();
     if !problems.is_empty() {
@@ -719,6 +739,7 @@ pub fn calibrate(
                 &with_knobs(&small, &knobs),
                 with_knobs_opt(&small_disc, &knobs).as_ref(),
                 stop,
+                run_test,
             )?;
             let tr = Trial {
                 index: trials.len() + 1,
@@ -762,6 +783,7 @@ pub fn calibrate(
                 &with_knobs(&c.test, &knobs),
                 with_knobs_opt(&c.tensile_test, &knobs).as_ref(),
                 stop,
+                run_test,
             )?,
         };
         let index = trials.len() + 1;

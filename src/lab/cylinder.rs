@@ -1011,14 +1011,12 @@ impl Specimen {
 /// The bottom plate's face (m): the base of the specimen, z of the initial height's
 /// origin. The bottom plate is fixed, so this holds for the whole run.
 pub fn bottom_face_z(w: &World) -> f64 {
-    let p = &w.plates()[0];
-    p.center.z + p.half_extents.z - jaw_depth(p)
+    faces_z(w.plates()).0
 }
 
 /// The top plate's face (m), a jaw's apex.
 pub fn top_face_z(w: &World) -> f64 {
-    let p = &w.plates()[1];
-    p.center.z - p.half_extents.z + jaw_depth(p)
+    faces_z(w.plates()).1
 }
 
 /// How far a plate's face towards the specimen lies inside its box (m): a jaw's
@@ -1349,14 +1347,29 @@ pub fn run_split<C: crate::dist::Comm>(
     opts: crate::dist::DistOptions,
     obs: &mut dyn Observer,
 ) -> Result<Outcome> {
-    let (w, p) = start(t, s)?;
+    let (w, l0) = build_world(t, s)?;
     let d = crate::dist::DistWorld::new(w, comm, opts)?;
-    continue_on(crate::lab::runner::SplitRunner::new(d), p, obs)
+    let mut r = crate::lab::runner::SplitRunner::new(d);
+    let p = prepare(&mut r, t, s, l0)?;
+    continue_on(r, p, obs)
 }
 
-/// Builds the world of a test and the state of a run that has not taken a step yet.
+/// Builds the world of a test and the state of a run that has not taken a step yet
+/// (a triaxial test's confining stage done).
 pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
-    let (mut w, mut l0) = build_world(t, s)?;
+    let (mut w, l0) = build_world(t, s)?;
+    let p = prepare(&mut w, t, s, l0)?;
+    Ok((w, p))
+}
+
+/// The state of a run on the freshly built world `w` of height `l0` (m), after a
+/// triaxial test's confining stage, which it runs.
+fn prepare<R: Runner>(
+    w: &mut R,
+    t: &CylinderTest,
+    s: &Specimen,
+    mut l0: f64,
+) -> Result<RunProgress> {
     let area = t.stress_area_m2();
     let membrane = (t.loading == Loading::Triaxial).then(|| {
         crate::lab::membrane::Membrane::new(
@@ -1370,22 +1383,28 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     if let Some(m) = &membrane
         && m.pressure_pa > 0.0
     {
-        consolidation_steps = consolidate(&mut w, m, t, area)?;
-        l0 = top_face_z(&w) - bottom_face_z(&w);
+        consolidation_steps = consolidate(w, m, t, area)?;
+        let (zb, zt) = faces_z(w.plates());
+        l0 = zt - zb;
     }
-    let z0 = bottom_face_z(&w);
-    let (x, r) = (&w.state().position, &w.model().radius);
-    let gauge = match t.loading {
-        Loading::Uniaxial | Loading::Triaxial => {
-            LateralGauge::new(x, r, t.specimen_radius_m, z0, z0 + l0)
+    let z0 = faces_z(w.plates()).0;
+    // The gauge's particles are chosen on the whole world (rank 0's, when split).
+    let gauge = w.measured()?.map(|whole| {
+        let (x, r) = (&whole.state().position, &whole.model().radius);
+        match t.loading {
+            Loading::Uniaxial | Loading::Triaxial => {
+                LateralGauge::new(x, r, t.specimen_radius_m, z0, z0 + l0)
+            }
+            Loading::Brazilian => LateralGauge::across_disc(x, r, z0, z0 + l0),
         }
-        Loading::Brazilian => LateralGauge::across_disc(x, r, z0, z0 + l0),
-    };
+    });
+    let gauge = w.share(gauge)?;
+    let dt = w.dt();
     let displacement_at_start_m = w.plates()[1].displacement.z;
-    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / w.dt())
+    let steps_per_record = ((t.record_strain * l0 / t.loading_rate_m_s) / dt)
         .ceil()
         .max(1.0) as u64;
-    let max_steps_f = (t.max_strain * l0 / t.loading_rate_m_s) / w.dt();
+    let max_steps_f = (t.max_strain * l0 / t.loading_rate_m_s) / dt;
     // Limits on the estimates, before the first step (`--density-scale 1e-9` hung).
     let limits = crate::limits::current();
     limits.check_steps(
@@ -1396,7 +1415,7 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     let frames = (t.vtk_frames as f64).min(max_steps_f);
     limits.check_output(
         "outputs (stress_strain.csv records and VTK frames)",
-        records * 400.0 + frames * w.len() as f64 * 300.0,
+        records * 400.0 + frames * w.particles() as f64 * 300.0,
     )?;
     let max_steps = max_steps_f.ceil() as u64 + 1;
     let frame_every = if t.vtk_frames > 0 {
@@ -1404,7 +1423,7 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
     } else {
         u64::MAX
     };
-    let p = RunProgress {
+    Ok(RunProgress {
         test: t.clone(),
         step: 0,
         records: Vec::new(),
@@ -1424,13 +1443,25 @@ pub fn start(t: &CylinderTest, s: &Specimen) -> Result<(World, RunProgress)> {
         membrane,
         displacement_at_start_m,
         consolidation_steps,
-    };
-    Ok((w, p))
+    })
+}
+
+/// The bottom and top plates' faces (m): [`bottom_face_z`], [`top_face_z`].
+fn faces_z(plates: &[Plate]) -> (f64, f64) {
+    let (b, t) = (&plates[0], &plates[1]);
+    (
+        b.center.z + b.half_extents.z - jaw_depth(b),
+        t.center.z - t.half_extents.z + jaw_depth(t),
+    )
 }
 
 /// Sets the membrane's forces for the world's current state (the triaxial test's
 /// loads), reusing the world's external-force buffer.
-fn apply_membrane(w: &mut World, m: &crate::lab::membrane::Membrane, cells: &mut Vec<(f64, u32)>) {
+pub(crate) fn apply_membrane(
+    w: &mut World,
+    m: &crate::lab::membrane::Membrane,
+    cells: &mut Vec<(f64, u32)>,
+) {
     let (force, torque) = w.take_external_loads();
     let mut force = force.unwrap_or_else(|| vec![Vec3::zeros(); w.len()]);
     let (zb, zt) = (bottom_face_z(w), top_face_z(w));
@@ -1447,7 +1478,7 @@ fn apply_membrane(w: &mut World, m: &crate::lab::membrane::Membrane, cells: &mut
 
 /// Holds the top plate at `target_n` by a servo: full speed, `rate_m_s`, at a 200 %
 /// force error (see [`consolidate`] for why so soft).
-fn servo_top_plate(w: &mut World, target_n: f64, rate_m_s: f64) {
+fn servo_top_plate<R: Runner>(w: &mut R, target_n: f64, rate_m_s: f64) {
     w.set_plate_motion(
         1,
         PlateMotion::ForceControlled {
@@ -1493,14 +1524,15 @@ const COMPACTION_MAX_STEPS: u64 = 2_000_000;
 /// Why the ramp: put on at once, 10 MPa is a shock. Its stress wave broke 1,859 of the
 /// fc 40 calibration's 18,455 bonds (docs/lab.md) before the axial loading began;
 /// ramped, 351.
-fn consolidate(
-    w: &mut World,
+fn consolidate<R: Runner>(
+    w: &mut R,
     m: &crate::lab::membrane::Membrane,
     t: &CylinderTest,
     area: f64,
 ) -> Result<u64> {
     let target = m.pressure_pa * area;
-    let l0 = top_face_z(w) - bottom_face_z(w);
+    let (zb, zt) = faces_z(w.plates());
+    let l0 = zt - zb;
     let ramp = confining_ramp_steps(t, l0, w.dt());
     let max_steps =
         ramp + 4 * (((t.max_strain * l0 / t.loading_rate_m_s) / w.dt()).ceil() as u64 + 1);
@@ -1513,12 +1545,15 @@ fn consolidate(
             pressure_pa: f * m.pressure_pa,
             ..*m
         };
-        apply_membrane(w, &part, &mut cells);
+        w.apply_membrane(&part, &mut cells);
         w.step()?;
         steps += 1;
     }
     servo_top_plate(w, target, t.loading_rate_m_s);
-    if !hold_at_pressure(w, m, target, 0.01, false, max_steps, &mut steps, &mut cells)? {
+    let no_rest = |_: &mut R| true;
+    if !hold_at_pressure(
+        w, m, target, 0.01, no_rest, max_steps, &mut steps, &mut cells,
+    )? {
         return Err(DembondError::Other(format!(
             "confining_pa = {}: the specimen did not settle at that pressure within {steps} steps (top plate {:.4e} N, bottom {:.4e} N, target {target:.4e} N)",
             m.pressure_pa,
@@ -1532,41 +1567,43 @@ fn consolidate(
 
 /// Steps `w` with the membrane `m` on and the top plate's servo at `target_n` until both
 /// plates' forces have stayed within `band` × `target_n` for 200 steps (and, with
-/// `at_rest`, the kinetic energy below 1 % of the contacts' strain energy, looked at
-/// every 20 of those steps: the energies are a pass over every particle and
-/// contact). `steps` counts on from its value; false if it reaches `max_steps` first.
+/// `resting` true, looked at every 20 of those steps: [`at_rest`] is a pass over every
+/// particle and contact). `steps` counts on from its value; false if it reaches
+/// `max_steps` first.
 #[allow(clippy::too_many_arguments)]
-fn hold_at_pressure(
-    w: &mut World,
+fn hold_at_pressure<R: Runner>(
+    w: &mut R,
     m: &crate::lab::membrane::Membrane,
     target_n: f64,
     band: f64,
-    at_rest: bool,
+    mut resting: impl FnMut(&mut R) -> bool,
     max_steps: u64,
     steps: &mut u64,
     cells: &mut Vec<(f64, u32)>,
 ) -> Result<bool> {
-    let resting = |w: &World| {
-        let e = w.energies();
-        e.kinetic_j() < 1e-2 * e.contact_strain_j
-    };
     let mut settled = 0;
     while settled < 200 {
         if *steps >= max_steps {
             return Ok(false);
         }
-        apply_membrane(w, m, cells);
+        w.apply_membrane(m, cells);
         w.step()?;
         *steps += 1;
         let close = |f: f64| (f - target_n).abs() < band * target_n;
         let holds = close(w.plates()[1].reaction.z) && close(-w.plates()[0].reaction.z);
-        settled = if holds && (!at_rest || settled % 20 != 0 || resting(w)) {
+        settled = if holds && (settled % 20 != 0 || resting(w)) {
             settled + 1
         } else {
             0
         };
     }
     Ok(true)
+}
+
+/// Whether `w`'s kinetic energy is below 1 % of its contacts' strain energy.
+fn at_rest(w: &mut World) -> bool {
+    let e = w.energies();
+    e.kinetic_j() < 1e-2 * e.contact_strain_j
 }
 
 /// The isotropic compaction of [`Compaction`] on the packing `centers`, `radii`
@@ -1609,7 +1646,7 @@ fn compact(
         &m,
         target,
         0.02,
-        true,
+        at_rest,
         COMPACTION_MAX_STEPS,
         &mut steps,
         &mut cells,
@@ -1646,7 +1683,7 @@ pub fn continue_run(w: World, p: RunProgress, obs: &mut dyn Observer) -> Result<
 
 /// [`continue_run`] on any [`Runner`]: one world, or a world split over ranks (then
 /// every rank runs this with the same progress; rank 0 measures, writes and decides,
-/// the others only step; a triaxial test's membrane needs one world).
+/// the others only step).
 pub fn continue_on<R: Runner>(
     mut w: R,
     mut p: RunProgress,
@@ -1699,17 +1736,9 @@ pub fn continue_on<R: Runner>(
             plate_work_j: e.plate_work_j,
         }
     };
-    if membrane.is_some() && w.one_world().is_none() {
-        return Err(DembondError::Other(
-            "a triaxial test's membrane needs the whole world on one rank: run it without mpirun"
-                .into(),
-        ));
-    }
     while p.step < p.max_steps {
-        if let Some(m) = &membrane
-            && let Some(one) = w.one_world()
-        {
-            apply_membrane(one, m, &mut cells);
+        if let Some(m) = &membrane {
+            w.apply_membrane(m, &mut cells);
         }
         w.step()?;
         p.step += 1;

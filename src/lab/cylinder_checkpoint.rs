@@ -130,18 +130,21 @@ pub fn resume_loaded(
 }
 
 /// [`run_in_dir`] with the world split over the ranks of `comm`, on rank 0 (the
-/// other ranks call [`super::cylinder::run_split`] with an observer that writes
-/// nothing).
+/// other ranks call [`run_split_quietly`]). Rank 0 first says whether it could open
+/// its outputs; if not, every rank returns an error and nothing runs.
 pub fn run_in_dir_split<C: crate::dist::Comm>(
     t: &CylinderTest,
     s: &Specimen,
     dir: &Path,
     progress: Option<ProgressFn>,
     stop: &StopFlag,
-    comm: C,
+    mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    let mut obs = FileObserver::create(dir)?;
+    let obs = FileObserver::create(dir);
+    // False only with an error, which `?` returns.
+    crate::dist::agree(&mut comm, obs.is_ok());
+    let mut obs = obs?;
     obs.progress = progress;
     obs.stop = stop.clone();
     let out = super::cylinder::run_split(t, s, comm, opts, &mut obs);
@@ -150,18 +153,24 @@ pub fn run_in_dir_split<C: crate::dist::Comm>(
 
 /// [`resume_loaded`] with the world split over the ranks of `comm`, on rank 0 (the
 /// others call [`resume_split_quietly`]): the checkpoint of one rank count resumes on
-/// any other.
+/// any other. Rank 0 first says whether it could reopen its outputs, as
+/// [`run_in_dir_split`].
 pub fn resume_loaded_split<C: crate::dist::Comm>(
     dir: &Path,
     (mut w, saved): (World, SavedRun),
     progress: Option<ProgressFn>,
     stop: &StopFlag,
-    comm: C,
+    mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    w.set_sanity(saved.progress.test.checks.clone())?;
-    let mut obs =
-        FileObserver::reopen(dir, &saved.progress.records, saved.frames, w.state().time_s)?;
+    let obs = w
+        .set_sanity(saved.progress.test.checks.clone())
+        .and_then(|()| {
+            FileObserver::reopen(dir, &saved.progress.records, saved.frames, w.state().time_s)
+        });
+    // False only with an error, which `?` returns.
+    crate::dist::agree(&mut comm, obs.is_ok());
+    let mut obs = obs?;
     obs.progress = progress;
     obs.stop = stop.clone();
     let d = crate::dist::DistWorld::new(w, comm, opts)?;
@@ -173,15 +182,41 @@ pub fn resume_loaded_split<C: crate::dist::Comm>(
     finish(dir, &mut obs, out)
 }
 
-/// A rank other than 0 of a split resume: the run from the checkpoint, writing
-/// nothing.
-pub fn resume_split_quietly<C: crate::dist::Comm>(
-    (mut w, saved): (World, SavedRun),
-    comm: C,
+/// A rank other than 0 of [`run_in_dir_split`]: the same run, writing nothing (an
+/// error, and nothing run, if rank 0 could not open its outputs).
+pub fn run_split_quietly<C: crate::dist::Comm>(
+    t: &CylinderTest,
+    s: &Specimen,
+    mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    struct Quiet;
-    impl super::cylinder::Observer for Quiet {}
+    if !crate::dist::agree(&mut comm, false) {
+        return Err(rank_0_refused(&comm));
+    }
+    super::cylinder::run_split(t, s, comm, opts, &mut Quiet)
+}
+
+/// An observer that keeps nothing.
+struct Quiet;
+impl super::cylinder::Observer for Quiet {}
+
+fn rank_0_refused<C: crate::dist::Comm>(comm: &C) -> crate::DembondError {
+    crate::DembondError::Other(format!(
+        "rank {}: rank 0 could not open its outputs",
+        comm.rank()
+    ))
+}
+
+/// A rank other than 0 of a split resume ([`resume_loaded_split`]): the run from the
+/// checkpoint, writing nothing.
+pub fn resume_split_quietly<C: crate::dist::Comm>(
+    (mut w, saved): (World, SavedRun),
+    mut comm: C,
+    opts: crate::dist::DistOptions,
+) -> Result<Outcome> {
+    if !crate::dist::agree(&mut comm, false) {
+        return Err(rank_0_refused(&comm));
+    }
     w.set_sanity(saved.progress.test.checks.clone())?;
     let d = crate::dist::DistWorld::new(w, comm, opts)?;
     super::cylinder::continue_on(

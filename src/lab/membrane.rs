@@ -20,7 +20,9 @@
 //! out, so it holds a particle whatever the packing.
 //!
 //! Determinism: particles are visited in index order and the farthest one wins (the
-//! first on ties), so the forces do not depend on threads.
+//! first on ties), so the forces do not depend on threads; split over ranks, the
+//! ranks' cells are merged by the same rule ([`Membrane::apply_split`]), so they do not
+//! depend on the ranks either.
 
 use crate::engine::state::Vec3;
 use serde::{Deserialize, Serialize};
@@ -72,21 +74,99 @@ impl Membrane {
         force: &mut [Vec3],
         cells: &mut Vec<(f64, u32)>,
     ) -> MembraneLoad {
+        let every = |k: usize| Some(k as u32);
+        self.fill_cells(position, radius, every, z_bottom_m, z_top_m, cells);
+        self.forces_from_cells(cells, z_bottom_m, z_top_m, force, |k| {
+            Some((k as usize, position[k as usize]))
+        })
+    }
+
+    /// [`Membrane::apply`] on a world split over ranks: each rank draws the cells
+    /// of the particles it owns, every rank merges every rank's (the farthest reach
+    /// wins, the lowest global index on ties: what one pass in index order picks), and
+    /// each sets the forces on its own particles. The forces and the load are those of
+    /// [`Membrane::apply`] on the whole world, bit for bit. Collective.
+    pub fn apply_split<C: crate::dist::Comm>(
+        &self,
+        d: &mut crate::dist::DistWorld<C>,
+        z_bottom_m: f64,
+        z_top_m: f64,
+        force: &mut [Vec3],
+        cells: &mut Vec<(f64, u32)>,
+    ) -> MembraneLoad {
+        {
+            let (w, ids) = (d.local(), d.global_ids());
+            let (x, r) = (&w.state().position, &w.model().radius);
+            let owned = |k: usize| d.owns(k).then(|| ids[k]);
+            self.fill_cells(x, r, owned, z_bottom_m, z_top_m, cells);
+        }
+        let mut mine = Vec::with_capacity(12 * cells.len());
+        for &(reach, id) in cells.iter() {
+            mine.extend_from_slice(&reach.to_le_bytes());
+            mine.extend_from_slice(&id.to_le_bytes());
+        }
+        for buf in d.comm().all_gather(mine) {
+            for (c, b) in cells.iter_mut().zip(buf.chunks_exact(12)) {
+                let reach = f64::from_le_bytes(b[..8].try_into().expect("8 bytes"));
+                let id = u32::from_le_bytes(b[8..].try_into().expect("4 bytes"));
+                if reach > c.0 || (reach == c.0 && id < c.1) {
+                    *c = (reach, id);
+                }
+            }
+        }
+        let (x, ids) = (&d.local().state().position, d.global_ids());
+        self.forces_from_cells(cells, z_bottom_m, z_top_m, force, |g| {
+            let k = ids.binary_search(&g).ok()?;
+            d.owns(k).then(|| (k, x[k]))
+        })
+    }
+
+    /// Each cell's farthest-reaching particle among those `id` gives a global index
+    /// (`None`: not this rank's), visited in index order (the first wins on ties):
+    /// `(ρ + r, its global index)`, or `(-∞, u32::MAX)` for a cell with none.
+    fn fill_cells(
+        &self,
+        position: &[Vec3],
+        radius: &[f64],
+        id: impl Fn(usize) -> Option<u32>,
+        z_bottom_m: f64,
+        z_top_m: f64,
+        cells: &mut Vec<(f64, u32)>,
+    ) {
         let (nt, nz) = (self.n_theta, self.n_z);
         let dtheta = 2.0 * std::f64::consts::PI / nt as f64;
         let dz = (z_top_m - z_bottom_m) / nz as f64;
         cells.clear();
         cells.resize(nt * nz, (f64::NEG_INFINITY, u32::MAX));
         for (k, (x, &r)) in position.iter().zip(radius).enumerate() {
+            let Some(g) = id(k) else {
+                continue;
+            };
             let rho = x.x.hypot(x.y);
             let theta = x.y.atan2(x.x).rem_euclid(2.0 * std::f64::consts::PI);
             let it = ((theta / dtheta) as usize).min(nt - 1);
             let iz = (((x.z - z_bottom_m) / dz).floor().max(0.0) as usize).min(nz - 1);
             let c = &mut cells[iz * nt + it];
             if rho + r > c.0 {
-                *c = (rho + r, k as u32);
+                *c = (rho + r, g);
             }
         }
+    }
+
+    /// The forces of the drawn `cells` on the particles `local` finds (their index in
+    /// `force` and position, by global index; `None` for a particle held elsewhere),
+    /// and the load over every cell.
+    fn forces_from_cells(
+        &self,
+        cells: &[(f64, u32)],
+        z_bottom_m: f64,
+        z_top_m: f64,
+        force: &mut [Vec3],
+        local: impl Fn(u32) -> Option<(usize, Vec3)>,
+    ) -> MembraneLoad {
+        let (nt, nz) = (self.n_theta, self.n_z);
+        let dtheta = 2.0 * std::f64::consts::PI / nt as f64;
+        let dz = (z_top_m - z_bottom_m) / nz as f64;
         force.iter_mut().for_each(|f| *f = Vec3::zeros());
         let mut load = MembraneLoad::default();
         for (c, &(_, own)) in cells.iter().enumerate() {
@@ -110,12 +190,13 @@ impl Membrane {
             if k == u32::MAX {
                 continue;
             }
-            let x = position[k as usize];
-            let rho = x.x.hypot(x.y);
             let area = reach * dtheta * dz;
             let magnitude = self.pressure_pa * area;
-            if rho > 0.0 {
-                force[k as usize] += Vec3::new(-x.x / rho, -x.y / rho, 0.0) * magnitude;
+            if let Some((i, x)) = local(k) {
+                let rho = x.x.hypot(x.y);
+                if rho > 0.0 {
+                    force[i] += Vec3::new(-x.x / rho, -x.y / rho, 0.0) * magnitude;
+                }
             }
             load.area_m2 += area;
             load.radial_force_n += magnitude;

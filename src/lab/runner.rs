@@ -4,8 +4,11 @@
 //! so every rank runs the same steps and only rank 0 writes. Not here: the tests.
 
 use crate::dist::{Comm, DistWorld};
+use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
-use crate::error::Result;
+use crate::error::{DembondError, Result};
+use crate::lab::membrane::Membrane;
+use serde::{Serialize, de::DeserializeOwned};
 
 /// A world a test can step, measure and stop.
 pub trait Runner {
@@ -20,9 +23,19 @@ pub trait Runner {
     fn measured(&mut self) -> Result<Option<&World>>;
     /// Every rank's load (empty for one world). Collective when split.
     fn balance(&mut self) -> Vec<crate::dist::RankLoad>;
-    /// The one world, where there is one to change between steps (a triaxial test's
-    /// membrane loads): `None` when split.
-    fn one_world(&mut self) -> Option<&mut World>;
+    /// The plates (the same on every rank).
+    fn plates(&self) -> &[Plate];
+    /// Sets plate `k`'s motion (on every rank alike when split).
+    fn set_plate_motion(&mut self, k: usize, motion: PlateMotion);
+    /// The time step (s).
+    fn dt(&self) -> f64;
+    /// Particles in the whole world.
+    fn particles(&self) -> usize;
+    /// Sets the membrane `m`'s forces for the current state, as the triaxial test's
+    /// loads (collective when split); `cells` is scratch space kept between calls.
+    fn apply_membrane(&mut self, m: &Membrane, cells: &mut Vec<(f64, u32)>);
+    /// Rank 0's `value` on every rank (`None` on the others; collective when split).
+    fn share<T: Serialize + DeserializeOwned>(&mut self, value: Option<T>) -> Result<T>;
     /// Rank 0's `decision`, on every rank (collective when split).
     fn agree(&mut self, decision: bool) -> bool;
     /// Wall time per stage of this rank's world since the run started.
@@ -45,8 +58,23 @@ impl Runner for World {
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         Vec::new()
     }
-    fn one_world(&mut self) -> Option<&mut World> {
-        Some(self)
+    fn plates(&self) -> &[Plate] {
+        World::plates(self)
+    }
+    fn set_plate_motion(&mut self, k: usize, motion: PlateMotion) {
+        World::set_plate_motion(self, k, motion)
+    }
+    fn dt(&self) -> f64 {
+        World::dt(self)
+    }
+    fn particles(&self) -> usize {
+        self.len()
+    }
+    fn apply_membrane(&mut self, m: &Membrane, cells: &mut Vec<(f64, u32)>) {
+        crate::lab::cylinder::apply_membrane(self, m, cells)
+    }
+    fn share<T: Serialize + DeserializeOwned>(&mut self, value: Option<T>) -> Result<T> {
+        value.ok_or_else(|| DembondError::Other("one world shares nothing".into()))
     }
     fn agree(&mut self, decision: bool) -> bool {
         decision
@@ -115,8 +143,44 @@ impl<C: Comm> Runner for SplitRunner<C> {
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         self.world.balance()
     }
-    fn one_world(&mut self) -> Option<&mut World> {
-        None
+    fn plates(&self) -> &[Plate] {
+        self.world.plates()
+    }
+    fn set_plate_motion(&mut self, k: usize, motion: PlateMotion) {
+        self.world.local_mut().set_plate_motion(k, motion)
+    }
+    fn dt(&self) -> f64 {
+        self.world.local().dt()
+    }
+    fn particles(&self) -> usize {
+        self.world.global_len()
+    }
+    fn apply_membrane(&mut self, m: &Membrane, cells: &mut Vec<(f64, u32)>) {
+        let w = self.world.local_mut();
+        let (zb, zt) = (
+            crate::lab::cylinder::bottom_face_z(w),
+            crate::lab::cylinder::top_face_z(w),
+        );
+        let (force, torque) = w.take_external_loads();
+        let mut force = force.unwrap_or_else(|| vec![Default::default(); w.len()]);
+        force.resize(w.len(), Default::default());
+        m.apply_split(&mut self.world, zb, zt, &mut force, cells);
+        self.world
+            .local_mut()
+            .set_external_loads(Some(force), torque);
+    }
+    fn share<T: Serialize + DeserializeOwned>(&mut self, value: Option<T>) -> Result<T> {
+        let mine = match &value {
+            Some(v) if self.world.rank() == 0 => postcard::to_allocvec(v)
+                .map_err(|e| DembondError::Other(format!("sharing a value: {e}")))?,
+            _ => Vec::new(),
+        };
+        let got = self.world.comm().all_gather(mine);
+        match value {
+            Some(v) if self.world.rank() == 0 => Ok(v),
+            _ => postcard::from_bytes(&got[0])
+                .map_err(|e| DembondError::Other(format!("a value from rank 0: {e}"))),
+        }
     }
     fn agree(&mut self, decision: bool) -> bool {
         self.world.agree(decision)
