@@ -470,9 +470,16 @@ impl<C: Comm> DistWorld<C> {
     /// Advances every rank by one step. Collective: if one rank fails, every rank
     /// returns an error (the failing one its own).
     pub fn step(&mut self) -> Result<()> {
-        if self.energy.as_ref().is_some_and(|e| e.baseline.is_none()) {
+        let listed = if self.energy.as_ref().is_some_and(|e| e.baseline.is_none()) {
+            // The baseline counts the contacts touching now, and a split world lists
+            // its pairs at its first step: list them first, as that step would (a
+            // failure there fails this step, below, on every rank alike).
+            let listed = self.local.check_inputs_and_pairs();
             self.take_energy_baseline();
-        }
+            listed
+        } else {
+            Ok(())
+        };
         let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
         let me = self.comm.rank() as u32;
         let mut hook = PlateSum {
@@ -484,7 +491,7 @@ impl<C: Comm> DistWorld<C> {
             peer_failed: false,
             spent: Duration::ZERO,
         };
-        let result = self.local.step_with(&mut hook);
+        let result = listed.and_then(|()| self.local.step_with(&mut hook));
         if plates_on && !hook.ran {
             // Failed before the plate pass: take part in the sum all the same.
             hook.failed = true;
@@ -868,9 +875,13 @@ impl<C: Comm> DistWorld<C> {
         to.dedup();
         for (t, k) in to {
             let k = k as usize;
-            parts[t as usize]
-                .particles
-                .push(ParticleRecord::of(d, k, self.ids[k], new_owner[k]));
+            parts[t as usize].particles.push(ParticleRecord::of(
+                d,
+                k,
+                self.ids[k],
+                new_owner[k],
+                owned(k),
+            ));
         }
         let got = self.comm.exchange(parts.iter().map(Part::encode).collect());
         let received = got
@@ -948,9 +959,15 @@ impl<C: Comm> DistWorld<C> {
                 o.bonds.push((local(p), rec));
             }
         }
+        // A pair counts if it has history, or if it touches now, at the step's end
+        // positions (the next step's force pass will find it touching): what the
+        // whole world's measurements (contact strain energy, touching contacts) sum.
+        let (x, r) = (&d.state.position, &d.model.radius);
         let c = &d.contacts;
         for (k, p) in c.pairs.iter().enumerate() {
-            if c.history[k].steps > 0 && owned(p[0]) {
+            let (i, j) = (p[0] as usize, p[1] as usize);
+            let touching = || r[i] + r[j] - (x[j] - x[i]).norm() > 0.0;
+            if owned(p[0]) && (c.history[k].steps > 0 || touching()) {
                 let rec = PairRecord {
                     pair: global(p),
                     history: c.history[k],
@@ -961,7 +978,12 @@ impl<C: Comm> DistWorld<C> {
         }
         let c = &d.plate_contacts;
         for (k, p) in c.pairs.iter().enumerate() {
-            if c.history[k].steps > 0 && owned(p[0]) {
+            let i = p[0] as usize;
+            let touching = || {
+                let plate = d.plates[p[1] as usize].view();
+                r[i] - crate::engine::contact::sphere_plate(&x[i], &plate).1 > 0.0
+            };
+            if owned(p[0]) && (c.history[k].steps > 0 || touching()) {
                 let rec = PairRecord {
                     pair: [self.ids[p[0] as usize], p[1]],
                     history: c.history[k],
@@ -998,7 +1020,7 @@ impl<C: Comm> DistWorld<C> {
         let mut part = Part::default();
         for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me) {
             part.particles
-                .push(ParticleRecord::of(d, k, self.ids[k], 0));
+                .push(ParticleRecord::of(d, k, self.ids[k], 0, true));
         }
         if with_pairs {
             let owned = self.owned_pair_records();
@@ -1078,6 +1100,80 @@ impl<C: Comm> DistWorld<C> {
         (all, across)
     }
 
+    /// Bonds broken in the whole world (those logged before the split included), as
+    /// `world.bonds().broken.len()` of the world on one rank; the same on every rank.
+    /// Collective: one gather of a number per rank.
+    pub fn bonds_broken(&mut self) -> usize {
+        let mut w = Writer::default();
+        w.f64((self.failures.len() + self.prior_failures.len()) as f64);
+        self.comm
+            .all_gather(w.0)
+            .iter()
+            .map(|b| Reader::new(b).f64() as usize)
+            .sum()
+    }
+
+    /// Kinetic energy of the whole world (J), with the bits of
+    /// `world.energies().kinetic_j()` on one rank: each free particle's ½ m v² and
+    /// ½ I ω² go to rank 0, which sums them in the whole world's particle order and
+    /// hands the total to every rank (a sum in rank order would round differently).
+    /// Collective: one gather to rank 0 of 20 bytes per particle, one broadcast.
+    pub fn kinetic_energy_j(&mut self) -> f64 {
+        let me = self.comm.rank() as u32;
+        let d = self.local.data();
+        let (m, s) = (&d.model, &d.state);
+        let mut w = Writer::default();
+        for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me && m.inv_mass[k] != 0.0) {
+            w.u32(self.ids[k]);
+            w.f64(0.5 * m.mass[k] * s.velocity[k].norm_squared());
+            w.f64(0.5 * m.inertia[k] * s.angular_velocity[k].norm_squared());
+        }
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = w.0;
+        let got = self.comm.exchange(send);
+        let mut total = Writer::default();
+        if me == 0 {
+            let mut terms: Vec<(u32, f64, f64)> = Vec::with_capacity(self.n_global);
+            for b in &got {
+                let mut r = Reader::new(b);
+                while !r.done() {
+                    terms.push((r.u32(), r.f64(), r.f64()));
+                }
+            }
+            terms.sort_unstable_by_key(|t| t.0);
+            let (mut translation, mut rotation) = (0.0, 0.0);
+            for (_, t, r) in terms {
+                translation += t;
+                rotation += r;
+            }
+            total.f64(translation + rotation);
+        }
+        Reader::new(&self.comm.all_gather(total.0)[0]).f64()
+    }
+
+    /// Largest max(σ/σ̄c, τ/τ̄c) over the whole world's intact bonds (0 with none), as
+    /// on one rank (a maximum is the same in any order); the same on every rank.
+    /// Collective: one gather of a number per rank.
+    pub fn max_bond_stress_ratio(&mut self) -> f64 {
+        let me = self.comm.rank() as u32;
+        let b = &self.local.data().bonds;
+        let mine = b
+            .props()
+            .iter()
+            .zip(b.loads())
+            .zip(&b.pairs)
+            .filter(|(_, p)| self.owner[p[0] as usize] == me)
+            .map(|((p, l), _)| crate::engine::bond::stress_ratio(p, &l))
+            .fold(0.0, f64::max);
+        let mut w = Writer::default();
+        w.f64(mine);
+        self.comm
+            .all_gather(w.0)
+            .iter()
+            .map(|b| Reader::new(b).f64())
+            .fold(0.0, f64::max)
+    }
+
     /// Every rank's load (on every rank, in rank order). Collective.
     pub fn balance(&mut self) -> Vec<RankLoad> {
         let me = self.comm.rank() as u32;
@@ -1140,6 +1236,15 @@ impl<C: Comm> DistWorld<C> {
 /// Rank 0's `decision`, on every rank of `comm`. Collective.
 pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
     comm.all_gather(vec![decision as u8])[0] == [1]
+}
+
+/// The first rank (in rank order) whose `ready` is false, on every rank: how a run's
+/// ranks learn that one of them could not start it (its outputs, its copy of the
+/// world). Collective.
+pub fn first_unready<C: Comm>(comm: &mut C, ready: bool) -> Option<usize> {
+    comm.all_gather(vec![ready as u8])
+        .iter()
+        .position(|b| b[..] != [1])
 }
 
 /// What [`DistWorld::owned_pair_records`] finds.

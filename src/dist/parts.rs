@@ -19,6 +19,10 @@ use serde::{Deserialize, Serialize};
 pub(crate) struct ParticleRecord {
     pub(crate) id: u32,
     pub(crate) owner: u32,
+    /// Whether the sender owns it: a ghost's copy has the owner's state from the last
+    /// ghost update but its own partial force and torque (its pairs with particles
+    /// the sender does not hold are missing), so the owner's copy is the one kept.
+    pub(crate) from_owner: bool,
     pub(crate) radius: f64,
     pub(crate) mass: f64,
     pub(crate) inv_mass: f64,
@@ -37,12 +41,14 @@ pub(crate) struct ParticleRecord {
 }
 
 impl ParticleRecord {
-    /// Particle `k` of `d`, global index `id`, going to rank `owner`.
-    pub(crate) fn of(d: &WorldData, k: usize, id: u32, owner: u32) -> Self {
+    /// Particle `k` of `d`, global index `id`, going to rank `owner`; `from_owner`
+    /// if the sender owns it.
+    pub(crate) fn of(d: &WorldData, k: usize, id: u32, owner: u32, from_owner: bool) -> Self {
         let (m, s) = (&d.model, &d.state);
         ParticleRecord {
             id,
             owner,
+            from_owner,
             radius: m.radius[k],
             mass: m.mass[k],
             inv_mass: m.inv_mass[k],
@@ -111,8 +117,8 @@ impl Part {
             .map_err(|e| DembondError::Other(format!("a rank's part does not decode: {e}")))
     }
 
-    /// The parts received, merged: each particle, bond and contact once (several
-    /// ranks may send the same one, with the same bits), sorted by global index
+    /// The parts received, merged: each particle (its owner's copy), bond and contact
+    /// once (several ranks may send the same bond or contact, with the same bits), sorted by global index
     /// (bonds by their global order).
     pub(crate) fn merge(parts: Vec<Part>) -> Part {
         let mut m = Part::default();
@@ -123,7 +129,8 @@ impl Part {
             m.plate_contacts.extend(p.plate_contacts);
             m.failures.extend(p.failures);
         }
-        m.particles.sort_by_key(|p| p.id);
+        // The owner's copy first among equals, and kept.
+        m.particles.sort_by_key(|p| (p.id, !p.from_owner));
         m.particles.dedup_by_key(|p| p.id);
         m.bonds.sort_by_key(|b| b.serial);
         m.bonds.dedup_by_key(|b| b.serial);

@@ -23,7 +23,7 @@ pub mod parallel;
 
 use blocks::{LANES, LoadBlock, PropBlock};
 
-pub use parallel::{BondLoad, BondProps, BondStrength, FailureMode};
+pub use parallel::{BondLoad, BondProps, BondStrength, FailureMode, stress_ratio};
 
 use crate::engine::contact::PairForce;
 use crate::engine::csr::Csr;

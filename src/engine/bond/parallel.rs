@@ -172,6 +172,14 @@ pub fn bond_stresses(p: &BondProps, l: &BondLoad) -> (f64, f64) {
     (sigma, tau)
 }
 
+/// How close a bond is to failing: max(σ_max/σ̄c, τ_max/τ̄c) with the stresses of
+/// [`bond_stresses`] and the strengths as given (τ̄c = c̄, not reduced by the normal
+/// stress); 1 or more at failure in tension, or in shear without normal force.
+pub fn stress_ratio(p: &BondProps, l: &BondLoad) -> f64 {
+    let (s, t) = bond_stresses(p, l);
+    (s / p.tensile_strength).max(t / p.shear_strength)
+}
+
 /// Failure test: the mode, if the bond fails under this load (σ_max ≥ σ̄c or
 /// τ_max ≥ τ̄c = c̄ − (F̄n / A) tan φ̄). When both criteria are met the one exceeded by
 /// the larger ratio is recorded; a shear strength at or below zero (tension beyond

@@ -205,6 +205,22 @@ impl World {
         Ok(())
     }
 
+    /// What a step does before its passes: checks what was set from outside, and
+    /// brings the pair list up to date if it is out of date. A second call before the
+    /// step has nothing left to do (a split world calls it before its energy baseline).
+    pub(crate) fn check_inputs_and_pairs(&mut self) -> Result<()> {
+        // Only what was set from outside needs the check: the step's own results are
+        // checked where they are made (the integration's finiteness test).
+        if self.inputs_unchecked {
+            self.check_inputs()?;
+            self.inputs_unchecked = false;
+        }
+        if self.data.needs_rebuild {
+            self.update_pairs()?;
+        }
+        Ok(())
+    }
+
     /// The energy the growth check compares against, from now on.
     fn take_energy_baseline(&mut self) {
         let e = self.energies();
