@@ -387,3 +387,143 @@ fn quick_triaxial_on_two_and_three_ranks_records_what_one_world_does() {
         );
     }
 }
+
+/// The files a scene run wrote, by name (the manifest and summary left out: they hold
+/// the folder's path and the run's wall time), and its report as JSON without the
+/// diagnostics each rank has its own of.
+fn scene_outputs(dir: &std::path::Path, report: &dembond::scene::SceneReport) -> Outputs {
+    let mut files = std::collections::BTreeMap::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.strip_prefix(dir).unwrap().display().to_string();
+            if p.is_dir() {
+                todo.push(p);
+            } else if !["manifest.json", "summary.json"].contains(&name.as_str()) {
+                files.insert(name, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    let mut json = serde_json::to_value(report).unwrap();
+    let m = json.as_object_mut().unwrap();
+    for k in [
+        "wall_s",
+        "stage_wall_s",
+        "counters",
+        "pair_list_updates",
+        "contact_steps",
+        "critical_dt_s",
+        "critical_limit",
+        "warnings",
+        "files",
+    ] {
+        m.remove(k);
+    }
+    Outputs { files, json }
+}
+
+struct Outputs {
+    files: std::collections::BTreeMap<String, Vec<u8>>,
+    json: serde_json::Value,
+}
+
+/// `scene` run on one world, then split over `ranks` thread ranks: the same files,
+/// byte for byte, and the same report (stop reason, steps, energies, bonds, plates,
+/// centre of mass).
+fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Outputs {
+    use dembond::scene::{RunHooks, build_world, run_world, run_world_split};
+    let base = std::path::Path::new("assets");
+    let dir = tempfile::tempdir().unwrap();
+    let one_dir = dir.path().join("one");
+    let one = run_world(scene, build_world(scene, base).unwrap(), Some(&one_dir)).unwrap();
+    let want = scene_outputs(&one_dir, &one.report);
+    for &n in ranks {
+        let out = dir.path().join(format!("split{n}"));
+        let report = std::thread::scope(|sc| {
+            let hs: Vec<_> = ThreadComm::group(n)
+                .into_iter()
+                .map(|c| {
+                    let out = (c.rank() == 0).then(|| out.clone());
+                    sc.spawn(move || {
+                        let rank = c.rank();
+                        let w = build_world(scene, base).unwrap();
+                        let opts = DistOptions::default();
+                        let run =
+                            run_world_split(scene, w, c, opts, out.as_deref(), RunHooks::default())
+                                .unwrap();
+                        (rank == 0).then_some(run.report)
+                    })
+                })
+                .collect();
+            hs.into_iter()
+                .filter_map(|h| h.join().unwrap())
+                .next()
+                .unwrap()
+        });
+        let got = scene_outputs(&out, &report);
+        assert_eq!(
+            got.files.keys().collect::<Vec<_>>(),
+            want.files.keys().collect::<Vec<_>>(),
+            "{n} ranks: files written"
+        );
+        for (name, bytes) in &want.files {
+            assert!(&got.files[name] == bytes, "{n} ranks: {name} differs");
+        }
+        assert_eq!(got.json, want.json, "{n} ranks: report");
+    }
+    want
+}
+
+#[test]
+fn a_bonded_beam_scene_split_over_two_and_three_ranks_writes_what_one_world_does() {
+    // Stops at its 20th broken bond: a count over every rank, every step.
+    let scene = dembond::scene::load_scene(std::path::Path::new("assets/bonded_beam.ron")).unwrap();
+    let one = scene_split_matches(&scene, &[2, 3]);
+    let r = &one.json;
+    println!("one world: {} steps, stop {}", r["steps"], r["stop_reason"]);
+    assert_eq!(r["stop_reason"], "bonds_broken_at_least: 20");
+    let broken =
+        r["bonds_broken_tension"].as_u64().unwrap() + r["bonds_broken_shear"].as_u64().unwrap();
+    assert!(broken >= 20, "{broken} bonds broken");
+}
+
+#[test]
+fn a_granular_drop_split_over_three_ranks_stops_at_the_step_one_world_does() {
+    // Stops when its kinetic energy falls below 5 µJ (about 95,000 steps after the
+    // impact): the sum over every rank, in the world's particle order, every step.
+    let scene =
+        dembond::scene::load_scene(std::path::Path::new("assets/granular_drop.ron")).unwrap();
+    let every = format!(
+        "[{}]",
+        (0..108)
+            .map(|k| k.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let scene = dembond::scene::apply_overrides(
+        scene,
+        &[
+            ("stop.kinetic_energy_below_j".into(), "5e-6".into()),
+            ("stop.min_steps".into(), "80000".into()),
+            ("outputs.vtk_every_steps".into(), "40000".into()),
+            // Every particle's row: a record at a redistribution's step holds the
+            // force each particle's owner summed, not a ghost's part of it.
+            ("outputs.particles".into(), every),
+        ],
+    )
+    .unwrap();
+    let one = scene_split_matches(&scene, &[3]);
+    let r = &one.json;
+    println!("one world: {} steps, stop {}", r["steps"], r["stop_reason"]);
+    let steps = r["steps"].as_u64().unwrap();
+    assert!(
+        r["stop_reason"]
+            .as_str()
+            .unwrap()
+            .starts_with("kinetic_energy_below_j"),
+        "{}",
+        r["stop_reason"]
+    );
+    assert!(steps > 80_000 && steps < 200_000, "{steps} steps");
+}

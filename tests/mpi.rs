@@ -4,7 +4,8 @@
 //! 3 ranks gives the bits of one world; a 2-rank checkpoint resumes on 1 rank and a
 //! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
 //! ranks, in slabs and in boxes, is byte-identical to one process's, and so are a
-//! triaxial series' and a calibration's trials on 2 ranks.
+//! triaxial series', a calibration's trials and a scene run's records and frames (the
+//! bonded beam) on 2 ranks.
 //!
 //! The MPI build is `dembond-mpi` beside the default build's `dembond` (the other
 //! tests run that one meanwhile), sharing every dependency's build.
@@ -264,4 +265,33 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     let (a, b) = (trials(&one), trials(&two));
     assert_eq!(a.len(), 3, "two small trials and the full one");
     assert_eq!(a, b, "the calibration's trials on 2 ranks differ");
+
+    // A scene file: the bonded beam to its 20th broken bond, split over 2 ranks,
+    // writes the records and frames one process writes.
+    let beam = ["run", "assets/bonded_beam.ron", "--out"];
+    let one = p("beam-1");
+    let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
+        .args(beam)
+        .arg(&one)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let two = p("beam-2");
+    let mut args = vec!["--threads", "1"];
+    args.extend(beam);
+    let two_s = s(&two);
+    args.push(&two_s);
+    mpirun(2, &dembond, &args);
+    for f in [
+        "energies.csv",
+        "plates.csv",
+        "vtk/bonds_00069359.vtp",
+        "vtk/particles_00069359.vtp",
+    ] {
+        let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
+        assert!(
+            read(&one) == read(&two),
+            "the beam's {f} on 2 ranks differs"
+        );
+    }
 }

@@ -421,9 +421,44 @@ struct RunArgs {
     /// (docs/reliability.md).
     #[arg(long, value_enum, value_delimiter = ',')]
     allow: Vec<AllowArg>,
+    /// Under mpirun: how the space is cut between the ranks, slabs or recursive
+    /// bisection (docs/scaling.md); the same bits either way.
+    #[arg(long, value_enum)]
+    decomposition: Option<crate::dist::Layout>,
+}
+
+/// Says how a run is split over `ranks` ranks.
+fn say_split(ranks: usize, opts: &crate::dist::DistOptions) {
+    let how = match opts.layout {
+        crate::dist::Layout::Slabs => "slabs along z",
+        crate::dist::Layout::Bisection => "boxes by recursive bisection",
+    };
+    eprintln!("split over {ranks} ranks ({how})");
+}
+
+/// Runs a scene's world: on this process or, under mpirun, handed by rank 0 to the
+/// other ranks and split over them all.
+fn run_scene_world(
+    scene: &crate::scene::Scene,
+    base: &std::path::Path,
+    world: crate::engine::world::World,
+    out: Option<&std::path::Path>,
+    hooks: crate::scene::RunHooks<'_>,
+) -> crate::Result<crate::scene::SceneRun> {
+    #[cfg(feature = "mpi")]
+    if split::leading() {
+        let led = split::lead_scene(scene, base, |comm, opts| {
+            say_split(crate::dist::Comm::size(comm), &opts);
+            crate::scene::run::run_world_split(scene, world, comm, opts, out, hooks)
+        });
+        return led.expect("this process leads");
+    }
+    let _ = base;
+    crate::scene::run_world_with(scene, world, out, hooks)
 }
 
 fn run_scene(a: &RunArgs) -> crate::Result<()> {
+    refuse_decomposition(a.decomposition)?;
     let mut ov = Vec::new();
     for o in &a.overrides {
         let Some((k, v)) = o.split_once('=') else {
@@ -489,7 +524,7 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         progress: Some(&mut progress),
         stop: Some(&stop),
     };
-    let run = crate::scene::run_world_with(&scene, world, a.out.as_deref(), hooks)?;
+    let run = run_scene_world(&scene, base, world, a.out.as_deref(), hooks)?;
     for w in &run.report.warnings {
         eprintln!("warning: {w}");
     }
@@ -1025,11 +1060,16 @@ fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
 
 /// `--decomposition` without `mpirun` is refused: it would change nothing.
 fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
+    refuse_decomposition(a.decomposition)
+}
+
+/// [`no_decomposition`] of the value given.
+fn refuse_decomposition(d: Option<crate::dist::Layout>) -> crate::Result<()> {
     #[cfg(feature = "mpi")]
     if split::leading() {
         return Ok(());
     }
-    match a.decomposition {
+    match d {
         Some(d) => Err(crate::DembondError::Invalid(vec![crate::Problem::new(
             "--decomposition",
             format!("{d:?}").to_lowercase(),
@@ -1410,11 +1450,7 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
         ));
     });
     if let Some((comm, opts)) = &split {
-        let how = match opts.layout {
-            crate::dist::Layout::Slabs => "slabs along z",
-            crate::dist::Layout::Bisection => "boxes by recursive bisection",
-        };
-        eprintln!("split over {} ranks ({how})", comm.size());
+        say_split(comm.size(), opts);
     }
     let out = if let Some(loaded) = checkpoint {
         match split {
@@ -1637,9 +1673,10 @@ pub fn main() -> ExitCode {
             Command::Triaxial(a) => a.test.decomposition,
             Command::Sweep(a) => a.test.decomposition,
             Command::Calibrate(_) => None,
-            Command::Pack(_) | Command::Run(_) => {
+            Command::Run(a) => a.decomposition,
+            Command::Pack(_) => {
                 eprintln!(
-                    "error: under mpirun only the lab commands (cylinder, brazilian, triaxial, sweep, calibrate) run split over ranks so far; run this command without mpirun"
+                    "error: `pack` does not run split over ranks (it is serial): run it without mpirun"
                 );
                 return ExitCode::from(crate::error::EXIT_FAILED);
             }

@@ -1,11 +1,11 @@
-//! `mpirun -np N dembond COMMAND …` (feature `mpi`): every lab command with its tests'
-//! worlds split over the MPI ranks. Rank 0, the leader, runs the command as one
+//! `mpirun -np N dembond COMMAND …` (feature `mpi`): the lab commands and `run` with
+//! their worlds split over the MPI ranks. Rank 0, the leader, runs the command as one
 //! process would (checks, folders, outputs, printing, series of seeds, pressures,
 //! sweep values and calibration trials); each compression, triaxial or Brazilian test
-//! it runs, it first hands to the other ranks as a [`Job`], and the test then runs
-//! split over all of them. The others [`follow`]: they wait for a job, build the same
-//! specimen (or read the same checkpoint), step their part writing nothing, and wait
-//! for the next, until the leader says it is done. Not here: the split itself
+//! and each scene it runs, it first hands to the other ranks as a [`Job`], and the run
+//! is then split over all of them. The others [`follow`]: they wait for a job, build
+//! the same specimen or world (or read the same checkpoint), step their part writing
+//! nothing, and wait for the next, until the leader says it is done. Not here: the split itself
 //! ([`crate::dist`]).
 
 use std::cell::RefCell;
@@ -27,6 +27,13 @@ enum Job {
     },
     /// A test resumed from the checkpoint in this folder.
     Resume { dir: PathBuf, layout: Layout },
+    /// A scene (RON, its overrides and allowances applied, the groups resolved) with
+    /// the folder its relative paths start from.
+    Scene {
+        ron: String,
+        base: PathBuf,
+        layout: Layout,
+    },
     /// The command has ended: stop following.
     Done,
 }
@@ -101,21 +108,46 @@ pub(super) fn lead<T>(
     resume_dir: Option<&Path>,
     f: impl FnOnce(&mut MpiComm, DistOptions) -> Result<T>,
 ) -> Option<Result<T>> {
+    let job = |layout| match resume_dir {
+        Some(dir) => Job::Resume {
+            dir: dir.to_path_buf(),
+            layout,
+        },
+        None => Job::Run {
+            test: Box::new(t.clone()),
+            layout,
+        },
+    };
+    lead_job(job, f)
+}
+
+/// [`lead`] for the scene `scene` (relative paths from `base`).
+pub(super) fn lead_scene<T>(
+    scene: &crate::scene::Scene,
+    base: &Path,
+    f: impl FnOnce(&mut MpiComm, DistOptions) -> Result<T>,
+) -> Option<Result<T>> {
+    let ron = match ron::to_string(scene) {
+        Ok(r) => r,
+        Err(e) => return Some(Err(DembondError::Other(format!("the scene as RON: {e}")))),
+    };
+    let job = |layout| Job::Scene {
+        ron,
+        base: base.to_path_buf(),
+        layout,
+    };
+    lead_job(job, f)
+}
+
+fn lead_job<T>(
+    job: impl FnOnce(Layout) -> Job,
+    f: impl FnOnce(&mut MpiComm, DistOptions) -> Result<T>,
+) -> Option<Result<T>> {
     LEADER.with(|l| {
         let mut guard = l.borrow_mut();
         let leader = guard.as_mut()?;
         let layout = leader.layout;
-        let job = match resume_dir {
-            Some(dir) => Job::Resume {
-                dir: dir.to_path_buf(),
-                layout,
-            },
-            None => Job::Run {
-                test: Box::new(t.clone()),
-                layout,
-            },
-        };
-        send(&mut leader.comm, Some(&job));
+        send(&mut leader.comm, Some(&job(layout)));
         Some(options(layout).and_then(|opts| f(&mut leader.comm, opts)))
     })
 }
@@ -150,6 +182,30 @@ fn follow(comm: &mut MpiComm) -> Result<()> {
                 let loaded = crate::lab::cylinder_checkpoint::load(&dir)?;
                 crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, &mut *comm, opts)
                     .map(|_| ())
+            }),
+            // The options fail here as on the leader (which then starts nothing).
+            Job::Scene { ron, base, layout } => options(layout).and_then(|opts| {
+                let built = ron::from_str(&ron)
+                    .map_err(|e| DembondError::Other(format!("the scene from rank 0: {e}")))
+                    .and_then(|scene: crate::scene::Scene| {
+                        // Its files (a packing) are read again here, from `base`.
+                        let (world, _) = crate::scene::build_world_and_outputs(&scene, &base)?;
+                        Ok((scene, world))
+                    });
+                match built {
+                    Ok((scene, world)) => {
+                        let hooks = crate::scene::RunHooks::default();
+                        crate::scene::run::run_world_split(
+                            &scene, world, &mut *comm, opts, None, hooks,
+                        )
+                        .map(|_| ())
+                    }
+                    Err(e) => {
+                        // Tell the others, waiting to start, that this rank cannot.
+                        crate::dist::first_unready(&mut *comm, false);
+                        Err(e)
+                    }
+                }
             }),
         };
         if let Err(e) = r {

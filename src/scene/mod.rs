@@ -30,7 +30,8 @@ pub mod schema;
 
 pub use build::{apply_overrides, build_world, build_world_and_outputs, load_scene, parse_scene};
 pub use run::{
-    Progress, RunHooks, SceneReport, SceneRun, max_bond_stress_ratio, run_world, run_world_with,
+    Progress, RunHooks, SceneReport, SceneRun, max_bond_stress_ratio, run_world, run_world_split,
+    run_world_with,
 };
 pub use schema::Scene;
 

@@ -170,10 +170,7 @@ pub fn max_bond_stress_ratio(w: &World) -> f64 {
         .props()
         .iter()
         .zip(w.bonds().loads())
-        .map(|(p, l)| {
-            let (s, t) = bond_stresses(p, &l);
-            (s / p.tensile_strength).max(t / p.shear_strength)
-        })
+        .map(|(p, l)| crate::engine::bond::stress_ratio(p, &l))
         .fold(0.0, f64::max)
 }
 
@@ -450,34 +447,37 @@ impl Recorders {
 }
 
 /// Why to stop now, if at all.
-fn should_stop(w: &World, st: &Stop) -> Option<String> {
-    let s = &w.state();
+fn should_stop<W: SceneWorld>(w: &mut W, st: &Stop) -> Option<String> {
+    let (step, time_s, dt) = {
+        let s = w.here().state();
+        (s.step, s.time_s, w.here().dt())
+    };
     if let Some(n) = st.steps
-        && s.step >= n
+        && step >= n
     {
         return Some(format!("steps: {n}"));
     }
     if let Some(t) = st.time_s
-        && s.time_s >= t - 0.5 * w.dt()
+        && time_s >= t - 0.5 * dt
     {
         return Some(format!("time_s: {t:e}"));
     }
     if let Some(n) = st.bonds_broken_at_least
-        && w.bonds().broken.len() >= n
+        && w.bonds_broken() >= n
     {
         return Some(format!("bonds_broken_at_least: {n}"));
     }
-    if s.step < st.min_steps.max(1) {
+    if step < st.min_steps.max(1) {
         return None;
     }
     if let Some(k) = st.kinetic_energy_below_j {
-        let e = w.energies().kinetic_j();
+        let e = w.kinetic_energy_j();
         if e < k {
             return Some(format!("kinetic_energy_below_j: {e:e} < {k:e}"));
         }
     }
     if let Some(r) = st.bond_stress_ratio_above {
-        let m = max_bond_stress_ratio(w);
+        let m = w.max_bond_stress_ratio();
         if m >= r {
             return Some(format!("bond_stress_ratio_above: {m} ≥ {r}"));
         }
@@ -545,77 +545,334 @@ fn check_limits(scene: &Scene, w: &World, writes: bool) -> Result<()> {
 /// Like [`run_world`], with a progress callback and a stop request.
 pub fn run_world_with(
     scene: &Scene,
-    mut world: World,
+    world: World,
     out_dir: Option<&Path>,
-    mut hooks: RunHooks<'_>,
+    hooks: RunHooks<'_>,
 ) -> Result<SceneRun> {
     let o = &scene.outputs;
     if !o.groups.is_empty() && out_dir.is_some() {
-        return Err(DembondError::Invalid(vec![crate::Problem::new(
-            "outputs.groups",
-            format!("{:?}", o.groups),
-            "resolve the groups into outputs.particles first (scene::build_world_and_outputs, as `dembond run` does)",
-        )]));
+        return Err(groups_unresolved(o));
     }
     check_limits(scene, &world, out_dir.is_some())?;
-    let mut rec = match out_dir {
+    let rec = match out_dir {
         Some(d) => Some(Recorders::open(d, o, &world)?),
         None => None,
     };
     let bonds_initial = world.bonds().len();
-    if let Some(r) = &mut rec {
-        r.record(&world, o)?;
+    run_on(scene, world, rec, bonds_initial, hooks)
+}
+
+fn groups_unresolved(o: &Outputs) -> DembondError {
+    DembondError::Invalid(vec![crate::Problem::new(
+        "outputs.groups",
+        format!("{:?}", o.groups),
+        "resolve the groups into outputs.particles first (scene::build_world_and_outputs, as `dembond run` does)",
+    )])
+}
+
+/// [`run_world_with`] with the world split over the ranks of `comm`
+/// ([`crate::dist`]): every rank calls it with the same scene and world; rank 0 passes
+/// the output folder and the hooks, the others `None` and none. Every rank first says
+/// whether it is ready (rank 0: its outputs open); if one is not, every rank returns
+/// an error and nothing runs (a rank that could not even build its world says so with
+/// [`crate::dist::first_unready`] before it returns its error). The run takes the steps of one world, and rank 0's outputs and report are
+/// its bits, save the diagnostics of the loop (stage times, counters, pair-list
+/// updates, contact durations, the critical-step estimate), which are rank 0's part.
+/// Records, frames and the report gather the whole world onto rank 0 when they are
+/// written; the stop conditions on the whole world are collective measures instead
+/// (broken bonds and the largest bond stress ratio: a number per rank; the kinetic
+/// energy: each particle's terms to rank 0, summed in the world's particle order).
+/// Rank 0's [`SceneRun`] is the run's; the others' holds their part.
+pub fn run_world_split<C: crate::dist::Comm>(
+    scene: &Scene,
+    world: World,
+    mut comm: C,
+    opts: crate::dist::DistOptions,
+    out_dir: Option<&Path>,
+    hooks: RunHooks<'_>,
+) -> Result<SceneRun> {
+    let o = &scene.outputs;
+    let ready = if !o.groups.is_empty() && out_dir.is_some() {
+        Err(groups_unresolved(o))
+    } else {
+        check_limits(scene, &world, out_dir.is_some()).and_then(|()| match out_dir {
+            Some(d) => Recorders::open(d, o, &world).map(Some),
+            None => Ok(None),
+        })
+    };
+    let unready = crate::dist::first_unready(&mut comm, ready.is_ok());
+    let rec = ready?;
+    if let Some(r) = unready {
+        return Err(DembondError::Other(format!(
+            "rank {}: rank {r} could not start the run (rank 0's outputs, or another rank's copy of the world)",
+            comm.rank()
+        )));
+    }
+    let bonds_initial = world.bonds().len();
+    let d = crate::dist::DistWorld::new(world, comm, opts)?;
+    run_on(
+        scene,
+        SplitScene {
+            world: d,
+            gathered_at: None,
+            gathered: None,
+        },
+        rec,
+        bonds_initial,
+        hooks,
+    )
+}
+
+/// What a scene's loop steps: one world, or a world split over ranks.
+trait SceneWorld {
+    fn step(&mut self) -> Result<()>;
+    /// This rank's world: its step, time and time step are every rank's.
+    fn here(&self) -> &World;
+    /// The whole world now on rank 0 (`None` on the others). Collective when split.
+    fn whole(&mut self) -> Result<Option<&World>>;
+    /// Rank 0's `value` on every rank. Collective when split.
+    fn agree(&mut self, value: bool) -> bool;
+    /// Bonds broken in the whole world. Collective when split, as are the next two.
+    fn bonds_broken(&mut self) -> usize;
+    /// The whole world's kinetic energy (J), summed in its particle order.
+    fn kinetic_energy_j(&mut self) -> f64;
+    /// The whole world's largest bond stress ratio ([`max_bond_stress_ratio`]).
+    fn max_bond_stress_ratio(&mut self) -> f64;
+    fn particles(&self) -> usize;
+    fn stage_seconds(&self) -> StageSeconds;
+    /// The whole world at the end on rank 0 (this rank's part on the others).
+    fn into_world(self) -> Result<World>;
+}
+
+impl SceneWorld for World {
+    fn step(&mut self) -> Result<()> {
+        World::step(self)
+    }
+    fn here(&self) -> &World {
+        self
+    }
+    fn whole(&mut self) -> Result<Option<&World>> {
+        Ok(Some(self))
+    }
+    fn agree(&mut self, value: bool) -> bool {
+        value
+    }
+    fn bonds_broken(&mut self) -> usize {
+        self.bonds().broken.len()
+    }
+    fn kinetic_energy_j(&mut self) -> f64 {
+        self.particle_energies().kinetic_j()
+    }
+    fn max_bond_stress_ratio(&mut self) -> f64 {
+        max_bond_stress_ratio(self)
+    }
+    fn particles(&self) -> usize {
+        self.len()
+    }
+    fn stage_seconds(&self) -> StageSeconds {
+        self.timers().seconds()
+    }
+    fn into_world(self) -> Result<World> {
+        Ok(self)
+    }
+}
+
+/// A split world, the whole gathered onto rank 0 at most once per step.
+struct SplitScene<C: crate::dist::Comm> {
+    world: crate::dist::DistWorld<C>,
+    gathered_at: Option<u64>,
+    gathered: Option<World>,
+}
+
+impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
+    fn step(&mut self) -> Result<()> {
+        self.world.step()
+    }
+    fn here(&self) -> &World {
+        self.world.local()
+    }
+    fn whole(&mut self) -> Result<Option<&World>> {
+        let step = self.world.local().state().step;
+        if self.gathered_at != Some(step) {
+            self.gathered = self.world.gather()?;
+            self.gathered_at = Some(step);
+        }
+        Ok(self.gathered.as_ref())
+    }
+    fn agree(&mut self, value: bool) -> bool {
+        self.world.agree(value)
+    }
+    fn bonds_broken(&mut self) -> usize {
+        self.world.bonds_broken()
+    }
+    fn kinetic_energy_j(&mut self) -> f64 {
+        self.world.kinetic_energy_j()
+    }
+    fn max_bond_stress_ratio(&mut self) -> f64 {
+        self.world.max_bond_stress_ratio()
+    }
+    fn particles(&self) -> usize {
+        self.world.global_len()
+    }
+    fn stage_seconds(&self) -> StageSeconds {
+        self.world.stage_seconds()
+    }
+    fn into_world(mut self) -> Result<World> {
+        let w = if self.gathered_at == Some(self.world.local().state().step) {
+            self.gathered.take()
+        } else {
+            self.world.gather()?
+        };
+        Ok(w.unwrap_or_else(|| self.world.into_local()))
+    }
+}
+
+/// The step loop of a scene on `w`, recording into `rec` (rank 0's, when split).
+fn run_on<W: SceneWorld>(
+    scene: &Scene,
+    mut w: W,
+    mut rec: Option<Recorders>,
+    bonds_initial: usize,
+    mut hooks: RunHooks<'_>,
+) -> Result<SceneRun> {
+    let o = &scene.outputs;
+    let st = &scene.stop;
+    // Rank 0 records; every rank gathers with it.
+    let recording = w.agree(rec.is_some());
+    // Stop conditions on more than the step count and time need the whole world.
+    if recording
+        && let Some(whole) = w.whole()?
+        && let Some(r) = &mut rec
+    {
+        r.record(whole, o)?;
         if o.vtk_every_steps.is_some() {
-            r.frame(&world)?;
+            r.frame(whole)?;
         }
     }
     let t0 = Instant::now();
     let mut last_progress = t0;
-    let step0 = world.state().step;
+    let step0 = w.here().state().step;
     let reason = loop {
-        if let Some(reason) = should_stop(&world, &scene.stop) {
+        // Every rank reads the same measures, so every rank stops alike.
+        let reason = should_stop(&mut w, st);
+        if let Some(reason) = reason {
             break reason;
         }
-        if hooks.stop.is_some_and(|s| s.requested()) {
+        if w.agree(hooks.stop.is_some_and(|s| s.requested())) {
             break "interrupted".to_string();
         }
-        if let Some(f) = hooks.progress.as_mut()
-            && world.state().step.is_multiple_of(64)
-            && last_progress.elapsed().as_secs_f64() >= 2.0
+        if w.here().state().step.is_multiple_of(64)
+            && w.agree(hooks.progress.is_some() && last_progress.elapsed().as_secs_f64() >= 2.0)
         {
             last_progress = Instant::now();
-            let done = (world.state().step - step0) as f64 * world.len() as f64;
-            f(&Progress {
-                step: world.state().step,
-                time_s: world.state().time_s,
-                fraction: fraction_done(&world, &scene.stop),
-                kinetic_energy_j: world.energies().kinetic_j(),
-                particle_steps_per_s: done / t0.elapsed().as_secs_f64().max(1e-9),
-            });
-        }
-        world.step()?;
-        if let Some(r) = &mut rec {
-            let k = world.state().step;
-            if k.is_multiple_of(o.every_steps) {
-                r.record(&world, o)?;
-            }
-            if let Some(v) = o.vtk_every_steps
-                && k.is_multiple_of(v)
+            let particles = w.particles();
+            if let Some(whole) = w.whole()?
+                && let Some(f) = hooks.progress.as_mut()
             {
-                r.frame(&world)?;
+                let done = (whole.state().step - step0) as f64 * particles as f64;
+                f(&Progress {
+                    step: whole.state().step,
+                    time_s: whole.state().time_s,
+                    fraction: fraction_done(whole, st),
+                    kinetic_energy_j: whole.energies().kinetic_j(),
+                    particle_steps_per_s: done / t0.elapsed().as_secs_f64().max(1e-9),
+                });
+            }
+        }
+        w.step()?;
+        if recording {
+            let k = w.here().state().step;
+            let frame = o.vtk_every_steps.is_some_and(|v| k.is_multiple_of(v));
+            if (k.is_multiple_of(o.every_steps) || frame)
+                && let Some(whole) = w.whole()?
+                && let Some(r) = &mut rec
+            {
+                if k.is_multiple_of(o.every_steps) {
+                    r.record(whole, o)?;
+                }
+                if frame {
+                    r.frame(whole)?;
+                }
             }
         }
     };
     let wall_s = t0.elapsed().as_secs_f64();
-    let k = world.state().step;
-    let (t, s) = world.bonds().broken_counts();
-    let mut report = SceneReport {
+    let stage_wall_s = w.stage_seconds();
+    let here = w.here();
+    let (counters, pair_list_updates) = (*here.counters(), here.pair_list_updates());
+    let (warnings, contact_steps) = (
+        here.summary_warnings(),
+        here.counters().contact_durations.report(),
+    );
+    let time_step_rule = here.time_step_rule().to_string();
+    let mut report = None;
+    if let Some(world) = w.whole()? {
+        let k = world.state().step;
+        let (t, s) = world.bonds().broken_counts();
+        let mut r = SceneReport {
+            name: scene.name.clone(),
+            stop_reason: reason,
+            warnings,
+            contact_steps,
+            time_step_rule,
+            steps: k,
+            time_s: world.state().time_s,
+            dt_s: world.dt(),
+            critical_dt_s: world.critical().critical_s,
+            critical_limit: world.critical().limit.clone(),
+            particles: world.len(),
+            bonds_initial,
+            bonds_intact: world.bonds().len(),
+            bonds_broken_tension: t,
+            bonds_broken_shear: s,
+            max_bond_stress_ratio: max_bond_stress_ratio(world),
+            energies: world.energies(),
+            counters,
+            plates: world
+                .plates()
+                .iter()
+                .map(|p| PlateReport {
+                    name: p.name.clone(),
+                    reaction_n: p.reaction.into(),
+                    displacement_m: p.displacement.into(),
+                })
+                .collect(),
+            wall_s,
+            stage_wall_s,
+            pair_list_updates,
+            touching_contacts: touching_contacts(world),
+            touching_plate_contacts: touching_plate_contacts(world),
+            centre_of_mass_m: centre_of_mass(world),
+            files: Vec::new(),
+        };
+        if let Some(rc) = &mut rec {
+            if !k.is_multiple_of(o.every_steps) {
+                rc.record(world, o)?;
+            }
+            if let Some(v) = o.vtk_every_steps
+                && !k.is_multiple_of(v)
+            {
+                rc.frame(world)?;
+            }
+            rc.finish()?;
+            r.files = rc.files.clone();
+            if o.summary {
+                let p = rc.dir.join("summary.json");
+                r.files.push(p.clone());
+                write_json(&p, &r).map_err(io("summary.json"))?;
+            }
+        }
+        report = Some(r);
+    }
+    let world = w.into_world()?;
+    // The others' report: their part's step, time and stop reason.
+    let report = report.unwrap_or_else(|| SceneReport {
         name: scene.name.clone(),
-        stop_reason: reason,
-        warnings: world.summary_warnings(),
+        stop_reason: "(rank 0 reports)".into(),
+        warnings: Vec::new(),
         contact_steps: world.counters().contact_durations.report(),
         time_step_rule: world.time_step_rule().to_string(),
-        steps: k,
+        steps: world.state().step,
         time_s: world.state().time_s,
         dt_s: world.dt(),
         critical_dt_s: world.critical().critical_s,
@@ -623,44 +880,19 @@ pub fn run_world_with(
         particles: world.len(),
         bonds_initial,
         bonds_intact: world.bonds().len(),
-        bonds_broken_tension: t,
-        bonds_broken_shear: s,
-        max_bond_stress_ratio: max_bond_stress_ratio(&world),
+        bonds_broken_tension: 0,
+        bonds_broken_shear: 0,
+        max_bond_stress_ratio: f64::NAN,
         energies: world.energies(),
         counters: *world.counters(),
-        plates: world
-            .plates()
-            .iter()
-            .map(|p| PlateReport {
-                name: p.name.clone(),
-                reaction_n: p.reaction.into(),
-                displacement_m: p.displacement.into(),
-            })
-            .collect(),
+        plates: Vec::new(),
         wall_s,
-        stage_wall_s: world.timers().seconds(),
+        stage_wall_s,
         pair_list_updates: world.pair_list_updates(),
-        touching_contacts: touching_contacts(&world),
-        touching_plate_contacts: touching_plate_contacts(&world),
-        centre_of_mass_m: centre_of_mass(&world),
+        touching_contacts: 0,
+        touching_plate_contacts: 0,
+        centre_of_mass_m: [f64::NAN; 3],
         files: Vec::new(),
-    };
-    if let Some(r) = &mut rec {
-        if !k.is_multiple_of(o.every_steps) {
-            r.record(&world, o)?;
-        }
-        if let Some(v) = o.vtk_every_steps
-            && !k.is_multiple_of(v)
-        {
-            r.frame(&world)?;
-        }
-        r.finish()?;
-        report.files = r.files.clone();
-        if o.summary {
-            let p = r.dir.join("summary.json");
-            report.files.push(p.clone());
-            write_json(&p, &report).map_err(io("summary.json"))?;
-        }
-    }
+    });
     Ok(SceneRun { report, world })
 }
