@@ -73,10 +73,11 @@ fn record_stress_is_the_splitting_stress() {
     impl cylinder::Observer for Check {
         fn record(
             &mut self,
-            w: &dembond::engine::world::World,
+            w: Option<&dembond::engine::world::World>,
             r: &cylinder::Record,
             _peak: f64,
         ) -> dembond::Result<()> {
+            let w = w.expect("one process holds its world");
             let top = &w.plates()[1];
             assert_eq!(r.stress_pa, top.reaction.z / self.area);
             let l0 = w.plates()[1].center.z

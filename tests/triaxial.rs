@@ -31,7 +31,8 @@ fn membrane_holds_its_pressure_as_the_specimen_bulges() {
         records: usize,
     }
     impl cylinder::Observer for Check {
-        fn record(&mut self, w: &World, rec: &Record, peak: f64) -> dembond::Result<()> {
+        fn record(&mut self, w: Option<&World>, rec: &Record, peak: f64) -> dembond::Result<()> {
+            let w = w.expect("one process holds its world");
             let f = w.external_forces().expect("membrane forces");
             let radial: f64 = f.iter().map(|v| v.norm()).sum();
             let h = cylinder::top_face_z(w) - cylinder::bottom_face_z(w);

@@ -1113,6 +1113,87 @@ impl<C: Comm> DistWorld<C> {
             .sum()
     }
 
+    /// Bonds broken in the whole world by mode, (tension, shear), as
+    /// `world.bonds().broken_counts()` on one rank; the same on every rank.
+    /// Collective: one gather of two numbers per rank.
+    pub fn broken_counts(&mut self) -> (usize, usize) {
+        use crate::engine::bond::FailureMode;
+        let tension = self
+            .failures
+            .iter()
+            .map(|f| &f.failure)
+            .chain(&self.prior_failures)
+            .filter(|f| f.mode == FailureMode::Tension)
+            .count();
+        let all = self.failures.len() + self.prior_failures.len();
+        let mut w = Writer::default();
+        w.f64s(&[tension as f64, (all - tension) as f64]);
+        let (mut t, mut s) = (0, 0);
+        for b in self.comm.all_gather(w.0) {
+            let mut r = Reader::new(&b);
+            t += r.f64() as usize;
+            s += r.f64() as usize;
+        }
+        (t, s)
+    }
+
+    /// The positions of the whole world's particles `ids` (global indices, sorted,
+    /// without repeats) on rank 0, in that order (`None` on the others): what a gauge
+    /// reads, 28 bytes a particle, not the whole world. Collective: one gather to
+    /// rank 0.
+    pub fn positions_of(&mut self, ids: &[u32]) -> Result<Option<Vec<Vec3>>> {
+        let me = self.comm.rank() as u32;
+        let s = self.local.state();
+        let mut w = Writer::default();
+        for (k, g) in self.ids.iter().enumerate() {
+            if self.owner[k] == me && ids.binary_search(g).is_ok() {
+                w.u32(*g);
+                w.f64s(s.position[k].as_slice());
+            }
+        }
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = w.0;
+        let got = self.comm.exchange(send);
+        if me != 0 {
+            return Ok(None);
+        }
+        let mut found: Vec<(u32, Vec3)> = Vec::with_capacity(ids.len());
+        for b in &got {
+            let mut r = Reader::new(b);
+            while !r.done() {
+                found.push((r.u32(), Vec3::new(r.f64(), r.f64(), r.f64())));
+            }
+        }
+        found.sort_unstable_by_key(|f| f.0);
+        if found.len() != ids.len() || found.iter().zip(ids).any(|(f, g)| f.0 != *g) {
+            return Err(DembondError::Other(format!(
+                "gathered {} of the {} particles asked for",
+                found.len(),
+                ids.len()
+            )));
+        }
+        Ok(Some(found.into_iter().map(|f| f.1).collect()))
+    }
+
+    /// Intact bonds in the whole world, as `world.bonds().len()` on one rank; the same
+    /// on every rank. Collective: one gather of a number per rank.
+    pub fn bonds_intact(&mut self) -> usize {
+        let me = self.comm.rank() as u32;
+        let b = &self.local.data().bonds;
+        let mine = b
+            .pairs
+            .iter()
+            .filter(|p| self.owner[p[0] as usize] == me)
+            .count();
+        let mut w = Writer::default();
+        w.f64(mine as f64);
+        self.comm
+            .all_gather(w.0)
+            .iter()
+            .map(|b| Reader::new(b).f64() as usize)
+            .sum()
+    }
+
     /// Kinetic energy of the whole world (J), with the bits of
     /// `world.energies().kinetic_j()` on one rank: each free particle's ½ m v² and
     /// ½ I ω² go to rank 0, which sums them in the whole world's particle order and

@@ -31,7 +31,7 @@ use crate::engine::world::{
 };
 use crate::error::{DembondError, Result};
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
-use crate::lab::runner::Runner;
+use crate::lab::runner::{Reading, Runner};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -1247,8 +1247,11 @@ pub trait Observer {
     fn stop_requested(&self) -> bool {
         false
     }
-    /// Called after each record.
-    fn record(&mut self, _w: &World, _r: &Record, _peak_pa: f64) -> Result<()> {
+    /// Called after each record, with the peak stress so far (Pa) and the whole
+    /// world where the run holds it: always on one process, not when split (a split
+    /// run gathers for a record only what [`Record`] holds; frames and checkpoints
+    /// get the whole world).
+    fn record(&mut self, _w: Option<&World>, _r: &Record, _peak_pa: f64) -> Result<()> {
         Ok(())
     }
     /// Called when a VTK frame is due.
@@ -1712,17 +1715,17 @@ pub fn continue_on<R: Runner>(
     let start_z = p.displacement_at_start_m;
     let membrane = p.membrane.clone();
     let mut cells = Vec::new();
-    let record = |w: &World, gauge: &LateralGauge| -> Record {
-        let top = &w.plates()[1];
-        let bottom = &w.plates()[0];
-        let (er, eh, es) = gauge.strains(&w.state().position);
+    let compact = p.gauge.compact();
+    let record = |m: &Reading| -> Record {
+        let top = &m.plates[1];
+        let bottom = &m.plates[0];
+        let (er, eh, es) = m.strains;
         // A disc loaded across its diameter has no volumetric strain from two
         // diameters: NaN, not a number that looks like one.
         let ev = if brazilian { f64::NAN } else { eh - 2.0 * er };
-        let (bt, bs) = w.bonds().broken_counts();
-        let e = w.energies();
+        let (bt, bs) = m.broken;
         Record {
-            time_s: w.state().time_s,
+            time_s: m.time_s,
             axial_strain: -(top.displacement.z - start_z) / l0,
             stress_pa: top.reaction.z / area - confining,
             stress_bottom_pa: -bottom.reaction.z / area - confining,
@@ -1732,8 +1735,8 @@ pub fn continue_on<R: Runner>(
             volumetric_strain: ev,
             broken_tension: bt,
             broken_shear: bs,
-            kinetic_energy_j: e.kinetic_j(),
-            plate_work_j: e.plate_work_j,
+            kinetic_energy_j: m.kinetic_j,
+            plate_work_j: m.plate_work_j,
         }
     };
     while p.step < p.max_steps {
@@ -1745,19 +1748,21 @@ pub fn continue_on<R: Runner>(
         let mut interrupted = false;
         if p.step.is_multiple_of(p.steps_per_record) {
             let mut stop = false;
-            if let Some(whole) = w.measured()? {
-                let r = record(whole, &p.gauge);
+            // Counted over every rank: a split run's measured particles carry no bonds.
+            let intact = w.bonds_intact();
+            if let Some(m) = w.read(&p.gauge, &compact)? {
+                let r = record(&m);
                 if r.stress_pa > p.peak {
                     p.peak = r.stress_pa;
                     p.peak_idx = p.records.len();
                     p.max_ke_before_peak = p.max_ke_before_peak.max(r.kinetic_energy_j);
                 }
                 p.records.push(r);
-                obs.record(whole, &r, p.peak)?;
+                obs.record(w.held(), &r, p.peak)?;
                 // A peak of a bonded material comes with broken bonds: the dips of the
                 // first stress waves (none broken) do not count.
                 let broken = r.broken_tension + r.broken_shear;
-                let min_broken = 10.max(whole.bonds().len() / 500);
+                let min_broken = 10.max(intact / 500);
                 stop = broken >= min_broken
                     && p.records.len() > p.peak_idx + 1
                     && r.stress_pa < t.stop_below_peak * p.peak;
@@ -1772,7 +1777,7 @@ pub fn continue_on<R: Runner>(
         if p.step.is_multiple_of(p.frame_every)
             && let Some(whole) = w.whole()?
         {
-            let r = record(whole, &p.gauge);
+            let r = record(&Reading::of(whole, &p.gauge));
             obs.frame(whole, &r)?;
         }
         let by_steps =

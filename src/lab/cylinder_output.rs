@@ -155,7 +155,7 @@ impl Observer for FileObserver {
     fn stop_requested(&self) -> bool {
         self.stop.requested()
     }
-    fn record(&mut self, _w: &World, r: &Record, peak: f64) -> Result<()> {
+    fn record(&mut self, _w: Option<&World>, r: &Record, peak: f64) -> Result<()> {
         let p = self.dir.join("stress_strain.csv");
         self.csv
             .append(&record_values(r))

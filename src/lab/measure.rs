@@ -129,6 +129,45 @@ impl LateralGauge {
             / n
     }
 
+    /// The particles the gauge reads, sorted, each once.
+    pub fn particles(&self) -> Vec<u32> {
+        let mut ids: Vec<u32> = self
+            .diameter_pairs
+            .iter()
+            .flatten()
+            .chain([&self.top, &self.bottom])
+            .chain(&self.surface)
+            .map(|&k| k as u32)
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+
+    /// The same gauge reading a list of positions of [`LateralGauge::particles`] only,
+    /// in that order: [`LateralGauge::strains`] of it gives the same bits as of the
+    /// whole world's positions.
+    pub fn compact(&self) -> LateralGauge {
+        let ids = self.particles();
+        let at = |k: &usize| {
+            ids.binary_search(&(*k as u32))
+                .expect("every gauge particle is listed")
+        };
+        LateralGauge {
+            diameter_pairs: self
+                .diameter_pairs
+                .iter()
+                .map(|[a, b]| [at(a), at(b)])
+                .collect(),
+            top: at(&self.top),
+            bottom: at(&self.bottom),
+            surface: self.surface.iter().map(at).collect(),
+            d0: self.d0,
+            h0: self.h0,
+            surface_r0: self.surface_r0.clone(),
+        }
+    }
+
     /// Strains now: (ε_r thesis gauge, ε_h, ε_r surface fit).
     pub fn strains(&self, position: &[Vec3]) -> (f64, f64, f64) {
         let eps_r = self.diameter(position) / self.d0 - 1.0;

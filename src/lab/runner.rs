@@ -7,8 +7,40 @@ use crate::dist::{Comm, DistWorld};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
+use crate::lab::measure::LateralGauge;
 use crate::lab::membrane::Membrane;
 use serde::{Serialize, de::DeserializeOwned};
+
+/// What a record of a test reads of the whole world, on the rank that records.
+#[derive(Clone, Debug)]
+pub struct Reading {
+    /// Simulated time (s).
+    pub time_s: f64,
+    /// The plates (reactions summed over every rank).
+    pub plates: Vec<Plate>,
+    /// The gauge's strains ([`LateralGauge::strains`]).
+    pub strains: (f64, f64, f64),
+    /// Bonds broken so far, (tension, shear).
+    pub broken: (usize, usize),
+    /// Kinetic energy (J), summed in the world's particle order.
+    pub kinetic_j: f64,
+    /// Work of the plates on the particles since the start (J).
+    pub plate_work_j: f64,
+}
+
+impl Reading {
+    /// The reading of a whole world.
+    pub fn of(w: &World, gauge: &LateralGauge) -> Self {
+        Reading {
+            time_s: w.state().time_s,
+            plates: w.plates().to_vec(),
+            strains: gauge.strains(&w.state().position),
+            broken: w.bonds().broken_counts(),
+            kinetic_j: w.particle_energies().kinetic_j(),
+            plate_work_j: w.plate_work_j(),
+        }
+    }
+}
 
 /// A world a test can step, measure and stop.
 pub trait Runner {
@@ -21,6 +53,17 @@ pub trait Runner {
     /// plates, broken bonds: no bonds or contacts when split); `None` on the ranks
     /// that do not hold it. Collective when split.
     fn measured(&mut self) -> Result<Option<&World>>;
+    /// What a record reads with `gauge` (`compact`: the same gauge over its own
+    /// particles, [`LateralGauge::compact`]): on the rank that records (`None` on the
+    /// others). Split, it gathers the gauge's particles, each particle's kinetic
+    /// energy terms and a few counts, not the world. Collective when split.
+    fn read(&mut self, gauge: &LateralGauge, compact: &LateralGauge) -> Result<Option<Reading>>;
+    /// The whole world where this process holds it without a gather (one world, or a
+    /// split one gathered at this step on rank 0); `None` otherwise.
+    fn held(&self) -> Option<&World>;
+    /// Intact bonds in the whole world, on every rank (the particles of
+    /// [`Runner::measured`] carry no bonds). Collective when split.
+    fn bonds_intact(&mut self) -> usize;
     /// Every rank's load (empty for one world). Collective when split.
     fn balance(&mut self) -> Vec<crate::dist::RankLoad>;
     /// The plates (the same on every rank).
@@ -54,6 +97,15 @@ impl Runner for World {
     }
     fn measured(&mut self) -> Result<Option<&World>> {
         Ok(Some(self))
+    }
+    fn read(&mut self, gauge: &LateralGauge, _: &LateralGauge) -> Result<Option<Reading>> {
+        Ok(Some(Reading::of(self, gauge)))
+    }
+    fn held(&self) -> Option<&World> {
+        Some(self)
+    }
+    fn bonds_intact(&mut self) -> usize {
+        self.bonds().len()
     }
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         Vec::new()
@@ -139,6 +191,35 @@ impl<C: Comm> Runner for SplitRunner<C> {
             self.measured_at = Some(step);
         }
         Ok(self.measured.as_ref())
+    }
+    fn read(&mut self, gauge: &LateralGauge, compact: &LateralGauge) -> Result<Option<Reading>> {
+        let step = self.world.local().state().step;
+        if self.gathered_at == Some(step)
+            && let Some(w) = &self.gathered
+        {
+            return Ok(Some(Reading::of(w, gauge)));
+        }
+        let broken = self.world.broken_counts();
+        let kinetic_j = self.world.kinetic_energy_j();
+        let positions = self.world.positions_of(&gauge.particles())?;
+        let local = self.world.local();
+        Ok(positions.map(|x| Reading {
+            time_s: local.state().time_s,
+            plates: local.plates().to_vec(),
+            strains: compact.strains(&x),
+            broken,
+            kinetic_j,
+            plate_work_j: local.plate_work_j(),
+        }))
+    }
+    fn held(&self) -> Option<&World> {
+        let step = self.world.local().state().step;
+        self.gathered
+            .as_ref()
+            .filter(|_| self.gathered_at == Some(step))
+    }
+    fn bonds_intact(&mut self) -> usize {
+        self.world.bonds_intact()
     }
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         self.world.balance()
