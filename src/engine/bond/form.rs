@@ -14,12 +14,16 @@ pub fn by_max_gap(
     position: &[Vec3],
     radius: &[f64],
 ) -> Vec<([u32; 2], BondProps)> {
-    pairs
-        .iter()
-        .filter_map(|&[a, b]| {
-            let (ra, rb) = (radius[a as usize], radius[b as usize]);
-            let d = (position[b as usize] - position[a as usize]).norm();
-            (d - ra - rb <= params.max_gap_m).then(|| ([a, b], params.props(ra, rb, d)))
-        })
-        .collect()
+    let distance = |&[a, b]: &[u32; 2]| (position[b as usize] - position[a as usize]).norm();
+    let bonded = |p: &[u32; 2]| {
+        distance(p) - radius[p[0] as usize] - radius[p[1] as usize] <= params.max_gap_m
+    };
+    // Counted first, so the list is allocated once at its size (it is 152 bytes a
+    // bond, and the build's peak holds it with the graph).
+    let mut bonds = Vec::with_capacity(pairs.iter().filter(|p| bonded(p)).count());
+    for p in pairs.iter().filter(|p| bonded(p)) {
+        let (ra, rb) = (radius[p[0] as usize], radius[p[1] as usize]);
+        bonds.push((*p, params.props(ra, rb, distance(p))));
+    }
+    bonds
 }

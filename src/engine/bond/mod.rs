@@ -391,6 +391,13 @@ impl BondGraph {
 
     /// Adds bonds (pairs sorted a < b, with their properties) and rebuilds the lists.
     pub fn add(&mut self, bonds: Vec<([u32; 2], BondProps)>) {
+        // Exactly the room they take: grown by doubling, the vectors kept up to
+        // twice it (2 MB of a 10,000-particle cylinder's 25 MB peak).
+        self.pairs.reserve_exact(bonds.len());
+        self.props.reserve_exact(bonds.len());
+        let blocks = (self.n_loads + bonds.len()).div_ceil(LANES);
+        self.loads
+            .reserve_exact(blocks.saturating_sub(self.loads.len()));
         for (p, props) in bonds {
             self.pairs.push(p);
             self.props.push(props);

@@ -354,11 +354,14 @@ impl WorldBuilder {
     }
 
     fn finish(
-        b: WorldBuilder,
+        mut b: WorldBuilder,
         model: Model,
         state: State,
         mut source: Box<dyn PairSource>,
     ) -> Result<World> {
+        // The specs are in `model` and `state` now: freed before the build's peak
+        // (the critical-step estimate below), 146 bytes a particle.
+        drop(std::mem::take(&mut b.particles));
         let n = model.len();
         let mut radii: Vec<f64> = model.radius.clone();
         radii.sort_by(f64::total_cmp);
