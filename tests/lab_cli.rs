@@ -66,6 +66,22 @@ fn bad_lab_input_names_the_field_and_writes_nothing() {
             vec!["cylinder", "--distribution", "Mono()", "--out", o],
             "--distribution",
         ),
+        // Without mpirun a decomposition would change nothing: refused, not ignored.
+        (
+            vec!["cylinder", "--decomposition-skin-mm", "0.5", "--out", o],
+            "--decomposition-skin-mm = 0.5",
+        ),
+        (
+            vec![
+                "run",
+                "assets/bonded_beam.ron",
+                "--decomposition",
+                "bisection",
+                "--out",
+                o,
+            ],
+            "--decomposition = bisection",
+        ),
     ] {
         let r = dembond(&args);
         let stderr = String::from_utf8_lossy(&r.stderr);

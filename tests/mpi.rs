@@ -167,26 +167,35 @@ fn mpi_ranks_give_the_bits_of_one_world() {
         .unwrap();
     assert!(st.success());
     let want = std::fs::read(one.join("stress_strain.csv")).unwrap();
-    // Slabs on 2 and 3 ranks, boxes by recursive bisection on 3.
-    for (ranks, layout) in [(2, "slabs"), (3, "slabs"), (3, "bisection")] {
-        let d = p(&format!("cyl-{ranks}-{layout}"));
+    // Slabs on 2 and 3 ranks, boxes by recursive bisection on 3, and slabs on 2 with
+    // a decomposition skin a fifth of the default (a redistribution every few steps).
+    for (ranks, layout, skin_mm) in [
+        (2, "slabs", None),
+        (3, "slabs", None),
+        (3, "bisection", None),
+        (2, "slabs", Some("0.05")),
+    ] {
+        let d = p(&format!(
+            "cyl-{ranks}-{layout}-{}",
+            skin_mm.unwrap_or("default")
+        ));
         let dembond = bin.join("dembond-mpi");
-        mpirun(
-            ranks,
-            &dembond,
-            &[
-                "--threads",
-                "1",
-                "cylinder",
-                "--preset",
-                "quick",
-                "--decomposition",
-                layout,
-                "--quiet",
-                "--out",
-                &s(&d),
-            ],
-        );
+        let mut args = vec![
+            "--threads",
+            "1",
+            "cylinder",
+            "--preset",
+            "quick",
+            "--decomposition",
+            layout,
+            "--quiet",
+        ];
+        if let Some(mm) = skin_mm {
+            args.extend(["--decomposition-skin-mm", mm]);
+        }
+        let out = s(&d);
+        args.extend(["--out", &out]);
+        mpirun(ranks, &dembond, &args);
         let got = std::fs::read(d.join("stress_strain.csv")).unwrap();
         assert!(
             got == want,

@@ -421,10 +421,24 @@ struct RunArgs {
     /// (docs/reliability.md).
     #[arg(long, value_enum, value_delimiter = ',')]
     allow: Vec<AllowArg>,
-    /// Under mpirun: how the space is cut between the ranks, slabs or recursive
-    /// bisection (docs/scaling.md); the same bits either way.
+    #[command(flatten)]
+    decomposition: DecompositionArgs,
+}
+
+/// How a run is split over the ranks of `mpirun` (refused without it).
+#[derive(clap::Args, Clone, Copy, Debug, Default)]
+struct DecompositionArgs {
+    /// Under mpirun: how the space is cut between the ranks, slabs across the loading
+    /// axis or recursive bisection into boxes (docs/scaling.md); the results are the
+    /// same bits either way.
     #[arg(long, value_enum)]
     decomposition: Option<crate::dist::Layout>,
+    /// Under mpirun: the decomposition skin s_d (mm): how far a particle drifts before
+    /// the particles are redistributed, and how far beyond the pair reach ghosts are
+    /// kept (default: twice the Verlet skin; docs/scaling.md). The same bits at any
+    /// value.
+    #[arg(long, value_name = "MM")]
+    decomposition_skin_mm: Option<f64>,
 }
 
 /// Says how a run is split over `ranks` ranks.
@@ -458,7 +472,7 @@ fn run_scene_world(
 }
 
 fn run_scene(a: &RunArgs) -> crate::Result<()> {
-    refuse_decomposition(a.decomposition)?;
+    refuse_decomposition(&a.decomposition)?;
     let mut ov = Vec::new();
     for o in &a.overrides {
         let Some((k, v)) = o.split_once('=') else {
@@ -746,11 +760,8 @@ struct TestArgs {
     /// Packing solid fraction (default: the thesis's for the radius).
     #[arg(long)]
     density: Option<f64>,
-    /// Under mpirun: how the space is cut between the ranks, slabs across the loading
-    /// axis or recursive bisection into boxes (docs/scaling.md); the results are the
-    /// same bits either way.
-    #[arg(long, value_enum)]
-    decomposition: Option<crate::dist::Layout>,
+    #[command(flatten)]
+    decomposition: DecompositionArgs,
     /// Compact the packing isotropically at this stress (MPa) before the bonds form:
     /// membrane and frictionless servoed plates, the test's contact law, until at rest
     /// (docs/lab.md, "Coordination along the axis").
@@ -1060,22 +1071,35 @@ fn given_once<T: PartialEq + std::fmt::Display + std::fmt::Debug>(
 
 /// `--decomposition` without `mpirun` is refused: it would change nothing.
 fn no_decomposition(a: &TestArgs) -> crate::Result<()> {
-    refuse_decomposition(a.decomposition)
+    refuse_decomposition(&a.decomposition)
 }
 
-/// [`no_decomposition`] of the value given.
-fn refuse_decomposition(d: Option<crate::dist::Layout>) -> crate::Result<()> {
+/// [`no_decomposition`] of the values given: each one given is refused.
+fn refuse_decomposition(d: &DecompositionArgs) -> crate::Result<()> {
     #[cfg(feature = "mpi")]
     if split::leading() {
         return Ok(());
     }
-    match d {
-        Some(d) => Err(crate::DembondError::Invalid(vec![crate::Problem::new(
+    let why = "cuts a run split over ranks: start the command with `mpirun -np N` on a build with --features mpi";
+    let mut problems = Vec::new();
+    if let Some(l) = d.decomposition {
+        problems.push(crate::Problem::new(
             "--decomposition",
-            format!("{d:?}").to_lowercase(),
-            "cuts a run split over ranks: start the command with `mpirun -np N` on a build with --features mpi",
-        )])),
-        None => Ok(()),
+            format!("{l:?}").to_lowercase(),
+            why,
+        ));
+    }
+    if let Some(mm) = d.decomposition_skin_mm {
+        problems.push(crate::Problem::new(
+            "--decomposition-skin-mm",
+            mm.to_string(),
+            why,
+        ));
+    }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(crate::DembondError::Invalid(problems))
     }
 }
 
@@ -1672,7 +1696,7 @@ pub fn main() -> ExitCode {
             Command::Brazilian(a) => a.test.decomposition,
             Command::Triaxial(a) => a.test.decomposition,
             Command::Sweep(a) => a.test.decomposition,
-            Command::Calibrate(_) => None,
+            Command::Calibrate(_) => DecompositionArgs::default(),
             Command::Run(a) => a.decomposition,
             Command::Pack(_) => {
                 eprintln!(
@@ -1681,7 +1705,7 @@ pub fn main() -> ExitCode {
                 return ExitCode::from(crate::error::EXIT_FAILED);
             }
         };
-        Some(layout.unwrap_or_default())
+        Some(layout)
     } else {
         None
     };
@@ -1696,7 +1720,11 @@ pub fn main() -> ExitCode {
     };
     #[cfg(feature = "mpi")]
     let r = pool.install(|| match layout {
-        Some(layout) => split::run_ranks(layout, command),
+        Some(d) => split::run_ranks(
+            d.decomposition.unwrap_or_default(),
+            d.decomposition_skin_mm,
+            command,
+        ),
         None => command(),
     });
     #[cfg(not(feature = "mpi"))]

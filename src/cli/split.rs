@@ -50,14 +50,27 @@ thread_local! {
     static LEADER: RefCell<Option<Leader>> = const { RefCell::new(None) };
 }
 
+/// `--decomposition-skin-mm`, as every rank parsed it from the same command line.
+static SKIN_MM: std::sync::OnceLock<Option<f64>> = std::sync::OnceLock::new();
+
 /// The decomposition's options every rank reads alike: the layout, and the skin from
-/// `DEMBOND_DECOMPOSITION_SKIN_MM` (a bad value refused, naming the variable).
+/// `--decomposition-skin-mm` or else `DEMBOND_DECOMPOSITION_SKIN_MM` (a bad value
+/// refused, naming the flag or the variable).
 fn options(layout: Layout) -> Result<DistOptions> {
     let mut opts = DistOptions {
         layout,
         ..DistOptions::default()
     };
-    if let Ok(v) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM") {
+    if let Some(mm) = SKIN_MM.get().copied().flatten() {
+        if !(mm.is_finite() && mm > 0.0) {
+            return Err(DembondError::Invalid(vec![crate::Problem::new(
+                "--decomposition-skin-mm",
+                mm.to_string(),
+                "must be a length above 0 mm, such as 0.5",
+            )]));
+        }
+        opts.decomposition_skin_m = Some(mm * 1e-3);
+    } else if let Ok(v) = std::env::var("DEMBOND_DECOMPOSITION_SKIN_MM") {
         let mm = v.parse::<f64>().map_err(|_| {
             DembondError::Invalid(vec![crate::Problem::new(
                 "DEMBOND_DECOMPOSITION_SKIN_MM",
@@ -70,13 +83,18 @@ fn options(layout: Layout) -> Result<DistOptions> {
     Ok(opts)
 }
 
-/// Runs `command` under `mpirun`: on rank 0 as the leader (with `layout` for its
-/// tests), on the others by following it. Every rank returns when the command has
+/// Runs `command` under `mpirun`: on rank 0 as the leader (with `layout` and the
+/// decomposition skin `skin_mm` for its tests), on the others by following it. Every rank returns when the command has
 /// ended on rank 0.
-pub(super) fn run_ranks(layout: Layout, command: impl FnOnce() -> Result<()>) -> Result<()> {
+pub(super) fn run_ranks(
+    layout: Layout,
+    skin_mm: Option<f64>,
+    command: impl FnOnce() -> Result<()>,
+) -> Result<()> {
     let Some(mut comm) = MpiComm::init() else {
         return Err(DembondError::Other("MPI was already initialised".into()));
     };
+    let _ = SKIN_MM.set(skin_mm);
     // Every rank reads the same environment, so every rank refuses alike, before any
     // collective.
     options(layout)?;
