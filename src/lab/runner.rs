@@ -3,7 +3,7 @@
 //! only where it measures, draws or checkpoints, and takes its decisions from rank 0,
 //! so every rank runs the same steps and only rank 0 writes. Not here: the tests.
 
-use crate::dist::{Comm, DistWorld};
+use crate::dist::{Comm, DistWorld, GatherOnce};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
@@ -143,10 +143,9 @@ impl Runner for World {
 /// for (once per step, however often asked).
 pub struct SplitRunner<C: Comm> {
     world: DistWorld<C>,
-    /// The step of the last gather (on every rank) and, on rank 0, its world.
-    gathered_at: Option<u64>,
-    gathered: Option<World>,
-    /// The same for the particles-only gather of a record.
+    whole: GatherOnce,
+    /// The step of the last particles-only gather (on every rank) and, on rank 0,
+    /// its world.
     measured_at: Option<u64>,
     measured: Option<World>,
 }
@@ -156,8 +155,7 @@ impl<C: Comm> SplitRunner<C> {
     pub fn new(world: DistWorld<C>) -> Self {
         SplitRunner {
             world,
-            gathered_at: None,
-            gathered: None,
+            whole: GatherOnce::default(),
             measured_at: None,
             measured: None,
         }
@@ -174,17 +172,13 @@ impl<C: Comm> Runner for SplitRunner<C> {
         self.world.step()
     }
     fn whole(&mut self) -> Result<Option<&World>> {
-        let step = self.world.local().state().step;
-        if self.gathered_at != Some(step) {
-            self.gathered = self.world.gather()?;
-            self.gathered_at = Some(step);
-        }
-        Ok(self.gathered.as_ref())
+        self.whole.get(&mut self.world)
     }
     fn measured(&mut self) -> Result<Option<&World>> {
         let step = self.world.local().state().step;
-        if self.gathered_at == Some(step) {
-            return Ok(self.gathered.as_ref());
+        // Every rank has gathered at the same steps, so every rank returns here alike.
+        if self.whole.gathered_now(&self.world) {
+            return Ok(self.whole.held(&self.world));
         }
         if self.measured_at != Some(step) {
             self.measured = self.world.gather_particles()?;
@@ -193,11 +187,8 @@ impl<C: Comm> Runner for SplitRunner<C> {
         Ok(self.measured.as_ref())
     }
     fn read(&mut self, gauge: &LateralGauge, compact: &LateralGauge) -> Result<Option<Reading>> {
-        let step = self.world.local().state().step;
-        if self.gathered_at == Some(step)
-            && let Some(w) = &self.gathered
-        {
-            return Ok(Some(Reading::of(w, gauge)));
+        if self.whole.gathered_now(&self.world) {
+            return Ok(self.whole.held(&self.world).map(|w| Reading::of(w, gauge)));
         }
         let broken = self.world.broken_counts();
         let kinetic_j = self.world.kinetic_energy_j();
@@ -213,10 +204,7 @@ impl<C: Comm> Runner for SplitRunner<C> {
         }))
     }
     fn held(&self) -> Option<&World> {
-        let step = self.world.local().state().step;
-        self.gathered
-            .as_ref()
-            .filter(|_| self.gathered_at == Some(step))
+        self.whole.held(&self.world)
     }
     fn bonds_intact(&mut self) -> usize {
         self.world.bonds_intact()
@@ -269,13 +257,8 @@ impl<C: Comm> Runner for SplitRunner<C> {
     fn stage_seconds(&mut self) -> StageSeconds {
         self.world.stage_seconds()
     }
-    fn into_world(mut self) -> Result<World> {
-        // Gathered at this step already (the last record's or checkpoint's), or now.
-        let w = if self.gathered_at == Some(self.world.local().state().step) {
-            self.gathered.take()
-        } else {
-            self.world.gather()?
-        };
-        Ok(w.unwrap_or_else(|| self.world.into_local()))
+    fn into_world(self) -> Result<World> {
+        // Gathered at this step already (the last frame's or checkpoint's), or now.
+        self.whole.into_world(self.world)
     }
 }

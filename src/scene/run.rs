@@ -614,8 +614,7 @@ pub fn run_world_split<C: crate::dist::Comm>(
         scene,
         SplitScene {
             world: d,
-            gathered_at: None,
-            gathered: None,
+            whole: Default::default(),
         },
         rec,
         bonds_initial,
@@ -680,8 +679,7 @@ impl SceneWorld for World {
 /// A split world, the whole gathered onto rank 0 at most once per step.
 struct SplitScene<C: crate::dist::Comm> {
     world: crate::dist::DistWorld<C>,
-    gathered_at: Option<u64>,
-    gathered: Option<World>,
+    whole: crate::dist::GatherOnce,
 }
 
 impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
@@ -692,12 +690,7 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
         self.world.local()
     }
     fn whole(&mut self) -> Result<Option<&World>> {
-        let step = self.world.local().state().step;
-        if self.gathered_at != Some(step) {
-            self.gathered = self.world.gather()?;
-            self.gathered_at = Some(step);
-        }
-        Ok(self.gathered.as_ref())
+        self.whole.get(&mut self.world)
     }
     fn agree(&mut self, value: bool) -> bool {
         self.world.agree(value)
@@ -717,13 +710,8 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn stage_seconds(&self) -> StageSeconds {
         self.world.stage_seconds()
     }
-    fn into_world(mut self) -> Result<World> {
-        let w = if self.gathered_at == Some(self.world.local().state().step) {
-            self.gathered.take()
-        } else {
-            self.world.gather()?
-        };
-        Ok(w.unwrap_or_else(|| self.world.into_local()))
+    fn into_world(self) -> Result<World> {
+        self.whole.into_world(self.world)
     }
 }
 
