@@ -348,9 +348,15 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
         if split::leading() {
             let led = split::lead(t, None, |comm, opts| {
                 let s = cylinder::make_specimen(t);
-                // Rank 0's go, as the followers' `run_split_quietly` awaits.
-                crate::dist::agree(comm, s.is_ok());
-                let out = cylinder::run_split(t, &s?, comm, opts, &mut stop.clone())?;
+                // Every rank says it is ready, as the followers' `run_split_quietly`.
+                let unready = crate::dist::first_unready(comm, s.is_ok());
+                let s = s?;
+                if let Some(r) = unready {
+                    return Err(crate::DembondError::Other(format!(
+                        "rank {r} could not make its specimen"
+                    )));
+                }
+                let out = cylinder::run_split(t, &s, comm, opts, &mut stop.clone())?;
                 Ok(out.summary)
             });
             return led.expect("this process leads");

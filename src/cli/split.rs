@@ -50,6 +50,15 @@ thread_local! {
     static LEADER: RefCell<Option<Leader>> = const { RefCell::new(None) };
 }
 
+/// `r`, after telling the ranks waiting to start a run that this one cannot, if it is
+/// an error ([`crate::dist::first_unready`]).
+fn unready_on_error<T>(comm: &mut MpiComm, r: Result<T>) -> Result<T> {
+    if r.is_err() {
+        crate::dist::first_unready(comm, false);
+    }
+    r
+}
+
 /// `--decomposition-skin-mm`, as every rank parsed it from the same command line.
 static SKIN_MM: std::sync::OnceLock<Option<f64>> = std::sync::OnceLock::new();
 
@@ -191,13 +200,15 @@ fn follow(comm: &mut MpiComm) -> Result<()> {
         let job = send(comm, None).expect("a follower receives");
         let r = match job {
             Job::Done => break,
+            // A specimen or checkpoint this rank cannot make or read: it says so to the
+            // others, waiting to start, and the run stops on every rank.
             Job::Run { test, layout } => options(layout).and_then(|opts| {
-                let s = cylinder::make_specimen(&test)?;
+                let s = unready_on_error(comm, cylinder::make_specimen(&test))?;
                 crate::lab::cylinder_checkpoint::run_split_quietly(&test, &s, &mut *comm, opts)
                     .map(|_| ())
             }),
             Job::Resume { dir, layout } => options(layout).and_then(|opts| {
-                let loaded = crate::lab::cylinder_checkpoint::load(&dir)?;
+                let loaded = unready_on_error(comm, crate::lab::cylinder_checkpoint::load(&dir))?;
                 crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, &mut *comm, opts)
                     .map(|_| ())
             }),
@@ -218,11 +229,7 @@ fn follow(comm: &mut MpiComm) -> Result<()> {
                         )
                         .map(|_| ())
                     }
-                    Err(e) => {
-                        // Tell the others, waiting to start, that this rank cannot.
-                        crate::dist::first_unready(&mut *comm, false);
-                        Err(e)
-                    }
+                    Err(e) => unready_on_error(comm, Err(e)),
                 }
             }),
         };

@@ -130,8 +130,9 @@ pub fn resume_loaded(
 }
 
 /// [`run_in_dir`] with the world split over the ranks of `comm`, on rank 0 (the
-/// other ranks call [`run_split_quietly`]). Rank 0 first says whether it could open
-/// its outputs; if not, every rank returns an error and nothing runs.
+/// other ranks call [`run_split_quietly`]). Every rank first says whether it is ready
+/// (rank 0: its outputs open; [`crate::dist::first_unready`]); if one is not, every
+/// rank returns an error and nothing runs.
 pub fn run_in_dir_split<C: crate::dist::Comm>(
     t: &CylinderTest,
     s: &Specimen,
@@ -142,9 +143,11 @@ pub fn run_in_dir_split<C: crate::dist::Comm>(
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
     let obs = FileObserver::create(dir);
-    // False only with an error, which `?` returns.
-    crate::dist::agree(&mut comm, obs.is_ok());
+    let unready = crate::dist::first_unready(&mut comm, obs.is_ok());
     let mut obs = obs?;
+    if let Some(r) = unready {
+        return Err(unready_rank(&comm, r));
+    }
     obs.progress = progress;
     obs.stop = stop.clone();
     let out = super::cylinder::run_split(t, s, comm, opts, &mut obs);
@@ -168,9 +171,11 @@ pub fn resume_loaded_split<C: crate::dist::Comm>(
         .and_then(|()| {
             FileObserver::reopen(dir, &saved.progress.records, saved.frames, w.state().time_s)
         });
-    // False only with an error, which `?` returns.
-    crate::dist::agree(&mut comm, obs.is_ok());
+    let unready = crate::dist::first_unready(&mut comm, obs.is_ok());
     let mut obs = obs?;
+    if let Some(r) = unready {
+        return Err(unready_rank(&comm, r));
+    }
     obs.progress = progress;
     obs.stop = stop.clone();
     let d = crate::dist::DistWorld::new(w, comm, opts)?;
@@ -183,15 +188,16 @@ pub fn resume_loaded_split<C: crate::dist::Comm>(
 }
 
 /// A rank other than 0 of [`run_in_dir_split`]: the same run, writing nothing (an
-/// error, and nothing run, if rank 0 could not open its outputs).
+/// error, and nothing run, if a rank could not start it: every rank says whether it
+/// is ready first).
 pub fn run_split_quietly<C: crate::dist::Comm>(
     t: &CylinderTest,
     s: &Specimen,
     mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    if !crate::dist::agree(&mut comm, false) {
-        return Err(rank_0_refused(&comm));
+    if let Some(r) = crate::dist::first_unready(&mut comm, true) {
+        return Err(unready_rank(&comm, r));
     }
     super::cylinder::run_split(t, s, comm, opts, &mut Quiet)
 }
@@ -200,9 +206,10 @@ pub fn run_split_quietly<C: crate::dist::Comm>(
 struct Quiet;
 impl super::cylinder::Observer for Quiet {}
 
-fn rank_0_refused<C: crate::dist::Comm>(comm: &C) -> crate::DembondError {
+/// What a rank says when rank `r` could not start the run.
+fn unready_rank<C: crate::dist::Comm>(comm: &C, r: usize) -> crate::DembondError {
     crate::DembondError::Other(format!(
-        "rank {}: rank 0 could not open its outputs",
+        "rank {}: rank {r} could not start the run (rank 0's outputs, or another rank's specimen or checkpoint)",
         comm.rank()
     ))
 }
@@ -214,10 +221,12 @@ pub fn resume_split_quietly<C: crate::dist::Comm>(
     mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    if !crate::dist::agree(&mut comm, false) {
-        return Err(rank_0_refused(&comm));
+    let ready = w.set_sanity(saved.progress.test.checks.clone());
+    let unready = crate::dist::first_unready(&mut comm, ready.is_ok());
+    ready?;
+    if let Some(r) = unready {
+        return Err(unready_rank(&comm, r));
     }
-    w.set_sanity(saved.progress.test.checks.clone())?;
     let d = crate::dist::DistWorld::new(w, comm, opts)?;
     super::cylinder::continue_on(
         crate::lab::runner::SplitRunner::new(d),
