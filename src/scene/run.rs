@@ -784,55 +784,20 @@ fn run_on<W: SceneWorld>(
             }
         }
     };
-    let wall_s = t0.elapsed().as_secs_f64();
-    let stage_wall_s = w.stage_seconds();
     let here = w.here();
-    let (counters, pair_list_updates) = (*here.counters(), here.pair_list_updates());
-    let (warnings, contact_steps) = (
-        here.summary_warnings(),
-        here.counters().contact_durations.report(),
-    );
-    let time_step_rule = here.time_step_rule().to_string();
+    let loop_diag = LoopDiagnostics {
+        wall_s: t0.elapsed().as_secs_f64(),
+        stage_wall_s: w.stage_seconds(),
+        counters: *here.counters(),
+        pair_list_updates: here.pair_list_updates(),
+        warnings: here.summary_warnings(),
+        contact_steps: here.counters().contact_durations.report(),
+        time_step_rule: here.time_step_rule().to_string(),
+    };
     let mut report = None;
     if let Some(world) = w.whole()? {
         let k = world.state().step;
-        let (t, s) = world.bonds().broken_counts();
-        let mut r = SceneReport {
-            name: scene.name.clone(),
-            stop_reason: reason,
-            warnings,
-            contact_steps,
-            time_step_rule,
-            steps: k,
-            time_s: world.state().time_s,
-            dt_s: world.dt(),
-            critical_dt_s: world.critical().critical_s,
-            critical_limit: world.critical().limit.clone(),
-            particles: world.len(),
-            bonds_initial,
-            bonds_intact: world.bonds().len(),
-            bonds_broken_tension: t,
-            bonds_broken_shear: s,
-            max_bond_stress_ratio: max_bond_stress_ratio(world),
-            energies: world.energies(),
-            counters,
-            plates: world
-                .plates()
-                .iter()
-                .map(|p| PlateReport {
-                    name: p.name.clone(),
-                    reaction_n: p.reaction.into(),
-                    displacement_m: p.displacement.into(),
-                })
-                .collect(),
-            wall_s,
-            stage_wall_s,
-            pair_list_updates,
-            touching_contacts: touching_contacts(world),
-            touching_plate_contacts: touching_plate_contacts(world),
-            centre_of_mass_m: centre_of_mass(world),
-            files: Vec::new(),
-        };
+        let mut r = report_of(scene, world, reason, bonds_initial, loop_diag.clone());
         if let Some(rc) = &mut rec {
             if !k.is_multiple_of(o.every_steps) {
                 rc.record(world, o)?;
@@ -853,13 +818,47 @@ fn run_on<W: SceneWorld>(
         report = Some(r);
     }
     let world = w.into_world()?;
-    // The others' report: their part's step, time and stop reason.
-    let report = report.unwrap_or_else(|| SceneReport {
+    // The others' report: of their part, the stop reason left to rank 0's.
+    let report = report.unwrap_or_else(|| {
+        report_of(
+            scene,
+            &world,
+            "(rank 0 reports)".into(),
+            bonds_initial,
+            loop_diag,
+        )
+    });
+    Ok(SceneRun { report, world })
+}
+
+/// What the step loop measured of itself, on this rank.
+#[derive(Clone)]
+struct LoopDiagnostics {
+    wall_s: f64,
+    stage_wall_s: StageSeconds,
+    counters: PassCounters,
+    pair_list_updates: PairListUpdates,
+    warnings: Vec<String>,
+    contact_steps: crate::engine::contact::ContactStepsReport,
+    time_step_rule: String,
+}
+
+/// The report of `world` (the whole world, or a rank's part) with the loop's
+/// diagnostics `d`.
+fn report_of(
+    scene: &Scene,
+    world: &World,
+    stop_reason: String,
+    bonds_initial: usize,
+    d: LoopDiagnostics,
+) -> SceneReport {
+    let (t, s) = world.bonds().broken_counts();
+    SceneReport {
         name: scene.name.clone(),
-        stop_reason: "(rank 0 reports)".into(),
-        warnings: Vec::new(),
-        contact_steps: world.counters().contact_durations.report(),
-        time_step_rule: world.time_step_rule().to_string(),
+        stop_reason,
+        warnings: d.warnings,
+        contact_steps: d.contact_steps,
+        time_step_rule: d.time_step_rule,
         steps: world.state().step,
         time_s: world.state().time_s,
         dt_s: world.dt(),
@@ -868,19 +867,26 @@ fn run_on<W: SceneWorld>(
         particles: world.len(),
         bonds_initial,
         bonds_intact: world.bonds().len(),
-        bonds_broken_tension: 0,
-        bonds_broken_shear: 0,
-        max_bond_stress_ratio: f64::NAN,
+        bonds_broken_tension: t,
+        bonds_broken_shear: s,
+        max_bond_stress_ratio: max_bond_stress_ratio(world),
         energies: world.energies(),
-        counters: *world.counters(),
-        plates: Vec::new(),
-        wall_s,
-        stage_wall_s,
-        pair_list_updates: world.pair_list_updates(),
-        touching_contacts: 0,
-        touching_plate_contacts: 0,
-        centre_of_mass_m: [f64::NAN; 3],
+        counters: d.counters,
+        plates: world
+            .plates()
+            .iter()
+            .map(|p| PlateReport {
+                name: p.name.clone(),
+                reaction_n: p.reaction.into(),
+                displacement_m: p.displacement.into(),
+            })
+            .collect(),
+        wall_s: d.wall_s,
+        stage_wall_s: d.stage_wall_s,
+        pair_list_updates: d.pair_list_updates,
+        touching_contacts: touching_contacts(world),
+        touching_plate_contacts: touching_plate_contacts(world),
+        centre_of_mass_m: centre_of_mass(world),
         files: Vec::new(),
-    });
-    Ok(SceneRun { report, world })
+    }
 }
