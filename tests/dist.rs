@@ -16,6 +16,8 @@ struct Split {
     across: u64,
     redistributions: u64,
     ghosts: usize,
+    /// Ranks each rank exchanges ghosts with at the end.
+    peers: Vec<usize>,
 }
 
 /// `world()` on `ranks` thread ranks for `steps` steps, gathered.
@@ -40,6 +42,7 @@ fn split_run(ranks: usize, steps: u64, world: fn() -> World, opts: DistOptions) 
                         across,
                         redistributions,
                         ghosts: loads.iter().map(|l| l.ghosts).sum(),
+                        peers: loads.iter().map(|l| l.ghost_peers).collect(),
                     })
                 })
             })
@@ -64,14 +67,19 @@ fn one_two_and_three_ranks_give_the_bits_of_one_world() {
     for ranks in [1, 2, 3] {
         let s = split_run(ranks, STEPS, block, opts.clone());
         println!(
-            "{ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts",
-            s.broken, s.across, s.redistributions, s.ghosts
+            "{ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts, ghost peers {:?}",
+            s.broken, s.across, s.redistributions, s.ghosts, s.peers
         );
         assert_eq!(s.broken, broken);
         assert!(s.redistributions > 1, "the run must redistribute");
         if ranks > 1 {
             assert!(s.ghosts > 0);
             assert!(s.across > 0, "a bond across ranks must break");
+        }
+        if ranks == 3 {
+            // Slabs thicker than the ghost reach: the end ranks exchange ghosts with
+            // the middle one only, not with each other.
+            assert_eq!(s.peers, [1, 2, 1]);
         }
         assert_eq!(s.bits.len(), serial.len());
         let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
@@ -93,8 +101,8 @@ fn bisection_on_two_three_and_four_ranks_gives_the_bits_of_one_world() {
     for ranks in [2, 3, 4] {
         let s = split_run(ranks, STEPS, block, opts.clone());
         println!(
-            "bisection, {ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts",
-            s.broken, s.across, s.redistributions, s.ghosts
+            "bisection, {ranks} ranks: {} failures ({} across ranks), {} redistributions, {} ghosts, ghost peers {:?}",
+            s.broken, s.across, s.redistributions, s.ghosts, s.peers
         );
         assert!(s.redistributions > 1 && s.ghosts > 0 && s.across > 0);
         let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);

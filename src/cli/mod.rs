@@ -1616,15 +1616,16 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
     );
     if !s.ranks.is_empty() {
         eprintln!(
-            "rank  owned  ghosts   pairs   bonds  bonds+contacts+gather+integrate (s)  exchange  gather  redistribute (s, times)"
+            "rank  owned  ghosts peers   pairs   bonds  bonds+contacts+gather+integrate (s)  exchange  gather  redistribute (s, times)"
         );
         for r in &s.ranks {
             let st = &r.stage_s;
             eprintln!(
-                "{:4} {:6} {:7} {:7} {:7}  {:8.2} {:8.2} {:8.2} {:8.2}  {:9.2} {:7.2} {:7.2} ×{}",
+                "{:4} {:6} {:7} {:5} {:7} {:7}  {:8.2} {:8.2} {:8.2} {:8.2}  {:9.2} {:7.2} {:7.2} ×{}",
                 r.rank,
                 r.owned,
                 r.ghosts,
+                r.ghost_peers,
                 r.pairs,
                 r.bonds,
                 st.bonds,

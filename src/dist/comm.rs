@@ -31,6 +31,37 @@ pub trait Comm {
         self.exchange(send)
     }
 
+    /// [`Comm::all_gather`] where every rank's buffer has the same length (a
+    /// transport may then skip telling the lengths: one `MPI_Allgather`).
+    fn all_gather_same_len(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        self.all_gather(mine)
+    }
+
+    /// Point to point with a few ranks only: hands each `(rank, buffer)` of `send` to
+    /// its rank and returns, in the order of `recv`, the buffer each `(rank, length)`
+    /// of `recv` hands this one (of that length). Every rank calls it the same number
+    /// of times, and the lists agree: `r` is in this rank's `send` exactly when this
+    /// rank is in `r`'s `recv`. The ranks in neither list are not waited for (with
+    /// MPI; the default runs it as a full [`Comm::exchange`]).
+    fn exchange_with(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[(usize, usize)],
+    ) -> Vec<Vec<u8>> {
+        let mut full = vec![Vec::new(); self.size()];
+        for (to, buf) in send {
+            full[to] = buf;
+        }
+        let mut got = self.exchange(full);
+        recv.iter()
+            .map(|&(from, n)| {
+                let b = std::mem::take(&mut got[from]);
+                debug_assert_eq!(b.len(), n);
+                b
+            })
+            .collect()
+    }
+
     /// Every rank's `mine` summed element by element (integers: exact in any order),
     /// on every rank. Every rank's `mine` has the same length.
     fn sum_u64s(&mut self, mine: &[u64]) -> Vec<u64> {
@@ -62,6 +93,19 @@ impl<C: Comm + ?Sized> Comm for &mut C {
     }
     fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
         (**self).exchange_sized(send, recv_len)
+    }
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        (**self).all_gather(mine)
+    }
+    fn all_gather_same_len(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        (**self).all_gather_same_len(mine)
+    }
+    fn exchange_with(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[(usize, usize)],
+    ) -> Vec<Vec<u8>> {
+        (**self).exchange_with(send, recv)
     }
 }
 
@@ -223,5 +267,29 @@ mod tests {
             hs.into_iter().map(|h| h.join().unwrap()).collect()
         });
         assert_eq!(got.len(), n);
+    }
+
+    /// A ring: each rank sends to the next and hears from the one before only, in
+    /// the order its `recv` names them.
+    #[test]
+    fn threads_exchange_with_a_few_ranks() {
+        let n = 4;
+        std::thread::scope(|s| {
+            for mut c in ThreadComm::group(n) {
+                s.spawn(move || {
+                    let me = c.rank();
+                    for round in 0..20u8 {
+                        let next = (me + 1) % n;
+                        let prev = (me + n - 1) % n;
+                        let send = vec![(next, vec![me as u8, round, 7])];
+                        let got = c.exchange_with(send, &[(prev, 3)]);
+                        assert_eq!(got, vec![vec![prev as u8, round, 7]]);
+                        let all = c.all_gather_same_len(vec![me as u8, round]);
+                        let want: Vec<Vec<u8>> = (0..n as u8).map(|r| vec![r, round]).collect();
+                        assert_eq!(all, want);
+                    }
+                });
+            }
+        });
     }
 }

@@ -27,10 +27,12 @@
 //! which the gather skips (the argument of [`World`]'s partial refresh).
 //!
 //! Per step: the plate reactions are summed over every rank's owned touching plate
-//! contacts, sorted by particle (the order of one rank's sum) — one exchange; after
+//! contacts, sorted by particle (the order of one rank's sum) — one all-gather; after
 //! the integration each owner sends its particles' new position, velocity, spin and
-//! orientation to the ranks holding them as ghosts — one exchange, which also carries
-//! the largest drift since the decomposition. Ghosts are integrated locally with an
+//! orientation to the ranks holding them as ghosts — point to point, with those
+//! neighbours only ([`Comm::exchange_with`]) — and every rank all-gathers a header of
+//! 33 bytes: whether it failed, the largest drift since the decomposition and its
+//! energy-check terms. Ghosts are integrated locally with an
 //! incomplete force and overwritten: only owned particles' results are ever used.
 //! When a particle has drifted more than `s_d / 2` from where it was at the
 //! decomposition, a contact with a particle outside a rank's ghosts becomes possible,
@@ -53,9 +55,9 @@
 //! bond or contact ends, and once the ranks' speeds are measured, work in proportion
 //! to them (the rebalance past [`REBALANCE_THRESHOLD`]).
 //!
-//! Left out so far: exchanges with neighbours only (each is a collective over every
-//! rank, with empty buffers to most in a redistribution), a start without the whole
-//! world on every rank, and records by reduction (a record gathers the particles).
+//! Left out so far: a redistribution is still an all-to-all (empty buffers to most
+//! ranks), a start without the whole world on every rank, and records by reduction
+//! (a scene's record gathers the particles).
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -203,6 +205,10 @@ pub struct RankLoad {
     pub pairs: usize,
     /// Bonds its world holds (those across a boundary are on both sides).
     pub bonds: usize,
+    /// Ranks it exchanges ghosts with each step (its neighbours: those that hold
+    /// some of its particles as ghosts, or own some of its ghosts).
+    #[serde(default)]
+    pub ghost_peers: usize,
     /// Its slab along the axis (m): `[from, to)`.
     pub slab_m: [f64; 2],
     /// Wall time per stage since the start (s): its world's stages, then the
@@ -681,18 +687,22 @@ impl<C: Comm> DistWorld<C> {
                 drift2 = drift2.max((x - a).norm_squared());
             }
         }
+        // The header (failure, drift, energy terms) to every rank; the ghosts' state
+        // only to the ranks that hold some of this rank's particles.
+        let mut w = Writer(Vec::with_capacity(GHOST_HEADER_BYTES));
+        w.u8(failed as u8);
+        w.f64(drift2);
+        for x in mine {
+            w.f64(x);
+        }
+        let headers = self.comm.all_gather_same_len(w.0);
         let send = self
             .sends
             .iter()
-            .map(|ks| {
-                let mut w = Writer(Vec::with_capacity(
-                    GHOST_HEADER_BYTES + ks.len() * GHOST_BYTES,
-                ));
-                w.u8(failed as u8);
-                w.f64(drift2);
-                for x in mine {
-                    w.f64(x);
-                }
+            .enumerate()
+            .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
+            .map(|(to, ks)| {
+                let mut w = Writer(Vec::with_capacity(ks.len() * GHOST_BYTES));
                 for &k in ks {
                     let k = k as usize;
                     w.f64s(s.position[k].as_slice());
@@ -700,21 +710,21 @@ impl<C: Comm> DistWorld<C> {
                     w.f64s(s.angular_velocity[k].as_slice());
                     w.f64s(s.orientation[k].as_ref().coords.as_slice());
                 }
-                w.0
+                (to, w.0)
             })
             .collect();
-        // The lengths follow from the ghost lists: header, then 13 numbers a ghost.
-        let lens: Vec<usize> = self
+        // The lengths follow from the ghost lists: 13 numbers a ghost.
+        let peers: Vec<(usize, usize)> = self
             .recvs
             .iter()
-            .map(|ks| GHOST_HEADER_BYTES + GHOST_BYTES * ks.len())
+            .enumerate()
+            .filter(|(r, ks)| *r as u32 != me && !ks.is_empty())
+            .map(|(r, ks)| (r, GHOST_BYTES * ks.len()))
             .collect();
-        let got = self.comm.exchange_sized(send, &lens);
+        let got = self.comm.exchange_with(send, &peers);
         let mut peer_failed = false;
         let mut sums = [0.0; 3];
-        let s = self.local.data_mut();
-        let st = &mut s.state;
-        for (from, buf) in got.iter().enumerate() {
+        for buf in &headers {
             let mut r = Reader::new(buf);
             if r.u8() != 0 {
                 peer_failed = true;
@@ -723,9 +733,11 @@ impl<C: Comm> DistWorld<C> {
             for s in &mut sums {
                 *s += r.f64();
             }
-            if from as u32 == me {
-                continue;
-            }
+        }
+        let s = self.local.data_mut();
+        let st = &mut s.state;
+        for (&(from, _), buf) in peers.iter().zip(&got) {
+            let mut r = Reader::new(buf);
             for &k in &self.recvs[from] {
                 let k = k as usize;
                 st.position[k] = Vec3::new(r.f64(), r.f64(), r.f64());
@@ -1255,6 +1267,14 @@ impl<C: Comm> DistWorld<C> {
             .fold(0.0, f64::max)
     }
 
+    /// Ranks this one exchanges ghosts with each step.
+    pub fn ghost_peers(&self) -> usize {
+        let me = self.comm.rank();
+        (0..self.comm.size())
+            .filter(|&r| r != me && !(self.sends[r].is_empty() && self.recvs[r].is_empty()))
+            .count()
+    }
+
     /// Every rank's load (on every rank, in rank order). Collective.
     pub fn balance(&mut self) -> Vec<RankLoad> {
         let me = self.comm.rank() as u32;
@@ -1267,6 +1287,7 @@ impl<C: Comm> DistWorld<C> {
             (self.ids.len() - owned) as f64,
             self.local.contacts().pairs.len() as f64,
             self.local.bonds().len() as f64,
+            self.ghost_peers() as f64,
             slab[0],
             slab[1],
             s.pairs,
@@ -1294,6 +1315,7 @@ impl<C: Comm> DistWorld<C> {
                     ghosts: f() as usize,
                     pairs: f() as usize,
                     bonds: f() as usize,
+                    ghost_peers: f() as usize,
                     slab_m: [f(), f()],
                     stage_s: crate::engine::world::StageSeconds {
                         pairs: f(),

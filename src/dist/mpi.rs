@@ -1,6 +1,8 @@
 //! The ranks as MPI processes (feature `mpi`): [`MpiComm`] runs [`Comm::exchange`] as
-//! an `MPI_Alltoall` of the byte counts and an `MPI_Alltoallv` of the bytes, on
-//! `MPI_COMM_WORLD`. Not here: anything about worlds.
+//! an `MPI_Alltoall` of the byte counts and an `MPI_Alltoallv` of the bytes,
+//! [`Comm::all_gather`] as `MPI_Allgather(v)` and [`Comm::exchange_with`] as
+//! non-blocking sends and receives with the named ranks only, on `MPI_COMM_WORLD`.
+//! Not here: anything about worlds.
 
 use super::Comm;
 use mpi::datatype::{Partition, PartitionMut};
@@ -86,6 +88,102 @@ impl Comm for MpiComm {
             .collect();
         self.move_bytes(send, counts, rcounts)
     }
+
+    /// An `MPI_Allgather` of the lengths and an `MPI_Allgatherv` of the bytes.
+    fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        let n = i32::try_from(mine.len()).expect("a message under 2 GiB");
+        let mut counts = vec![0i32; self.size];
+        self.world.all_gather_into(&n, &mut counts[..]);
+        let displs = offsets(&counts);
+        let total: usize = counts.iter().map(|&c| c as usize).sum();
+        let mine = non_empty(mine);
+        let mut flat = vec![0u8; total.max(1)];
+        {
+            let mut r = PartitionMut::new(&mut flat[..], &counts[..], &displs[..]);
+            self.world
+                .all_gather_varcount_into(&mine[..n as usize], &mut r);
+        }
+        split(&flat, &counts, &displs)
+    }
+
+    /// One `MPI_Allgather`.
+    fn all_gather_same_len(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
+        let n = mine.len();
+        if n == 0 {
+            return vec![Vec::new(); self.size];
+        }
+        let mut flat = vec![0u8; n * self.size];
+        self.world.all_gather_into(&mine[..], &mut flat[..]);
+        flat.chunks_exact(n).map(<[u8]>::to_vec).collect()
+    }
+
+    /// Non-blocking sends and receives (`MPI_Isend`, `MPI_Irecv`) with the named
+    /// ranks only, then a wait for all of them.
+    fn exchange_with(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[(usize, usize)],
+    ) -> Vec<Vec<u8>> {
+        // Buffers of at least one byte (see `move_bytes`), trimmed after.
+        let mut got: Vec<Vec<u8>> = recv.iter().map(|&(_, n)| vec![0u8; n.max(1)]).collect();
+        let send: Vec<(usize, usize, Vec<u8>)> = send
+            .into_iter()
+            .map(|(to, b)| (to, b.len(), non_empty(b)))
+            .collect();
+        let world = &self.world;
+        mpi::request::scope(|scope| {
+            let receives: Vec<_> = recv
+                .iter()
+                .zip(got.iter_mut())
+                .map(|(&(from, n), buf)| {
+                    world
+                        .process_at_rank(from as i32)
+                        .immediate_receive_into_with_tag(scope, &mut buf[..n], GHOST_TAG)
+                })
+                .collect();
+            let sends: Vec<_> = send
+                .iter()
+                .map(|(to, n, buf)| {
+                    world.process_at_rank(*to as i32).immediate_send_with_tag(
+                        scope,
+                        &buf[..*n],
+                        GHOST_TAG,
+                    )
+                })
+                .collect();
+            for r in receives {
+                r.wait();
+            }
+            for s in sends {
+                s.wait();
+            }
+        });
+        for (buf, &(_, n)) in got.iter_mut().zip(recv) {
+            buf.truncate(n);
+        }
+        got
+    }
+}
+
+/// The tag of [`Comm::exchange_with`]'s messages.
+const GHOST_TAG: i32 = 19;
+
+/// `b`, or one byte if it is empty (see `move_bytes`); the length to send is kept
+/// by the caller.
+fn non_empty(mut b: Vec<u8>) -> Vec<u8> {
+    if b.is_empty() {
+        b.push(0);
+    }
+    b
+}
+
+/// The buffers of a flat receive.
+fn split(flat: &[u8], counts: &[i32], displs: &[i32]) -> Vec<Vec<u8>> {
+    displs
+        .iter()
+        .zip(counts)
+        .map(|(&d, &c)| flat[d as usize..(d + c) as usize].to_vec())
+        .collect()
 }
 
 impl MpiComm {
@@ -111,11 +209,7 @@ impl MpiComm {
             let mut r = PartitionMut::new(&mut rflat[..], &rcounts[..], &rdispls[..]);
             self.world.all_to_all_varcount_into(&s, &mut r);
         }
-        rdispls
-            .iter()
-            .zip(&rcounts)
-            .map(|(&d, &c)| rflat[d as usize..(d + c) as usize].to_vec())
-            .collect()
+        split(&rflat, &rcounts, &rdispls)
     }
 }
 
