@@ -487,7 +487,25 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
 fn a_bonded_beam_scene_split_over_two_and_three_ranks_writes_what_one_world_does() {
     // Stops at its 20th broken bond: a count over every rank, every step.
     let scene = dembond::scene::load_scene(std::path::Path::new("assets/bonded_beam.ron")).unwrap();
+    // Chosen pairs, bonded ones among them, one named high particle first: read from
+    // the rank owning the pair's lower particle, signed as named.
+    let scene = dembond::scene::apply_overrides(
+        scene,
+        &[(
+            "outputs.pairs".into(),
+            "[[0, 1], [3, 2], [10, 11], [40, 0]]".into(),
+        )],
+    )
+    .unwrap();
     let one = scene_split_matches(&scene, &[2, 3]);
+    let pairs = String::from_utf8(one.files["pairs.csv"].clone()).unwrap();
+    assert!(
+        pairs
+            .lines()
+            .skip(1)
+            .any(|l| l.split(',').nth(8) == Some("1")),
+        "some chosen pair must be bonded: {pairs:.400}"
+    );
     let r = &one.json;
     println!("one world: {} steps, stop {}", r["steps"], r["stop_reason"]);
     assert_eq!(r["stop_reason"], "bonds_broken_at_least: 20");
@@ -499,7 +517,7 @@ fn a_bonded_beam_scene_split_over_two_and_three_ranks_writes_what_one_world_does
 #[test]
 fn a_granular_drop_split_over_three_ranks_stops_at_the_step_one_world_does() {
     // Stops when its kinetic energy falls below 5 µJ (about 95,000 steps after the
-    // impact): the sum over every rank, in the world's particle order, every step.
+    // impact): every rank's exact sum, merged, every step.
     let scene =
         dembond::scene::load_scene(std::path::Path::new("assets/granular_drop.ron")).unwrap();
     let every = format!(
@@ -518,6 +536,11 @@ fn a_granular_drop_split_over_three_ranks_stops_at_the_step_one_world_does() {
             // Every particle's row: a record at a redistribution's step holds the
             // force each particle's owner summed, not a ghost's part of it.
             ("outputs.particles".into(), every),
+            // Pairs that touch once settled, named either way round.
+            (
+                "outputs.pairs".into(),
+                "[[0, 1], [1, 0], [0, 6], [107, 100]]".into(),
+            ),
         ],
     )
     .unwrap();

@@ -69,11 +69,12 @@ pub use comm::{Comm, SingleRank, ThreadComm};
 
 use crate::engine::bond::failure_point;
 use crate::engine::contact::PlateContactStore;
+use crate::engine::exact_sum::ExactSum;
 use crate::engine::plates::Plate;
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
 use crate::engine::world::step::StepHook;
-use crate::engine::world::{StageTimers, World};
+use crate::engine::world::{Energies, EnergySums, StageTimers, World};
 use crate::error::{DembondError, Problem, Result};
 use comm::{Reader, Writer};
 use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
@@ -222,6 +223,26 @@ pub struct RankLoad {
     pub gather_s: f64,
     /// Redistributions so far.
     pub redistributions: u64,
+}
+
+/// One particle's state, as [`DistWorld::particle_rows`] reads it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParticleRow {
+    pub position: Vec3,
+    pub velocity: Vec3,
+    pub angular_velocity: Vec3,
+    /// The force of the last step (the owner's: all of its pairs).
+    pub force: Vec3,
+    pub radius: f64,
+}
+
+/// One pair's forces on its second particle, as [`DistWorld::pair_forces`] reads them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairForces {
+    /// Of its contact; zero if it does not touch.
+    pub contact: Vec3,
+    /// Of its bond, if it has one.
+    pub bond: Option<Vec3>,
 }
 
 /// A world split over the ranks of `C`.
@@ -648,26 +669,14 @@ impl<C: Comm> DistWorld<C> {
     }
 
     /// The energy-growth check's baseline: kinetic and elastic energy and gravity
-    /// potential summed over every rank in rank order, each rank's owned part (its
-    /// particles, and the bonds and contacts whose first particle it owns). Collective.
+    /// potential of the whole world ([`DistWorld::energies`]). Collective.
     fn take_energy_baseline(&mut self) {
-        let me = self.comm.rank() as u32;
-        let e = self.local.energies_where(|k| self.owner[k] == me);
-        let mut w = Writer::default();
-        w.f64(e.kinetic_j() + e.bond_strain_j + e.contact_strain_j);
-        w.f64(e.gravity_potential_j);
-        let got = self.comm.all_gather(w.0);
-        let (mut stored, mut potential) = (0.0, 0.0);
-        for b in &got {
-            let mut r = Reader::new(b);
-            stored += r.f64();
-            potential += r.f64();
-        }
+        let e = self.energies();
         if let Some(g) = &mut self.energy {
             g.baseline = Some(crate::engine::sanity::EnergyBaseline {
-                stored_j: stored,
-                gravity_potential_j: potential,
-                plate_work_j: self.local.data().plate_work_j,
+                stored_j: e.kinetic_j() + e.bond_strain_j + e.contact_strain_j,
+                gravity_potential_j: e.gravity_potential_j,
+                plate_work_j: e.plate_work_j,
             });
             g.work_in_j = 0.0;
         }
@@ -1187,6 +1196,117 @@ impl<C: Comm> DistWorld<C> {
         Ok(Some(found.into_iter().map(|f| f.1).collect()))
     }
 
+    /// Position, velocity, spin, force (as one rank's world holds them) and radius of
+    /// the particles `ids` (global, ascending, distinct), from their owners, on rank 0
+    /// (`None` on the others). Collective: one gather of 108 bytes per particle asked.
+    pub fn particle_rows(&mut self, ids: &[u32]) -> Result<Option<Vec<ParticleRow>>> {
+        let me = self.comm.rank() as u32;
+        let (s, m) = (self.local.state(), self.local.model());
+        let mut w = Writer::default();
+        for (k, g) in self.ids.iter().enumerate() {
+            if self.owner[k] == me && ids.binary_search(g).is_ok() {
+                w.u32(*g);
+                for v in [
+                    &s.position[k],
+                    &s.velocity[k],
+                    &s.angular_velocity[k],
+                    &s.force[k],
+                ] {
+                    w.f64s(v.as_slice());
+                }
+                w.f64(m.radius[k]);
+            }
+        }
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = w.0;
+        let got = self.comm.exchange(send);
+        if me != 0 {
+            return Ok(None);
+        }
+        let mut found: Vec<(u32, ParticleRow)> = Vec::with_capacity(ids.len());
+        for b in &got {
+            let mut r = Reader::new(b);
+            while !r.done() {
+                let g = r.u32();
+                let mut v = || Vec3::new(r.f64(), r.f64(), r.f64());
+                let (position, velocity, angular_velocity, force) = (v(), v(), v(), v());
+                found.push((
+                    g,
+                    ParticleRow {
+                        position,
+                        velocity,
+                        angular_velocity,
+                        force,
+                        radius: r.f64(),
+                    },
+                ));
+            }
+        }
+        found.sort_unstable_by_key(|f| f.0);
+        if found.len() != ids.len() || found.iter().zip(ids).any(|(f, g)| f.0 != *g) {
+            return Err(DembondError::Other(format!(
+                "gathered {} of the {} particles asked for",
+                found.len(),
+                ids.len()
+            )));
+        }
+        Ok(Some(found.into_iter().map(|f| f.1).collect()))
+    }
+
+    /// For each pair `[i, j]` of `pairs` (global, `i < j`): the force on `j` of its
+    /// contact (zero if it does not touch) and of its bond (`None` without one), as one
+    /// rank's world holds them; from the owner of `i`, on rank 0 (`None` on the
+    /// others). Collective: one gather of at most 57 bytes per pair asked.
+    pub fn pair_forces(&mut self, pairs: &[[u32; 2]]) -> Result<Option<Vec<PairForces>>> {
+        let me = self.comm.rank() as u32;
+        let d = self.local.data();
+        let mut w = Writer::default();
+        for (n, &[gi, gj]) in pairs.iter().enumerate() {
+            let Ok(i) = self.ids.binary_search(&gi) else {
+                continue;
+            };
+            if self.owner[i] != me {
+                continue;
+            }
+            let j = self.ids.binary_search(&gj).ok();
+            let local = j.map(|j| [i as u32, j as u32]);
+            let contact = local
+                .and_then(|p| d.contacts.pairs.binary_search(&p).ok())
+                .filter(|&k| d.contacts.touching[k])
+                .map_or(Vec3::zeros(), |k| d.contacts.out[k].force_j);
+            let bond = local
+                .and_then(|p| d.bonds.pairs.iter().position(|q| *q == p))
+                .map(|k| d.bonds.out[k].force_j);
+            w.u32(n as u32);
+            w.f64s(contact.as_slice());
+            w.u8(bond.is_some() as u8);
+            if let Some(b) = bond {
+                w.f64s(b.as_slice());
+            }
+        }
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = w.0;
+        let got = self.comm.exchange(send);
+        if me != 0 {
+            return Ok(None);
+        }
+        let mut found: Vec<Option<PairForces>> = vec![None; pairs.len()];
+        for b in &got {
+            let mut r = Reader::new(b);
+            while !r.done() {
+                let n = r.u32() as usize;
+                let contact = Vec3::new(r.f64(), r.f64(), r.f64());
+                let bond = (r.u8() != 0).then(|| Vec3::new(r.f64(), r.f64(), r.f64()));
+                found[n] = Some(PairForces { contact, bond });
+            }
+        }
+        found
+            .into_iter()
+            .collect::<Option<Vec<_>>>()
+            .map(Some)
+            .ok_or_else(|| DembondError::Other("a pair asked for has no owner".into()))
+    }
+
     /// Intact bonds in the whole world, as `world.bonds().len()` on one rank; the same
     /// on every rank. Collective: one gather of a number per rank.
     pub fn bonds_intact(&mut self) -> usize {
@@ -1207,41 +1327,36 @@ impl<C: Comm> DistWorld<C> {
     }
 
     /// Kinetic energy of the whole world (J), with the bits of
-    /// `world.energies().kinetic_j()` on one rank: each free particle's ½ m v² and
-    /// ½ I ω² go to rank 0, which sums them in the whole world's particle order and
-    /// hands the total to every rank (a sum in rank order would round differently).
-    /// Collective: one gather to rank 0 of 20 bytes per particle, one broadcast.
+    /// `world.energies().kinetic_j()` on one rank: each rank's exact sums of ½ m v²
+    /// and ½ I ω² over the particles it owns, merged ([`ExactSum`]: the same bits in
+    /// any order). Collective: one all-gather of a few hundred bytes per rank.
     pub fn kinetic_energy_j(&mut self) -> f64 {
         let me = self.comm.rank() as u32;
-        let d = self.local.data();
-        let (m, s) = (&d.model, &d.state);
-        let mut w = Writer::default();
-        for k in (0..self.ids.len()).filter(|&k| self.owner[k] == me && m.inv_mass[k] != 0.0) {
-            w.u32(self.ids[k]);
-            w.f64(0.5 * m.mass[k] * s.velocity[k].norm_squared());
-            w.f64(0.5 * m.inertia[k] * s.angular_velocity[k].norm_squared());
+        let e = self.local.particle_sums_where(|k| self.owner[k] == me);
+        let mut w = e.kinetic_translation.to_bytes();
+        w.extend(e.kinetic_rotation.to_bytes());
+        let (mut translation, mut rotation) = (ExactSum::new(), ExactSum::new());
+        for b in self.comm.all_gather(w) {
+            let (t, rest) = ExactSum::from_bytes(&b).expect("a rank's kinetic sums");
+            let (r, _) = ExactSum::from_bytes(rest).expect("a rank's kinetic sums");
+            translation.merge(&t);
+            rotation.merge(&r);
         }
-        let mut send = vec![Vec::new(); self.comm.size()];
-        send[0] = w.0;
-        let got = self.comm.exchange(send);
-        let mut total = Writer::default();
-        if me == 0 {
-            let mut terms: Vec<(u32, f64, f64)> = Vec::with_capacity(self.n_global);
-            for b in &got {
-                let mut r = Reader::new(b);
-                while !r.done() {
-                    terms.push((r.u32(), r.f64(), r.f64()));
-                }
-            }
-            terms.sort_unstable_by_key(|t| t.0);
-            let (mut translation, mut rotation) = (0.0, 0.0);
-            for (_, t, r) in terms {
-                translation += t;
-                rotation += r;
-            }
-            total.f64(translation + rotation);
+        translation.value() + rotation.value()
+    }
+
+    /// The whole world's energies, with the bits of `world.energies()` on one rank:
+    /// each rank's exact sums over the particles it owns and the bonds and contacts
+    /// whose first particle it owns, merged. Collective: one all-gather of under
+    /// 3 KB per rank.
+    pub fn energies(&mut self) -> Energies {
+        let me = self.comm.rank() as u32;
+        let mine = self.local.energy_sums_where(|k| self.owner[k] == me);
+        let mut all = EnergySums::default();
+        for b in self.comm.all_gather(mine.to_bytes()) {
+            all.merge(&EnergySums::from_bytes(&b).expect("a rank's energy sums"));
         }
-        Reader::new(&self.comm.all_gather(total.0)[0]).f64()
+        all.energies(self.local.data().plate_work_j)
     }
 
     /// Largest max(σ/σ̄c, τ/τ̄c) over the whole world's intact bonds (0 with none), as

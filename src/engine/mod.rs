@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod contact;
 pub mod csr;
 pub mod effects;
+pub mod exact_sum;
 pub mod integrate;
 pub mod kernels;
 pub mod model;

@@ -6,8 +6,10 @@
 //! with `particles.pvd` and `bonds.pvd`, and `summary.json` (the [`SceneReport`]).
 
 use super::schema::{Outputs, Scene, Stop};
+use crate::dist::{PairForces, ParticleRow};
 use crate::engine::bond::parallel::bond_stresses;
 use crate::engine::effects::PassCounters;
+use crate::engine::state::Vec3;
 use crate::engine::world::{Energies, PairListUpdates, StageSeconds, World};
 use crate::error::{DembondError, Result};
 use crate::io::csv::Field;
@@ -181,6 +183,153 @@ fn io(context: &str) -> impl Fn(std::io::Error) -> DembondError + '_ {
     }
 }
 
+/// What one record of a scene writes: read from one world, or from the ranks of a
+/// split one that own each piece (no gather of the world).
+struct SceneReading {
+    step: u64,
+    time_s: f64,
+    /// `outputs.particles`, and each one's state.
+    particle_ids: Vec<usize>,
+    particles: Vec<ParticleRow>,
+    /// Each plate's reaction and displacement.
+    plates: Vec<(Vec3, Vec3)>,
+    /// `outputs.pairs`, in order.
+    pairs: Vec<PairRow>,
+    /// With `outputs.energies` only.
+    energies: Option<Energies>,
+    bonds_intact: usize,
+    bonds_broken: usize,
+}
+
+/// One of `outputs.pairs` `[i, j]` as given: gap, and the contact's and bond's force
+/// on `j` (zero contact force if it does not touch).
+struct PairRow {
+    ij: [usize; 2],
+    gap_m: f64,
+    contact: Vec3,
+    bonded: bool,
+    /// Zero (signed as the pair) without a bond.
+    bond: Vec3,
+}
+
+impl PairRow {
+    /// From the two particles' rows and the forces on the pair's higher-numbered
+    /// particle (as a world stores them), signed for the pair as given.
+    fn new(ij: [usize; 2], pi: &ParticleRow, pj: &ParticleRow, f: &PairForces) -> Self {
+        let sign = if ij[0] < ij[1] { 1.0 } else { -1.0 };
+        PairRow {
+            ij,
+            gap_m: (pj.position - pi.position).norm() - pi.radius - pj.radius,
+            contact: f.contact * sign,
+            bonded: f.bond.is_some(),
+            bond: f.bond.unwrap_or_else(Vec3::zeros) * sign,
+        }
+    }
+}
+
+/// The record of `w` now.
+fn reading_of(w: &World, o: &Outputs) -> SceneReading {
+    let (s, m) = (w.state(), w.model());
+    let row = |i: usize| ParticleRow {
+        position: s.position[i],
+        velocity: s.velocity[i],
+        angular_velocity: s.angular_velocity[i],
+        force: s.force[i],
+        radius: m.radius[i],
+    };
+    let pairs = o
+        .pairs
+        .iter()
+        .map(|&[i, j]| {
+            let ab = [i.min(j) as u32, i.max(j) as u32];
+            let c = w.contacts();
+            let contact = c
+                .pairs
+                .binary_search(&ab)
+                .ok()
+                .filter(|&k| c.touching[k])
+                .map_or(Vec3::zeros(), |k| c.out[k].force_j);
+            let bond = w
+                .bonds()
+                .pairs
+                .iter()
+                .position(|p| *p == ab)
+                .map(|k| w.bonds().out[k].force_j);
+            PairRow::new([i, j], &row(i), &row(j), &PairForces { contact, bond })
+        })
+        .collect();
+    SceneReading {
+        step: s.step,
+        time_s: s.time_s,
+        particle_ids: o.particles.clone(),
+        particles: o.particles.iter().map(|&i| row(i)).collect(),
+        plates: w
+            .plates()
+            .iter()
+            .map(|p| (p.reaction, p.displacement))
+            .collect(),
+        pairs,
+        energies: o.energies.then(|| w.energies()),
+        bonds_intact: w.bonds().len(),
+        bonds_broken: w.bonds().broken.len(),
+    }
+}
+
+/// The record of a split world now, on rank 0 (`None` on the others): the chosen
+/// particles and pairs from their owners, the energies and bond counts as
+/// reductions. Collective.
+fn split_reading_of<C: crate::dist::Comm>(
+    d: &mut crate::dist::DistWorld<C>,
+    o: &Outputs,
+) -> Result<Option<SceneReading>> {
+    let mut ids: Vec<u32> = o
+        .particles
+        .iter()
+        .chain(o.pairs.iter().flatten())
+        .map(|&i| i as u32)
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let rows = d.particle_rows(&ids)?;
+    let ab: Vec<[u32; 2]> = o
+        .pairs
+        .iter()
+        .map(|&[i, j]| [i.min(j) as u32, i.max(j) as u32])
+        .collect();
+    let forces = d.pair_forces(&ab)?;
+    let energies = if o.energies { Some(d.energies()) } else { None };
+    let (intact, broken) = if o.energies {
+        (d.bonds_intact(), d.bonds_broken())
+    } else {
+        (0, 0)
+    };
+    let (Some(rows), Some(forces)) = (rows, forces) else {
+        return Ok(None);
+    };
+    let row = |i: usize| &rows[ids.binary_search(&(i as u32)).expect("asked for")];
+    let s = d.local().state();
+    Ok(Some(SceneReading {
+        step: s.step,
+        time_s: s.time_s,
+        particle_ids: o.particles.clone(),
+        particles: o.particles.iter().map(|&i| *row(i)).collect(),
+        plates: d
+            .plates()
+            .iter()
+            .map(|p| (p.reaction, p.displacement))
+            .collect(),
+        pairs: o
+            .pairs
+            .iter()
+            .zip(&forces)
+            .map(|(&[i, j], f)| PairRow::new([i, j], row(i), row(j), f))
+            .collect(),
+        energies,
+        bonds_intact: intact,
+        bonds_broken: broken,
+    }))
+}
+
 struct Recorders {
     dir: PathBuf,
     particles: Option<CsvLog>,
@@ -284,27 +433,19 @@ impl Recorders {
         })
     }
 
-    fn record(&mut self, w: &World, o: &Outputs) -> Result<()> {
-        let (step, t) = (w.state().step, w.state().time_s);
+    fn record(&mut self, r: &SceneReading) -> Result<()> {
+        let (step, t) = (r.step, r.time_s);
         if let Some(log) = &mut self.particles {
-            for &i in &o.particles {
-                let s = &w.state();
-                let (x, v, om, f) = (
-                    s.position[i],
-                    s.velocity[i],
-                    s.angular_velocity[i],
-                    s.force[i],
-                );
+            for (&i, p) in r.particle_ids.iter().zip(&r.particles) {
                 let mut row: Vec<Field> = vec![step.into(), t.into(), i.into()];
-                for q in [x, v, om, f] {
+                for q in [p.position, p.velocity, p.angular_velocity, p.force] {
                     row.extend([Field::F64(q.x), Field::F64(q.y), Field::F64(q.z)]);
                 }
                 log.append_fields(&row).map_err(io("particles.csv"))?;
             }
         }
         if let Some(log) = &mut self.plates {
-            for (k, p) in w.plates().iter().enumerate() {
-                let (f, d) = (p.reaction, p.displacement);
+            for (k, (f, d)) in r.plates.iter().enumerate() {
                 log.append_fields(&[
                     step.into(),
                     t.into(),
@@ -320,35 +461,18 @@ impl Recorders {
             }
         }
         if let Some(log) = &mut self.pairs {
-            for &[i, j] in &o.pairs {
-                let (a, b) = (i.min(j) as u32, i.max(j) as u32);
-                let sign = if i < j { 1.0 } else { -1.0 };
-                let gap = (w.state().position[j] - w.state().position[i]).norm()
-                    - w.model().radius[i]
-                    - w.model().radius[j];
-                let fc = w
-                    .contacts()
-                    .pairs
-                    .binary_search(&[a, b])
-                    .ok()
-                    .map_or(crate::engine::state::Vec3::zeros(), |k| {
-                        w.contacts().out[k].force_j
-                    })
-                    * sign;
-                let bond = w.bonds().pairs.iter().position(|p| *p == [a, b]);
-                let fb = bond.map_or(crate::engine::state::Vec3::zeros(), |k| {
-                    w.bonds().out[k].force_j
-                }) * sign;
+            for p in &r.pairs {
+                let fb = p.bond;
                 log.append_fields(&[
                     step.into(),
                     t.into(),
-                    i.into(),
-                    j.into(),
-                    gap.into(),
-                    fc.x.into(),
-                    fc.y.into(),
-                    fc.z.into(),
-                    (bond.is_some() as u64).into(),
+                    p.ij[0].into(),
+                    p.ij[1].into(),
+                    p.gap_m.into(),
+                    p.contact.x.into(),
+                    p.contact.y.into(),
+                    p.contact.z.into(),
+                    (p.bonded as u64).into(),
                     fb.x.into(),
                     fb.y.into(),
                     fb.z.into(),
@@ -356,8 +480,7 @@ impl Recorders {
                 .map_err(io("pairs.csv"))?;
             }
         }
-        if let Some(log) = &mut self.energies {
-            let e = w.energies();
+        if let (Some(log), Some(e)) = (&mut self.energies, &r.energies) {
             log.append_fields(&[
                 step.into(),
                 t.into(),
@@ -367,8 +490,8 @@ impl Recorders {
                 e.contact_strain_j.into(),
                 e.gravity_potential_j.into(),
                 e.plate_work_j.into(),
-                w.bonds().len().into(),
-                w.bonds().broken.len().into(),
+                r.bonds_intact.into(),
+                r.bonds_broken.into(),
             ])
             .map_err(io("energies.csv"))?;
         }
@@ -629,6 +752,8 @@ trait SceneWorld {
     fn here(&self) -> &World;
     /// The whole world now on rank 0 (`None` on the others). Collective when split.
     fn whole(&mut self) -> Result<Option<&World>>;
+    /// A record's reading on rank 0 (`None` on the others). Collective when split.
+    fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>>;
     /// Rank 0's `value` on every rank. Collective when split.
     fn agree(&mut self, value: bool) -> bool;
     /// Bonds broken in the whole world. Collective when split, as are the next two.
@@ -652,6 +777,9 @@ impl SceneWorld for World {
     }
     fn whole(&mut self) -> Result<Option<&World>> {
         Ok(Some(self))
+    }
+    fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>> {
+        Ok(Some(reading_of(self, o)))
     }
     fn agree(&mut self, value: bool) -> bool {
         value
@@ -692,6 +820,9 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn whole(&mut self) -> Result<Option<&World>> {
         self.whole.get(&mut self.world)
     }
+    fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>> {
+        split_reading_of(&mut self.world, o)
+    }
     fn agree(&mut self, value: bool) -> bool {
         self.world.agree(value)
     }
@@ -725,15 +856,18 @@ fn run_on<W: SceneWorld>(
 ) -> Result<SceneRun> {
     let o = &scene.outputs;
     let st = &scene.stop;
-    // Rank 0 records; every rank gathers with it.
+    // Rank 0 records; every rank reads with it.
     let recording = w.agree(rec.is_some());
-    // Stop conditions on more than the step count and time need the whole world.
-    if recording
-        && let Some(whole) = w.whole()?
-        && let Some(r) = &mut rec
-    {
-        r.record(whole, o)?;
-        if o.vtk_every_steps.is_some() {
+    if recording {
+        if let Some(reading) = w.reading(o)?
+            && let Some(r) = &mut rec
+        {
+            r.record(&reading)?;
+        }
+        if o.vtk_every_steps.is_some()
+            && let Some(whole) = w.whole()?
+            && let Some(r) = &mut rec
+        {
             r.frame(whole)?;
         }
     }
@@ -754,15 +888,15 @@ fn run_on<W: SceneWorld>(
         {
             last_progress = Instant::now();
             let particles = w.particles();
-            if let Some(whole) = w.whole()?
-                && let Some(f) = hooks.progress.as_mut()
-            {
-                let done = (whole.state().step - step0) as f64 * particles as f64;
+            let kinetic_energy_j = w.kinetic_energy_j();
+            if let Some(f) = hooks.progress.as_mut() {
+                let here = w.here();
+                let done = (here.state().step - step0) as f64 * particles as f64;
                 f(&Progress {
-                    step: whole.state().step,
-                    time_s: whole.state().time_s,
-                    fraction: fraction_done(whole, st),
-                    kinetic_energy_j: whole.energies().kinetic_j(),
+                    step: here.state().step,
+                    time_s: here.state().time_s,
+                    fraction: fraction_done(here, st),
+                    kinetic_energy_j,
                     particle_steps_per_s: done / t0.elapsed().as_secs_f64().max(1e-9),
                 });
             }
@@ -771,16 +905,17 @@ fn run_on<W: SceneWorld>(
         if recording {
             let k = w.here().state().step;
             let frame = o.vtk_every_steps.is_some_and(|v| k.is_multiple_of(v));
-            if (k.is_multiple_of(o.every_steps) || frame)
+            if k.is_multiple_of(o.every_steps)
+                && let Some(reading) = w.reading(o)?
+                && let Some(r) = &mut rec
+            {
+                r.record(&reading)?;
+            }
+            if frame
                 && let Some(whole) = w.whole()?
                 && let Some(r) = &mut rec
             {
-                if k.is_multiple_of(o.every_steps) {
-                    r.record(whole, o)?;
-                }
-                if frame {
-                    r.frame(whole)?;
-                }
+                r.frame(whole)?;
             }
         }
     };
@@ -800,7 +935,7 @@ fn run_on<W: SceneWorld>(
         let mut r = report_of(scene, world, reason, bonds_initial, loop_diag.clone());
         if let Some(rc) = &mut rec {
             if !k.is_multiple_of(o.every_steps) {
-                rc.record(world, o)?;
+                rc.record(&reading_of(world, o))?;
             }
             if let Some(v) = o.vtk_every_steps
                 && !k.is_multiple_of(v)

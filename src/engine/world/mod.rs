@@ -23,7 +23,7 @@ pub mod energy;
 pub mod step;
 
 pub use builder::{DEFAULT_SAFETY, ParticleSpec, TimeStep, WorldBuilder};
-pub use energy::Energies;
+pub use energy::{Energies, EnergySums};
 
 use crate::engine::bond::{BondGraph, ParallelBond, form};
 use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, PlateView};
