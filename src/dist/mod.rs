@@ -291,6 +291,11 @@ pub struct DistWorld<C: Comm> {
     /// The energy-growth check over every rank (None: the world's checks allow
     /// energy growth).
     energy: Option<GlobalEnergy>,
+    /// Whether every rank exchanges ghosts with every other (decided together at each
+    /// redistribution): the ghost update is then one exchange with all of them, the
+    /// header in each buffer; otherwise the header is all-gathered and the ghosts go
+    /// to the neighbours only.
+    ghosts_to_all: bool,
 }
 
 /// The energy-growth check of a split world: the baseline summed over every rank at
@@ -435,6 +440,7 @@ impl<C: Comm> DistWorld<C> {
             slab_work: Vec::new(),
             speed: Vec::new(),
             energy: (!sanity_allows_growth).then(GlobalEnergy::default),
+            ghosts_to_all: false,
         };
         w.redistribute()?;
         Ok(w)
@@ -704,33 +710,83 @@ impl<C: Comm> DistWorld<C> {
         for x in mine {
             w.f64(x);
         }
-        let headers = self.comm.all_gather_same_len(w.0);
-        let send = self
-            .sends
-            .iter()
-            .enumerate()
-            .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
-            .map(|(to, ks)| {
-                let mut w = Writer(Vec::with_capacity(ks.len() * GHOST_BYTES));
-                for &k in ks {
-                    let k = k as usize;
-                    w.f64s(s.position[k].as_slice());
-                    w.f64s(s.velocity[k].as_slice());
-                    w.f64s(s.angular_velocity[k].as_slice());
-                    w.f64s(s.orientation[k].as_ref().coords.as_slice());
-                }
-                (to, w.0)
-            })
-            .collect();
-        // The lengths follow from the ghost lists: 13 numbers a ghost.
-        let peers: Vec<(usize, usize)> = self
-            .recvs
-            .iter()
-            .enumerate()
-            .filter(|(r, ks)| *r as u32 != me && !ks.is_empty())
-            .map(|(r, ks)| (r, GHOST_BYTES * ks.len()))
-            .collect();
-        let got = self.comm.exchange_with(send, &peers);
+        let header = w.0;
+        let ghosts_of = |ks: &[u32], w: &mut Writer| {
+            for &k in ks {
+                let k = k as usize;
+                w.f64s(s.position[k].as_slice());
+                w.f64s(s.velocity[k].as_slice());
+                w.f64s(s.angular_velocity[k].as_slice());
+                w.f64s(s.orientation[k].as_ref().coords.as_slice());
+            }
+        };
+        // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
+        let (headers, peers, got) = if self.ghosts_to_all {
+            let send = self
+                .sends
+                .iter()
+                .enumerate()
+                .map(|(to, ks)| {
+                    let mut w = Writer(Vec::with_capacity(header.len() + ks.len() * GHOST_BYTES));
+                    w.0.extend_from_slice(&header);
+                    if to as u32 != me {
+                        ghosts_of(ks, &mut w);
+                    }
+                    w.0
+                })
+                .collect();
+            let lens: Vec<usize> = self
+                .recvs
+                .iter()
+                .enumerate()
+                .map(|(r, ks)| {
+                    GHOST_HEADER_BYTES
+                        + if r as u32 == me {
+                            0
+                        } else {
+                            GHOST_BYTES * ks.len()
+                        }
+                })
+                .collect();
+            let mut got = self.comm.exchange_sized(send, &lens);
+            let headers: Vec<Vec<u8>> = got
+                .iter_mut()
+                .map(|b| b.drain(..GHOST_HEADER_BYTES).collect())
+                .collect();
+            let peers: Vec<(usize, usize)> = (0..got.len())
+                .filter(|&r| r as u32 != me)
+                .map(|r| (r, got[r].len()))
+                .collect();
+            let got = got
+                .into_iter()
+                .enumerate()
+                .filter(|(r, _)| *r as u32 != me)
+                .map(|(_, b)| b)
+                .collect();
+            (headers, peers, got)
+        } else {
+            let headers = self.comm.all_gather_same_len(header);
+            let send = self
+                .sends
+                .iter()
+                .enumerate()
+                .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
+                .map(|(to, ks)| {
+                    let mut w = Writer(Vec::with_capacity(ks.len() * GHOST_BYTES));
+                    ghosts_of(ks, &mut w);
+                    (to, w.0)
+                })
+                .collect();
+            let peers: Vec<(usize, usize)> = self
+                .recvs
+                .iter()
+                .enumerate()
+                .filter(|(r, ks)| *r as u32 != me && !ks.is_empty())
+                .map(|(r, ks)| (r, GHOST_BYTES * ks.len()))
+                .collect();
+            let got = self.comm.exchange_with(send, &peers);
+            (headers, peers, got)
+        };
         let mut peer_failed = false;
         let mut sums = [0.0; 3];
         for buf in &headers {
@@ -952,6 +1008,15 @@ impl<C: Comm> DistWorld<C> {
         }
         self.recvs = recvs;
         self.sends = sends;
+        // Every rank a neighbour of every other (two ranks, or a few thick ones): the
+        // ghost update is then one exchange with everyone, header included, which
+        // is one synchronisation a step instead of two.
+        let peers = self.ghost_peers() as u32;
+        self.ghosts_to_all = self
+            .comm
+            .all_gather_same_len(peers.to_le_bytes().to_vec())
+            .iter()
+            .all(|b| b[..] == ((size - 1) as u32).to_le_bytes());
         self.slab_work = slab_work;
         self.redistributions += 1;
         self.redistribute += t0.elapsed();
