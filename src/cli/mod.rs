@@ -441,8 +441,8 @@ struct DecompositionArgs {
     decomposition: Option<crate::dist::Layout>,
     /// Under mpirun: the decomposition skin s_d (mm): how far a particle drifts before
     /// the particles are redistributed, and how far beyond the pair reach ghosts are
-    /// kept (default: twice the Verlet skin; docs/scaling.md). The same bits at any
-    /// value.
+    /// kept (default: the larger of twice the Verlet skin and 0.8 times the largest
+    /// radius; docs/scaling.md). The same bits at any value.
     #[arg(long, value_name = "MM")]
     decomposition_skin_mm: Option<f64>,
 }

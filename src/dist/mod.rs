@@ -90,7 +90,7 @@ pub struct DistOptions {
     pub axis: usize,
     /// The decomposition skin s_d (m): how far a particle may drift before the
     /// particles are redistributed; ghosts reach `2 r_max + s_d` past a slab. `None`:
-    /// twice the world's Verlet skin.
+    /// [`default_decomposition_skin_m`].
     pub decomposition_skin_m: Option<f64>,
     /// How the space is cut between the ranks.
     pub layout: Layout,
@@ -185,6 +185,20 @@ const PARTICLE_WEIGHT: usize = 6;
 /// ghost (position, velocity, spin, orientation).
 const GHOST_HEADER_BYTES: usize = 1 + 8 + 3 * 8;
 const GHOST_BYTES: usize = 13 * 8;
+
+/// The default decomposition skin over the largest particle radius (with at least
+/// twice the Verlet skin): [`default_decomposition_skin_m`].
+pub const DECOMPOSITION_SKIN_OVER_RADIUS: f64 = 0.8;
+
+/// The decomposition skin a split world uses unless told: max(2 × Verlet skin,
+/// 0.8 r_max). A redistribution builds each rank's world afresh (its pair source, its
+/// critical step), which on the default cylinder over two ranks cost 2.4 s of each
+/// rank's 20 s with s_d = 2 skins (0.25 mm, 43 redistributions) and 0.6 s with 1 mm
+/// (8 redistributions), for 27 % more ghosts (docs/scaling.md).
+pub fn default_decomposition_skin_m(world: &World) -> f64 {
+    let r_max = world.model().radius.iter().fold(0.0f64, |a, &r| a.max(r));
+    (2.0 * world.skin_m()).max(DECOMPOSITION_SKIN_OVER_RADIUS * r_max)
+}
 
 /// Steps between two comparisons of the ranks' compute times.
 const BALANCE_CHECK_EVERY_STEPS: u64 = 2000;
@@ -404,7 +418,9 @@ impl<C: Comm> DistWorld<C> {
         } else {
             Vec::new()
         };
-        let skin_d_m = opts.decomposition_skin_m.unwrap_or(2.0 * world.skin_m());
+        let skin_d_m = opts
+            .decomposition_skin_m
+            .unwrap_or_else(|| default_decomposition_skin_m(&world));
         let sanity = world.sanity().clone();
         let sanity_allows_growth = sanity.allows(Allow::EnergyGrowth);
         let mut local = world;
