@@ -55,19 +55,17 @@ pub struct Estimate {
     pub converged: bool,
 }
 
-/// The operator M^{-1/2} K M^{-1/2} over a list of springs, applied in two parallel
-/// passes like the force passes: each spring's pull into its own slot, then each
-/// particle's sum over its springs in spring order ([`Csr`]). Every particle's sum
-/// runs in the order a serial loop over the springs would, so the result has the same
-/// bits on any thread count.
+/// The operator M^{-1/2} K M^{-1/2} over a list of springs, applied in one parallel
+/// pass over the particles: each particle sums the pulls of its springs in spring
+/// order ([`Csr`]), each pull computed where it is summed (so twice per spring, once
+/// for each end, with the same bits both times). Every particle's sum runs in the
+/// order a serial loop over the springs would, so the result has the same bits on any
+/// thread count. No buffer of pulls: 72 bytes a spring less at the build's peak.
 struct Operator<'a> {
     springs: &'a [LinearSpring],
     s_t: Vec<f64>,
     s_r: Vec<f64>,
     csr: Csr,
-    /// Per spring: the force f on j, and the unscaled moments r_i n × f + m (taken
-    /// from i) and m − r_j n × f (given to j).
-    pull: Vec<PairForce>,
 }
 
 impl<'a> Operator<'a> {
@@ -81,51 +79,50 @@ impl<'a> Operator<'a> {
             s_t: model.inv_mass.iter().map(|m| m.sqrt()).collect(),
             s_r: model.inv_inertia.iter().map(|m| m.sqrt()).collect(),
             csr,
-            pull: vec![PairForce::default(); springs.len()],
+        }
+    }
+
+    /// A spring's pull on `x`: the force f on j, and the unscaled moments
+    /// r_i n × f + m (taken from i) and m − r_j n × f (given to j).
+    #[inline]
+    fn pull(&self, s: &LinearSpring, x_t: &[Vec3], x_r: &[Vec3]) -> PairForce {
+        let (s_t, s_r) = (&self.s_t, &self.s_r);
+        let i = s.i as usize;
+        let n = s.normal;
+        let (ui, ti) = (x_t[i] * s_t[i], x_r[i] * s_r[i]);
+        let (uj, tj) = if s.j == FIXED {
+            (Vec3::zeros(), Vec3::zeros())
+        } else {
+            let j = s.j as usize;
+            (x_t[j] * s_t[j], x_r[j] * s_r[j])
+        };
+        let du = uj - ui - (ti * s.lever_i + tj * s.lever_j).cross(&n);
+        let dn = n.dot(&du);
+        let f = n * (s.k.normal_n_per_m * dn) + (du - n * dn) * s.k.shear_n_per_m;
+        let dth = tj - ti;
+        let tn = n.dot(&dth);
+        let m = n * (s.k.twist_nm_per_rad * tn) + (dth - n * tn) * s.k.bending_nm_per_rad;
+        let nf = n.cross(&f);
+        PairForce {
+            force_j: f,
+            torque_i: nf * s.lever_i + m,
+            torque_j: m - nf * s.lever_j,
         }
     }
 
     /// y = M^{-1/2} K M^{-1/2} x, each vector as translation and rotation parts.
-    fn apply(&mut self, x: (&[Vec3], &[Vec3]), y: (&mut [Vec3], &mut [Vec3])) {
+    fn apply(&self, x: (&[Vec3], &[Vec3]), y: (&mut [Vec3], &mut [Vec3])) {
         let (x_t, x_r) = x;
         let (s_t, s_r) = (&self.s_t, &self.s_r);
-        self.pull
-            .par_iter_mut()
-            .zip(self.springs.par_iter())
-            .with_min_len(1024)
-            .for_each(|(o, s)| {
-                let i = s.i as usize;
-                let n = s.normal;
-                let (ui, ti) = (x_t[i] * s_t[i], x_r[i] * s_r[i]);
-                let (uj, tj) = if s.j == FIXED {
-                    (Vec3::zeros(), Vec3::zeros())
-                } else {
-                    let j = s.j as usize;
-                    (x_t[j] * s_t[j], x_r[j] * s_r[j])
-                };
-                let du = uj - ui - (ti * s.lever_i + tj * s.lever_j).cross(&n);
-                let dn = n.dot(&du);
-                let f = n * (s.k.normal_n_per_m * dn) + (du - n * dn) * s.k.shear_n_per_m;
-                let dth = tj - ti;
-                let tn = n.dot(&dth);
-                let m = n * (s.k.twist_nm_per_rad * tn) + (dth - n * tn) * s.k.bending_nm_per_rad;
-                let nf = n.cross(&f);
-                *o = PairForce {
-                    force_j: f,
-                    torque_i: nf * s.lever_i + m,
-                    torque_j: m - nf * s.lever_j,
-                };
-            });
         let (y_t, y_r) = y;
-        let (csr, pull) = (&self.csr, &self.pull);
         y_t.par_iter_mut()
             .zip(y_r.par_iter_mut())
             .enumerate()
             .with_min_len(1024)
             .for_each(|(k, (yt, yr))| {
                 let (mut a, mut b) = (Vec3::zeros(), Vec3::zeros());
-                for &e in csr.of(k) {
-                    let o = &pull[(e >> 1) as usize];
+                for &e in self.csr.of(k) {
+                    let o = self.pull(&self.springs[(e >> 1) as usize], x_t, x_r);
                     if e & 1 == 0 {
                         a -= o.force_j * s_t[k];
                         b -= o.torque_i * s_r[k];
@@ -230,7 +227,7 @@ pub(crate) fn largest_eigenvalue_to(
     if springs.is_empty() || n == 0 {
         return None;
     }
-    let mut op = Operator::new(model, springs);
+    let op = Operator::new(model, springs);
     // A fixed pseudo-random start (SplitMix64), zero on fixed degrees of freedom.
     let mut seed = 0x9E37_79B9_7F4A_7C15u64;
     let mut next = || {
