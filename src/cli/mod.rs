@@ -1616,12 +1616,12 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
     );
     if !s.ranks.is_empty() {
         eprintln!(
-            "rank  owned  ghosts peers   pairs   bonds  bonds+contacts+gather+integrate (s)  exchange  gather  redistribute (s, times)"
+            "rank  owned  ghosts peers   pairs   bonds  bonds+contacts+gather+integrate (s)  exchange  gather  redistribute (s, times)  pair lists (full/partial)"
         );
         for r in &s.ranks {
             let st = &r.stage_s;
             eprintln!(
-                "{:4} {:6} {:7} {:5} {:7} {:7}  {:8.2} {:8.2} {:8.2} {:8.2}  {:9.2} {:7.2} {:7.2} ×{}",
+                "{:4} {:6} {:7} {:5} {:7} {:7}  {:8.2} {:8.2} {:8.2} {:8.2}  {:9.2} {:7.2} {:7.2} ×{}  {}/{}",
                 r.rank,
                 r.owned,
                 r.ghosts,
@@ -1635,7 +1635,9 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
                 r.exchange_s,
                 r.gather_s,
                 r.redistribute_s,
-                r.redistributions
+                r.redistributions,
+                r.pair_list_updates.full,
+                r.pair_list_updates.partial
             );
         }
     }

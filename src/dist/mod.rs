@@ -74,7 +74,7 @@ use crate::engine::plates::Plate;
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
 use crate::engine::world::step::StepHook;
-use crate::engine::world::{Energies, EnergySums, StageTimers, World};
+use crate::engine::world::{Energies, EnergySums, PairListUpdates, StageTimers, World};
 use crate::error::{DembondError, Problem, Result};
 use comm::{Reader, Writer};
 use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
@@ -224,6 +224,11 @@ pub struct RankLoad {
     /// some of its particles as ghosts, or own some of its ghosts).
     #[serde(default)]
     pub ghost_peers: usize,
+    /// Its worlds' pair-list updates since the start (each rank rebuilds its own
+    /// lists when its own particles say so; the first rebuild of each part after a
+    /// redistribution is a full one).
+    #[serde(default)]
+    pub pair_list_updates: PairListUpdates,
     /// Its slab along the axis (m): `[from, to)`.
     pub slab_m: [f64; 2],
     /// Wall time per stage since the start (s): its world's stages, then the
@@ -290,6 +295,8 @@ pub struct DistWorld<C: Comm> {
     n_global: usize,
     /// Stage timers of the local worlds replaced at redistributions.
     timers_before: StageTimers,
+    /// Pair-list updates of the local worlds replaced at redistributions.
+    updates_before: PairListUpdates,
     exchange: Duration,
     redistribute: Duration,
     gathers: Duration,
@@ -447,6 +454,7 @@ impl<C: Comm> DistWorld<C> {
             sanity,
             n_global: n,
             timers_before: StageTimers::default(),
+            updates_before: PairListUpdates::default(),
             exchange: Duration::ZERO,
             redistribute: Duration::ZERO,
             gathers: Duration::ZERO,
@@ -987,6 +995,10 @@ impl<C: Comm> DistWorld<C> {
         self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
         let fresh = self.local.respawn(data);
         add_timers(&mut self.timers_before, self.local.timers());
+        let u = self.local.pair_list_updates();
+        self.updates_before.full += u.full;
+        self.updates_before.partial += u.partial;
+        self.updates_before.refreshed_particles += u.refreshed_particles;
         self.local = fresh;
         self.ids = ids;
         self.anchor = self.local.state().position.clone();
@@ -1463,6 +1475,17 @@ impl<C: Comm> DistWorld<C> {
             .fold(0.0, f64::max)
     }
 
+    /// This rank's pair-list updates since the start, over every local world it has
+    /// had.
+    pub fn pair_list_updates(&self) -> PairListUpdates {
+        let (a, b) = (self.updates_before, self.local.pair_list_updates());
+        PairListUpdates {
+            full: a.full + b.full,
+            partial: a.partial + b.partial,
+            refreshed_particles: a.refreshed_particles + b.refreshed_particles,
+        }
+    }
+
     /// Ranks this one exchanges ghosts with each step.
     pub fn ghost_peers(&self) -> usize {
         let me = self.comm.rank();
@@ -1498,6 +1521,12 @@ impl<C: Comm> DistWorld<C> {
             self.gathers.as_secs_f64(),
             self.redistributions as f64,
         ]);
+        let u = self.pair_list_updates();
+        w.f64s(&[
+            u.full as f64,
+            u.partial as f64,
+            u.refreshed_particles as f64,
+        ]);
         self.comm
             .all_gather(w.0)
             .iter()
@@ -1526,6 +1555,11 @@ impl<C: Comm> DistWorld<C> {
                     redistribute_s: f(),
                     gather_s: f(),
                     redistributions: f() as u64,
+                    pair_list_updates: PairListUpdates {
+                        full: f() as u64,
+                        partial: f() as u64,
+                        refreshed_particles: f() as u64,
+                    },
                 }
             })
             .collect()

@@ -1844,8 +1844,20 @@ pub fn continue_on<R: Runner>(
     summary.confining_pa = confining;
     summary.consolidation_steps = p.consolidation_steps;
     summary.stage_wall_s = stages;
+    // Split: every rank's own lists' updates, summed (each rank rebuilds its own).
+    summary.pair_list_updates = if ranks.is_empty() {
+        w.pair_list_updates()
+    } else {
+        ranks
+            .iter()
+            .fold(PairListUpdates::default(), |a, r| PairListUpdates {
+                full: a.full + r.pair_list_updates.full,
+                partial: a.partial + r.pair_list_updates.partial,
+                refreshed_particles: a.refreshed_particles
+                    + r.pair_list_updates.refreshed_particles,
+            })
+    };
     summary.ranks = ranks;
-    summary.pair_list_updates = w.pair_list_updates();
     Ok(Outcome {
         records: p.records,
         summary,

@@ -764,6 +764,9 @@ trait SceneWorld {
     fn max_bond_stress_ratio(&mut self) -> f64;
     fn particles(&self) -> usize;
     fn stage_seconds(&self) -> StageSeconds;
+    /// This rank's pair-list updates since the start (a split rank's over every part
+    /// it has had).
+    fn pair_list_updates(&self) -> PairListUpdates;
     /// The whole world at the end on rank 0 (this rank's part on the others).
     fn into_world(self) -> Result<World>;
 }
@@ -798,6 +801,9 @@ impl SceneWorld for World {
     }
     fn stage_seconds(&self) -> StageSeconds {
         self.timers().seconds()
+    }
+    fn pair_list_updates(&self) -> PairListUpdates {
+        World::pair_list_updates(self)
     }
     fn into_world(self) -> Result<World> {
         Ok(self)
@@ -840,6 +846,9 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     }
     fn stage_seconds(&self) -> StageSeconds {
         self.world.stage_seconds()
+    }
+    fn pair_list_updates(&self) -> PairListUpdates {
+        self.world.pair_list_updates()
     }
     fn into_world(self) -> Result<World> {
         self.whole.into_world(self.world)
@@ -924,7 +933,7 @@ fn run_on<W: SceneWorld>(
         wall_s: t0.elapsed().as_secs_f64(),
         stage_wall_s: w.stage_seconds(),
         counters: *here.counters(),
-        pair_list_updates: here.pair_list_updates(),
+        pair_list_updates: w.pair_list_updates(),
         warnings: here.summary_warnings(),
         contact_steps: here.counters().contact_durations.report(),
         time_step_rule: here.time_step_rule().to_string(),
