@@ -12,10 +12,10 @@
 //! - θ_i–θ_j by k_s r_i r_j + max(k_b, k_t).
 //!
 //! So 2/√(largest row) is a lower bound of the true critical step (about 1.3–1.8×
-//! below it for a bonded packing). Not here: the springs ([`super::linear_springs`]),
+//! below it for a bonded packing). Not here: the springs ([`super::LinearSprings`]),
 //! the operator estimate ([`super::lanczos`]).
 
-use super::{CriticalStep, FIXED, LinearSpring};
+use super::{CriticalStep, FIXED, SpringList};
 use crate::engine::model::Model;
 
 /// Row sums a particle sees, accumulated.
@@ -57,9 +57,10 @@ impl Bound {
 }
 
 /// The Gershgorin bound over `springs`.
-pub(crate) fn bound(model: &Model, springs: &[LinearSpring]) -> Bound {
+pub(crate) fn bound<S: SpringList + ?Sized>(model: &Model, springs: &S) -> Bound {
     let mut rows = vec![Rows::default(); model.len()];
-    for s in springs {
+    for k in 0..springs.len() {
+        let s = &springs.spring(k);
         let i = s.i as usize;
         let (ri, rj) = (s.lever_i, s.lever_j);
         let k_f = s.k.normal_n_per_m.max(s.k.shear_n_per_m);

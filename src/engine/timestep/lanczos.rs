@@ -2,7 +2,7 @@
 //!
 //! The operator is A = M^{-1/2} K M^{-1/2} over the 6 degrees of freedom of every
 //! particle (translation u, rotation θ), K the stiffness of the linear springs of
-//! [`super::linear_springs`]. K is never assembled: a spring between i and j (unit
+//! [`super::LinearSprings`]. K is never assembled: a spring between i and j (unit
 //! normal n from i to j, lever arms r_i, r_j) sees the relative displacement of its
 //! contact point Δu = u_j − u_i − (r_i θ_i + r_j θ_j) × n and the relative rotation
 //! Δθ = θ_j − θ_i, and pulls with f = k_n (n·Δu) n + k_s (Δu − (n·Δu) n) and
@@ -22,10 +22,10 @@
 //! rest serially, so the estimate, and the time step taken from it, have the same
 //! bits on any thread count.
 //!
-//! Not here: the springs ([`super::linear_springs`]), the fallback
+//! Not here: the springs ([`super::LinearSprings`]), the fallback
 //! ([`super::gershgorin`]).
 
-use super::{FIXED, LinearSpring};
+use super::{FIXED, LinearSpring, SpringList};
 use crate::engine::contact::PairForce;
 use crate::engine::csr::Csr;
 use crate::engine::model::Model;
@@ -61,18 +61,21 @@ pub struct Estimate {
 /// for each end, with the same bits both times). Every particle's sum runs in the
 /// order a serial loop over the springs would, so the result has the same bits on any
 /// thread count. No buffer of pulls: 72 bytes a spring less at the build's peak.
-struct Operator<'a> {
-    springs: &'a [LinearSpring],
+struct Operator<'a, S: SpringList + ?Sized> {
+    springs: &'a S,
     s_t: Vec<f64>,
     s_r: Vec<f64>,
     csr: Csr,
 }
 
-impl<'a> Operator<'a> {
-    fn new(model: &Model, springs: &'a [LinearSpring]) -> Self {
+impl<'a, S: SpringList + ?Sized> Operator<'a, S> {
+    fn new(model: &Model, springs: &'a S) -> Self {
         let csr = Csr::build(
             model.len(),
-            springs.iter().map(|s| (s.i, (s.j != FIXED).then_some(s.j))),
+            (0..springs.len()).map(|k| {
+                let (i, j) = springs.ends(k);
+                (i, (j != FIXED).then_some(j))
+            }),
         );
         Operator {
             springs,
@@ -122,7 +125,7 @@ impl<'a> Operator<'a> {
             .for_each(|(k, (yt, yr))| {
                 let (mut a, mut b) = (Vec3::zeros(), Vec3::zeros());
                 for &e in self.csr.of(k) {
-                    let o = self.pull(&self.springs[(e >> 1) as usize], x_t, x_r);
+                    let o = self.pull(&self.springs.spring((e >> 1) as usize), x_t, x_r);
                     if e & 1 == 0 {
                         a -= o.force_j * s_t[k];
                         b -= o.torque_i * s_r[k];
@@ -217,9 +220,9 @@ fn last_component(a: &[f64], b: &[f64], theta: f64) -> Option<f64> {
 /// λ_max of M^{-1/2} K M^{-1/2} over `springs` to a relative residual bound
 /// `tolerance` in at most `max_iterations`, or None with no degree of freedom or no
 /// spring.
-pub(crate) fn largest_eigenvalue_to(
+pub(crate) fn largest_eigenvalue_to<S: SpringList + ?Sized>(
     model: &Model,
-    springs: &[LinearSpring],
+    springs: &S,
     tolerance: f64,
     max_iterations: usize,
 ) -> Option<Estimate> {

@@ -107,87 +107,174 @@ pub struct StepInputs<'a> {
     pub tolerance: f64,
 }
 
-/// Every bond and candidate contact as a linear spring: bonds first, then sphere
-/// pairs, then sphere–plate pairs (the order the Gershgorin sums run in).
-pub(crate) fn linear_springs(inp: &StepInputs) -> Vec<LinearSpring> {
-    let model = inp.model;
-    let mut out = Vec::with_capacity(
-        inp.bonds.pairs.len()
-            + inp
-                .contacts
-                .map_or(0, |_| inp.sphere_pairs.len() + inp.plate_pairs.len()),
-    );
-    for (b, &[i, j]) in inp.bonds.pairs.iter().enumerate() {
+/// A list of linear springs, stored or computed each time one is asked for. The
+/// estimates read each spring several times (twice per Lanczos product, once for
+/// each end); a computed spring has the same bits every time.
+pub(crate) trait SpringList: Sync {
+    /// Number of springs.
+    fn len(&self) -> usize;
+    /// The `k`-th spring.
+    fn spring(&self, k: usize) -> LinearSpring;
+    /// Its two ends (`j` is [`FIXED`] for a plate).
+    fn ends(&self, k: usize) -> (u32, u32);
+    /// Whether there is none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+impl SpringList for [LinearSpring] {
+    fn len(&self) -> usize {
+        <[LinearSpring]>::len(self)
+    }
+    fn spring(&self, k: usize) -> LinearSpring {
+        self[k]
+    }
+    fn ends(&self, k: usize) -> (u32, u32) {
+        (self[k].i, self[k].j)
+    }
+}
+
+/// Every bond and candidate contact of the inputs as a linear spring, each computed
+/// when asked and never stored (80 bytes a spring less at the build's peak): bonds
+/// first, then sphere pairs, then sphere–plate pairs (the order the Gershgorin sums
+/// run in).
+pub(crate) struct LinearSprings<'a, 'b> {
+    inp: &'a StepInputs<'b>,
+    bonds: usize,
+    spheres: usize,
+    plates: usize,
+}
+
+impl<'a, 'b> LinearSprings<'a, 'b> {
+    pub(crate) fn new(inp: &'a StepInputs<'b>) -> Self {
+        let with_contacts = inp.contacts.is_some();
+        LinearSprings {
+            inp,
+            bonds: inp.bonds.pairs.len(),
+            spheres: if with_contacts {
+                inp.sphere_pairs.len()
+            } else {
+                0
+            },
+            plates: if with_contacts {
+                inp.plate_pairs.len()
+            } else {
+                0
+            },
+        }
+    }
+
+    fn bond(&self, b: usize) -> LinearSpring {
+        let (inp, model) = (self.inp, self.inp.model);
+        let [i, j] = inp.bonds.pairs[b];
         let (iu, ju) = (i as usize, j as usize);
         let axis = inp.position[ju] - inp.position[iu];
         let d = axis.norm();
         let ri = model.radius[iu] + 0.5 * (d - model.radius[iu] - model.radius[ju]);
-        out.push(LinearSpring {
+        LinearSpring {
             i,
             j,
             normal: axis / d,
             lever_i: ri,
             lever_j: d - ri,
             k: ParallelBond::springs(&inp.bonds.props()[b]),
-        });
-    }
-    if let Some(ck) = inp.contacts {
-        for &[i, j] in inp.sphere_pairs {
-            let (iu, ju) = (i as usize, j as usize);
-            let (r1, r2) = (model.radius[iu], model.radius[ju]);
-            let delta = inp.reference_overlap * r1.min(r2);
-            let (sn, st, mu_r) =
-                ck.sphere_springs(model.material[iu], model.material[ju], delta, r1, r2);
-            // The rolling spring of the rolling-resistance model, k_r = 2.25 S_n (μ_r R*)²,
-            // taken for bending and twist alike.
-            let kr = 2.25 * sn * (mu_r * r1 * r2 / (r1 + r2)).powi(2);
-            let axis = inp.position[ju] - inp.position[iu];
-            out.push(LinearSpring {
-                i,
-                j,
-                normal: axis / axis.norm(),
-                lever_i: r1,
-                lever_j: r2,
-                k: Springs {
-                    normal_n_per_m: sn,
-                    shear_n_per_m: st,
-                    bending_nm_per_rad: kr,
-                    twist_nm_per_rad: kr,
-                },
-            });
-        }
-        // Each plate with its own springs: the law's, or a penalty plate's k_n, k_t.
-        for &[i, k] in inp.plate_pairs {
-            let iu = i as usize;
-            let r = model.radius[iu];
-            let (sn, st) =
-                ck.plate_springs(model.material[iu], k as usize, inp.reference_overlap * r, r);
-            let normal = inp
-                .plates
-                .get(k as usize)
-                .map_or(Vec3::z(), |p| sphere_plate(&inp.position[iu], p).0);
-            out.push(LinearSpring {
-                i,
-                j: FIXED,
-                normal,
-                lever_i: r,
-                lever_j: 0.0,
-                k: Springs {
-                    normal_n_per_m: sn,
-                    shear_n_per_m: st,
-                    bending_nm_per_rad: 0.0,
-                    twist_nm_per_rad: 0.0,
-                },
-            });
         }
     }
-    out
+
+    fn sphere(&self, ck: &dyn ContactKernels, c: usize) -> LinearSpring {
+        let (inp, model) = (self.inp, self.inp.model);
+        let [i, j] = inp.sphere_pairs[c];
+        let (iu, ju) = (i as usize, j as usize);
+        let (r1, r2) = (model.radius[iu], model.radius[ju]);
+        let delta = inp.reference_overlap * r1.min(r2);
+        let (sn, st, mu_r) =
+            ck.sphere_springs(model.material[iu], model.material[ju], delta, r1, r2);
+        // The rolling spring of the rolling-resistance model, k_r = 2.25 S_n (μ_r R*)²,
+        // taken for bending and twist alike.
+        let kr = 2.25 * sn * (mu_r * r1 * r2 / (r1 + r2)).powi(2);
+        let axis = inp.position[ju] - inp.position[iu];
+        LinearSpring {
+            i,
+            j,
+            normal: axis / axis.norm(),
+            lever_i: r1,
+            lever_j: r2,
+            k: Springs {
+                normal_n_per_m: sn,
+                shear_n_per_m: st,
+                bending_nm_per_rad: kr,
+                twist_nm_per_rad: kr,
+            },
+        }
+    }
+
+    /// Each plate with its own springs: the law's, or a penalty plate's k_n, k_t.
+    fn plate(&self, ck: &dyn ContactKernels, c: usize) -> LinearSpring {
+        let (inp, model) = (self.inp, self.inp.model);
+        let [i, k] = inp.plate_pairs[c];
+        let iu = i as usize;
+        let r = model.radius[iu];
+        let (sn, st) =
+            ck.plate_springs(model.material[iu], k as usize, inp.reference_overlap * r, r);
+        let normal = inp
+            .plates
+            .get(k as usize)
+            .map_or(Vec3::z(), |p| sphere_plate(&inp.position[iu], p).0);
+        LinearSpring {
+            i,
+            j: FIXED,
+            normal,
+            lever_i: r,
+            lever_j: 0.0,
+            k: Springs {
+                normal_n_per_m: sn,
+                shear_n_per_m: st,
+                bending_nm_per_rad: 0.0,
+                twist_nm_per_rad: 0.0,
+            },
+        }
+    }
+}
+
+impl SpringList for LinearSprings<'_, '_> {
+    fn len(&self) -> usize {
+        self.bonds + self.spheres + self.plates
+    }
+    fn spring(&self, k: usize) -> LinearSpring {
+        if k < self.bonds {
+            return self.bond(k);
+        }
+        let ck = self
+            .inp
+            .contacts
+            .expect("contact springs only with a contact law");
+        if k < self.bonds + self.spheres {
+            self.sphere(ck, k - self.bonds)
+        } else {
+            self.plate(ck, k - self.bonds - self.spheres)
+        }
+    }
+    fn ends(&self, k: usize) -> (u32, u32) {
+        if k < self.bonds {
+            let [i, j] = self.inp.bonds.pairs[k];
+            (i, j)
+        } else if k < self.bonds + self.spheres {
+            let [i, j] = self.inp.sphere_pairs[k - self.bonds];
+            (i, j)
+        } else {
+            (
+                self.inp.plate_pairs[k - self.bonds - self.spheres][0],
+                FIXED,
+            )
+        }
+    }
 }
 
 /// The critical time step (s) with the particle and the kind of bound that limit it.
 pub fn critical_time_step(inp: &StepInputs) -> CriticalStep {
     let model = inp.model;
-    let springs = linear_springs(inp);
+    let springs = LinearSprings::new(inp);
     let bound = gershgorin::bound(model, &springs);
     let mut best = match lanczos::largest_eigenvalue_to(
         model,
@@ -304,7 +391,7 @@ fn prospective_contact(inp: &StepInputs, ck: &dyn ContactKernels) -> Option<(f64
                 lever_j: if on_plate { 0.0 } else { r },
                 k: k_springs,
             };
-            let Some(e) = lanczos::largest_eigenvalue_to(&pair, &[spring], 1e-9, 24) else {
+            let Some(e) = lanczos::largest_eigenvalue_to(&pair, &[spring][..], 1e-9, 24) else {
                 continue;
             };
             if e.lambda_max > 0.0 && e.lambda_max.is_finite() {
