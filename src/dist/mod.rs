@@ -1253,40 +1253,12 @@ impl<C: Comm> DistWorld<C> {
 
     /// The positions of the whole world's particles `ids` (global indices, sorted,
     /// without repeats) on rank 0, in that order (`None` on the others): what a gauge
-    /// reads, 28 bytes a particle, not the whole world. Collective: one gather to
-    /// rank 0.
+    /// reads, not the whole world ([`DistWorld::particle_rows`]'s positions).
+    /// Collective: one gather to rank 0.
     pub fn positions_of(&mut self, ids: &[u32]) -> Result<Option<Vec<Vec3>>> {
-        let me = self.comm.rank() as u32;
-        let s = self.local.state();
-        let mut w = Writer::default();
-        for (k, g) in self.ids.iter().enumerate() {
-            if self.owner[k] == me && ids.binary_search(g).is_ok() {
-                w.u32(*g);
-                w.f64s(s.position[k].as_slice());
-            }
-        }
-        let mut send = vec![Vec::new(); self.comm.size()];
-        send[0] = w.0;
-        let got = self.comm.exchange(send);
-        if me != 0 {
-            return Ok(None);
-        }
-        let mut found: Vec<(u32, Vec3)> = Vec::with_capacity(ids.len());
-        for b in &got {
-            let mut r = Reader::new(b);
-            while !r.done() {
-                found.push((r.u32(), Vec3::new(r.f64(), r.f64(), r.f64())));
-            }
-        }
-        found.sort_unstable_by_key(|f| f.0);
-        if found.len() != ids.len() || found.iter().zip(ids).any(|(f, g)| f.0 != *g) {
-            return Err(DembondError::Other(format!(
-                "gathered {} of the {} particles asked for",
-                found.len(),
-                ids.len()
-            )));
-        }
-        Ok(Some(found.into_iter().map(|f| f.1).collect()))
+        Ok(self
+            .particle_rows(ids)?
+            .map(|rows| rows.iter().map(|r| r.position).collect()))
     }
 
     /// Position, velocity, spin, force (as one rank's world holds them) and radius of
