@@ -74,7 +74,9 @@ use crate::engine::plates::Plate;
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
 use crate::engine::world::step::StepHook;
-use crate::engine::world::{Energies, EnergySums, PairListUpdates, StageTimers, World};
+use crate::engine::world::{
+    Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World,
+};
 use crate::error::{DembondError, Problem, Result};
 use comm::{Reader, Writer};
 use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
@@ -242,26 +244,6 @@ pub struct RankLoad {
     pub gather_s: f64,
     /// Redistributions so far.
     pub redistributions: u64,
-}
-
-/// One particle's state, as [`DistWorld::particle_rows`] reads it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ParticleRow {
-    pub position: Vec3,
-    pub velocity: Vec3,
-    pub angular_velocity: Vec3,
-    /// The force of the last step (the owner's: all of its pairs).
-    pub force: Vec3,
-    pub radius: f64,
-}
-
-/// One pair's forces on its second particle, as [`DistWorld::pair_forces`] reads them.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PairForces {
-    /// Of its contact; zero if it does not touch.
-    pub contact: Vec3,
-    /// Of its bond, if it has one.
-    pub bond: Option<Vec3>,
 }
 
 /// A world split over the ranks of `C`.
@@ -1266,20 +1248,15 @@ impl<C: Comm> DistWorld<C> {
     /// (`None` on the others). Collective: one gather of 108 bytes per particle asked.
     pub fn particle_rows(&mut self, ids: &[u32]) -> Result<Option<Vec<ParticleRow>>> {
         let me = self.comm.rank() as u32;
-        let (s, m) = (self.local.state(), self.local.model());
         let mut w = Writer::default();
         for (k, g) in self.ids.iter().enumerate() {
             if self.owner[k] == me && ids.binary_search(g).is_ok() {
+                let p = self.local.particle_row(k);
                 w.u32(*g);
-                for v in [
-                    &s.position[k],
-                    &s.velocity[k],
-                    &s.angular_velocity[k],
-                    &s.force[k],
-                ] {
+                for v in [p.position, p.velocity, p.angular_velocity, p.force] {
                     w.f64s(v.as_slice());
                 }
-                w.f64(m.radius[k]);
+                w.f64(p.radius);
             }
         }
         let mut send = vec![Vec::new(); self.comm.size()];
@@ -1324,7 +1301,6 @@ impl<C: Comm> DistWorld<C> {
     /// others). Collective: one gather of at most 57 bytes per pair asked.
     pub fn pair_forces(&mut self, pairs: &[[u32; 2]]) -> Result<Option<Vec<PairForces>>> {
         let me = self.comm.rank() as u32;
-        let d = self.local.data();
         let mut w = Writer::default();
         for (n, &[gi, gj]) in pairs.iter().enumerate() {
             let Ok(i) = self.ids.binary_search(&gi) else {
@@ -1333,19 +1309,18 @@ impl<C: Comm> DistWorld<C> {
             if self.owner[i] != me {
                 continue;
             }
-            let j = self.ids.binary_search(&gj).ok();
-            let local = j.map(|j| [i as u32, j as u32]);
-            let contact = local
-                .and_then(|p| d.contacts.pairs.binary_search(&p).ok())
-                .filter(|&k| d.contacts.touching[k])
-                .map_or(Vec3::zeros(), |k| d.contacts.out[k].force_j);
-            let bond = local
-                .and_then(|p| d.bonds.pairs.iter().position(|q| *q == p))
-                .map(|k| d.bonds.out[k].force_j);
+            // A partner this rank does not hold is neither bonded nor touching.
+            let f = match self.ids.binary_search(&gj) {
+                Ok(j) => self.local.pair_forces([i as u32, j as u32]),
+                Err(_) => PairForces {
+                    contact: Vec3::zeros(),
+                    bond: None,
+                },
+            };
             w.u32(n as u32);
-            w.f64s(contact.as_slice());
-            w.u8(bond.is_some() as u8);
-            if let Some(b) = bond {
+            w.f64s(f.contact.as_slice());
+            w.u8(f.bond.is_some() as u8);
+            if let Some(b) = f.bond {
                 w.f64s(b.as_slice());
             }
         }

@@ -6,11 +6,12 @@
 //! with `particles.pvd` and `bonds.pvd`, and `summary.json` (the [`SceneReport`]).
 
 use super::schema::{Outputs, Scene, Stop};
-use crate::dist::{PairForces, ParticleRow};
 use crate::engine::bond::parallel::bond_stresses;
 use crate::engine::effects::PassCounters;
 use crate::engine::state::Vec3;
-use crate::engine::world::{Energies, PairListUpdates, StageSeconds, World};
+use crate::engine::world::{
+    Energies, PairForces, PairListUpdates, ParticleRow, StageSeconds, World,
+};
 use crate::error::{DembondError, Result};
 use crate::io::csv::Field;
 use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
@@ -227,52 +228,79 @@ impl PairRow {
     }
 }
 
-/// The record of `w` now.
-fn reading_of(w: &World, o: &Outputs) -> SceneReading {
-    let (s, m) = (w.state(), w.model());
-    let row = |i: usize| ParticleRow {
-        position: s.position[i],
-        velocity: s.velocity[i],
-        angular_velocity: s.angular_velocity[i],
-        force: s.force[i],
-        radius: m.radius[i],
-    };
+impl SceneReading {
+    /// The record of the outputs `o` at `step`, from the rows of the particles `ids`
+    /// (sorted: `o.particles` and every chosen pair's two) and each chosen pair's
+    /// forces, in `o.pairs`' order.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        o: &Outputs,
+        (step, time_s): (u64, f64),
+        ids: &[u32],
+        rows: &[ParticleRow],
+        forces: &[PairForces],
+        plates: &[crate::engine::plates::Plate],
+        energies: Option<Energies>,
+        (bonds_intact, bonds_broken): (usize, usize),
+    ) -> Self {
+        let row = |i: usize| &rows[ids.binary_search(&(i as u32)).expect("asked for")];
+        SceneReading {
+            step,
+            time_s,
+            particle_ids: o.particles.clone(),
+            particles: o.particles.iter().map(|&i| *row(i)).collect(),
+            plates: plates
+                .iter()
+                .map(|p| (p.reaction, p.displacement))
+                .collect(),
+            pairs: o
+                .pairs
+                .iter()
+                .zip(forces)
+                .map(|(&[i, j], f)| PairRow::new([i, j], row(i), row(j), f))
+                .collect(),
+            energies,
+            bonds_intact,
+            bonds_broken,
+        }
+    }
+}
+
+/// The particles a record reads (`o.particles` and every chosen pair's two, sorted,
+/// once each) and the chosen pairs as `[lower, higher]`.
+fn read_ids(o: &Outputs) -> (Vec<u32>, Vec<[u32; 2]>) {
+    let mut ids: Vec<u32> = o
+        .particles
+        .iter()
+        .chain(o.pairs.iter().flatten())
+        .map(|&i| i as u32)
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
     let pairs = o
         .pairs
         .iter()
-        .map(|&[i, j]| {
-            let ab = [i.min(j) as u32, i.max(j) as u32];
-            let c = w.contacts();
-            let contact = c
-                .pairs
-                .binary_search(&ab)
-                .ok()
-                .filter(|&k| c.touching[k])
-                .map_or(Vec3::zeros(), |k| c.out[k].force_j);
-            let bond = w
-                .bonds()
-                .pairs
-                .iter()
-                .position(|p| *p == ab)
-                .map(|k| w.bonds().out[k].force_j);
-            PairRow::new([i, j], &row(i), &row(j), &PairForces { contact, bond })
-        })
+        .map(|&[i, j]| [i.min(j) as u32, i.max(j) as u32])
         .collect();
-    SceneReading {
-        step: s.step,
-        time_s: s.time_s,
-        particle_ids: o.particles.clone(),
-        particles: o.particles.iter().map(|&i| row(i)).collect(),
-        plates: w
-            .plates()
-            .iter()
-            .map(|p| (p.reaction, p.displacement))
-            .collect(),
-        pairs,
-        energies: o.energies.then(|| w.energies()),
-        bonds_intact: w.bonds().len(),
-        bonds_broken: w.bonds().broken.len(),
-    }
+    (ids, pairs)
+}
+
+/// The record of `w` now.
+fn reading_of(w: &World, o: &Outputs) -> SceneReading {
+    let (ids, pairs) = read_ids(o);
+    let rows: Vec<ParticleRow> = ids.iter().map(|&i| w.particle_row(i as usize)).collect();
+    let forces: Vec<PairForces> = pairs.iter().map(|&p| w.pair_forces(p)).collect();
+    let s = w.state();
+    SceneReading::new(
+        o,
+        (s.step, s.time_s),
+        &ids,
+        &rows,
+        &forces,
+        w.plates(),
+        o.energies.then(|| w.energies()),
+        (w.bonds().len(), w.bonds().broken.len()),
+    )
 }
 
 /// The record of a split world now, on rank 0 (`None` on the others): the chosen
@@ -282,23 +310,11 @@ fn split_reading_of<C: crate::dist::Comm>(
     d: &mut crate::dist::DistWorld<C>,
     o: &Outputs,
 ) -> Result<Option<SceneReading>> {
-    let mut ids: Vec<u32> = o
-        .particles
-        .iter()
-        .chain(o.pairs.iter().flatten())
-        .map(|&i| i as u32)
-        .collect();
-    ids.sort_unstable();
-    ids.dedup();
+    let (ids, pairs) = read_ids(o);
     let rows = d.particle_rows(&ids)?;
-    let ab: Vec<[u32; 2]> = o
-        .pairs
-        .iter()
-        .map(|&[i, j]| [i.min(j) as u32, i.max(j) as u32])
-        .collect();
-    let forces = d.pair_forces(&ab)?;
+    let forces = d.pair_forces(&pairs)?;
     let energies = if o.energies { Some(d.energies()) } else { None };
-    let (intact, broken) = if o.energies {
+    let counts = if o.energies {
         (d.bonds_intact(), d.bonds_broken())
     } else {
         (0, 0)
@@ -306,28 +322,17 @@ fn split_reading_of<C: crate::dist::Comm>(
     let (Some(rows), Some(forces)) = (rows, forces) else {
         return Ok(None);
     };
-    let row = |i: usize| &rows[ids.binary_search(&(i as u32)).expect("asked for")];
     let s = d.local().state();
-    Ok(Some(SceneReading {
-        step: s.step,
-        time_s: s.time_s,
-        particle_ids: o.particles.clone(),
-        particles: o.particles.iter().map(|&i| *row(i)).collect(),
-        plates: d
-            .plates()
-            .iter()
-            .map(|p| (p.reaction, p.displacement))
-            .collect(),
-        pairs: o
-            .pairs
-            .iter()
-            .zip(&forces)
-            .map(|(&[i, j], f)| PairRow::new([i, j], row(i), row(j), f))
-            .collect(),
+    Ok(Some(SceneReading::new(
+        o,
+        (s.step, s.time_s),
+        &ids,
+        &rows,
+        &forces,
+        d.plates(),
         energies,
-        bonds_intact: intact,
-        bonds_broken: broken,
-    }))
+        counts,
+    )))
 }
 
 struct Recorders {

@@ -20,10 +20,12 @@
 
 pub mod builder;
 pub mod energy;
+pub mod reading;
 pub mod step;
 
 pub use builder::{DEFAULT_SAFETY, ParticleSpec, TimeStep, WorldBuilder};
 pub use energy::{Energies, EnergySums};
+pub use reading::{PairForces, ParticleRow};
 
 use crate::engine::bond::{BondGraph, ParallelBond, form};
 use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, PlateView};
