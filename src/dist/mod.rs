@@ -69,7 +69,6 @@ pub use comm::{Comm, SingleRank, ThreadComm};
 
 use crate::engine::bond::failure_point;
 use crate::engine::contact::PlateContactStore;
-use crate::engine::exact_sum::ExactSum;
 use crate::engine::plates::Plate;
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
@@ -977,10 +976,7 @@ impl<C: Comm> DistWorld<C> {
         self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
         let fresh = self.local.respawn(data);
         add_timers(&mut self.timers_before, self.local.timers());
-        let u = self.local.pair_list_updates();
-        self.updates_before.full += u.full;
-        self.updates_before.partial += u.partial;
-        self.updates_before.refreshed_particles += u.refreshed_particles;
+        self.updates_before = self.updates_before + self.local.pair_list_updates();
         self.local = fresh;
         self.ids = ids;
         self.anchor = self.local.state().position.clone();
@@ -1368,21 +1364,13 @@ impl<C: Comm> DistWorld<C> {
 
     /// Kinetic energy of the whole world (J), with the bits of
     /// `world.energies().kinetic_j()` on one rank: each rank's exact sums of ½ m v²
-    /// and ½ I ω² over the particles it owns, merged ([`ExactSum`]: the same bits in
-    /// any order). Collective: one all-gather of a few hundred bytes per rank.
+    /// and ½ I ω² over the particles it owns, merged
+    /// ([`crate::engine::exact_sum::ExactSum`]: the same bits in any order).
+    /// Collective: one all-gather of a few hundred bytes per rank.
     pub fn kinetic_energy_j(&mut self) -> f64 {
         let me = self.comm.rank() as u32;
-        let e = self.local.particle_sums_where(|k| self.owner[k] == me);
-        let mut w = e.kinetic_translation.to_bytes();
-        w.extend(e.kinetic_rotation.to_bytes());
-        let (mut translation, mut rotation) = (ExactSum::new(), ExactSum::new());
-        for b in self.comm.all_gather(w) {
-            let (t, rest) = ExactSum::from_bytes(&b).expect("a rank's kinetic sums");
-            let (r, _) = ExactSum::from_bytes(rest).expect("a rank's kinetic sums");
-            translation.merge(&t);
-            rotation.merge(&r);
-        }
-        translation.value() + rotation.value()
+        let mine = self.local.particle_sums_where(|k| self.owner[k] == me);
+        self.merged_over_ranks(&mine).energies(0.0).kinetic_j()
     }
 
     /// The whole world's energies, with the bits of `world.energies()` on one rank:
@@ -1392,11 +1380,17 @@ impl<C: Comm> DistWorld<C> {
     pub fn energies(&mut self) -> Energies {
         let me = self.comm.rank() as u32;
         let mine = self.local.energy_sums_where(|k| self.owner[k] == me);
+        self.merged_over_ranks(&mine)
+            .energies(self.local.data().plate_work_j)
+    }
+
+    /// Every rank's `mine`, merged (the same on every rank, in any order). Collective.
+    fn merged_over_ranks(&mut self, mine: &EnergySums) -> EnergySums {
         let mut all = EnergySums::default();
         for b in self.comm.all_gather(mine.to_bytes()) {
             all.merge(&EnergySums::from_bytes(&b).expect("a rank's energy sums"));
         }
-        all.energies(self.local.data().plate_work_j)
+        all
     }
 
     /// Largest max(σ/σ̄c, τ/τ̄c) over the whole world's intact bonds (0 with none), as
@@ -1425,12 +1419,7 @@ impl<C: Comm> DistWorld<C> {
     /// This rank's pair-list updates since the start, over every local world it has
     /// had.
     pub fn pair_list_updates(&self) -> PairListUpdates {
-        let (a, b) = (self.updates_before, self.local.pair_list_updates());
-        PairListUpdates {
-            full: a.full + b.full,
-            partial: a.partial + b.partial,
-            refreshed_particles: a.refreshed_particles + b.refreshed_particles,
-        }
+        self.updates_before + self.local.pair_list_updates()
     }
 
     /// Ranks this one exchanges ghosts with each step.

@@ -1850,12 +1850,7 @@ pub fn continue_on<R: Runner>(
     } else {
         ranks
             .iter()
-            .fold(PairListUpdates::default(), |a, r| PairListUpdates {
-                full: a.full + r.pair_list_updates.full,
-                partial: a.partial + r.pair_list_updates.partial,
-                refreshed_particles: a.refreshed_particles
-                    + r.pair_list_updates.refreshed_particles,
-            })
+            .fold(PairListUpdates::default(), |a, r| a + r.pair_list_updates)
     };
     summary.ranks = ranks;
     Ok(Outcome {

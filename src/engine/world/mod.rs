@@ -74,6 +74,18 @@ pub struct PairListUpdates {
     pub refreshed_particles: u64,
 }
 
+/// The updates of two worlds (a split rank's parts, or the ranks) together.
+impl std::ops::Add for PairListUpdates {
+    type Output = PairListUpdates;
+    fn add(self, o: PairListUpdates) -> PairListUpdates {
+        PairListUpdates {
+            full: self.full + o.full,
+            partial: self.partial + o.partial,
+            refreshed_particles: self.refreshed_particles + o.refreshed_particles,
+        }
+    }
+}
+
 /// A partial refresh is taken when at most this fraction of the particles has used
 /// half its allowance (half of half the skin); more, and the pair list is rebuilt.
 pub const PARTIAL_REFRESH_MAX_FRACTION: f64 = 1.0 / 16.0;
