@@ -41,7 +41,7 @@ enum Job {
 /// Rank 0's ranks and the decomposition its tests use.
 struct Leader {
     comm: MpiComm,
-    layout: Layout,
+    opts: DistOptions,
 }
 
 thread_local! {
@@ -59,18 +59,15 @@ fn unready_on_error<T>(comm: &mut MpiComm, r: Result<T>) -> Result<T> {
     r
 }
 
-/// `--decomposition-skin-mm`, as every rank parsed it from the same command line.
-static SKIN_MM: std::sync::OnceLock<Option<f64>> = std::sync::OnceLock::new();
-
 /// The decomposition's options every rank reads alike: the layout, and the skin from
-/// `--decomposition-skin-mm` or else `DEMBOND_DECOMPOSITION_SKIN_MM` (a bad value
-/// refused, naming the flag or the variable).
-fn options(layout: Layout) -> Result<DistOptions> {
+/// `--decomposition-skin-mm` (`skin_mm`) or else `DEMBOND_DECOMPOSITION_SKIN_MM` (a
+/// bad value refused, naming the flag or the variable).
+fn options(layout: Layout, skin_mm: Option<f64>) -> Result<DistOptions> {
     let mut opts = DistOptions {
         layout,
         ..DistOptions::default()
     };
-    if let Some(mm) = SKIN_MM.get().copied().flatten() {
+    if let Some(mm) = skin_mm {
         if !(mm.is_finite() && mm > 0.0) {
             return Err(DembondError::Invalid(vec![crate::Problem::new(
                 "--decomposition-skin-mm",
@@ -93,8 +90,8 @@ fn options(layout: Layout) -> Result<DistOptions> {
 }
 
 /// Runs `command` under `mpirun`: on rank 0 as the leader (with `layout` and the
-/// decomposition skin `skin_mm` for its tests), on the others by following it. Every rank returns when the command has
-/// ended on rank 0.
+/// decomposition skin `skin_mm` for its tests), on the others by following it. Every
+/// rank returns when the command has ended on rank 0.
 pub(super) fn run_ranks(
     layout: Layout,
     skin_mm: Option<f64>,
@@ -103,17 +100,16 @@ pub(super) fn run_ranks(
     let Some(mut comm) = MpiComm::init() else {
         return Err(DembondError::Other("MPI was already initialised".into()));
     };
-    let _ = SKIN_MM.set(skin_mm);
-    // Every rank reads the same environment, so every rank refuses alike, before any
-    // collective.
-    options(layout)?;
+    // Every rank parses the same command line and reads the same environment, so
+    // every rank refuses alike, before any collective.
+    let opts = options(layout, skin_mm)?;
     if comm.rank() != 0 {
         // A Ctrl-C reaches every rank: the followers must outlive it and stop where
         // rank 0 says (the run's records agree on it).
         crate::cli::interrupt::install_quietly();
-        return follow(&mut comm);
+        return follow(&mut comm, &opts);
     }
-    LEADER.with(|l| *l.borrow_mut() = Some(Leader { comm, layout }));
+    LEADER.with(|l| *l.borrow_mut() = Some(Leader { comm, opts }));
     let r = command();
     let leader = LEADER.with(|l| l.borrow_mut().take());
     if let Some(mut l) = leader {
@@ -173,9 +169,8 @@ fn lead_job<T>(
     LEADER.with(|l| {
         let mut guard = l.borrow_mut();
         let leader = guard.as_mut()?;
-        let layout = leader.layout;
-        send(&mut leader.comm, Some(&job(layout)));
-        Some(options(layout).and_then(|opts| f(&mut leader.comm, opts)))
+        send(&mut leader.comm, Some(&job(leader.opts.layout)));
+        Some(f(&mut leader.comm, leader.opts.clone()))
     })
 }
 
@@ -194,7 +189,13 @@ fn send(comm: &mut MpiComm, job: Option<&Job>) -> Option<Job> {
 /// A rank other than 0: runs each job the leader hands out, writing nothing, until it
 /// is done. A job that fails here has failed on rank 0 too (every rank stops at the
 /// same step), which says why; the first such error is returned at the end.
-fn follow(comm: &mut MpiComm) -> Result<()> {
+fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
+    let options = |layout| -> Result<DistOptions> {
+        Ok(DistOptions {
+            layout,
+            ..base.clone()
+        })
+    };
     let mut first_error = None;
     loop {
         let job = send(comm, None).expect("a follower receives");
@@ -212,7 +213,6 @@ fn follow(comm: &mut MpiComm) -> Result<()> {
                 crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, &mut *comm, opts)
                     .map(|_| ())
             }),
-            // The options fail here as on the leader (which then starts nothing).
             Job::Scene { ron, base, layout } => options(layout).and_then(|opts| {
                 let built = ron::from_str(&ron)
                     .map_err(|e| DembondError::Other(format!("the scene from rank 0: {e}")))
