@@ -62,6 +62,26 @@ pub trait Comm {
             .collect()
     }
 
+    /// [`Comm::exchange_with`] where this rank does not know the lengths of what comes:
+    /// hands each `(rank, buffer)` of `send` to its rank and returns, in the order of
+    /// `recv`, the buffer each rank of `recv` hands this one. The same rules as
+    /// [`Comm::exchange_with`]; with MPI each receive learns its length from a probe
+    /// of the arrived message (`MPI_Mprobe`, `MPI_Mrecv`), so it costs no extra round.
+    fn exchange_with_any_len(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[usize],
+    ) -> Vec<Vec<u8>> {
+        let mut full = vec![Vec::new(); self.size()];
+        for (to, buf) in send {
+            full[to] = buf;
+        }
+        let mut got = self.exchange(full);
+        recv.iter()
+            .map(|&from| std::mem::take(&mut got[from]))
+            .collect()
+    }
+
     /// Every rank's `mine` summed element by element (integers: exact in any order),
     /// on every rank. Every rank's `mine` has the same length.
     fn sum_u64s(&mut self, mine: &[u64]) -> Vec<u64> {
@@ -106,6 +126,13 @@ impl<C: Comm + ?Sized> Comm for &mut C {
         recv: &[(usize, usize)],
     ) -> Vec<Vec<u8>> {
         (**self).exchange_with(send, recv)
+    }
+    fn exchange_with_any_len(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[usize],
+    ) -> Vec<Vec<u8>> {
+        (**self).exchange_with_any_len(send, recv)
     }
 }
 
@@ -284,6 +311,10 @@ mod tests {
                         let send = vec![(next, vec![me as u8, round, 7])];
                         let got = c.exchange_with(send, &[(prev, 3)]);
                         assert_eq!(got, vec![vec![prev as u8, round, 7]]);
+                        // Lengths the receiver does not know: round-dependent.
+                        let send = vec![(next, vec![me as u8; 1 + (round as usize + me) % 5])];
+                        let got = c.exchange_with_any_len(send, &[prev]);
+                        assert_eq!(got, vec![vec![prev as u8; 1 + (round as usize + prev) % 5]]);
                         let all = c.all_gather_same_len(vec![me as u8, round]);
                         let want: Vec<Vec<u8>> = (0..n as u8).map(|r| vec![r, round]).collect();
                         assert_eq!(all, want);

@@ -27,12 +27,18 @@
 //! which the gather skips (the argument of [`World`]'s partial refresh).
 //!
 //! Per step: the plate reactions are summed over every rank's owned touching plate
-//! contacts, sorted by particle (the order of one rank's sum) — one all-gather; after
-//! the integration each owner sends its particles' new position, velocity, spin and
-//! orientation to the ranks holding them as ghosts — point to point, with those
-//! neighbours only ([`Comm::exchange_with`]) — and every rank all-gathers a header of
-//! 33 bytes: whether it failed, the largest drift since the decomposition and its
-//! energy-check terms. Ghosts are integrated locally with an
+//! contacts, sorted by particle (the order of one rank's sum); after the integration
+//! each owner sends its particles' new position, velocity, spin and orientation to
+//! the ranks holding them as ghosts — point to point, with those neighbours only
+//! ([`Comm::exchange_with`]) — and every rank all-gathers a header of 33 bytes:
+//! whether it failed, the largest drift since the decomposition and its energy-check
+//! terms. Where no plate's motion reads its reaction (no servo), the plate entries
+//! travel in that header and the reactions and the plate work are finished after the
+//! ghost update, with the step's own arithmetic: one synchronisation a step. A servo
+//! needs its reaction inside the step: the plate sum is then an all-gather of its
+//! own there. While every rank is every other's neighbour (two ranks), header,
+//! plate entries and ghosts are one message to each
+//! ([`Comm::exchange_with_any_len`]). Ghosts are integrated locally with an
 //! incomplete force and overwritten: only owned particles' results are ever used.
 //! When a particle has drifted more than `s_d / 2` from where it was at the
 //! decomposition, a contact with a particle outside a rank's ghosts becomes possible,
@@ -69,7 +75,7 @@ pub use comm::{Comm, SingleRank, ThreadComm};
 
 use crate::engine::bond::failure_point;
 use crate::engine::contact::PlateContactStore;
-use crate::engine::plates::Plate;
+use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
 use crate::engine::world::step::StepHook;
@@ -309,21 +315,74 @@ struct GlobalEnergy {
     work_in_j: f64,
 }
 
-/// The plate reactions summed over every rank, inside the step.
+/// The plate reactions summed over every rank: inside the step where a plate's
+/// motion reads its reaction (a servo), after it otherwise, the entries then riding
+/// in the ghost update (one synchronisation a step instead of two).
 struct PlateSum<'a, C: Comm> {
     comm: &'a mut C,
     ids: &'a [u32],
     owner: &'a [u32],
+    /// Whether the sum waits for the ghost update (decided from the plates' motions,
+    /// which every rank holds alike, before the step).
+    defer: bool,
     failed: bool,
     ran: bool,
     peer_failed: bool,
     spent: Duration,
+    /// This rank's entries ([`owned_plate_entries`]), when deferred.
+    entries: Vec<u8>,
+    /// Each plate's displacement this step, when deferred.
+    dx_m: Vec<Vec3>,
+}
+
+/// Whether a split world sums its plate reactions after the step, in the ghost
+/// update: when no plate's motion reads its reaction.
+fn plate_sum_deferred(plates: &[Plate]) -> bool {
+    !plates
+        .iter()
+        .any(|p| matches!(p.motion, PlateMotion::ForceControlled { .. }))
+}
+
+/// This rank's owned touching plate contacts, 32 bytes each: global particle, plate,
+/// force on the plate.
+fn owned_plate_entries(
+    store: &PlateContactStore,
+    ids: &[u32],
+    owner: &[u32],
+    me: u32,
+    w: &mut Writer,
+) {
+    for ((pair, o), t) in store.pairs.iter().zip(&store.out).zip(&store.touching) {
+        if *t && owner[pair[0] as usize] == me {
+            w.u32(ids[pair[0] as usize]);
+            w.u32(pair[1]);
+            w.f64s(o.force_j.as_slice());
+        }
+    }
+}
+
+/// Every rank's plate entries ([`owned_plate_entries`], each reader at its first
+/// entry) summed per plate in particle order, the order of one rank's sum.
+fn sum_plate_entries<'a>(plates: &mut [Plate], readers: impl Iterator<Item = Reader<'a>>) {
+    let mut all: Vec<(u32, u32, Vec3)> = Vec::new();
+    for mut r in readers {
+        while !r.done() {
+            let (id, plate) = (r.u32(), r.u32());
+            all.push((id, plate, Vec3::new(r.f64(), r.f64(), r.f64())));
+        }
+    }
+    all.sort_by_key(|e| (e.0, e.1));
+    for p in plates.iter_mut() {
+        p.reaction = Vec3::zeros();
+    }
+    for (_, plate, f) in all {
+        plates[plate as usize].reaction += f;
+    }
 }
 
 impl<C: Comm> PlateSum<'_, C> {
-    /// Sends this rank's owned touching plate contacts (global particle, plate,
-    /// force on the plate) to every rank, and sums every rank's per plate in
-    /// particle order.
+    /// Sends this rank's owned touching plate contacts to every rank, and sums every
+    /// rank's per plate in particle order.
     fn sum(&mut self, plates: &mut [Plate], store: Option<&PlateContactStore>) {
         let t0 = Instant::now();
         self.ran = true;
@@ -331,40 +390,38 @@ impl<C: Comm> PlateSum<'_, C> {
         let mut w = Writer::default();
         w.u8(self.failed as u8);
         if let Some(c) = store {
-            for ((pair, o), t) in c.pairs.iter().zip(&c.out).zip(&c.touching) {
-                if *t && self.owner[pair[0] as usize] == me {
-                    w.u32(self.ids[pair[0] as usize]);
-                    w.u32(pair[1]);
-                    w.f64s(o.force_j.as_slice());
-                }
-            }
+            owned_plate_entries(c, self.ids, self.owner, me, &mut w);
         }
         let got = self.comm.all_gather(w.0);
-        let mut all: Vec<(u32, u32, Vec3)> = Vec::new();
-        for buf in &got {
+        let readers = got.iter().map(|buf| {
             let mut r = Reader::new(buf);
             if r.u8() != 0 {
                 self.peer_failed = true;
             }
-            while !r.done() {
-                let (id, plate) = (r.u32(), r.u32());
-                all.push((id, plate, Vec3::new(r.f64(), r.f64(), r.f64())));
-            }
-        }
-        all.sort_by_key(|e| (e.0, e.1));
-        for p in plates.iter_mut() {
-            p.reaction = Vec3::zeros();
-        }
-        for (_, plate, f) in all {
-            plates[plate as usize].reaction += f;
-        }
+            r
+        });
+        sum_plate_entries(plates, readers);
         self.spent += t0.elapsed();
     }
 }
 
 impl<C: Comm> StepHook for PlateSum<'_, C> {
-    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) {
-        self.sum(plates, Some(pairs));
+    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) -> bool {
+        if self.defer {
+            self.ran = true;
+            let mut w = Writer(std::mem::take(&mut self.entries));
+            let me = self.comm.rank() as u32;
+            owned_plate_entries(pairs, self.ids, self.owner, me, &mut w);
+            self.entries = w.0;
+            false
+        } else {
+            self.sum(plates, Some(pairs));
+            true
+        }
+    }
+
+    fn plate_displaced(&mut self, dx_m: Vec3) {
+        self.dx_m.push(dx_m);
     }
 }
 
@@ -520,21 +577,29 @@ impl<C: Comm> DistWorld<C> {
         };
         let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
         let me = self.comm.rank() as u32;
+        let defer = plate_sum_deferred(&self.local.data().plates);
         let mut hook = PlateSum {
             comm: &mut self.comm,
             ids: &self.ids,
             owner: &self.owner,
+            defer,
             failed: false,
             ran: false,
             peer_failed: false,
             spent: Duration::ZERO,
+            entries: Vec::new(),
+            dx_m: Vec::new(),
         };
         let result = listed.and_then(|()| self.local.step_with(&mut hook));
-        if plates_on && !hook.ran {
+        if plates_on && !hook.ran && !defer {
             // Failed before the plate pass: take part in the sum all the same.
             hook.failed = true;
             hook.sum(&mut self.local.data_mut().plates, None);
         }
+        // Deferred: this rank's entries go out with the ghost update (none if the
+        // step failed; the failure flag goes with them).
+        let plate_entries = (plates_on && defer).then(|| std::mem::take(&mut hook.entries));
+        let plate_dx_m = std::mem::take(&mut hook.dx_m);
         let peer_failed = hook.peer_failed;
         self.exchange += hook.spent;
         self.plate_wait += hook.spent;
@@ -575,7 +640,20 @@ impl<C: Comm> DistWorld<C> {
         } else {
             [0.0; 3]
         };
-        let (drift2, peer_failed2, sums) = self.update_ghosts(result.is_err(), mine)?;
+        let (drift2, peer_failed2, sums, plate_bufs) =
+            self.update_ghosts(result.is_err(), mine, plate_entries)?;
+        if let Some(bufs) = plate_bufs
+            && result.is_ok()
+            && !peer_failed2
+        {
+            // The deferred plate sum, then the plate work as the step would have done
+            // it: plate by plate, `reaction · dx`.
+            let d = self.local.data_mut();
+            sum_plate_entries(&mut d.plates, bufs.iter().map(|b| Reader::new(b)));
+            for (p, dx) in d.plates.iter().zip(&plate_dx_m) {
+                d.plate_work_j -= p.reaction.dot(dx);
+            }
+        }
         // Where a failure is logged needs the ghost's position at the end of the step,
         // which the ghost update has just brought.
         let s = self.local.state();
@@ -695,9 +773,17 @@ impl<C: Comm> DistWorld<C> {
 
     /// Sends the owned particles' new state to the ranks holding them as ghosts and
     /// overwrites this rank's ghosts; returns the largest squared drift since the
-    /// decomposition over every rank, whether another rank failed, and the sums over
-    /// every rank (in rank order) of `mine`, this rank's energy-check terms.
-    fn update_ghosts(&mut self, failed: bool, mine: [f64; 3]) -> Result<(f64, bool, [f64; 3])> {
+    /// decomposition over every rank, whether another rank failed, the sums over
+    /// every rank (in rank order) of `mine`, this rank's energy-check terms, and,
+    /// where `plate_entries` holds this rank's deferred plate entries, every rank's
+    /// (in rank order). One synchronisation: the entries travel with the header.
+    #[allow(clippy::type_complexity)]
+    fn update_ghosts(
+        &mut self,
+        failed: bool,
+        mine: [f64; 3],
+        plate_entries: Option<Vec<u8>>,
+    ) -> Result<(f64, bool, [f64; 3], Option<Vec<Vec<u8>>>)> {
         let t0 = Instant::now();
         let me = self.comm.rank() as u32;
         let s = self.local.state();
@@ -707,8 +793,9 @@ impl<C: Comm> DistWorld<C> {
                 drift2 = drift2.max((x - a).norm_squared());
             }
         }
-        // The header (failure, drift, energy terms) to every rank; the ghosts' state
-        // only to the ranks that hold some of this rank's particles.
+        // The header (failure, drift, energy terms, and the deferred plate entries) to
+        // every rank; the ghosts' state only to the ranks that hold some of this
+        // rank's particles.
         let mut w = Writer(Vec::with_capacity(GHOST_HEADER_BYTES));
         w.u8(failed as u8);
         w.f64(drift2);
@@ -725,8 +812,73 @@ impl<C: Comm> DistWorld<C> {
                 w.f64s(s.orientation[k].as_ref().coords.as_slice());
             }
         };
+        let deferred = plate_entries.is_some();
+        let mut plates: Vec<Vec<u8>> = Vec::new();
         // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
-        let (headers, peers, got) = if self.ghosts_to_all {
+        let (headers, peers, got) = if self.ghosts_to_all && deferred {
+            // One message to each other rank: header, the plate entries' length and
+            // the entries, the ghosts. Its length is known only from the message.
+            let entries = plate_entries.expect("deferred");
+            let send = self
+                .sends
+                .iter()
+                .enumerate()
+                .filter(|(to, _)| *to as u32 != me)
+                .map(|(to, ks)| {
+                    let mut w = Writer(Vec::with_capacity(
+                        header.len() + 4 + entries.len() + ks.len() * GHOST_BYTES,
+                    ));
+                    w.0.extend_from_slice(&header);
+                    w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+                    w.0.extend_from_slice(&entries);
+                    ghosts_of(ks, &mut w);
+                    (to, w.0)
+                })
+                .collect();
+            let from: Vec<usize> = (0..self.recvs.len()).filter(|&r| r as u32 != me).collect();
+            let got = self.comm.exchange_with_any_len(send, &from);
+            let mut headers = Vec::with_capacity(self.recvs.len());
+            let mut ghosts = Vec::with_capacity(from.len());
+            let mut peers = Vec::with_capacity(from.len());
+            let mut got = got.into_iter();
+            for r in 0..self.recvs.len() {
+                if r as u32 == me {
+                    headers.push(header.clone());
+                    plates.push(entries.clone());
+                    continue;
+                }
+                let mut b = got.next().expect("one message from each other rank");
+                let short = || {
+                    DembondError::Other(format!(
+                        "rank {me}: rank {r}'s ghost update is too short ({} bytes)",
+                        b.len()
+                    ))
+                };
+                if b.len() < GHOST_HEADER_BYTES + 4 {
+                    return Err(short());
+                }
+                let n = u32::from_le_bytes(
+                    b[GHOST_HEADER_BYTES..GHOST_HEADER_BYTES + 4]
+                        .try_into()
+                        .expect("4 bytes"),
+                ) as usize;
+                if b.len() < GHOST_HEADER_BYTES + 4 + n {
+                    return Err(short());
+                }
+                let rest = b.split_off(GHOST_HEADER_BYTES + 4 + n);
+                if rest.len() != GHOST_BYTES * self.recvs[r].len() {
+                    return Err(DembondError::Other(format!(
+                        "rank {me}: rank {r}'s ghost update has the wrong length"
+                    )));
+                }
+                plates.push(b[GHOST_HEADER_BYTES + 4..].to_vec());
+                b.truncate(GHOST_HEADER_BYTES);
+                headers.push(b);
+                peers.push((r, rest.len()));
+                ghosts.push(rest);
+            }
+            (headers, peers, ghosts)
+        } else if self.ghosts_to_all {
             let send = self
                 .sends
                 .iter()
@@ -770,7 +922,23 @@ impl<C: Comm> DistWorld<C> {
                 .collect();
             (headers, peers, got)
         } else {
-            let headers = self.comm.all_gather_same_len(header);
+            let headers = if let Some(entries) = plate_entries {
+                let mut h = header;
+                h.extend_from_slice(&entries);
+                let mut all = self.comm.all_gather(h);
+                for b in &mut all {
+                    if b.len() < GHOST_HEADER_BYTES {
+                        return Err(DembondError::Other(format!(
+                            "rank {me}: a ghost update header is too short ({} bytes)",
+                            b.len()
+                        )));
+                    }
+                    plates.push(b.split_off(GHOST_HEADER_BYTES));
+                }
+                all
+            } else {
+                self.comm.all_gather_same_len(header)
+            };
             let send = self
                 .sends
                 .iter()
@@ -827,7 +995,7 @@ impl<C: Comm> DistWorld<C> {
             self.local.note_moved(ks);
         }
         self.exchange += t0.elapsed();
-        Ok((drift2, peer_failed, sums))
+        Ok((drift2, peer_failed, sums, deferred.then_some(plates)))
     }
 
     /// New slab cuts, and every particle, bond and touching contact to the ranks that

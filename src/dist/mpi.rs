@@ -1,7 +1,9 @@
 //! The ranks as MPI processes (feature `mpi`): [`MpiComm`] runs [`Comm::exchange`] as
 //! an `MPI_Alltoall` of the byte counts and an `MPI_Alltoallv` of the bytes,
-//! [`Comm::all_gather`] as `MPI_Allgather(v)` and [`Comm::exchange_with`] as
-//! non-blocking sends and receives with the named ranks only, on `MPI_COMM_WORLD`.
+//! [`Comm::all_gather`] as `MPI_Allgather(v)`, [`Comm::exchange_with`] as
+//! non-blocking sends and receives with the named ranks only and
+//! [`Comm::exchange_with_any_len`] as non-blocking sends and matched probes and
+//! receives, on `MPI_COMM_WORLD`.
 //! Not here: anything about worlds.
 
 use super::Comm;
@@ -163,10 +165,61 @@ impl Comm for MpiComm {
         }
         got
     }
+
+    /// Non-blocking sends (`MPI_Isend`) to the named ranks; from each rank of `recv`,
+    /// in turn, a matched probe of its message (`MPI_Mprobe`), which gives the length,
+    /// and its receive (`MPI_Mrecv`); then a wait for the sends.
+    fn exchange_with_any_len(
+        &mut self,
+        send: Vec<(usize, Vec<u8>)>,
+        recv: &[usize],
+    ) -> Vec<Vec<u8>> {
+        let send: Vec<(usize, usize, Vec<u8>)> = send
+            .into_iter()
+            .map(|(to, b)| (to, b.len(), non_empty(b)))
+            .collect();
+        let world = &self.world;
+        mpi::request::scope(|scope| {
+            let sends: Vec<_> = send
+                .iter()
+                .map(|(to, n, buf)| {
+                    world.process_at_rank(*to as i32).immediate_send_with_tag(
+                        scope,
+                        &buf[..*n],
+                        ANY_LEN_TAG,
+                    )
+                })
+                .collect();
+            let got = recv
+                .iter()
+                .map(|&from| {
+                    let (msg, status) = world
+                        .process_at_rank(from as i32)
+                        .matched_probe_with_tag(ANY_LEN_TAG);
+                    let n: usize = status
+                        .count(u8::equivalent_datatype())
+                        .try_into()
+                        .expect("a message's length is not negative");
+                    // At least one byte of buffer (see `move_bytes`), trimmed after.
+                    let mut buf = vec![0u8; n.max(1)];
+                    msg.matched_receive_into(&mut buf[..n]);
+                    buf.truncate(n);
+                    buf
+                })
+                .collect();
+            for s in sends {
+                s.wait();
+            }
+            got
+        })
+    }
 }
 
 /// The tag of [`Comm::exchange_with`]'s messages.
 const GHOST_TAG: i32 = 19;
+
+/// The tag of [`Comm::exchange_with_any_len`]'s messages.
+const ANY_LEN_TAG: i32 = 20;
 
 /// `b`, or one byte if it is empty (see `move_bytes`); the length to send is kept
 /// by the caller.

@@ -15,17 +15,26 @@ use crate::error::{DembondError, Result};
 use std::time::Instant;
 
 /// What a caller may do inside a step: a distributed world ([`crate::dist`]) replaces
-/// the plate reactions this world's pairs sum by the sum over every rank's. The unit
-/// type does nothing ([`World::step`]).
+/// the plate reactions this world's pairs sum by the sum over every rank's, now or
+/// after the step. The unit type does nothing ([`World::step`]).
 pub(crate) trait StepHook {
     /// Called once the plate pass has summed each plate's reaction from this world's
-    /// pairs, before anything reads them (the servo, the plate work).
-    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore);
+    /// pairs, before anything reads them (the servo, the plate work). Returns whether
+    /// the reactions are final. If not (no plate's motion reads its reaction), the
+    /// step moves the plates but leaves the plate work to the caller, handing it each
+    /// plate's displacement in plate order ([`StepHook::plate_displaced`]): the caller
+    /// subtracts `reaction · dx` from [`super::WorldData::plate_work_j`] plate by
+    /// plate once it knows the reactions, which is this step's arithmetic.
+    fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) -> bool;
+    /// A plate's displacement this step, when its reaction was not final.
+    fn plate_displaced(&mut self, _dx_m: Vec3) {}
 }
 
 impl StepHook for () {
     #[inline]
-    fn plate_reactions(&mut self, _: &mut [Plate], _: &PlateContactStore) {}
+    fn plate_reactions(&mut self, _: &mut [Plate], _: &PlateContactStore) -> bool {
+        true
+    }
 }
 
 impl World {
@@ -75,6 +84,7 @@ impl World {
             velocity: &data.state.velocity,
             angular_velocity: &data.state.angular_velocity,
         };
+        let mut reactions_final = true;
         if let Some(ck) = &k.contacts {
             let (pairs, slots) = data.contacts.slots();
             let n = ck.sphere_pass(&pv, pairs, slots, dt);
@@ -86,7 +96,7 @@ impl World {
                 data.counters.add_plate_contacts(&n);
                 let c = &data.plate_contacts;
                 gather_reactions(&mut data.plates, &c.pairs, &c.out, &c.touching);
-                hook.plate_reactions(&mut data.plates, c);
+                reactions_final = hook.plate_reactions(&mut data.plates, c);
             }
         }
         let t2 = Instant::now();
@@ -164,7 +174,12 @@ impl World {
         for (p, r) in self.data.plates.iter_mut().zip(&self.data.plate_reference) {
             let before = p.center;
             p.advance(dt);
-            self.data.plate_work_j -= p.reaction.dot(&(p.center - before));
+            let dx = p.center - before;
+            if reactions_final {
+                self.data.plate_work_j -= p.reaction.dot(&dx);
+            } else {
+                hook.plate_displaced(dx);
+            }
             plate_moved2 = plate_moved2.max((p.center - r).norm_squared());
             plate_step2 = plate_step2.max((p.center - before).norm_squared());
         }
