@@ -95,6 +95,7 @@ fn passes(c: &mut Criterion) {
         position: &state.position,
         velocity: &state.velocity,
         angular_velocity: &state.angular_velocity,
+        counted: None,
     };
     let (bonds, contacts, plates) = (w.bonds(), w.contacts(), w.plate_contacts());
     println!(

@@ -335,6 +335,28 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
             one.summary.peak_stress_pa.to_bits()
         );
         assert_eq!(summary.broken_bonds_shear, one.summary.broken_bonds_shear);
+        // Each contact's end counted once, by the owner of its first particle: the
+        // ranks' counts add up to one world's.
+        assert_eq!(
+            summary.contact_steps, one.summary.contact_steps,
+            "{ranks} ranks"
+        );
+        assert!(summary.contact_steps.ended > 0);
+        // The critical step: the lowest any part's re-estimates saw (the parts
+        // rebuild at other steps than one world, on their own springs), within 1 % of
+        // one world's here (0.02-0.06 % measured).
+        println!(
+            "critical step {:e} s ({}), one world {:e} s ({})",
+            summary.critical_dt_s,
+            summary.critical_limit,
+            one.summary.critical_dt_s,
+            one.summary.critical_limit
+        );
+        let rel = summary.critical_dt_s / one.summary.critical_dt_s - 1.0;
+        assert!(
+            rel.abs() < 0.01,
+            "{ranks} ranks: critical step off by {rel:e}"
+        );
     }
 }
 
@@ -420,7 +442,6 @@ fn scene_outputs(dir: &std::path::Path, report: &dembond::scene::SceneReport) ->
         "stage_wall_s",
         "counters",
         "pair_list_updates",
-        "contact_steps",
         "critical_dt_s",
         "critical_limit",
         "warnings",

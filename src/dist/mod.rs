@@ -50,7 +50,11 @@
 //!
 //! The time step is fixed after the build and the pair lists' updates do not change
 //! bits, so a rank's own rebuild decisions need no agreement. The critical step each
-//! rank re-estimates at its rebuilds is its part's (a diagnostic).
+//! rank re-estimates at its rebuilds is its part's (a diagnostic); the reports give
+//! the lowest over the ranks ([`DistWorld::critical`]), its particle numbered as the
+//! whole world numbers it. Each part counts the ended contacts whose first particle
+//! it owns, so their durations add up over the ranks to one world's
+//! ([`DistWorld::contact_durations`]).
 //!
 //! The energy-growth check runs on sums over every rank: each part counts the
 //! particles it owns and the bonds and contacts whose first particle it owns; the
@@ -62,8 +66,8 @@
 //! to them (the rebalance past [`REBALANCE_THRESHOLD`]).
 //!
 //! Left out so far: a redistribution is still an all-to-all (empty buffers to most
-//! ranks), a start without the whole world on every rank, and records by reduction
-//! (a scene's record gathers the particles).
+//! ranks), a start without the whole world on every rank, frames and checkpoints
+//! written without gathering onto rank 0, and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -74,10 +78,11 @@ pub(crate) mod parts;
 pub use comm::{Comm, SingleRank, ThreadComm};
 
 use crate::engine::bond::failure_point;
-use crate::engine::contact::PlateContactStore;
+use crate::engine::contact::{ContactDurations, PlateContactStore};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
+use crate::engine::timestep::CriticalStep;
 use crate::engine::world::step::StepHook;
 use crate::engine::world::{
     Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World,
@@ -292,6 +297,12 @@ pub struct DistWorld<C: Comm> {
     /// Time in the plate sum (waiting for the others, mostly), inside the contact
     /// stage's timer.
     plate_wait: Duration,
+    /// The lowest critical step this rank's parts have seen (the whole world's at
+    /// the split), its particle in global numbering.
+    critical: CriticalStep,
+    /// The contact durations the world had counted when it was split (each part
+    /// starts from them, and counts only the contacts whose first particle it owns).
+    durations_at_split: ContactDurations,
     /// Each slab's work at the last redistribution (the cuts' weights).
     slab_work: Vec<u64>,
     /// Each rank's measured speed (work per second) at the last check; empty before.
@@ -468,6 +479,8 @@ impl<C: Comm> DistWorld<C> {
             .unwrap_or_else(|| default_decomposition_skin_m(&world));
         let sanity = world.sanity().clone();
         let sanity_allows_growth = sanity.allows(Allow::EnergyGrowth);
+        let critical = world.critical().clone();
+        let durations_at_split = world.counters().contact_durations;
         let mut local = world;
         let mut parts_sanity = sanity.clone();
         if !parts_sanity.allows(Allow::EnergyGrowth) {
@@ -499,6 +512,8 @@ impl<C: Comm> DistWorld<C> {
             redistributions: 0,
             busy_at_check: 0.0,
             plate_wait: Duration::ZERO,
+            critical,
+            durations_at_split,
             slab_work: Vec::new(),
             speed: Vec::new(),
             energy: (!sanity_allows_growth).then(GlobalEnergy::default),
@@ -602,6 +617,12 @@ impl<C: Comm> DistWorld<C> {
         let plate_dx_m = std::mem::take(&mut hook.dx_m);
         let peer_failed = hook.peer_failed;
         self.exchange += hook.spent;
+        if self.local.critical().critical_s < self.critical.critical_s {
+            // A rebuild's re-estimate of this part found a lower step: keep it with its
+            // particle as the whole world numbers it.
+            let c = self.local.critical();
+            self.critical = c.renumbered(self.ids[c.particle.min(self.ids.len() - 1)] as usize);
+        }
         self.plate_wait += hook.spent;
         // Failures of bonds whose first particle is owned here, in global terms.
         // The parts' failure logs are emptied here every step: this step's failures.
@@ -1146,6 +1167,11 @@ impl<C: Comm> DistWorld<C> {
         add_timers(&mut self.timers_before, self.local.timers());
         self.updates_before = self.updates_before + self.local.pair_list_updates();
         self.local = fresh;
+        // The part carries the split's lowest critical step in global numbering, and
+        // counts the contacts whose first particle it owns.
+        self.local.data_mut().critical = self.critical.clone();
+        self.local
+            .count_contacts_of(Some(self.owner.iter().map(|&o| o == me).collect()));
         self.ids = ids;
         self.anchor = self.local.state().position.clone();
         self.placement = placement;
@@ -1289,6 +1315,9 @@ impl<C: Comm> DistWorld<C> {
             part.plate_contacts = owned.plate_contacts.into_iter().map(|(_, r)| r).collect();
         }
         part.failures = self.failures.clone();
+        let critical = self.critical();
+        let durations = self.contact_durations();
+        let d = self.local.data();
         let mut send = vec![Vec::new(); self.comm.size()];
         send[0] = part.encode();
         let got = self.comm.exchange(send);
@@ -1309,6 +1338,8 @@ impl<C: Comm> DistWorld<C> {
             )));
         }
         let (mut data, _) = parts::local_data(d, &merged);
+        data.critical = critical;
+        data.counters.contact_durations = durations;
         data.bonds.broken = self.prior_failures.clone();
         data.bonds
             .broken
@@ -1326,6 +1357,63 @@ impl<C: Comm> DistWorld<C> {
         w.set_sanity(self.sanity.clone())?;
         self.gathers += t0.elapsed();
         Ok(Some(w))
+    }
+
+    /// The lowest critical step any rank's part has seen (the whole world's at the
+    /// split, lowered where a part's re-estimate at a rebuild found less), with its
+    /// particle in global numbering; the lowest rank's where two are equal.
+    ///
+    /// A part's operator is the whole's restricted to its particles, less the springs
+    /// to particles it does not hold, so its largest eigenvalue is at most the
+    /// whole's: a part's estimate is never below the whole world's, and this is what
+    /// one world would report only where the stiffest mode lies inside one part (the
+    /// distributed estimate of docs/scaling.md is not built). Collective.
+    pub fn critical(&mut self) -> CriticalStep {
+        let mut w = Writer::default();
+        let c = &self.critical;
+        w.f64(c.critical_s);
+        w.f64(c.gershgorin_s);
+        w.u32(c.lanczos_iterations);
+        w.u32(u32::try_from(c.particle).unwrap_or(u32::MAX));
+        w.0.extend_from_slice(c.limit.as_bytes());
+        let mut best: Option<CriticalStep> = None;
+        for b in self.comm.all_gather(w.0) {
+            let mut r = Reader::new(&b);
+            let critical_s = r.f64();
+            let c = CriticalStep {
+                critical_s,
+                gershgorin_s: r.f64(),
+                lanczos_iterations: r.u32(),
+                particle: r.u32() as usize,
+                limit: String::from_utf8_lossy(&b[24..]).into_owned(),
+            };
+            if best.as_ref().is_none_or(|x| c.critical_s < x.critical_s) {
+                best = Some(c);
+            }
+        }
+        best.expect("at least one rank")
+    }
+
+    /// The durations of the contacts that ended, counted once each, as one world
+    /// counts them: the split's counts, plus what each part counted since (the
+    /// contacts whose first particle it owns). Collective.
+    pub fn contact_durations(&mut self) -> ContactDurations {
+        let at = self.durations_at_split.by_steps;
+        let mine: Vec<u64> = self
+            .local
+            .counters()
+            .contact_durations
+            .by_steps
+            .iter()
+            .zip(&at)
+            .map(|(c, a)| c - a)
+            .collect();
+        let since = self.comm.sum_u64s(&mine);
+        let mut d = ContactDurations::default();
+        for ((t, a), s) in d.by_steps.iter_mut().zip(&at).zip(since) {
+            *t = a + s;
+        }
+        d
     }
 
     /// Rank 0's `decision`, on every rank. Collective.

@@ -947,6 +947,8 @@ fn run_on<W: SceneWorld>(
     if let Some(world) = w.whole()? {
         let k = world.state().step;
         let mut r = report_of(scene, world, reason, bonds_initial, loop_diag.clone());
+        // The whole world's count (a split world's gather sums its parts' counts).
+        r.contact_steps = world.counters().contact_durations.report();
         if let Some(rc) = &mut rec {
             if !k.is_multiple_of(o.every_steps) {
                 rc.record(&reading_of(world, o))?;

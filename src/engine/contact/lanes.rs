@@ -85,7 +85,7 @@ fn run_chunk<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bo
         idx[n] = k as u16;
         n += touches as usize;
         if !touches && c.touching[k] {
-            let (_, ended) = end_contact(&mut c.out[k], &mut c.history[k], true);
+            let (_, ended) = end_contact(&mut c.out[k], &mut c.history[k], pv.counts(i), true);
             acc.1.add(ended);
         }
         c.touching[k] = touches;
@@ -432,6 +432,7 @@ mod tests {
             position: &s.position,
             velocity: &s.velocity,
             angular_velocity: &s.spin,
+            counted: None,
         };
         let n = s.pairs.len();
         let start = || {

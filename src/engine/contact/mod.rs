@@ -524,6 +524,18 @@ pub struct ParticleView<'a> {
     pub velocity: &'a [Vec3],
     /// Angular velocity (rad/s).
     pub angular_velocity: &'a [Vec3],
+    /// The particles whose contacts' durations the pass counts when they end (a
+    /// split world's part counts those whose first particle it owns, so the ranks'
+    /// counts add up to one world's); every particle's where `None`.
+    pub counted: Option<&'a [bool]>,
+}
+
+impl ParticleView<'_> {
+    /// Whether an ended contact whose first particle is `i` is counted.
+    #[inline(always)]
+    pub fn counts(&self, i: usize) -> bool {
+        self.counted.is_none_or(|c| c[i])
+    }
 }
 
 /// What a contact pass writes per pair: its history, its result, and whether it
@@ -799,7 +811,7 @@ pub fn sphere_pass<
         let sum = ri0 + rj0;
         let dist2 = d.norm_squared();
         if dist2 >= sum * sum {
-            return end_contact(o, h, was);
+            return end_contact(o, h, was && pv.counts(i), was);
         }
         let steps = h.steps;
         let dist = dist2.sqrt();
@@ -1063,7 +1075,7 @@ pub fn plate_pass<
         let r = pv.radius[i];
         let (n, dist) = sphere_plate(&pv.position[i], plate);
         if dist >= r {
-            return end_contact(o, h, was);
+            return end_contact(o, h, was && pv.counts(i), was);
         }
         let steps = h.steps;
         let delta = r - dist;
@@ -1125,13 +1137,14 @@ pub fn plate_pass<
 /// ends: its history and result are cleared, its duration counted. A pair that was
 /// not touching already holds the cleared values and is neither read nor written (most
 /// candidates of a wide skin never touch). Returns (touching, steps the ended contact
-/// lasted).
+/// lasted, or 0 where `counted` is false: a split world's part counts only the
+/// contacts whose first particle it owns).
 #[inline(always)]
-fn end_contact(o: &mut PairForce, h: &mut ContactHistory, was: bool) -> (u64, u32) {
+fn end_contact(o: &mut PairForce, h: &mut ContactHistory, counted: bool, was: bool) -> (u64, u32) {
     if !was {
         return (0, 0);
     }
-    let ended = h.steps;
+    let ended = if counted { h.steps } else { 0 };
     *h = ContactHistory::default();
     *o = PairForce::default();
     (0, ended)

@@ -53,6 +53,34 @@ pub struct CriticalStep {
     pub limit: String,
 }
 
+impl CriticalStep {
+    /// The same step with its particle numbered `particle` (a split world's part
+    /// numbers its particles apart from the whole): the field, and every "particle N"
+    /// in [`CriticalStep::limit`] that names the old number.
+    pub fn renumbered(&self, particle: usize) -> CriticalStep {
+        let old = format!("particle {}", self.particle);
+        let mut limit = String::with_capacity(self.limit.len());
+        let mut rest = self.limit.as_str();
+        while let Some(at) = rest.find(&old) {
+            let after = &rest[at + old.len()..];
+            limit.push_str(&rest[..at]);
+            if after.starts_with(|c: char| c.is_ascii_digit()) {
+                // A longer number that starts with the old one.
+                limit.push_str(&old);
+            } else {
+                limit.push_str(&format!("particle {particle}"));
+            }
+            rest = after;
+        }
+        limit.push_str(rest);
+        CriticalStep {
+            particle,
+            limit,
+            ..self.clone()
+        }
+    }
+}
+
 /// The linear springs of one bond or contact (the stiffness the critical step sees).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Springs {
@@ -403,4 +431,31 @@ fn prospective_contact(inp: &StepInputs, ck: &dyn ContactKernels) -> Option<(f64
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::CriticalStep;
+
+    /// Every "particle 12" of the text becomes the new number; "particle 123" stays.
+    #[test]
+    fn renumbering_changes_the_particle_and_its_mentions_only() {
+        let c = CriticalStep {
+            critical_s: 1e-7,
+            gershgorin_s: 5e-8,
+            lanczos_iterations: 9,
+            particle: 12,
+            limit: "operator (Lanczos, 9 iterations; stiffest row: particle 12, bonds); near particle 123; particle 12".into(),
+        };
+        let r = c.renumbered(4071);
+        assert_eq!(r.particle, 4071);
+        assert_eq!(
+            r.limit,
+            "operator (Lanczos, 9 iterations; stiffest row: particle 4071, bonds); near particle 123; particle 4071"
+        );
+        assert_eq!(
+            (r.critical_s, r.gershgorin_s, r.lanczos_iterations),
+            (1e-7, 5e-8, 9)
+        );
+    }
 }

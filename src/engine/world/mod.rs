@@ -209,6 +209,9 @@ pub struct World {
     /// Whether a few fast particles refresh only their own pairs (the default).
     partial_refresh: bool,
     updates: PairListUpdates,
+    /// The particles whose ended contacts this world counts (a split world's part:
+    /// its owned ones); all where `None`.
+    counted: Option<Vec<bool>>,
 }
 
 impl World {
@@ -245,6 +248,7 @@ impl World {
             dt_rule: String::new(),
             partial_refresh: true,
             updates: PairListUpdates::default(),
+            counted: None,
         }
     }
 
@@ -271,6 +275,13 @@ impl World {
         w.dt_rule = self.dt_rule.clone();
         w.partial_refresh = self.partial_refresh;
         w
+    }
+
+    /// Counts ended contacts only where their first particle is marked in `counted`
+    /// (one entry per particle; a split world's part marks the particles it owns).
+    pub(crate) fn count_contacts_of(&mut self, counted: Option<Vec<bool>>) {
+        debug_assert!(counted.as_ref().is_none_or(|c| c.len() == self.len()));
+        self.counted = counted;
     }
 
     pub(crate) fn data_mut(&mut self) -> &mut WorldData {

@@ -83,6 +83,7 @@ impl World {
             position: &data.state.position,
             velocity: &data.state.velocity,
             angular_velocity: &data.state.angular_velocity,
+            counted: self.counted.as_deref(),
         };
         let mut reactions_final = true;
         if let Some(ck) = &k.contacts {
