@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The granular side-by-side case, dembond against LIGGGHTS, on this machine:
 # each skin (0.4 mm, 0.1 mm) on one core (dembond --threads 1, LIGGGHTS one process)
-# and on two (dembond --threads 2, LIGGGHTS two MPI ranks), run one after the other.
+# and on two (dembond --threads 2, and two MPI ranks of one thread where the `mpi`
+# feature builds; LIGGGHTS two MPI ranks), run one after the other.
 # Prints one table: wall time of the time loop (dembond: the run's wall_s, which
 # includes its output records; LIGGGHTS: its "Loop time"), ns per particle-step, peak resident
 # memory, and the physics at the last step (translational kinetic energy, touching
@@ -21,6 +22,18 @@ steps="${2:-20000}"
 mkdir -p "$work"
 (cd "$root" && cargo build --release --quiet)
 dembond="$root/target/release/dembond"
+# dembond on two MPI ranks too, where Open MPI's compiler wrapper is there to build
+# the `mpi` feature (apt-get install libopenmpi-dev libclang-dev).
+dembond_mpi=""
+if command -v mpicc > /dev/null && command -v mpirun > /dev/null; then
+    if (cd "$root" && cargo build --release --quiet --features mpi --bin dembond-mpi); then
+        dembond_mpi="$root/target/release/dembond-mpi"
+    else
+        echo "note: dembond-mpi did not build: its two-rank runs are skipped"
+    fi
+else
+    echo "note: no mpicc/mpirun: dembond's two-rank runs are skipped (apt-get install openmpi-bin libopenmpi-dev libclang-dev)"
+fi
 python3 "$here/lattice.py" "$work" > /dev/null
 cp "$here/drop.ron" "$here/drop.in" "$work/"
 cd "$work"
@@ -40,6 +53,11 @@ for skin in 0.0004 0.0001; do
     for threads in 1 2; do
         timed "dembond-$skin-$threads" "$dembond" run drop.ron --out "out-$skin-$threads" \
             --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps"
+        if [ "$threads" = 2 ] && [ -n "$dembond_mpi" ]; then
+            timed "dembond-$skin-r2" mpirun --allow-run-as-root --oversubscribe -np 2 \
+                "$dembond_mpi" --threads 1 run drop.ron --out "out-$skin-r2" --overwrite \
+                --set "skin_m=$skin" --set "stop.steps=$steps"
+        fi
         if [ "$have_liggghts" = 1 ]; then
             if [ "$threads" = 1 ]; then
                 timed "liggghts-$skin-1" liggghts -in drop.in -log "liggghts-$skin-1.log" \
@@ -67,13 +85,17 @@ print("|---|---|---|---|---|---|---|---|---|")
 for skin in ("0.0004", "0.0001"):
     loops = {}
     for cores in (1, 2):
-        label = f"dembond-{skin}-{cores}"
-        if label in rows:
-            s = json.load(open(os.path.join(work, f"out-{skin}-{cores}", "summary.json")))
+        for kind, suffix, name in (("dembond", f"{cores}", "dembond"),
+                                   ("dembond-r2", "r2", "dembond, 2 MPI ranks")):
+            label = f"dembond-{skin}-{suffix}"
+            if label not in rows or (kind == "dembond-r2" and cores != 2):
+                continue
+            s = json.load(open(os.path.join(work, f"out-{skin}-{suffix}", "summary.json")))
             loop = s["wall_s"]
-            loops[("dembond", cores)] = loop
-            print(f"| dembond | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
-                  f"{rows[label][1]/1024:.0f} | {s['energies']['kinetic_translation_j']:.4f} | "
+            loops[(kind, cores)] = loop
+            per_rank = " per rank" if kind == "dembond-r2" else ""
+            print(f"| {name} | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
+                  f"{rows[label][1]/1024:.0f}{per_rank} | {s['energies']['kinetic_translation_j']:.4f} | "
                   f"{s['touching_contacts']} | {s['centre_of_mass_m'][2]*1e3:.3f} |")
         label = f"liggghts-{skin}-{cores}"
         log = os.path.join(work, f"{label}.log")
@@ -87,9 +109,10 @@ for skin in ("0.0004", "0.0001"):
                   f"{rows[label][1]/1024:.0f}{' per rank' if cores == 2 else ''} | {float(last[2]):.4f} | "
                   f"{float(last[3]):.0f} | {float(last[4])*1e3:.3f} |")
     for cores in (1, 2):
-        if ("dembond", cores) in loops and ("liggghts", cores) in loops:
-            r = loops[("liggghts", cores)] / loops[("dembond", cores)]
-            ratios.append(f"skin {float(skin)*1e3:g} mm, {cores} core(s): LIGGGHTS time / dembond time = {r:.2f}")
+        for kind, how in (("dembond", f"{cores} thread(s)"), ("dembond-r2", "2 MPI ranks")):
+            if (kind, cores) in loops and ("liggghts", cores) in loops:
+                r = loops[("liggghts", cores)] / loops[(kind, cores)]
+                ratios.append(f"skin {float(skin)*1e3:g} mm, {cores} core(s): LIGGGHTS time / dembond ({how}) time = {r:.2f}")
 print()
 print("\n".join(ratios))
 PY
