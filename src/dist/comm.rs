@@ -48,11 +48,7 @@ pub trait Comm {
         send: Vec<(usize, Vec<u8>)>,
         recv: &[(usize, usize)],
     ) -> Vec<Vec<u8>> {
-        let mut full = vec![Vec::new(); self.size()];
-        for (to, buf) in send {
-            full[to] = buf;
-        }
-        let mut got = self.exchange(full);
+        let mut got = exchange_in_full(self, send);
         recv.iter()
             .map(|&(from, n)| {
                 let b = std::mem::take(&mut got[from]);
@@ -72,11 +68,7 @@ pub trait Comm {
         send: Vec<(usize, Vec<u8>)>,
         recv: &[usize],
     ) -> Vec<Vec<u8>> {
-        let mut full = vec![Vec::new(); self.size()];
-        for (to, buf) in send {
-            full[to] = buf;
-        }
-        let mut got = self.exchange(full);
+        let mut got = exchange_in_full(self, send);
         recv.iter()
             .map(|&from| std::mem::take(&mut got[from]))
             .collect()
@@ -97,6 +89,16 @@ pub trait Comm {
         }
         total
     }
+}
+
+/// Point-to-point buffers as one full [`Comm::exchange`] (empty buffers to the ranks
+/// not named): what a transport without point to point runs.
+fn exchange_in_full<C: Comm + ?Sized>(c: &mut C, send: Vec<(usize, Vec<u8>)>) -> Vec<Vec<u8>> {
+    let mut full = vec![Vec::new(); c.size()];
+    for (to, buf) in send {
+        full[to] = buf;
+    }
+    c.exchange(full)
 }
 
 /// The ranks of `C`, lent: a split world over `&mut comm` leaves `comm` to its owner

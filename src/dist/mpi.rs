@@ -9,6 +9,7 @@
 use super::Comm;
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::environment::Universe;
+use mpi::request::{LocalScope, Request};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
@@ -128,10 +129,7 @@ impl Comm for MpiComm {
     ) -> Vec<Vec<u8>> {
         // Buffers of at least one byte (see `move_bytes`), trimmed after.
         let mut got: Vec<Vec<u8>> = recv.iter().map(|&(_, n)| vec![0u8; n.max(1)]).collect();
-        let send: Vec<(usize, usize, Vec<u8>)> = send
-            .into_iter()
-            .map(|(to, b)| (to, b.len(), non_empty(b)))
-            .collect();
+        let send = with_lengths(send);
         let world = &self.world;
         mpi::request::scope(|scope| {
             let receives: Vec<_> = recv
@@ -143,16 +141,7 @@ impl Comm for MpiComm {
                         .immediate_receive_into_with_tag(scope, &mut buf[..n], GHOST_TAG)
                 })
                 .collect();
-            let sends: Vec<_> = send
-                .iter()
-                .map(|(to, n, buf)| {
-                    world.process_at_rank(*to as i32).immediate_send_with_tag(
-                        scope,
-                        &buf[..*n],
-                        GHOST_TAG,
-                    )
-                })
-                .collect();
+            let sends = post_sends(world, scope, &send, GHOST_TAG);
             for r in receives {
                 r.wait();
             }
@@ -174,22 +163,10 @@ impl Comm for MpiComm {
         send: Vec<(usize, Vec<u8>)>,
         recv: &[usize],
     ) -> Vec<Vec<u8>> {
-        let send: Vec<(usize, usize, Vec<u8>)> = send
-            .into_iter()
-            .map(|(to, b)| (to, b.len(), non_empty(b)))
-            .collect();
+        let send = with_lengths(send);
         let world = &self.world;
         mpi::request::scope(|scope| {
-            let sends: Vec<_> = send
-                .iter()
-                .map(|(to, n, buf)| {
-                    world.process_at_rank(*to as i32).immediate_send_with_tag(
-                        scope,
-                        &buf[..*n],
-                        ANY_LEN_TAG,
-                    )
-                })
-                .collect();
+            let sends = post_sends(world, scope, &send, ANY_LEN_TAG);
             let got = recv
                 .iter()
                 .map(|&from| {
@@ -220,6 +197,30 @@ const GHOST_TAG: i32 = 19;
 
 /// The tag of [`Comm::exchange_with_any_len`]'s messages.
 const ANY_LEN_TAG: i32 = 20;
+
+/// Each `(rank, buffer)` as `(rank, length, buffer of at least one byte)` (see
+/// `move_bytes`).
+fn with_lengths(send: Vec<(usize, Vec<u8>)>) -> Vec<(usize, usize, Vec<u8>)> {
+    send.into_iter()
+        .map(|(to, b)| (to, b.len(), non_empty(b)))
+        .collect()
+}
+
+/// A non-blocking send (`MPI_Isend`) of each `(rank, length, buffer)` with `tag`.
+fn post_sends<'a, 'b>(
+    world: &SimpleCommunicator,
+    scope: &'b LocalScope<'a>,
+    send: &'a [(usize, usize, Vec<u8>)],
+    tag: i32,
+) -> Vec<Request<'a, [u8], &'b LocalScope<'a>>> {
+    send.iter()
+        .map(|(to, n, buf)| {
+            world
+                .process_at_rank(*to as i32)
+                .immediate_send_with_tag(scope, &buf[..*n], tag)
+        })
+        .collect()
+}
 
 /// `b`, or one byte if it is empty (see `move_bytes`); the length to send is kept
 /// by the caller.
