@@ -481,14 +481,19 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
                         let run =
                             run_world_split(scene, w, c, opts, out.as_deref(), RunHooks::default())
                                 .unwrap();
-                        (rank == 0).then_some(run.report)
+                        (rank, run.report)
                     })
                 })
                 .collect();
-            hs.into_iter()
-                .filter_map(|h| h.join().unwrap())
-                .next()
-                .unwrap()
+            let reports: Vec<_> = hs.into_iter().map(|h| h.join().unwrap()).collect();
+            // Every rank reports the same pair-list updates: the sum over the ranks
+            // (each rebuilds its own lists), at least one full rebuild each.
+            let updates = reports[0].1.pair_list_updates;
+            assert!(updates.full >= n as u64, "{n} ranks: {updates:?}");
+            for (rank, r) in &reports {
+                assert_eq!(r.pair_list_updates, updates, "{n} ranks: rank {rank}'s");
+            }
+            reports.into_iter().find(|(rank, _)| *rank == 0).unwrap().1
         });
         let got = scene_outputs(&out, &report);
         assert_eq!(

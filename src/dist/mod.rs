@@ -1678,6 +1678,20 @@ impl<C: Comm> DistWorld<C> {
         self.updates_before + self.local.pair_list_updates()
     }
 
+    /// Every rank's pair-list updates added up (each rank rebuilds its own lists).
+    /// Collective.
+    pub fn pair_list_updates_over_ranks(&mut self) -> PairListUpdates {
+        let u = self.pair_list_updates();
+        let t = self
+            .comm
+            .sum_u64s(&[u.full, u.partial, u.refreshed_particles]);
+        PairListUpdates {
+            full: t[0],
+            partial: t[1],
+            refreshed_particles: t[2],
+        }
+    }
+
     /// Ranks this one exchanges ghosts with each step.
     pub fn ghost_peers(&self) -> usize {
         let me = self.comm.rank();

@@ -772,6 +772,11 @@ trait SceneWorld {
     /// This rank's pair-list updates since the start (a split rank's over every part
     /// it has had).
     fn pair_list_updates(&self) -> PairListUpdates;
+    /// Every rank's pair-list updates added up (each rank rebuilds its own lists).
+    /// Collective.
+    fn pair_list_updates_over_ranks(&mut self) -> PairListUpdates {
+        self.pair_list_updates()
+    }
     /// The whole world at the end on rank 0 (this rank's part on the others).
     fn into_world(self) -> Result<World>;
 }
@@ -855,6 +860,9 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn pair_list_updates(&self) -> PairListUpdates {
         self.world.pair_list_updates()
     }
+    fn pair_list_updates_over_ranks(&mut self) -> PairListUpdates {
+        self.world.pair_list_updates_over_ranks()
+    }
     fn into_world(self) -> Result<World> {
         self.whole.into_world(self.world)
     }
@@ -933,12 +941,13 @@ fn run_on<W: SceneWorld>(
             }
         }
     };
+    let pair_list_updates = w.pair_list_updates_over_ranks();
     let here = w.here();
     let loop_diag = LoopDiagnostics {
         wall_s: t0.elapsed().as_secs_f64(),
         stage_wall_s: w.stage_seconds(),
         counters: *here.counters(),
-        pair_list_updates: w.pair_list_updates(),
+        pair_list_updates,
         warnings: here.summary_warnings(),
         contact_steps: here.counters().contact_durations.report(),
         time_step_rule: here.time_step_rule().to_string(),
