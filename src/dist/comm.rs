@@ -17,14 +17,6 @@ pub trait Comm {
     /// nothing is to go) and returns what each rank handed this one, in rank order.
     fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>>;
 
-    /// [`Comm::exchange`] where this rank knows how many bytes each rank hands it
-    /// (`recv_len[r]`): a transport may then skip telling the lengths.
-    fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
-        let got = self.exchange(send);
-        debug_assert!(got.iter().zip(recv_len).all(|(b, &n)| b.len() == n));
-        got
-    }
-
     /// The same buffer to every rank; every rank's, in rank order.
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         let send = vec![mine; self.size()];
@@ -112,9 +104,6 @@ impl<C: Comm + ?Sized> Comm for &mut C {
     }
     fn exchange(&mut self, send: Vec<Vec<u8>>) -> Vec<Vec<u8>> {
         (**self).exchange(send)
-    }
-    fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
-        (**self).exchange_sized(send, recv_len)
     }
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         (**self).all_gather(mine)

@@ -836,10 +836,11 @@ impl<C: Comm> DistWorld<C> {
         let deferred = plate_entries.is_some();
         let mut plates: Vec<Vec<u8>> = Vec::new();
         // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
-        let (headers, peers, got) = if self.ghosts_to_all && deferred {
+        let (headers, peers, got) = if self.ghosts_to_all {
             // One message to each other rank: header, the plate entries' length and
-            // the entries, the ghosts. Its length is known only from the message.
-            let entries = plate_entries.expect("deferred");
+            // the entries (none where they are not deferred), the ghosts. Its length
+            // is known only from the message.
+            let entries = plate_entries.unwrap_or_default();
             let send = self
                 .sends
                 .iter()
@@ -899,49 +900,6 @@ impl<C: Comm> DistWorld<C> {
                 ghosts.push(rest);
             }
             (headers, peers, ghosts)
-        } else if self.ghosts_to_all {
-            let send = self
-                .sends
-                .iter()
-                .enumerate()
-                .map(|(to, ks)| {
-                    let mut w = Writer(Vec::with_capacity(header.len() + ks.len() * GHOST_BYTES));
-                    w.0.extend_from_slice(&header);
-                    if to as u32 != me {
-                        ghosts_of(ks, &mut w);
-                    }
-                    w.0
-                })
-                .collect();
-            let lens: Vec<usize> = self
-                .recvs
-                .iter()
-                .enumerate()
-                .map(|(r, ks)| {
-                    GHOST_HEADER_BYTES
-                        + if r as u32 == me {
-                            0
-                        } else {
-                            GHOST_BYTES * ks.len()
-                        }
-                })
-                .collect();
-            let mut got = self.comm.exchange_sized(send, &lens);
-            let headers: Vec<Vec<u8>> = got
-                .iter_mut()
-                .map(|b| b.drain(..GHOST_HEADER_BYTES).collect())
-                .collect();
-            let peers: Vec<(usize, usize)> = (0..got.len())
-                .filter(|&r| r as u32 != me)
-                .map(|r| (r, got[r].len()))
-                .collect();
-            let got = got
-                .into_iter()
-                .enumerate()
-                .filter(|(r, _)| *r as u32 != me)
-                .map(|(_, b)| b)
-                .collect();
-            (headers, peers, got)
         } else {
             let headers = if let Some(entries) = plate_entries {
                 let mut h = header;

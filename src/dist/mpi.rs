@@ -79,19 +79,6 @@ impl Comm for MpiComm {
         self.move_bytes(send, counts, rcounts)
     }
 
-    fn exchange_sized(&mut self, send: Vec<Vec<u8>>, recv_len: &[usize]) -> Vec<Vec<u8>> {
-        assert_eq!(send.len(), self.size, "one buffer per rank");
-        let counts: Vec<i32> = send
-            .iter()
-            .map(|b| i32::try_from(b.len()).expect("a message under 2 GiB"))
-            .collect();
-        let rcounts = recv_len
-            .iter()
-            .map(|&n| i32::try_from(n).expect("a message under 2 GiB"))
-            .collect();
-        self.move_bytes(send, counts, rcounts)
-    }
-
     /// An `MPI_Allgather` of the lengths and an `MPI_Allgatherv` of the bytes.
     fn all_gather(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         let n = i32::try_from(mine.len()).expect("a message under 2 GiB");
