@@ -4,7 +4,8 @@
 //!
 //! runs the block (or the world of CHECKPOINT) split over the ranks for STEPS steps,
 //! gathers it on rank 0 and writes every bit a step depends on to BITS_OUT (one
-//! hexadecimal u64 per line), and the gathered world to PATH if asked.
+//! hexadecimal u64 per line), and if asked a checkpoint to PATH, every rank writing
+//! its own part (`DistWorld::save_checkpoint`).
 
 #[cfg(feature = "mpi")]
 #[path = "../tests/common/block.rs"]
@@ -13,7 +14,6 @@ mod common;
 #[cfg(feature = "mpi")]
 fn main() {
     use dembond::dist::{Comm, DistWorld};
-    use dembond::engine::world::World;
     let args: Vec<String> = std::env::args().collect();
     let usage = "usage: mpi_block STEPS BITS_OUT [--resume CHECKPOINT] [--checkpoint-out PATH]";
     let steps: u64 = args.get(1).and_then(|s| s.parse().ok()).expect(usage);
@@ -24,13 +24,17 @@ fn main() {
             .map(|k| args.get(k + 1).expect(usage).clone())
     };
     let world = match opt("--resume") {
-        Some(path) => World::load_checkpoint(path).unwrap(),
+        Some(path) => dembond::dist::load_checkpoint(path).unwrap(),
         None => common::block(),
     };
     let comm = dembond::dist::mpi::MpiComm::init().unwrap();
     let ranks = comm.size();
     let mut d = DistWorld::new(world, comm, common::split_options()).unwrap();
     d.run(steps).unwrap();
+    if let Some(path) = opt("--checkpoint-out") {
+        let kind = dembond::engine::checkpoint::KIND_WORLD;
+        d.save_checkpoint(path.as_ref(), kind, &[]).unwrap();
+    }
     let (failures, across) = d.failure_counts();
     let redistributions = d.redistributions();
     let loads = d.balance();
@@ -40,9 +44,6 @@ fn main() {
             .map(|b| format!("{b:016x}\n"))
             .collect();
         std::fs::write(&out, text).unwrap();
-        if let Some(path) = opt("--checkpoint-out") {
-            w.save_checkpoint(path).unwrap();
-        }
         let owned: Vec<usize> = loads.iter().map(|l| l.owned).collect();
         println!(
             "{ranks} ranks: {failures} failures ({across} across ranks), {redistributions} redistributions, owned {owned:?}"

@@ -172,6 +172,112 @@ fn checkpoints_resume_on_another_rank_count() {
     );
 }
 
+/// Two ranks write checkpoints without gathering the world: one part file each and a
+/// manifest that holds no particles. A later checkpoint replaces the earlier one's
+/// parts; the last resumes on one rank and on three with the bits of one uninterrupted
+/// world. `World::load_checkpoint` refuses the manifest naming the function that
+/// reads it; a damaged or missing part file is refused, naming it.
+#[test]
+fn split_checkpoints_are_written_by_every_rank_and_resume_on_any_rank_count() {
+    use dembond::engine::checkpoint::KIND_WORLD;
+    let half = 2_000;
+    let mut w = block();
+    w.run(half).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let whole_file = dir.path().join("one_world.ckpt");
+    w.save_checkpoint(&whole_file).unwrap();
+    w.run(half).unwrap();
+    let serial = bits(&w);
+    let path = dir.path().join("split.ckpt");
+    let opts = split_options();
+    std::thread::scope(|s| {
+        for c in ThreadComm::group(2) {
+            let (opts, path) = (opts.clone(), path.clone());
+            s.spawn(move || {
+                let mut d = DistWorld::new(block(), c, opts).unwrap();
+                d.run(half - 700).unwrap();
+                d.save_checkpoint(&path, KIND_WORLD, &[]).unwrap();
+                d.run(700).unwrap();
+                d.save_checkpoint(&path, KIND_WORLD, &[]).unwrap();
+            });
+        }
+    });
+    let parts_dir = dir.path().join("split.parts");
+    let mut parts: Vec<String> = std::fs::read_dir(&parts_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    parts.sort();
+    assert_eq!(
+        parts,
+        [
+            "step-000000002000.rank-0-of-2.bin",
+            "step-000000002000.rank-1-of-2.bin"
+        ],
+        "the parts of the last checkpoint only"
+    );
+    // The manifest holds no particle: a small fraction of a one-world checkpoint.
+    let (manifest, whole) = (
+        std::fs::metadata(&path).unwrap().len(),
+        std::fs::metadata(&whole_file).unwrap().len(),
+    );
+    assert!(
+        manifest * 20 < whole,
+        "manifest {manifest} B, whole world {whole} B"
+    );
+    let e = World::load_checkpoint(&path).err().unwrap().to_string();
+    assert!(e.contains("dist::load_checkpoint"), "{e}");
+
+    let mut one = dembond::dist::load_checkpoint(&path).unwrap();
+    assert_eq!(one.state().step, half);
+    one.run(half).unwrap();
+    assert_eq!(
+        bits(&one),
+        serial,
+        "two ranks, then one, differ from one world"
+    );
+    let resumed = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(3)
+            .into_iter()
+            .map(|c| {
+                let (opts, path) = (opts.clone(), path.clone());
+                s.spawn(move || {
+                    let w = dembond::dist::load_checkpoint(&path).unwrap();
+                    let mut d = DistWorld::new(w, c, opts).unwrap();
+                    d.run(half).unwrap();
+                    d.gather().unwrap().map(|g| bits(&g))
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .filter_map(|h| h.join().unwrap())
+            .next()
+            .unwrap()
+    });
+    assert_eq!(
+        resumed, serial,
+        "two ranks, then three, differ from one world"
+    );
+
+    // A part file that is not the one the manifest lists, then one that is gone.
+    let part = parts_dir.join(&parts[1]);
+    let mut bytes = std::fs::read(&part).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    std::fs::write(&part, &bytes).unwrap();
+    let e = dembond::dist::load_checkpoint(&path)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains(&parts[1]) && e.contains("the manifest"), "{e}");
+    std::fs::remove_file(&part).unwrap();
+    let e = dembond::dist::load_checkpoint(&path)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains(&parts[1]) && e.contains("cannot be read"), "{e}");
+}
+
 /// A rank whose step fails stops every rank, each with an error, none hanging.
 #[test]
 fn a_failing_rank_stops_them_all() {
@@ -295,7 +401,12 @@ fn record_bits(r: &dembond::lab::cylinder::Record) -> Vec<u64> {
 #[test]
 fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
     use dembond::lab::cylinder::{self, CylinderTest};
-    let t = CylinderTest::preset("quick").unwrap();
+    use dembond::lab::cylinder_checkpoint as ckpt;
+    let mut t = CylinderTest::preset("quick").unwrap();
+    // A checkpoint is due every 1,500 steps; only the 2-rank run's rank 0 writes one.
+    t.checkpoint_every_steps = 1_500;
+    t.checkpoint_every_minutes = 0.0;
+    let ckpt_dir = tempfile::tempdir().unwrap();
     let s = cylinder::make_specimen(&t).unwrap();
     let one = cylinder::run(&t, &s, &mut Quiet).unwrap();
     let want: Vec<Vec<u64>> = one.records.iter().map(record_bits).collect();
@@ -306,9 +417,13 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
                 .into_iter()
                 .map(|c| {
                     let (t, s) = (&t, &s);
+                    let dir = ckpt_dir.path().to_path_buf();
                     sc.spawn(move || {
                         let rank = c.rank();
-                        let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut Quiet)
+                        let mut save = SaveOnce {
+                            dir: (ranks == 2 && rank == 0).then_some(dir),
+                        };
+                        let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut save)
                             .unwrap();
                         (rank == 0).then_some((out.records, out.summary))
                     })
@@ -357,6 +472,39 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
             rel.abs() < 0.01,
             "{ranks} ranks: critical step off by {rel:e}"
         );
+    }
+    // The 2-rank run's first checkpoint, written by each rank without a gather (two
+    // part files and a manifest), goes on in one process with one world's records.
+    let parts: Vec<_> = std::fs::read_dir(ckpt_dir.path().join("checkpoint.parts"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(parts.len(), 2, "one part file per rank: {parts:?}");
+    let (w, saved) = ckpt::load(ckpt_dir.path()).unwrap();
+    assert_eq!(saved.progress.step, 1_500);
+    let resumed = cylinder::continue_run(w, saved.progress, &mut Quiet).unwrap();
+    let got: Vec<Vec<u64>> = resumed.records.iter().map(record_bits).collect();
+    assert_eq!(got.len(), want.len(), "resumed: number of records");
+    let first = got.iter().zip(&want).position(|(a, b)| a != b);
+    assert_eq!(
+        first, None,
+        "resumed on one process: first record that differs"
+    );
+}
+
+/// Rank 0 of a split run asks for the first checkpoint that is due, in `dir`.
+struct SaveOnce {
+    dir: Option<std::path::PathBuf>,
+}
+impl dembond::lab::cylinder::Observer for SaveOnce {
+    fn checkpoint(
+        &mut self,
+        p: &dembond::lab::cylinder::RunProgress,
+    ) -> dembond::Result<Option<dembond::lab::runner::CheckpointFile>> {
+        match self.dir.take() {
+            Some(d) => dembond::lab::cylinder_checkpoint::file(&d, p, 0).map(Some),
+            None => Ok(None),
+        }
     }
 }
 

@@ -159,10 +159,14 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     assert_eq!(read_bits(&p("one-then-three")), serial, "1 rank, then 3");
 
     // The quick cylinder through the command line.
+    // A checkpoint every 2,000 steps, and the last one at the end: written by one
+    // process, and by each rank its part without a gather.
     let one = p("cyl-1");
+    let every = ["--checkpoint-every-steps", "2000"];
     let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
         .args(["cylinder", "--preset", "quick", "--quiet", "--out"])
         .arg(&one)
+        .args(every)
         .status()
         .unwrap();
     assert!(st.success());
@@ -193,6 +197,7 @@ fn mpi_ranks_give_the_bits_of_one_world() {
         if let Some(mm) = skin_mm {
             args.extend(["--decomposition-skin-mm", mm]);
         }
+        args.extend(every);
         let out = s(&d);
         args.extend(["--out", &out]);
         mpirun(ranks, &dembond, &args);
@@ -200,6 +205,18 @@ fn mpi_ranks_give_the_bits_of_one_world() {
         assert!(
             got == want,
             "the quick cylinder's CSV on {ranks} ranks ({layout}) differs"
+        );
+        let parts = std::fs::read_dir(d.join("checkpoint.parts"))
+            .unwrap()
+            .count();
+        assert_eq!(parts, ranks, "one checkpoint part per rank");
+        let (w, saved) = dembond::lab::cylinder_checkpoint::load(&d).unwrap();
+        let (w1, saved1) = dembond::lab::cylinder_checkpoint::load(&one).unwrap();
+        assert_eq!(saved.progress.step, saved1.progress.step);
+        assert_eq!(
+            common::bits(&w),
+            common::bits(&w1),
+            "the last checkpoint on {ranks} ranks ({layout}) holds another world"
         );
     }
 

@@ -143,12 +143,15 @@ fn resumed_triaxial_and_brazilian_runs_match_uninterrupted_ones() {
         saved_at: Option<u64>,
     }
     impl cylinder::Observer for SaveOnce {
-        fn checkpoint(&mut self, w: &World, p: &cylinder::RunProgress) -> dembond::Result<()> {
-            if self.saved_at.is_none() {
-                ckpt::save(&self.dir, w, p, 0)?;
-                self.saved_at = Some(p.step);
+        fn checkpoint(
+            &mut self,
+            p: &cylinder::RunProgress,
+        ) -> dembond::Result<Option<dembond::lab::runner::CheckpointFile>> {
+            if self.saved_at.is_some() {
+                return Ok(None);
             }
-            Ok(())
+            self.saved_at = Some(p.step);
+            ckpt::file(&self.dir, p, 0).map(Some)
         }
     }
     let mut brazilian = CylinderTest::preset("quick")

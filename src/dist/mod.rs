@@ -65,9 +65,14 @@
 //! bond or contact ends, and once the ranks' speeds are measured, work in proportion
 //! to them (the rebalance past [`REBALANCE_THRESHOLD`]).
 //!
+//! Checkpoints are written without a gather ([`DistWorld::save_checkpoint`]): each
+//! rank writes its own records to a part file, rank 0 a manifest, and
+//! [`load_checkpoint`] puts them together for any number of ranks.
+//!
 //! Left out so far: a redistribution is still an all-to-all (empty buffers to most
-//! ranks), a start without the whole world on every rank, frames and checkpoints
-//! written without gathering onto rank 0, and a distributed critical-step estimate.
+//! ranks), a start without the whole world on every rank (each rank builds it, or
+//! reads every part of a checkpoint), frames written without gathering onto rank 0,
+//! and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -78,6 +83,7 @@ pub(crate) mod parts;
 pub use comm::{Comm, SingleRank, ThreadComm};
 
 use crate::engine::bond::failure_point;
+use crate::engine::checkpoint;
 use crate::engine::contact::{ContactDurations, PlateContactStore};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::sanity::Allow;
@@ -85,13 +91,14 @@ use crate::engine::state::Vec3;
 use crate::engine::timestep::CriticalStep;
 use crate::engine::world::step::StepHook;
 use crate::engine::world::{
-    Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World,
+    Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World, WorldData,
 };
 use crate::error::{DembondError, Problem, Result};
 use comm::{Reader, Writer};
 use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
 use serde::Serialize;
 use std::collections::HashMap;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 /// How a world is split.
@@ -1255,10 +1262,9 @@ impl<C: Comm> DistWorld<C> {
         self.gather_onto_root(false)
     }
 
-    /// Every owned particle (and, `with_pairs`, every owned bond and touching contact)
-    /// to rank 0, which makes the world of them.
-    fn gather_onto_root(&mut self, with_pairs: bool) -> Result<Option<World>> {
-        let t0 = Instant::now();
+    /// What this rank owns as records: its particles and (`with_pairs`) the bonds and
+    /// touching contacts whose first particle it owns, with the failures it logged.
+    fn owned_part(&self, with_pairs: bool) -> Part {
         let me = self.comm.rank() as u32;
         let d = self.local.data();
         let mut part = Part::default();
@@ -1273,35 +1279,43 @@ impl<C: Comm> DistWorld<C> {
             part.plate_contacts = owned.plate_contacts.into_iter().map(|(_, r)| r).collect();
         }
         part.failures = self.failures.clone();
+        part
+    }
+
+    /// The whole world's data without its particles: what every rank shares (the
+    /// part's materials, plates, law, time step, time), the critical step over every
+    /// rank, the contact durations over every rank and the failures logged before the
+    /// split; [`parts::whole_data`] adds the ranks' records. Collective.
+    fn shared_data(&mut self) -> WorldData {
         let critical = self.critical();
         let durations = self.contact_durations();
-        let d = self.local.data();
-        let mut send = vec![Vec::new(); self.comm.size()];
-        send[0] = part.encode();
-        let got = self.comm.exchange(send);
-        if me != 0 {
-            self.gathers += t0.elapsed();
-            return Ok(None);
-        }
-        let merged = Part::merge(
-            got.iter()
-                .map(|b| Part::decode(b))
-                .collect::<Result<Vec<_>>>()?,
-        );
-        if merged.particles.len() != self.n_global {
-            return Err(DembondError::Other(format!(
-                "gathered {} particles of {}",
-                merged.particles.len(),
-                self.n_global
-            )));
-        }
-        let (mut data, _) = parts::local_data(d, &merged);
+        let (mut data, _) = parts::local_data(self.local.data(), &Part::default());
         data.critical = critical;
         data.counters.contact_durations = durations;
         data.bonds.broken = self.prior_failures.clone();
-        data.bonds
-            .broken
-            .extend(merged.failures.iter().map(|f| f.failure));
+        data
+    }
+
+    /// Every owned particle (and, `with_pairs`, every owned bond and touching contact)
+    /// to rank 0, which makes the world of them.
+    fn gather_onto_root(&mut self, with_pairs: bool) -> Result<Option<World>> {
+        let t0 = Instant::now();
+        let part = self.owned_part(with_pairs);
+        let shared = self.shared_data();
+        let mut send = vec![Vec::new(); self.comm.size()];
+        send[0] = part.encode();
+        let got = self.comm.exchange(send);
+        if self.comm.rank() != 0 {
+            self.gathers += t0.elapsed();
+            return Ok(None);
+        }
+        let data = parts::whole_data(
+            &shared,
+            got.iter()
+                .map(|b| Part::decode(b))
+                .collect::<Result<Vec<_>>>()?,
+            self.n_global,
+        )?;
         let mut w = if with_pairs {
             self.local.respawn(data)
         } else {
@@ -1315,6 +1329,62 @@ impl<C: Comm> DistWorld<C> {
         w.set_sanity(self.sanity.clone())?;
         self.gathers += t0.elapsed();
         Ok(Some(w))
+    }
+
+    /// Writes a checkpoint of the whole world to `path` without gathering it: each
+    /// rank writes what it owns to its own part file, and rank 0 then writes `path`,
+    /// the manifest, with `kind` and the driver's state `extra` (encoded by
+    /// [`checkpoint::encode_extra`]; read on rank 0 only). The format, and why a crash
+    /// at any moment leaves a complete checkpoint, are in [`crate::engine::checkpoint`];
+    /// [`load_checkpoint`] reads it back, bit for bit, for any number of ranks. Every
+    /// rank returns the same error if any rank fails to write. Collective.
+    pub fn save_checkpoint(&mut self, path: &Path, kind: &str, extra: &[u8]) -> Result<()> {
+        let part = self.owned_part(true);
+        let shared = self.shared_data();
+        let (rank, ranks) = (self.comm.rank(), self.comm.size());
+        let name = checkpoint::part_file_name(self.local.state().step, rank, ranks);
+        let written = checkpoint::write_part(path, name, &part.encode());
+        drop(part);
+        let entry = match &written {
+            Ok(f) => postcard::to_stdvec(&Some(f)).expect("a part entry encodes"),
+            Err(_) => postcard::to_stdvec(&None::<checkpoint::PartFile>).expect("encodes"),
+        };
+        let mut listed = Vec::with_capacity(ranks);
+        let mut failed = None;
+        for (r, b) in self.comm.all_gather(entry).iter().enumerate() {
+            match postcard::from_bytes::<Option<checkpoint::PartFile>>(b) {
+                Ok(Some(f)) => listed.push(f),
+                _ => {
+                    failed.get_or_insert(r);
+                }
+            }
+        }
+        if let Some(r) = failed {
+            return Err(match written {
+                Err(e) if r == rank => e,
+                _ => DembondError::Other(format!(
+                    "rank {r} could not write its part of the checkpoint {}",
+                    path.display()
+                )),
+            });
+        }
+        let manifest = if rank == 0 {
+            checkpoint::encode_manifest(&shared, kind, extra, &listed)
+                .and_then(|bytes| checkpoint::write_manifest(path, &bytes, &listed))
+        } else {
+            Ok(())
+        };
+        // Every rank learns whether the manifest is there (and waits for it, so no
+        // rank writes its next part before the stale ones are removed).
+        let ok = agree(&mut self.comm, manifest.is_ok());
+        match manifest {
+            Err(e) => Err(e),
+            Ok(()) if !ok => Err(DembondError::Other(format!(
+                "rank 0 could not write the checkpoint {}",
+                path.display()
+            ))),
+            Ok(()) => Ok(()),
+        }
     }
 
     /// The lowest critical step any rank's part has seen (the whole world's at the
@@ -1730,13 +1800,59 @@ impl<C: Comm> DistWorld<C> {
     }
 }
 
+/// Loads a checkpoint of either kind (see [`crate::engine::checkpoint`]): one file
+/// with the whole world ([`World::save_checkpoint`]), or a split run's manifest and
+/// its part files ([`DistWorld::save_checkpoint`], written on any number of ranks),
+/// put together into the whole world. Either way the world continues bit for bit as
+/// the run that wrote it, on one rank or split again over any number.
+pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
+    let path = path.as_ref();
+    let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, None)?;
+    whole_world(path, d).map(|(w, _)| w)
+}
+
+/// [`load_checkpoint`] of a checkpoint written with `kind`, with the driver's state.
+pub fn load_checkpoint_with<T: serde::de::DeserializeOwned>(
+    path: impl AsRef<Path>,
+    kind: &str,
+) -> Result<(World, T)> {
+    let path = path.as_ref();
+    let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, Some(kind))?;
+    let (w, extra) = whole_world(path, d)?;
+    Ok((w, checkpoint::decode_extra(path, &extra)?))
+}
+
+/// The whole world of a decoded checkpoint, reading its part files if it has them.
+fn whole_world(path: &Path, d: checkpoint::Decoded) -> Result<(World, Vec<u8>)> {
+    let data = if d.parts.is_empty() {
+        d.world
+    } else {
+        let mut records = Vec::with_capacity(d.parts.len());
+        let mut n = 0;
+        for f in &d.parts {
+            let bytes = checkpoint::read_part(path, f)?;
+            let part = Part::decode(&bytes).map_err(|e| DembondError::Checkpoint {
+                path: checkpoint::parts_dir(path).join(&f.name),
+                problem: e.to_string(),
+            })?;
+            n += part.particles.len();
+            records.push(part);
+        }
+        parts::whole_data(&d.world, records, n).map_err(|e| DembondError::Checkpoint {
+            path: path.to_path_buf(),
+            problem: e.to_string(),
+        })?
+    };
+    Ok((checkpoint::assemble_checked(path, data, None)?, d.extra))
+}
+
 /// Rank 0's `decision`, on every rank of `comm`. Collective.
 pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
     comm.all_gather(vec![decision as u8])[0] == [1]
 }
 
-/// The whole world gathered onto rank 0 at most once a step: a record, a frame and a
-/// checkpoint at one step share one [`DistWorld::gather`]. Every rank keeps one and
+/// The whole world gathered onto rank 0 at most once a step: a frame and the end of a
+/// run at one step share one [`DistWorld::gather`]. Every rank keeps one and
 /// calls it at the same steps (the ranks gather together).
 #[derive(Default)]
 pub struct GatherOnce {

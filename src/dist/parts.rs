@@ -144,6 +144,37 @@ impl Part {
     }
 }
 
+/// The whole world's data from every rank's records and `shared`, a world of no
+/// particles with what the ranks share and the failures logged before the split
+/// ([`super::DistWorld`]'s gather and checkpoints): particles in global order, the
+/// failure log in the order one rank logs it (by step, then bond order). `n` is the
+/// number of particles the whole world has.
+pub(crate) fn whole_data(shared: &WorldData, parts: Vec<Part>, n: usize) -> Result<WorldData> {
+    let merged = Part::merge(parts);
+    if merged.particles.len() != n {
+        return Err(DembondError::Other(format!(
+            "gathered {} particles of {n}",
+            merged.particles.len()
+        )));
+    }
+    if let Some(k) = merged
+        .particles
+        .iter()
+        .enumerate()
+        .position(|(k, p)| p.id as usize != k)
+    {
+        return Err(DembondError::Other(format!(
+            "the ranks' records hold no particle {k}"
+        )));
+    }
+    let (mut data, _) = local_data(shared, &merged);
+    data.bonds.broken = shared.bonds.broken.clone();
+    data.bonds
+        .broken
+        .extend(merged.failures.iter().map(|f| f.failure));
+    Ok(data)
+}
+
 /// A world's data from merged records, as `template` runs (materials, plates, law,
 /// effects, time step, skin, time): particles in global order, each index mapped to
 /// its place among them; the pair lists hold the touching contacts only and are

@@ -13,14 +13,33 @@
 //!     24     n  payload: postcard encoding of the envelope below
 //! ```
 //!
-//! The payload is `{ kind, engine_version, world, extra }`: `kind` names what wrote it
+//! The payload is `{ kind, engine_version, world, extra, parts }`: `kind` names what wrote it
 //! (`"world"` for [`World::save_checkpoint`], `"cylinder"` for the compression run),
 //! `world` is the world's [`WorldData`], field for field (model, state, bonds with
 //! their loads and results, failure log, contact pairs with their histories and
 //! results, plates, law, effects, time step, skin, critical step, counters, the Verlet
 //! reference positions, plate work, external loads), and `extra`
 //! is the driver's own state, postcard-encoded on its own so that a plain
-//! [`World::load_checkpoint`] can read any checkpoint's world.
+//! [`World::load_checkpoint`] can read any checkpoint's world, and `parts` is empty.
+//!
+//! # A split run's checkpoint: a manifest and one part file per rank
+//!
+//! A world split over ranks ([`crate::dist::DistWorld::save_checkpoint`]) writes no
+//! whole world anywhere. Each rank writes what it owns (its particles, the bonds and
+//! touching contacts whose first particle it owns, the failures it logged) into its
+//! own part file, in the folder [`parts_dir`] next to the checkpoint, named
+//! [`part_file_name`] by the step and the rank; each part file is
+//! [`PART_MAGIC`] and the same 16 bytes of version, length and CRC-32 as above, then
+//! the rank's records (their format is [`crate::dist`]'s). Then rank 0 writes the
+//! checkpoint itself as the *manifest*: the same envelope, whose `world` holds no
+//! particles (only what every rank shares: materials, plates, law, effects, time step,
+//! skin, time, critical step, counters, the failures logged before the split) and
+//! whose `parts` lists each part file with its length and CRC-32, in rank order. A
+//! manifest is written after all its parts and replaces the previous checkpoint
+//! atomically; part files of older steps are removed only after that, so a crash at
+//! any moment leaves a checkpoint whose parts are all there. [`World::load_checkpoint`]
+//! refuses a manifest (it cannot read the records); [`crate::dist::load_checkpoint`]
+//! reads both kinds, on any number of ranks.
 //!
 //! Why postcard: a compact binary serde format with a documented, stable wire format
 //! (1.x), no `unsafe`, actively kept; floats are stored as their exact 8 bytes (NaN
@@ -57,9 +76,37 @@ use std::path::Path;
 pub const MAGIC: [u8; 8] = *b"DEMBCKPT";
 /// The format version this build writes and reads. Bump it whenever the payload's
 /// layout changes (a field added, removed, reordered or retyped anywhere in it).
-pub const FORMAT_VERSION: u32 = 9;
+pub const FORMAT_VERSION: u32 = 10;
 /// Length of the fixed header (magic, version, length, checksum).
 pub const HEADER_LEN: usize = 24;
+/// First bytes of a split checkpoint's part file.
+pub const PART_MAGIC: [u8; 8] = *b"DEMBPART";
+
+/// One part file of a split run's checkpoint, as its manifest lists it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PartFile {
+    /// File name inside [`parts_dir`].
+    pub name: String,
+    /// Length of the whole file in bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE) of the whole file.
+    pub crc32: u32,
+}
+
+/// The folder of a split checkpoint's part files: `checkpoint.bin` → `checkpoint.parts`.
+pub fn parts_dir(checkpoint: &Path) -> std::path::PathBuf {
+    checkpoint.with_extension("parts")
+}
+
+/// The part file of `rank` (of `ranks`) at `step`.
+pub fn part_file_name(step: u64, rank: usize, ranks: usize) -> String {
+    format!("step-{step:012}.rank-{rank}-of-{ranks}.bin")
+}
+
+/// Whether `name` is a part file's name ([`part_file_name`]'s pattern).
+fn is_part_file_name(name: &str) -> bool {
+    name.starts_with("step-") && name.contains(".rank-") && name.ends_with(".bin")
+}
 /// The `kind` of a checkpoint written by [`World::save_checkpoint`].
 pub const KIND_WORLD: &str = "world";
 
@@ -69,6 +116,7 @@ struct EnvelopeOut<'a> {
     engine_version: &'a str,
     world: &'a WorldData,
     extra: &'a [u8],
+    parts: &'a [PartFile],
 }
 
 #[derive(Deserialize)]
@@ -78,6 +126,7 @@ struct Envelope {
     engine_version: String,
     world: WorldData,
     extra: Vec<u8>,
+    parts: Vec<PartFile>,
 }
 
 fn bad(path: &Path, problem: impl Into<String>) -> DembondError {
@@ -211,27 +260,58 @@ impl WorldData {
 
 /// Encodes a world and a driver's state as checkpoint bytes (header + payload).
 pub fn encode<T: Serialize>(w: &World, kind: &str, extra: &T) -> Result<Vec<u8>> {
-    let extra = postcard::to_stdvec(extra)
-        .map_err(|e| DembondError::Other(format!("encoding checkpoint state: {e}")))?;
+    encode_manifest(w.data(), kind, &encode_extra(extra)?, &[])
+}
+
+/// A driver's state encoded as a checkpoint's `extra`.
+pub fn encode_extra<T: Serialize>(extra: &T) -> Result<Vec<u8>> {
+    postcard::to_stdvec(extra)
+        .map_err(|e| DembondError::Other(format!("encoding checkpoint state: {e}")))
+}
+
+/// Checkpoint bytes of `world`, an encoded driver state and the part files that hold
+/// the rest of the world (none: `world` is the whole world).
+pub(crate) fn encode_manifest(
+    world: &WorldData,
+    kind: &str,
+    extra: &[u8],
+    parts: &[PartFile],
+) -> Result<Vec<u8>> {
     let env = EnvelopeOut {
         kind,
         engine_version: env!("CARGO_PKG_VERSION"),
-        world: w.data(),
-        extra: &extra,
+        world,
+        extra,
+        parts,
     };
     let payload = postcard::to_stdvec(&env)
         .map_err(|e| DembondError::Other(format!("encoding checkpoint: {e}")))?;
+    Ok(framed(&MAGIC, &payload))
+}
+
+/// `payload` behind a header: `magic`, the format version, its length and CRC-32.
+pub(crate) fn framed(magic: &[u8; 8], payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
-    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(magic);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
-    Ok(out)
+    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
 }
 
 /// Checks the header and checksum and returns the payload.
 fn payload<'b>(path: &Path, bytes: &'b [u8]) -> Result<&'b [u8]> {
+    framed_payload(path, bytes, &MAGIC, "checkpoint")
+}
+
+/// Checks a header with `magic` (a `what` file) and its checksum; returns the payload.
+pub(crate) fn framed_payload<'b>(
+    path: &Path,
+    bytes: &'b [u8],
+    magic: &[u8; 8],
+    what: &str,
+) -> Result<&'b [u8]> {
     if bytes.len() < HEADER_LEN {
         return Err(bad(
             path,
@@ -241,13 +321,13 @@ fn payload<'b>(path: &Path, bytes: &'b [u8]) -> Result<&'b [u8]> {
             ),
         ));
     }
-    if bytes[..8] != MAGIC {
+    if bytes[..8] != *magic {
         return Err(bad(
             path,
             format!(
-                "not a dembond checkpoint (first bytes {:?}, expected {:?})",
+                "not a dembond {what} (first bytes {:?}, expected {:?})",
                 String::from_utf8_lossy(&bytes[..8]),
-                String::from_utf8_lossy(&MAGIC)
+                String::from_utf8_lossy(magic)
             ),
         ));
     }
@@ -293,14 +373,17 @@ fn payload<'b>(path: &Path, bytes: &'b [u8]) -> Result<&'b [u8]> {
     Ok(body)
 }
 
-/// Decodes checkpoint bytes read from `path` (named in errors): the world and the
-/// driver's state, still encoded. With `kind`, a checkpoint of another kind is refused.
-pub fn decode(
-    path: &Path,
-    bytes: &[u8],
-    kind: Option<&str>,
-    source: Option<Box<dyn PairSource>>,
-) -> Result<(World, Vec<u8>)> {
+/// A checkpoint's envelope, decoded but not checked: the world (no particles where
+/// `parts` lists part files), the driver's state still encoded, and the parts.
+pub(crate) struct Decoded {
+    pub(crate) world: WorldData,
+    pub(crate) extra: Vec<u8>,
+    pub(crate) parts: Vec<PartFile>,
+}
+
+/// Decodes checkpoint bytes read from `path` (named in errors) into their envelope.
+/// With `kind`, a checkpoint of another kind is refused.
+pub(crate) fn decode_envelope(path: &Path, bytes: &[u8], kind: Option<&str>) -> Result<Decoded> {
     let body = payload(path, bytes)?;
     let (env, rest): (Envelope, &[u8]) = postcard::take_from_bytes(body)
         .map_err(|e| bad(path, format!("payload does not decode: {e}")))?;
@@ -318,7 +401,45 @@ pub fn decode(
             format!("a checkpoint of a {:?} run, expected a {k:?} one", env.kind),
         ));
     }
-    env.world
+    Ok(Decoded {
+        world: env.world,
+        extra: env.extra,
+        parts: env.parts,
+    })
+}
+
+/// Decodes checkpoint bytes read from `path` (named in errors): the world and the
+/// driver's state, still encoded. With `kind`, a checkpoint of another kind is refused.
+/// A split run's manifest is refused (see the module's documentation).
+pub fn decode(
+    path: &Path,
+    bytes: &[u8],
+    kind: Option<&str>,
+    source: Option<Box<dyn PairSource>>,
+) -> Result<(World, Vec<u8>)> {
+    let d = decode_envelope(path, bytes, kind)?;
+    if !d.parts.is_empty() {
+        return Err(bad(
+            path,
+            format!(
+                "a split run's checkpoint, its world in {} part files in {}: \
+                 read it with dembond::dist::load_checkpoint",
+                d.parts.len(),
+                parts_dir(path).display()
+            ),
+        ));
+    }
+    Ok((assemble_checked(path, d.world, source)?, d.extra))
+}
+
+/// The world of a checkpoint's whole-world data, checked, with `source` or a rapier
+/// pair source rebuilt at the saved Verlet references.
+pub(crate) fn assemble_checked(
+    path: &Path,
+    world: WorldData,
+    source: Option<Box<dyn PairSource>>,
+) -> Result<World> {
+    world
         .check()
         .map_err(|e| bad(path, format!("inconsistent world: {e}")))?;
     let source: Box<dyn PairSource> = match source {
@@ -326,12 +447,113 @@ pub fn decode(
         None => {
             // At the Verlet references, where an uninterrupted run's broad phase has
             // them (a partial refresh moves only some of them).
-            let d = &env.world;
-            let views = d.plate_views_at_reference();
-            Box::new(RapierPairSource::new(&d.reference, &d.model.radius, &views))
+            let views = world.plate_views_at_reference();
+            Box::new(RapierPairSource::new(
+                &world.reference,
+                &world.model.radius,
+                &views,
+            ))
         }
     };
-    Ok((World::assemble(env.world, source), env.extra))
+    Ok(World::assemble(world, source))
+}
+
+/// The payload of part file `name` of the checkpoint at `path`, checked against the
+/// manifest's length and CRC-32 and its own header.
+pub(crate) fn read_part(path: &Path, part: &PartFile) -> Result<Vec<u8>> {
+    let file = parts_dir(path).join(&part.name);
+    let bytes = std::fs::read(&file).map_err(|e| {
+        bad(
+            &file,
+            format!(
+                "part file of the checkpoint {} cannot be read: {e}",
+                path.display()
+            ),
+        )
+    })?;
+    if bytes.len() as u64 != part.bytes || crc32fast::hash(&bytes) != part.crc32 {
+        return Err(bad(
+            &file,
+            format!(
+                "part file is {} bytes with CRC-32 {:08x}, the manifest {} lists {} bytes \
+                 with {:08x}: not the part this checkpoint was written with",
+                bytes.len(),
+                crc32fast::hash(&bytes),
+                path.display(),
+                part.bytes,
+                part.crc32
+            ),
+        ));
+    }
+    Ok(framed_payload(&file, &bytes, &PART_MAGIC, "checkpoint part file")?.to_vec())
+}
+
+/// Writes one part file of the checkpoint at `path` atomically; returns its entry.
+pub(crate) fn write_part(path: &Path, name: String, records: &[u8]) -> Result<PartFile> {
+    let dir = parts_dir(path);
+    std::fs::create_dir_all(&dir).map_err(|source| DembondError::Io {
+        context: format!("creating {}", dir.display()),
+        source,
+    })?;
+    let bytes = framed(&PART_MAGIC, records);
+    write(&dir.join(&name), &bytes)?;
+    Ok(PartFile {
+        name,
+        bytes: bytes.len() as u64,
+        crc32: crc32fast::hash(&bytes),
+    })
+}
+
+/// Writes a split run's manifest atomically, then removes the part files next to it
+/// that it does not list (an earlier step's, another rank count's) and, for a
+/// whole-world checkpoint (`parts` empty), the part folder.
+pub(crate) fn write_manifest(path: &Path, bytes: &[u8], parts: &[PartFile]) -> Result<()> {
+    write(path, bytes)?;
+    remove_stale_parts(path, parts)
+}
+
+/// Removes the checkpoint at `path` and its part files, if there are any.
+pub fn remove(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(source) => {
+            return Err(DembondError::Io {
+                context: format!("removing the checkpoint {}", path.display()),
+                source,
+            });
+        }
+    }
+    remove_stale_parts(path, &[])
+}
+
+fn remove_stale_parts(path: &Path, keep: &[PartFile]) -> Result<()> {
+    let dir = parts_dir(path);
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(source) => {
+            return Err(DembondError::Io {
+                context: format!("listing {}", dir.display()),
+                source,
+            });
+        }
+    };
+    let io = |p: &Path, source| DembondError::Io {
+        context: format!("removing the stale checkpoint part {}", p.display()),
+        source,
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if is_part_file_name(&name) && !keep.iter().any(|k| k.name == name) {
+            std::fs::remove_file(e.path()).map_err(|s| io(&e.path(), s))?;
+        }
+    }
+    if keep.is_empty() {
+        // Empty now, unless someone put other files there: then it stays.
+        let _ = std::fs::remove_dir(&dir);
+    }
+    Ok(())
 }
 
 /// Decodes a driver's state from the bytes [`decode`] returned.
@@ -354,13 +576,18 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-fn read(path: &Path) -> Result<Vec<u8>> {
+pub(crate) fn read(path: &Path) -> Result<Vec<u8>> {
     std::fs::read(path).map_err(|e| bad(path, format!("cannot be read: {e}")))
 }
 
 /// Saves a world and a driver's state (`kind` names the driver) atomically.
 pub fn save_with<T: Serialize>(path: &Path, w: &World, kind: &str, extra: &T) -> Result<()> {
-    write(path, &encode(w, kind, extra)?)
+    write_manifest(path, &encode(w, kind, extra)?, &[])
+}
+
+/// Saves a world and a driver's state already encoded ([`encode_extra`]) atomically.
+pub fn save_encoded(path: &Path, w: &World, kind: &str, extra: &[u8]) -> Result<()> {
+    write_manifest(path, &encode_manifest(w.data(), kind, extra, &[])?, &[])
 }
 
 /// Loads a checkpoint written by [`save_with`] with the same `kind`.

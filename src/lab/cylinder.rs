@@ -31,7 +31,7 @@ use crate::engine::world::{
 };
 use crate::error::{DembondError, Result};
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
-use crate::lab::runner::{Reading, Runner};
+use crate::lab::runner::{CheckpointFile, Reading, Runner};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -1249,8 +1249,8 @@ pub trait Observer {
     }
     /// Called after each record, with the peak stress so far (Pa) and the whole
     /// world where the run holds it: always on one process, not when split (a split
-    /// run gathers for a record only what [`Record`] holds; frames and checkpoints
-    /// get the whole world).
+    /// run gathers for a record only what [`Record`] holds; frames get the whole
+    /// world).
     fn record(&mut self, _w: Option<&World>, _r: &Record, _peak_pa: f64) -> Result<()> {
         Ok(())
     }
@@ -1260,11 +1260,24 @@ pub trait Observer {
     }
     /// Called when a checkpoint is due (by [`CylinderTest::checkpoint_every_steps`] or
     /// [`CylinderTest::checkpoint_every_minutes`], on an interrupt, and once at the
-    /// end with [`RunProgress::stopped`] set): `w` and `p` are everything needed to go
-    /// on. Observers without files ignore it.
-    fn checkpoint(&mut self, _w: &World, _p: &RunProgress) -> Result<()> {
-        Ok(())
+    /// end with [`RunProgress::stopped`] set): the observer brings its outputs up to
+    /// `p` and says where the checkpoint goes and what of `p` (and of its own state)
+    /// it holds; the run then writes it with the world, which with `p` is everything
+    /// needed to go on. Split, only rank 0's observer is asked, and no rank gathers
+    /// the world for it ([`crate::lab::runner::Runner::save_checkpoint`]). Observers
+    /// without files return `None`.
+    fn checkpoint(&mut self, _p: &RunProgress) -> Result<Option<CheckpointFile>> {
+        Ok(None)
     }
+}
+
+/// The checkpoint `obs` asks for at `p`, written by every rank of `w` together (the
+/// other ranks' observers write nothing): rank 0's error from its outputs is returned
+/// after the ranks have written, so no rank waits for it.
+fn save_checkpoint<R: Runner>(w: &mut R, obs: &mut dyn Observer, p: &RunProgress) -> Result<()> {
+    let file = obs.checkpoint(p);
+    w.save_checkpoint(file.as_ref().ok().cloned().flatten())?;
+    file.map(|_| ())
 }
 
 /// The state of a compression run between two steps, apart from the world: with the
@@ -1791,9 +1804,7 @@ pub fn continue_on<R: Runner>(
         if due || interrupted {
             let before = p.wall_s;
             p.wall_s = before + t0.elapsed().as_secs_f64();
-            if let Some(whole) = w.whole()? {
-                obs.checkpoint(whole, &p)?;
-            }
+            save_checkpoint(&mut w, obs, &p)?;
             p.wall_s = before;
             last_ckpt = Instant::now();
             checkpointed = true;
@@ -1808,9 +1819,7 @@ pub fn continue_on<R: Runner>(
         // The last checkpoint says the run is over, so it is not resumed past its end.
         p.wall_s = wall;
         p.stopped = Some(stop_reason.clone());
-        if let Some(whole) = w.whole()? {
-            obs.checkpoint(whole, &p)?;
-        }
+        save_checkpoint(&mut w, obs, &p)?;
     }
     let stages = w.stage_seconds();
     let ranks = w.balance();

@@ -34,6 +34,7 @@ use crate::engine::world::World;
 use crate::error::{DembondError, Result};
 use crate::io::write_atomic;
 use crate::lab::StopFlag;
+use crate::lab::runner::CheckpointFile;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -61,20 +62,27 @@ struct SavedRunRef<'a> {
 
 /// Writes a run's checkpoint into `dir` atomically.
 pub fn save(dir: &Path, w: &World, p: &RunProgress, frames: u64) -> Result<()> {
-    checkpoint::save_with(
-        &dir.join(CHECKPOINT_FILE),
-        w,
-        KIND,
-        &SavedRunRef {
-            progress: p,
-            frames,
-        },
-    )
+    let f = file(dir, p, frames)?;
+    checkpoint::save_encoded(&f.path, w, f.kind, &f.extra)
 }
 
-/// Reads the checkpoint of the run in `dir`.
+/// The checkpoint of the run in `dir` at `p` with `frames` VTK frames written, for
+/// [`crate::lab::runner::Runner::save_checkpoint`] (one world or split).
+pub fn file(dir: &Path, p: &RunProgress, frames: u64) -> Result<CheckpointFile> {
+    Ok(CheckpointFile {
+        path: dir.join(CHECKPOINT_FILE),
+        kind: KIND,
+        extra: checkpoint::encode_extra(&SavedRunRef {
+            progress: p,
+            frames,
+        })?,
+    })
+}
+
+/// Reads the checkpoint of the run in `dir`, written by one process or split over
+/// any number of ranks ([`crate::dist::load_checkpoint`]).
 pub fn load(dir: &Path) -> Result<(World, SavedRun)> {
-    checkpoint::load_with(&dir.join(CHECKPOINT_FILE), KIND)
+    crate::dist::load_checkpoint_with(dir.join(CHECKPOINT_FILE), KIND)
 }
 
 /// Runs a test with its outputs in `dir`: the CSV and VTK frames while it runs,
@@ -356,12 +364,11 @@ pub(super) fn observer_checkpoint(
     dir: &Path,
     csv: &mut WholeCsv,
     frames: u64,
-    w: &World,
     p: &RunProgress,
-) -> Result<()> {
+) -> Result<CheckpointFile> {
     csv.flush().map_err(|source| DembondError::Io {
         context: format!("writing {}", csv.path().display()),
         source,
     })?;
-    save(dir, w, p, frames)
+    file(dir, p, frames)
 }

@@ -24,6 +24,7 @@ use crate::io::plot::{
 };
 use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
 use crate::io::write_json;
+use crate::lab::runner::CheckpointFile;
 use std::path::{Path, PathBuf};
 
 /// Columns of `stress_strain.csv`.
@@ -67,10 +68,7 @@ impl FileObserver {
     /// Creates the folder and the CSV (a checkpoint left by an earlier run is removed).
     pub fn create(dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(dir.join("vtk")).map_err(io("creating", dir))?;
-        let stale = dir.join(ckpt::CHECKPOINT_FILE);
-        if stale.exists() {
-            std::fs::remove_file(&stale).map_err(io("removing", &stale))?;
-        }
+        crate::engine::checkpoint::remove(&dir.join(ckpt::CHECKPOINT_FILE))?;
         let csv_path = dir.join("stress_strain.csv");
         let csv = WholeCsv::create(&csv_path, &HEADER, 50).map_err(io("creating", &csv_path))?;
         let particles_pvd =
@@ -180,8 +178,8 @@ impl Observer for FileObserver {
         Ok(())
     }
 
-    fn checkpoint(&mut self, w: &World, p: &RunProgress) -> Result<()> {
-        ckpt::observer_checkpoint(&self.dir, &mut self.csv, self.frame as u64, w, p)
+    fn checkpoint(&mut self, p: &RunProgress) -> Result<Option<CheckpointFile>> {
+        ckpt::observer_checkpoint(&self.dir, &mut self.csv, self.frame as u64, p).map(Some)
     }
 }
 

@@ -1,7 +1,9 @@
 //! What a laboratory test steps: one [`World`], or a world split over ranks
 //! ([`SplitRunner`] over a [`DistWorld`]). The test's loop asks for the whole world
-//! only where it measures, draws or checkpoints, and takes its decisions from rank 0,
-//! so every rank runs the same steps and only rank 0 writes. Not here: the tests.
+//! only where it draws a frame and at the end (a record gathers what it reads, a
+//! checkpoint is written by every rank, its part), and takes its decisions from rank
+//! 0, so every rank runs the same steps and only rank 0 writes the outputs. Not here:
+//! the tests.
 
 use crate::dist::{Comm, DistWorld, GatherOnce};
 use crate::engine::plates::{Plate, PlateMotion};
@@ -10,6 +12,20 @@ use crate::error::{DembondError, Result};
 use crate::lab::measure::LateralGauge;
 use crate::lab::membrane::Membrane;
 use serde::{Serialize, de::DeserializeOwned};
+use std::path::PathBuf;
+
+/// A checkpoint that is due: where it goes, the kind of run that writes it and the
+/// driver's state that goes with the world (encoded by
+/// [`crate::engine::checkpoint::encode_extra`]).
+#[derive(Clone, Debug)]
+pub struct CheckpointFile {
+    /// The checkpoint's path (a split run's manifest, its parts beside it).
+    pub path: PathBuf,
+    /// The checkpoint's kind ([`crate::engine::checkpoint`]).
+    pub kind: &'static str,
+    /// The driver's state, encoded.
+    pub extra: Vec<u8>,
+}
 
 /// What a record of a test reads of the whole world, on the rank that records.
 #[derive(Clone, Debug)]
@@ -83,6 +99,11 @@ pub trait Runner {
     fn agree(&mut self, decision: bool) -> bool;
     /// Wall time per stage of this rank's world since the run started.
     fn stage_seconds(&mut self) -> StageSeconds;
+    /// Writes a checkpoint of the whole world as rank 0's `file` says (nothing where
+    /// it is `None`; the other ranks' `file` is not read). Split, no rank gathers the
+    /// world: each writes its own part ([`DistWorld::save_checkpoint`]). Collective
+    /// when split.
+    fn save_checkpoint(&mut self, file: Option<CheckpointFile>) -> Result<()>;
     /// The whole world at the end on the rank that writes (this rank's part on the
     /// others).
     fn into_world(self) -> Result<World>;
@@ -133,6 +154,12 @@ impl Runner for World {
     }
     fn stage_seconds(&mut self) -> StageSeconds {
         self.timers().seconds()
+    }
+    fn save_checkpoint(&mut self, file: Option<CheckpointFile>) -> Result<()> {
+        match file {
+            Some(f) => crate::engine::checkpoint::save_encoded(&f.path, self, f.kind, &f.extra),
+            None => Ok(()),
+        }
     }
     fn into_world(self) -> Result<World> {
         Ok(self)
@@ -256,6 +283,14 @@ impl<C: Comm> Runner for SplitRunner<C> {
     }
     fn stage_seconds(&mut self) -> StageSeconds {
         self.world.stage_seconds()
+    }
+    fn save_checkpoint(&mut self, file: Option<CheckpointFile>) -> Result<()> {
+        let rank0 = self.world.rank() == 0;
+        let path: Option<PathBuf> =
+            self.share(rank0.then(|| file.as_ref().map(|f| f.path.clone())))?;
+        let Some(path) = path else { return Ok(()) };
+        let (kind, extra) = file.map_or(("", Vec::new()), |f| (f.kind, f.extra));
+        self.world.save_checkpoint(&path, kind, &extra)
     }
     fn into_world(self) -> Result<World> {
         // Gathered at this step already (the last frame's or checkpoint's), or now.
