@@ -34,7 +34,6 @@ use crate::engine::state::Vec3;
 use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace};
 use rapier3d::prelude::*;
-use std::collections::HashSet;
 
 /// Length scale of the rapier world: rapier coordinates are millimetres.
 pub const RAPIER_UNITS_PER_M: f64 = 1000.0;
@@ -111,8 +110,14 @@ pub struct RapierPairSource {
     /// Every collider, particles first: the list handed to the broad phase as moved.
     collider_handles: Vec<ColliderHandle>,
     /// Pairs whose boxes overlap (the broad phase's added pairs less its removed ones),
-    /// as `(a << 32) | b` of the colliders' indices with a < b.
-    overlapping: HashSet<u64>,
+    /// as `(a << 32) | b` of the colliders' indices with a < b, sorted: 8 B a pair
+    /// where a hash set took 18–36 (its buckets and its growth), and read in the
+    /// order the candidate lists are sorted in.
+    overlapping: Vec<u64>,
+    /// Scratch for an update's added and removed keys, and the merged list.
+    added: Vec<u64>,
+    removed: Vec<u64>,
+    merged: Vec<u64>,
     events: Vec<BroadPhasePairEvent>,
     /// Whether the broad phase holds every collider (after the first full listing): a
     /// refresh of a source just made, as after a checkpoint's load, lists in full.
@@ -165,7 +170,10 @@ impl RapierPairSource {
             particle_bodies,
             plate_bodies,
             collider_handles,
-            overlapping: HashSet::new(),
+            overlapping: Vec::new(),
+            added: Vec::new(),
+            removed: Vec::new(),
+            merged: Vec::new(),
             events: Vec::new(),
             primed: false,
         }
@@ -212,6 +220,32 @@ impl RapierPairSource {
     }
 }
 
+/// `(old less removed) ∪ added` into `out`, all sorted (the set the broad phase's
+/// events leave, as a hash set applying them would hold it: the broad phase never
+/// adds a pair it holds nor removes one it does not).
+fn merge_overlapping(old: &[u64], removed: &[u64], added: &[u64], out: &mut Vec<u64>) {
+    out.clear();
+    out.reserve(old.len() + added.len());
+    let (mut r, mut a) = (0, 0);
+    for &k in old {
+        while r < removed.len() && removed[r] < k {
+            r += 1;
+        }
+        if r < removed.len() && removed[r] == k {
+            continue;
+        }
+        while a < added.len() && added[a] < k {
+            out.push(added[a]);
+            a += 1;
+        }
+        if a < added.len() && added[a] == k {
+            a += 1;
+        }
+        out.push(k);
+    }
+    out.extend_from_slice(&added[a..]);
+}
+
 /// A pair of collider indices as one key, the smaller first.
 fn pair_key(a: u32, b: u32) -> u64 {
     let (a, b) = (a.min(b), a.max(b));
@@ -244,13 +278,27 @@ impl RapierPairSource {
             &[],
             &mut self.events,
         );
+        self.added.clear();
+        self.removed.clear();
         for e in std::mem::take(&mut self.events) {
             let (BroadPhasePairEvent::AddPair(p) | BroadPhasePairEvent::DeletePair(p)) = e;
             let key = pair_key(self.index(p.collider1), self.index(p.collider2));
             match e {
-                BroadPhasePairEvent::AddPair(_) => self.overlapping.insert(key),
-                BroadPhasePairEvent::DeletePair(_) => self.overlapping.remove(&key),
-            };
+                BroadPhasePairEvent::AddPair(_) => self.added.push(key),
+                BroadPhasePairEvent::DeletePair(_) => self.removed.push(key),
+            }
+        }
+        if !(self.added.is_empty() && self.removed.is_empty()) {
+            self.added.sort_unstable();
+            self.added.dedup();
+            self.removed.sort_unstable();
+            merge_overlapping(
+                &self.overlapping,
+                &self.removed,
+                &self.added,
+                &mut self.merged,
+            );
+            std::mem::swap(&mut self.overlapping, &mut self.merged);
         }
         let mut out = Candidates::default();
         for &key in &self.overlapping {
@@ -493,5 +541,38 @@ mod tests {
             }
             plates[0].center.z += 0.5e-3;
         }
+    }
+
+    /// The sorted merge leaves the set a hash set applying the same events holds.
+    #[test]
+    fn merging_events_gives_the_set_of_applying_them() {
+        use std::collections::BTreeSet;
+        let mut seed = 12345u64;
+        let mut next = |m: u64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) % m
+        };
+        let mut set: BTreeSet<u64> = BTreeSet::new();
+        let mut list: Vec<u64> = Vec::new();
+        let mut out = Vec::new();
+        for _ in 0..200 {
+            let removed: BTreeSet<u64> = set.iter().copied().filter(|_| next(5) == 0).collect();
+            let added: BTreeSet<u64> = (0..next(40))
+                .map(|_| next(500))
+                .filter(|k| !set.contains(k) || removed.contains(k))
+                .collect();
+            for k in &removed {
+                set.remove(k);
+            }
+            set.extend(&added);
+            let (r, a): (Vec<u64>, Vec<u64>) =
+                (removed.into_iter().collect(), added.into_iter().collect());
+            merge_overlapping(&list, &r, &a, &mut out);
+            std::mem::swap(&mut list, &mut out);
+            assert_eq!(list, set.iter().copied().collect::<Vec<_>>());
+        }
+        assert!(list.len() > 50, "the test grows a set ({})", list.len());
     }
 }

@@ -570,6 +570,8 @@ pub struct ContactStore {
 impl ContactStore {
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
+        // The old lists go before the new ones are built, not after.
+        self.csr = Csr::default();
         self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], Some(p[1]))));
         self.touching = touching_of(&self.history);
     }
@@ -588,7 +590,7 @@ impl ContactStore {
     /// present before and after.
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
         let history = carry_history(&self.pairs, &self.history, &new_pairs);
-        self.out = vec![PairForce::default(); new_pairs.len()];
+        reset_results(&mut self.out, new_pairs.len());
         self.pairs = new_pairs;
         self.history = history;
         self.rebuild_lists(n_particles);
@@ -633,7 +635,7 @@ impl PlateContactStore {
     /// Replaces the candidate pairs, keeping history as [`ContactStore::sync`].
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
         let history = carry_history(&self.pairs, &self.history, &new_pairs);
-        self.out = vec![PairForce::default(); new_pairs.len()];
+        reset_results(&mut self.out, new_pairs.len());
         self.pairs = new_pairs;
         self.history = history;
         self.rebuild_lists(n_particles);
@@ -656,6 +658,14 @@ fn slots<'a>(
 }
 
 /// Which pairs touch by their history (a touching pair has lasted at least one step).
+/// `out` as `len` zero results, in its own buffer: a second buffer of results (72 B
+/// a candidate pair) alongside the first while the lists are swapped was the largest
+/// transient of a pair-list update. The old results are never read again.
+fn reset_results(out: &mut Vec<PairForce>, len: usize) {
+    out.clear();
+    out.resize(len, PairForce::default());
+}
+
 fn touching_of(history: &[ContactHistory]) -> Vec<bool> {
     history.iter().map(|h| h.steps > 0).collect()
 }
