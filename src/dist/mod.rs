@@ -1343,8 +1343,10 @@ impl<C: Comm> DistWorld<C> {
         let shared = self.shared_data();
         let (rank, ranks) = (self.comm.rank(), self.comm.size());
         let name = checkpoint::part_file_name(self.local.state().step, rank, ranks);
-        let written = checkpoint::write_part(path, name, &part.encode());
+        let records = part.encode();
         drop(part);
+        let written = checkpoint::write_part(path, name, &records);
+        drop(records);
         let entry = match &written {
             Ok(f) => postcard::to_stdvec(&Some(f)).expect("a part entry encodes"),
             Err(_) => postcard::to_stdvec(&None::<checkpoint::PartFile>).expect("encodes"),

@@ -292,12 +292,19 @@ pub(crate) fn encode_manifest(
 /// `payload` behind a header: `magic`, the format version, its length and CRC-32.
 pub(crate) fn framed(magic: &[u8; 8], payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
-    out.extend_from_slice(magic);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out.extend_from_slice(&header(magic, payload));
     out.extend_from_slice(payload);
     out
+}
+
+/// The header [`framed`] puts before `payload`.
+fn header(magic: &[u8; 8], payload: &[u8]) -> [u8; HEADER_LEN] {
+    let mut h = [0u8; HEADER_LEN];
+    h[..8].copy_from_slice(magic);
+    h[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    h[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
+    h[20..24].copy_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    h
 }
 
 /// Checks the header and checksum and returns the payload.
@@ -489,18 +496,34 @@ pub(crate) fn read_part(path: &Path, part: &PartFile) -> Result<Vec<u8>> {
 }
 
 /// Writes one part file of the checkpoint at `path` atomically; returns its entry.
+/// The records go to the file behind their header, not copied into one buffer first
+/// (a part is a rank's share of the world).
 pub(crate) fn write_part(path: &Path, name: String, records: &[u8]) -> Result<PartFile> {
     let dir = parts_dir(path);
     std::fs::create_dir_all(&dir).map_err(|source| DembondError::Io {
         context: format!("creating {}", dir.display()),
         source,
     })?;
-    let bytes = framed(&PART_MAGIC, records);
-    write(&dir.join(&name), &bytes)?;
+    let file = dir.join(&name);
+    let head = header(&PART_MAGIC, records);
+    let written = (|| {
+        use std::io::Write;
+        let mut f = crate::atomic::AtomicFile::create(&file)?;
+        f.write_all(&head)?;
+        f.write_all(records)?;
+        f.commit()
+    })();
+    written.map_err(|source| DembondError::Io {
+        context: format!("writing checkpoint part {}", file.display()),
+        source,
+    })?;
+    let mut crc = crc32fast::Hasher::new();
+    crc.update(&head);
+    crc.update(records);
     Ok(PartFile {
         name,
-        bytes: bytes.len() as u64,
-        crc32: crc32fast::hash(&bytes),
+        bytes: (HEADER_LEN + records.len()) as u64,
+        crc32: crc.finalize(),
     })
 }
 
