@@ -148,15 +148,25 @@ fn checkpoints_resume_on_another_rank_count() {
     first.run(half).unwrap();
     let path = dir.path().join("one_rank.ckpt");
     first.save_checkpoint(&path).unwrap();
-    let resumed = std::thread::scope(|s| {
-        let hs: Vec<_> = ThreadComm::group(3)
+    let resumed = resumed_on(3, &path, half, &opts);
+    assert_eq!(
+        resumed, serial,
+        "one rank, then three, differ from one world"
+    );
+}
+
+/// The bits after the checkpoint at `path` (either kind) runs `steps` more steps split
+/// over `ranks` ranks.
+fn resumed_on(ranks: usize, path: &std::path::Path, steps: u64, opts: &DistOptions) -> Vec<u64> {
+    std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(ranks)
             .into_iter()
             .map(|c| {
-                let (opts, path) = (opts.clone(), path.clone());
+                let opts = opts.clone();
                 s.spawn(move || {
-                    let w = World::load_checkpoint(&path).unwrap();
+                    let w = dembond::dist::load_checkpoint(path).unwrap();
                     let mut d = DistWorld::new(w, c, opts).unwrap();
-                    d.run(half).unwrap();
+                    d.run(steps).unwrap();
                     d.gather().unwrap().map(|g| bits(&g))
                 })
             })
@@ -165,11 +175,7 @@ fn checkpoints_resume_on_another_rank_count() {
             .filter_map(|h| h.join().unwrap())
             .next()
             .unwrap()
-    });
-    assert_eq!(
-        resumed, serial,
-        "one rank, then three, differ from one world"
-    );
+    })
 }
 
 /// Two ranks write checkpoints without gathering the world: one part file each and a
@@ -236,24 +242,7 @@ fn split_checkpoints_are_written_by_every_rank_and_resume_on_any_rank_count() {
         serial,
         "two ranks, then one, differ from one world"
     );
-    let resumed = std::thread::scope(|s| {
-        let hs: Vec<_> = ThreadComm::group(3)
-            .into_iter()
-            .map(|c| {
-                let (opts, path) = (opts.clone(), path.clone());
-                s.spawn(move || {
-                    let w = dembond::dist::load_checkpoint(&path).unwrap();
-                    let mut d = DistWorld::new(w, c, opts).unwrap();
-                    d.run(half).unwrap();
-                    d.gather().unwrap().map(|g| bits(&g))
-                })
-            })
-            .collect();
-        hs.into_iter()
-            .filter_map(|h| h.join().unwrap())
-            .next()
-            .unwrap()
-    });
+    let resumed = resumed_on(3, &path, half, &opts);
     assert_eq!(
         resumed, serial,
         "two ranks, then three, differ from one world"
