@@ -35,6 +35,12 @@ impl GatherList<'_> {
     }
 }
 
+/// Particles per task of the gather: each task is a plain loop over its particles,
+/// so the per-particle sum is compiled into it (a closure per particle handed to
+/// rayon was left as a call per particle in one build of the same code, and took 1.2×
+/// the time: docs/performance.md, tenth part).
+const GATHER_CHUNK: usize = 1024;
+
 /// Sums, for every particle, the results of its pairs (bonds, contacts, plates) and
 /// gravity into `force` and `torque`. The order of the sum is fixed by the CSR lists.
 /// Pairs that do not touch are skipped: their results are exact zeros, and x − 0 = x
@@ -50,48 +56,58 @@ pub fn gather<const GRAVITY: bool>(
     plate_list: Option<GatherList>,
 ) -> (u64, u64) {
     force
-        .par_iter_mut()
-        .zip(torque.par_iter_mut())
+        .par_chunks_mut(GATHER_CHUNK)
+        .zip(torque.par_chunks_mut(GATHER_CHUNK))
         .enumerate()
-        .with_min_len(1024)
-        .for_each(|(k, (f, t))| {
-            let mut fs = Vec3::zeros();
-            let mut ts = Vec3::zeros();
-            for list in lists {
-                for &e in list.csr.of(k) {
-                    let p = (e >> 1) as usize;
-                    if !list.counts(p) {
-                        continue;
-                    }
-                    let o = &list.out[p];
-                    if e & 1 == 0 {
-                        fs -= o.force_j;
-                        ts += o.torque_i;
-                    } else {
-                        fs += o.force_j;
-                        ts += o.torque_j;
-                    }
+        .for_each(|(c, (fc, tc))| {
+            let k0 = c * GATHER_CHUNK;
+            for (i, (f, t)) in fc.iter_mut().zip(tc.iter_mut()).enumerate() {
+                let k = k0 + i;
+                let (mut fs, ts) = sum_of_pairs(k, lists, plate_list.as_ref());
+                if GRAVITY {
+                    fs += gravity * mass[k];
                 }
+                *f = fs;
+                *t = ts;
             }
-            if let Some(list) = plate_list {
-                for &e in list.csr.of(k) {
-                    let p = (e >> 1) as usize;
-                    if !list.counts(p) {
-                        continue;
-                    }
-                    let o = &list.out[p];
-                    fs -= o.force_j;
-                    ts += o.torque_i;
-                }
-            }
-            if GRAVITY {
-                fs += gravity * mass[k];
-            }
-            *f = fs;
-            *t = ts;
         });
     let n = force.len() as u64;
     (n, if GRAVITY { n } else { 0 })
+}
+
+/// Particle `k`'s force and torque from its pairs, in list order.
+#[inline(always)]
+fn sum_of_pairs(k: usize, lists: &[GatherList], plate_list: Option<&GatherList>) -> (Vec3, Vec3) {
+    let mut fs = Vec3::zeros();
+    let mut ts = Vec3::zeros();
+    for list in lists {
+        for &e in list.csr.of(k) {
+            let p = (e >> 1) as usize;
+            if !list.counts(p) {
+                continue;
+            }
+            let o = &list.out[p];
+            if e & 1 == 0 {
+                fs -= o.force_j;
+                ts += o.torque_i;
+            } else {
+                fs += o.force_j;
+                ts += o.torque_j;
+            }
+        }
+    }
+    if let Some(list) = plate_list {
+        for &e in list.csr.of(k) {
+            let p = (e >> 1) as usize;
+            if !list.counts(p) {
+                continue;
+            }
+            let o = &list.out[p];
+            fs -= o.force_j;
+            ts += o.torque_i;
+        }
+    }
+    (fs, ts)
 }
 
 /// Local damping: F_i − α |F_i| sign(v_i) per component.
