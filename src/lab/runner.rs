@@ -293,7 +293,7 @@ impl<C: Comm> Runner for SplitRunner<C> {
         self.world.save_checkpoint(&path, kind, &extra)
     }
     fn into_world(self) -> Result<World> {
-        // Gathered at this step already (the last frame's or checkpoint's), or now.
+        // Gathered at this step already (the last frame's), or now.
         self.whole.into_world(self.world)
     }
 }
