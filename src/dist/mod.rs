@@ -1347,10 +1347,7 @@ impl<C: Comm> DistWorld<C> {
         drop(part);
         let written = checkpoint::write_part(path, name, &records);
         drop(records);
-        let entry = match &written {
-            Ok(f) => postcard::to_stdvec(&Some(f)).expect("a part entry encodes"),
-            Err(_) => postcard::to_stdvec(&None::<checkpoint::PartFile>).expect("encodes"),
-        };
+        let entry = postcard::to_stdvec(&written.as_ref().ok()).expect("a part entry encodes");
         let mut listed = Vec::with_capacity(ranks);
         let mut failed = None;
         for (r, b) in self.comm.all_gather(entry).iter().enumerate() {
@@ -1808,9 +1805,7 @@ impl<C: Comm> DistWorld<C> {
 /// put together into the whole world. Either way the world continues bit for bit as
 /// the run that wrote it, on one rank or split again over any number.
 pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
-    let path = path.as_ref();
-    let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, None)?;
-    whole_world(path, d).map(|(w, _)| w)
+    whole_world(path.as_ref(), None).map(|(w, _)| w)
 }
 
 /// [`load_checkpoint`] of a checkpoint written with `kind`, with the driver's state.
@@ -1819,13 +1814,14 @@ pub fn load_checkpoint_with<T: serde::de::DeserializeOwned>(
     kind: &str,
 ) -> Result<(World, T)> {
     let path = path.as_ref();
-    let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, Some(kind))?;
-    let (w, extra) = whole_world(path, d)?;
+    let (w, extra) = whole_world(path, Some(kind))?;
     Ok((w, checkpoint::decode_extra(path, &extra)?))
 }
 
-/// The whole world of a decoded checkpoint, reading its part files if it has them.
-fn whole_world(path: &Path, d: checkpoint::Decoded) -> Result<(World, Vec<u8>)> {
+/// The whole world of the checkpoint at `path` (of `kind`, if given), reading its part
+/// files if it has them, and the driver's state still encoded.
+fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
+    let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, kind)?;
     let data = if d.parts.is_empty() {
         d.world
     } else {

@@ -605,7 +605,7 @@ pub(crate) fn read(path: &Path) -> Result<Vec<u8>> {
 
 /// Saves a world and a driver's state (`kind` names the driver) atomically.
 pub fn save_with<T: Serialize>(path: &Path, w: &World, kind: &str, extra: &T) -> Result<()> {
-    write_manifest(path, &encode(w, kind, extra)?, &[])
+    save_encoded(path, w, kind, &encode_extra(extra)?)
 }
 
 /// Saves a world and a driver's state already encoded ([`encode_extra`]) atomically.

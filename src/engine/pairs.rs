@@ -322,7 +322,9 @@ impl RapierPairSource {
                 _ => {}
             }
         }
-        out.sorted()
+        // The keys are sorted and unique, so the lists are already (no sort again).
+        debug_assert!(out.spheres.is_sorted() && out.plates.is_sorted());
+        out
     }
 }
 

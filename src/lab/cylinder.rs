@@ -1275,9 +1275,12 @@ pub trait Observer {
 /// other ranks' observers write nothing): rank 0's error from its outputs is returned
 /// after the ranks have written, so no rank waits for it.
 fn save_checkpoint<R: Runner>(w: &mut R, obs: &mut dyn Observer, p: &RunProgress) -> Result<()> {
-    let file = obs.checkpoint(p);
-    w.save_checkpoint(file.as_ref().ok().cloned().flatten())?;
-    file.map(|_| ())
+    let (file, outputs) = match obs.checkpoint(p) {
+        Ok(f) => (f, Ok(())),
+        Err(e) => (None, Err(e)),
+    };
+    w.save_checkpoint(file)?;
+    outputs
 }
 
 /// The state of a compression run between two steps, apart from the world: with the
