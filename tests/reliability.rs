@@ -273,6 +273,58 @@ fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() 
     );
 }
 
+/// The same landing at a fixed step under the Gershgorin bound of the contacts that
+/// form (a lower bound of the critical step): the rebuilds prove the step stable from
+/// the bound and leave the operator's re-estimate out, so the reported critical step
+/// stays the build's, with no warning; at 0.9 of the operator's step (the test
+/// above) the re-estimates run and catch it.
+#[test]
+fn a_step_under_the_gershgorin_bound_skips_the_re_estimate_at_rebuilds() {
+    use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
+    use dembond::engine::{effects::Effects, model::Material, state::Vec3};
+    let mut b = WorldBuilder::new();
+    let m = b.material(Material::THESIS_CONCRETE);
+    b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
+    b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
+    let soft = b.material(Material {
+        young_modulus_pa: Material::THESIS_CONCRETE.young_modulus_pa / 10.0,
+        ..Material::THESIS_CONCRETE
+    });
+    let mut p = ParticleSpec::new(Vec3::new(1e-3, 0.0, 1.0e-3), 1e-4, soft);
+    p.velocity = Vec3::new(0.0, 0.0, -0.5);
+    b.particle(p);
+    b.effects = Effects {
+        bonds: false,
+        plates: false,
+        ..Effects::default()
+    };
+    b.time_step = TimeStep::Auto { safety: 0.9 };
+    let probe = b.clone().build().unwrap();
+    // A tenth of the build's Gershgorin bound: under the bound of the landed state
+    // (the landing lowers the critical step by less than that, the test above).
+    let dt = 0.1 * probe.critical().gershgorin_s;
+    b.time_step = TimeStep::Fixed(dt);
+    let mut w = b.build().unwrap();
+    let at_build = w.critical().clone();
+    let rebuilds_before = w.pair_list_updates().full;
+    // Until the small sphere touches both (it falls 0.54 mm at 0.5 m/s, 1.1 ms).
+    let most = (3e-3 / dt) as u64;
+    let landed = (0..most).find(|_| {
+        w.step().unwrap();
+        let c = w.contacts();
+        let on_small = c.pairs.iter().zip(&c.touching);
+        on_small.filter(|(p, t)| **t && p.contains(&2)).count() == 2
+    });
+    assert!(
+        landed.is_some(),
+        "the small sphere did not land on both in {most} steps of {dt:e} s: {:?}",
+        w.state().position
+    );
+    assert!(w.pair_list_updates().full > rebuilds_before, "no rebuild");
+    assert_eq!(w.critical(), &at_build);
+    assert!(w.warnings().is_empty(), "{:?}", w.warnings());
+}
+
 /// Requests whose size is wrong by orders of magnitude are refused before anything is
 /// allocated or run, naming the estimate, the limit and the option that raises it (on
 /// 8004f45: an allocation abort with status 134, or a hang).

@@ -26,6 +26,7 @@ struct Rows {
 }
 
 /// The bound and where it comes from.
+#[derive(Clone, Copy)]
 pub(crate) struct Bound {
     /// 2/√(largest row) (s); ∞ with no spring.
     pub critical_s: f64,

@@ -133,6 +133,12 @@ pub struct StepInputs<'a> {
     /// ([`lanczos::TOLERANCE`] where the step is set, [`lanczos::REBUILD_TOLERANCE`]
     /// for the checks at rebuilds).
     pub tolerance: f64,
+    /// The time step in use, where only a critical step below it matters (the
+    /// checks at rebuilds): if it is at or under the Gershgorin bound, which the
+    /// critical step cannot be below, the Lanczos iteration is not run and the
+    /// operator's part of the estimate is left out (`critical_s` infinite unless the
+    /// Rayleigh or prospective-contact limit is lower). `None`: always run it.
+    pub skip_operator_at_or_below_s: Option<f64>,
 }
 
 /// A list of linear springs, stored or computed each time one is asked for. The
@@ -304,35 +310,24 @@ pub fn critical_time_step(inp: &StepInputs) -> CriticalStep {
     let model = inp.model;
     let springs = LinearSprings::new(inp);
     let bound = gershgorin::bound(model, &springs);
-    let mut best = match lanczos::largest_eigenvalue_to(
-        model,
-        &springs,
-        inp.tolerance,
-        lanczos::MAX_ITERATIONS,
-    ) {
-        Some(e) if e.lambda_max > 0.0 && e.lambda_max.is_finite() => {
-            let dt = 2.0 / e.lambda_max.sqrt();
-            if dt >= bound.critical_s {
-                CriticalStep {
-                    critical_s: dt,
-                    gershgorin_s: bound.critical_s,
-                    lanczos_iterations: e.iterations,
-                    particle: bound.particle,
-                    limit: format!(
-                        "operator (Lanczos, {} iterations{}; Gershgorin bound {:e} s, stiffest row: particle {}, {})",
-                        e.iterations,
-                        if e.converged { "" } else { ", not converged" },
-                        bound.critical_s,
-                        bound.particle,
-                        bound.row
-                    ),
-                }
-            } else {
-                // Never below the rigorous bound: round-off in a nearly exact estimate.
-                bound.into_step(e.iterations)
-            }
+    let proven = inp
+        .skip_operator_at_or_below_s
+        .is_some_and(|dt| dt <= bound.critical_s);
+    let mut best = if proven {
+        // The step in use is under a lower bound of the critical step: the operator
+        // cannot show it unstable.
+        CriticalStep {
+            critical_s: f64::INFINITY,
+            gershgorin_s: bound.critical_s,
+            lanczos_iterations: 0,
+            particle: bound.particle,
+            limit: format!(
+                "not estimated: the step in use is under the Gershgorin bound {:e} s",
+                bound.critical_s
+            ),
         }
-        _ => bound.into_step(0),
+    } else {
+        operator_step(model, &springs, bound, inp.tolerance)
     };
     if let Some(ck) = inp.contacts
         && let Some((dt, k, what)) = prospective_contact(inp, ck)
@@ -356,6 +351,41 @@ pub fn critical_time_step(inp: &StepInputs) -> CriticalStep {
         }
     }
     best
+}
+
+/// The operator's estimate (Lanczos), never below the Gershgorin `bound`, which
+/// replaces it where the iteration fails.
+fn operator_step(
+    model: &Model,
+    springs: &LinearSprings,
+    bound: gershgorin::Bound,
+    tolerance: f64,
+) -> CriticalStep {
+    match lanczos::largest_eigenvalue_to(model, springs, tolerance, lanczos::MAX_ITERATIONS) {
+        Some(e) if e.lambda_max > 0.0 && e.lambda_max.is_finite() => {
+            let dt = 2.0 / e.lambda_max.sqrt();
+            if dt >= bound.critical_s {
+                CriticalStep {
+                    critical_s: dt,
+                    gershgorin_s: bound.critical_s,
+                    lanczos_iterations: e.iterations,
+                    particle: bound.particle,
+                    limit: format!(
+                        "operator (Lanczos, {} iterations{}; Gershgorin bound {:e} s, stiffest row: particle {}, {})",
+                        e.iterations,
+                        if e.converged { "" } else { ", not converged" },
+                        bound.critical_s,
+                        bound.particle,
+                        bound.row
+                    ),
+                }
+            } else {
+                // Never below the rigorous bound: round-off in a nearly exact estimate.
+                bound.into_step(e.iterations)
+            }
+        }
+        _ => bound.into_step(0),
+    }
 }
 
 /// The critical step of the stiffest single contact a particle may form but has not

@@ -556,11 +556,18 @@ impl World {
     /// The critical time step of the world as it is now (bonds, candidate contacts).
     pub fn critical_time_step(&self) -> CriticalStep {
         let plates: Vec<PlateView> = self.data.plates.iter().map(|p| p.view()).collect();
-        self.critical_time_step_to(crate::engine::timestep::lanczos::TOLERANCE, &plates)
+        self.critical_time_step_to(crate::engine::timestep::lanczos::TOLERANCE, &plates, None)
     }
 
-    /// The same to a Lanczos tolerance, with the plates' views already at hand.
-    fn critical_time_step_to(&self, tolerance: f64, plates: &[PlateView]) -> CriticalStep {
+    /// The same to a Lanczos tolerance, with the plates' views already at hand;
+    /// without the operator's estimate where the time step `skip_at_or_below_s` is
+    /// under the Gershgorin bound (see [`StepInputs`]).
+    fn critical_time_step_to(
+        &self,
+        tolerance: f64,
+        plates: &[PlateView],
+        skip_at_or_below_s: Option<f64>,
+    ) -> CriticalStep {
         critical_time_step(&StepInputs {
             plates,
             model: &self.data.model,
@@ -571,6 +578,7 @@ impl World {
             plate_pairs: &self.data.plate_contacts.pairs,
             reference_overlap: self.data.reference_overlap,
             tolerance,
+            skip_operator_at_or_below_s: skip_at_or_below_s,
         })
     }
 
@@ -685,8 +693,17 @@ impl World {
         let t1 = Instant::now();
         // Contacts that formed since the build can lower the critical step: keep the
         // lowest seen, so a run can tell (and report) when its step went above it.
-        let critical =
-            self.critical_time_step_to(crate::engine::timestep::lanczos::REBUILD_TOLERANCE, &views);
+        // Only a critical step below the step in use matters here, so the operator's
+        // estimate is left out where the step is under the Gershgorin bound (a lower
+        // bound of the critical step: nothing the estimate could find would be below
+        // it). A step not yet set (0 before the build sets it) skips it too; the build
+        // estimates afresh when it sets the step.
+        let skip = (!self.dt_unchecked).then_some(self.data.dt);
+        let critical = self.critical_time_step_to(
+            crate::engine::timestep::lanczos::REBUILD_TOLERANCE,
+            &views,
+            skip,
+        );
         if critical.critical_s < self.data.critical.critical_s {
             self.data.critical = critical;
         }
