@@ -583,6 +583,7 @@ fn scene_outputs(dir: &std::path::Path, report: &dembond::scene::SceneReport) ->
         "critical_limit",
         "warnings",
         "files",
+        "ranks",
     ] {
         m.remove(k);
     }
@@ -603,6 +604,7 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
     let dir = tempfile::tempdir().unwrap();
     let one_dir = dir.path().join("one");
     let one = run_world(scene, build_world(scene, base).unwrap(), Some(&one_dir)).unwrap();
+    assert!(one.report.ranks.is_empty(), "one world: no load rows");
     let want = scene_outputs(&one_dir, &one.report);
     for &n in ranks {
         let out = dir.path().join(format!("split{n}"));
@@ -632,6 +634,17 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
             }
             reports.into_iter().find(|(rank, _)| *rank == 0).unwrap().1
         });
+        // Rank 0's report has each rank's load: every particle owned once, each
+        // rank's updates adding up to the total.
+        assert_eq!(report.ranks.len(), n, "{n} ranks: load rows");
+        let owned: usize = report.ranks.iter().map(|r| r.owned).sum();
+        assert_eq!(owned, one.report.particles, "{n} ranks: owned particles");
+        let full: u64 = report.ranks.iter().map(|r| r.pair_list_updates.full).sum();
+        assert_eq!(full, report.pair_list_updates.full, "{n} ranks: rebuilds");
+        for (k, r) in report.ranks.iter().enumerate() {
+            assert_eq!(r.rank, k);
+            assert!(r.owned > 0 && r.ghosts > 0, "{n} ranks: rank {k}: {r:?}");
+        }
         let got = scene_outputs(&out, &report);
         assert_eq!(
             got.files.keys().collect::<Vec<_>>(),

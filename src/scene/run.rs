@@ -69,6 +69,11 @@ pub struct SceneReport {
     /// How the pair list was brought up to date (full rebuilds, partial refreshes).
     #[serde(default)]
     pub pair_list_updates: PairListUpdates,
+    /// Each rank's load when the world was split over ranks (`mpirun`): particles,
+    /// ghosts, pairs, bonds, slab, stage times, exchanges (rank 0's stages are
+    /// `stage_wall_s`). Empty for one world.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub ranks: Vec<crate::dist::RankLoad>,
     /// Sphere–sphere pairs touching (overlap > 0) at the end.
     pub touching_contacts: usize,
     /// Sphere–plate pairs touching at the end.
@@ -777,6 +782,10 @@ trait SceneWorld {
     fn pair_list_updates_over_ranks(&mut self) -> PairListUpdates {
         self.pair_list_updates()
     }
+    /// Each rank's load (empty for one world). Collective when split.
+    fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
+        Vec::new()
+    }
     /// The whole world at the end on rank 0 (this rank's part on the others).
     fn into_world(self) -> Result<World>;
 }
@@ -863,6 +872,9 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn pair_list_updates_over_ranks(&mut self) -> PairListUpdates {
         self.world.pair_list_updates_over_ranks()
     }
+    fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
+        self.world.balance()
+    }
     fn into_world(self) -> Result<World> {
         self.whole.into_world(self.world)
     }
@@ -942,6 +954,7 @@ fn run_on<W: SceneWorld>(
         }
     };
     let pair_list_updates = w.pair_list_updates_over_ranks();
+    let ranks = w.balance();
     let here = w.here();
     let loop_diag = LoopDiagnostics {
         wall_s: t0.elapsed().as_secs_f64(),
@@ -958,6 +971,7 @@ fn run_on<W: SceneWorld>(
         let mut r = report_of(scene, world, reason, bonds_initial, loop_diag.clone());
         // The whole world's count (a split world's gather sums its parts' counts).
         r.contact_steps = world.counters().contact_durations.report();
+        r.ranks = ranks;
         if let Some(rc) = &mut rec {
             if !k.is_multiple_of(o.every_steps) {
                 rc.record(&reading_of(world, o))?;
@@ -1044,6 +1058,7 @@ fn report_of(
         wall_s: d.wall_s,
         stage_wall_s: d.stage_wall_s,
         pair_list_updates: d.pair_list_updates,
+        ranks: Vec::new(),
         touching_contacts: touching_contacts(world),
         touching_plate_contacts: touching_plate_contacts(world),
         centre_of_mass_m: centre_of_mass(world),
