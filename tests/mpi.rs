@@ -320,4 +320,25 @@ fn mpi_ranks_give_the_bits_of_one_world() {
             "the beam's {f} on 2 ranks differs"
         );
     }
+    // Rank 0 hands the scene out before it builds its world and claims the folder:
+    // when the claim fails (the folder holds a run, no --overwrite) every rank stops
+    // with an error, none waits for it.
+    let out = Command::new("timeout")
+        .args([
+            "120",
+            "mpirun",
+            "--allow-run-as-root",
+            "--oversubscribe",
+            "-np",
+            "2",
+        ])
+        .arg(&dembond)
+        .args(&args)
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(124), "the ranks hung:\n{text}");
+    assert!(!out.status.success(), "ran into a used folder:\n{text}");
+    assert!(text.contains("--out"), "the error names --out:\n{text}");
 }

@@ -456,25 +456,74 @@ fn say_split(ranks: usize, opts: &crate::dist::DistOptions) {
     eprintln!("split over {ranks} ranks ({how})");
 }
 
-/// Runs a scene's world: on this process or, under mpirun, handed by rank 0 to the
-/// other ranks and split over them all.
-fn run_scene_world(
-    scene: &crate::scene::Scene,
+/// A scene's world built, the particles its outputs name resolved, its output folder
+/// claimed (the guard holds the lock) and its manifest written: the world first, so a
+/// scene that cannot be built touches no folder.
+fn prepare_scene(
+    a: &RunArgs,
+    mut scene: crate::scene::Scene,
     base: &std::path::Path,
-    world: crate::engine::world::World,
-    out: Option<&std::path::Path>,
+) -> crate::Result<(
+    crate::scene::Scene,
+    crate::engine::world::World,
+    Option<RunFolder>,
+)> {
+    let (world, recorded) = crate::scene::build_world_and_outputs(&scene, base)?;
+    scene.outputs.particles = recorded;
+    scene.outputs.groups.clear();
+    let folder = match &a.out {
+        Some(d) => {
+            let f = RunFolder::claim(d, "--out", false, a.overwrite)?;
+            let mut inputs = vec![manifest::InputFile::of(&a.scene)?];
+            for src in &scene.particles {
+                if let crate::scene::schema::ParticleSource::PackingFile(p) = src {
+                    inputs.push(manifest::InputFile::of(&base.join(&p.path))?);
+                }
+            }
+            Manifest::new("run", &scene, inputs)?.write(d)?;
+            Some(f)
+        }
+        None => None,
+    };
+    eprintln!(
+        "{}: {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
+        a.scene.display(),
+        world.len(),
+        world.bonds().len(),
+        world.dt(),
+        world.critical().critical_s
+    );
+    Ok((scene, world, folder))
+}
+
+/// Runs a scene: on this process or, under mpirun, handed by rank 0 to the other ranks
+/// and split over them all. Rank 0 hands it out before it builds its own world, so
+/// the ranks build theirs at once (before, the others waited for rank 0's build, then
+/// built theirs while rank 0 waited).
+fn run_scene_world(
+    a: &RunArgs,
+    scene: crate::scene::Scene,
+    base: &std::path::Path,
     hooks: crate::scene::RunHooks<'_>,
 ) -> crate::Result<crate::scene::SceneRun> {
     #[cfg(feature = "mpi")]
     if split::leading() {
-        let led = split::lead_scene(scene, base, |comm, opts| {
+        let led = split::lead_scene(&scene, base, |comm, opts| {
+            let (scene, world, _folder) = match prepare_scene(a, scene.clone(), base) {
+                Ok(p) => p,
+                Err(e) => {
+                    // The others, building theirs, learn it where the run starts.
+                    crate::dist::first_unready(comm, false);
+                    return Err(e);
+                }
+            };
             say_split(crate::dist::Comm::size(comm), &opts);
-            crate::scene::run::run_world_split(scene, world, comm, opts, out, hooks)
+            crate::scene::run::run_world_split(&scene, world, comm, opts, a.out.as_deref(), hooks)
         });
         return led.expect("this process leads");
     }
-    let _ = base;
-    crate::scene::run_world_with(scene, world, out, hooks)
+    let (scene, world, _folder) = prepare_scene(a, scene, base)?;
+    crate::scene::run_world_with(&scene, world, a.out.as_deref(), hooks)
 }
 
 fn run_scene(a: &RunArgs) -> crate::Result<()> {
@@ -506,31 +555,6 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         );
         return Ok(());
     }
-    let (world, recorded) = crate::scene::build_world_and_outputs(&scene, base)?;
-    scene.outputs.particles = recorded;
-    scene.outputs.groups.clear();
-    let _folder = match &a.out {
-        Some(d) => {
-            let f = RunFolder::claim(d, "--out", false, a.overwrite)?;
-            let mut inputs = vec![manifest::InputFile::of(&a.scene)?];
-            for src in &scene.particles {
-                if let crate::scene::schema::ParticleSource::PackingFile(p) = src {
-                    inputs.push(manifest::InputFile::of(&base.join(&p.path))?);
-                }
-            }
-            Manifest::new("run", &scene, inputs)?.write(d)?;
-            Some(f)
-        }
-        None => None,
-    };
-    eprintln!(
-        "{}: {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
-        a.scene.display(),
-        world.len(),
-        world.bonds().len(),
-        world.dt(),
-        world.critical().critical_s
-    );
     let mut progress = |p: &crate::scene::Progress| {
         let done = p
             .fraction
@@ -544,7 +568,7 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
         progress: Some(&mut progress),
         stop: Some(&stop),
     };
-    let run = run_scene_world(&scene, base, world, a.out.as_deref(), hooks)?;
+    let run = run_scene_world(a, scene, base, hooks)?;
     for w in &run.report.warnings {
         eprintln!("warning: {w}");
     }

@@ -216,9 +216,13 @@ fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
             Job::Scene { ron, base, layout } => options(layout).and_then(|opts| {
                 let built = ron::from_str(&ron)
                     .map_err(|e| DembondError::Other(format!("the scene from rank 0: {e}")))
-                    .and_then(|scene: crate::scene::Scene| {
-                        // Its files (a packing) are read again here, from `base`.
-                        let (world, _) = crate::scene::build_world_and_outputs(&scene, &base)?;
+                    .and_then(|mut scene: crate::scene::Scene| {
+                        // Its files (a packing) are read again here, from `base`, and
+                        // the particles its outputs name resolved as rank 0 does.
+                        let (world, recorded) =
+                            crate::scene::build_world_and_outputs(&scene, &base)?;
+                        scene.outputs.particles = recorded;
+                        scene.outputs.groups.clear();
                         Ok((scene, world))
                     });
                 match built {
