@@ -211,36 +211,42 @@ fn an_unstable_bonded_run_is_named_a_blow_up() {
     }
 }
 
+/// Two large spheres touching (they set the critical step at build) and a small,
+/// softer one falling at 0.5 m/s into the notch between them. The critical step at
+/// build covers one contact it may form with a sphere like itself; it lands on two
+/// stiffer spheres at once (E* and R* both about twice as large), which that does not
+/// cover. No bonds, no plates; the time step and checks left to the test.
+fn landing() -> dembond::engine::world::WorldBuilder {
+    use dembond::engine::world::{ParticleSpec, WorldBuilder};
+    use dembond::engine::{effects::Effects, model::Material, state::Vec3};
+    let mut b = WorldBuilder::new();
+    let m = b.material(Material::THESIS_CONCRETE);
+    b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
+    b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
+    let soft = b.material(Material {
+        young_modulus_pa: Material::THESIS_CONCRETE.young_modulus_pa / 10.0,
+        ..Material::THESIS_CONCRETE
+    });
+    let mut p = ParticleSpec::new(Vec3::new(1e-3, 0.0, 1.0e-3), 1e-4, soft);
+    p.velocity = Vec3::new(0.0, 0.0, -0.5);
+    b.particle(p);
+    b.effects = Effects {
+        bonds: false,
+        plates: false,
+        ..Effects::default()
+    };
+    b
+}
+
 /// Contacts formed during a run can lower the critical step below the step in use
 /// (a small sphere hitting a large one, here 1000 × lighter): an error by default,
 /// a warning in the summary when allowed.
 #[test]
 fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() {
     use dembond::engine::sanity::{Allow, Sanity};
-    use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
-    use dembond::engine::{effects::Effects, model::Material, state::Vec3};
+    use dembond::engine::world::TimeStep;
     let build = |allow: Vec<Allow>| {
-        let mut b = WorldBuilder::new();
-        let m = b.material(Material::THESIS_CONCRETE);
-        // Two large spheres touching (they set the critical step at build) ...
-        b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
-        b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
-        // ... and a small, softer one falling at 0.5 m/s into the notch between them.
-        // The critical step at build covers one contact it may form with a sphere
-        // like itself; it lands on two stiffer spheres at once (E* and R* both about
-        // twice as large), which that does not cover.
-        let soft = b.material(Material {
-            young_modulus_pa: Material::THESIS_CONCRETE.young_modulus_pa / 10.0,
-            ..Material::THESIS_CONCRETE
-        });
-        let mut p = ParticleSpec::new(Vec3::new(1e-3, 0.0, 1.0e-3), 1e-4, soft);
-        p.velocity = Vec3::new(0.0, 0.0, -0.5);
-        b.particle(p);
-        b.effects = Effects {
-            bonds: false,
-            plates: false,
-            ..Effects::default()
-        };
+        let mut b = landing();
         b.time_step = TimeStep::Auto { safety: 0.9 };
         b.sanity = Sanity {
             allow,
@@ -280,24 +286,8 @@ fn a_step_above_the_critical_one_of_later_contacts_is_an_error_unless_allowed() 
 /// above) the re-estimates run and catch it.
 #[test]
 fn a_step_under_the_gershgorin_bound_skips_the_re_estimate_at_rebuilds() {
-    use dembond::engine::world::{ParticleSpec, TimeStep, WorldBuilder};
-    use dembond::engine::{effects::Effects, model::Material, state::Vec3};
-    let mut b = WorldBuilder::new();
-    let m = b.material(Material::THESIS_CONCRETE);
-    b.particle(ParticleSpec::new(Vec3::new(0.0, 0.0, 0.0), 1e-3, m));
-    b.particle(ParticleSpec::new(Vec3::new(2e-3, 0.0, 0.0), 1e-3, m));
-    let soft = b.material(Material {
-        young_modulus_pa: Material::THESIS_CONCRETE.young_modulus_pa / 10.0,
-        ..Material::THESIS_CONCRETE
-    });
-    let mut p = ParticleSpec::new(Vec3::new(1e-3, 0.0, 1.0e-3), 1e-4, soft);
-    p.velocity = Vec3::new(0.0, 0.0, -0.5);
-    b.particle(p);
-    b.effects = Effects {
-        bonds: false,
-        plates: false,
-        ..Effects::default()
-    };
+    use dembond::engine::world::TimeStep;
+    let mut b = landing();
     b.time_step = TimeStep::Auto { safety: 0.9 };
     let probe = b.clone().build().unwrap();
     // A tenth of the build's Gershgorin bound: under the bound of the landed state
