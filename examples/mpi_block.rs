@@ -2,7 +2,8 @@
 //!
 //! `mpirun -np N mpi_block STEPS BITS_OUT [--resume CHECKPOINT] [--checkpoint-out PATH]`
 //!
-//! runs the block (or the world of CHECKPOINT) split over the ranks for STEPS steps,
+//! runs the block (or the world of CHECKPOINT, each rank reading its share of it)
+//! split over the ranks for STEPS steps,
 //! gathers it on rank 0 and writes every bit a step depends on to BITS_OUT (one
 //! hexadecimal u64 per line), and if asked a checkpoint to PATH, every rank writing
 //! its own part (`DistWorld::save_checkpoint`).
@@ -23,13 +24,14 @@ fn main() {
             .position(|a| a == name)
             .map(|k| args.get(k + 1).expect(usage).clone())
     };
-    let world = match opt("--resume") {
-        Some(path) => dembond::dist::load_checkpoint(path).unwrap(),
-        None => common::block(),
-    };
     let comm = dembond::dist::mpi::MpiComm::init().unwrap();
     let ranks = comm.size();
-    let mut d = DistWorld::new(world, comm, common::split_options()).unwrap();
+    let opts = common::split_options();
+    // A checkpoint is read by each rank's share (`dist::load_split`).
+    let mut d = match opt("--resume") {
+        Some(path) => dembond::dist::load_split(path, comm, opts).unwrap(),
+        None => DistWorld::new(common::block(), comm, opts).unwrap(),
+    };
     d.run(steps).unwrap();
     if let Some(path) = opt("--checkpoint-out") {
         let kind = dembond::engine::checkpoint::KIND_WORLD;

@@ -148,24 +148,37 @@ fn checkpoints_resume_on_another_rank_count() {
     first.run(half).unwrap();
     let path = dir.path().join("one_rank.ckpt");
     first.save_checkpoint(&path).unwrap();
-    let resumed = resumed_on(3, &path, half, &opts);
-    assert_eq!(
-        resumed, serial,
-        "one rank, then three, differ from one world"
-    );
+    for shares in [false, true] {
+        let resumed = resumed_on(3, &path, half, &opts, shares);
+        assert_eq!(
+            resumed, serial,
+            "one rank, then three (shares: {shares}), differ from one world"
+        );
+    }
 }
 
 /// The bits after the checkpoint at `path` (either kind) runs `steps` more steps split
-/// over `ranks` ranks.
-fn resumed_on(ranks: usize, path: &std::path::Path, steps: u64, opts: &DistOptions) -> Vec<u64> {
+/// over `ranks` ranks: each rank loads the whole world and splits it, or (`shares`)
+/// reads only its share of the checkpoint (`dist::load_split`).
+fn resumed_on(
+    ranks: usize,
+    path: &std::path::Path,
+    steps: u64,
+    opts: &DistOptions,
+    shares: bool,
+) -> Vec<u64> {
     std::thread::scope(|s| {
         let hs: Vec<_> = ThreadComm::group(ranks)
             .into_iter()
             .map(|c| {
                 let opts = opts.clone();
                 s.spawn(move || {
-                    let w = dembond::dist::load_checkpoint(path).unwrap();
-                    let mut d = DistWorld::new(w, c, opts).unwrap();
+                    let mut d = if shares {
+                        dembond::dist::load_split(path, c, opts).unwrap()
+                    } else {
+                        let w = dembond::dist::load_checkpoint(path).unwrap();
+                        DistWorld::new(w, c, opts).unwrap()
+                    };
                     d.run(steps).unwrap();
                     d.gather().unwrap().map(|g| bits(&g))
                 })
@@ -242,11 +255,19 @@ fn split_checkpoints_are_written_by_every_rank_and_resume_on_any_rank_count() {
         serial,
         "two ranks, then one, differ from one world"
     );
-    let resumed = resumed_on(3, &path, half, &opts);
+    let resumed = resumed_on(3, &path, half, &opts, false);
     assert_eq!(
         resumed, serial,
         "two ranks, then three, differ from one world"
     );
+    // Each rank reading only its share of the parts (none on some of four ranks).
+    for ranks in [1, 2, 3, 4] {
+        let resumed = resumed_on(ranks, &path, half, &opts, true);
+        assert_eq!(
+            resumed, serial,
+            "two ranks, then {ranks} reading their shares, differ from one world"
+        );
+    }
 
     // A part file that is not the one the manifest lists, then one that is gone.
     let part = parts_dir.join(&parts[1]);
@@ -259,6 +280,24 @@ fn split_checkpoints_are_written_by_every_rank_and_resume_on_any_rank_count() {
         .unwrap()
         .to_string();
     assert!(e.contains(&parts[1]) && e.contains("the manifest"), "{e}");
+    // Split: the rank reading the damaged part names it, the other names that rank.
+    let errors: Vec<String> = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(2)
+            .into_iter()
+            .map(|c| {
+                let (opts, path) = (opts.clone(), path.clone());
+                s.spawn(move || {
+                    dembond::dist::load_split(&path, c, opts)
+                        .err()
+                        .unwrap()
+                        .to_string()
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(errors[1].contains(&parts[1]), "{}", errors[1]);
+    assert!(errors[0].contains("rank 1 could not read"), "{}", errors[0]);
     std::fs::remove_file(&part).unwrap();
     let e = dembond::dist::load_checkpoint(&path)
         .err()

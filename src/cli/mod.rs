@@ -1021,33 +1021,54 @@ fn apply_cylinder_args(c: &LabCommand, t: &mut CylinderTest) -> crate::Result<()
     Ok(())
 }
 
+/// The checkpoint a resume continues from: read whole (one process), or only its
+/// driver state and time (split over ranks: each rank reads its share when the run
+/// starts, `dist::load_split_with`).
+enum Resumed {
+    Whole(
+        Box<(
+            crate::engine::world::World,
+            crate::lab::cylinder_checkpoint::SavedRun,
+        )>,
+    ),
+    Split(Box<crate::lab::cylinder_checkpoint::SavedRun>, f64),
+}
+
+impl Resumed {
+    fn saved(&self) -> &crate::lab::cylinder_checkpoint::SavedRun {
+        match self {
+            Resumed::Whole(w) => &w.1,
+            Resumed::Split(s, _) => s,
+        }
+    }
+}
+
 /// `--resume`: the checkpoint must be the folder's run, and options given with it must
 /// not change its test ([`manifest::check_resume`]).
-/// Returns the checkpoint, read once.
-fn check_cylinder_resume(
-    c: &LabCommand,
-) -> crate::Result<(
-    crate::engine::world::World,
-    crate::lab::cylinder_checkpoint::SavedRun,
-)> {
+/// Returns the checkpoint, read once (under mpirun, its driver state only).
+fn check_cylinder_resume(c: &LabCommand) -> crate::Result<Resumed> {
     let a = c.a;
-    let (w, saved) = crate::lab::cylinder_checkpoint::load(&c.out)?;
-    let ck = &saved.progress.test;
+    #[cfg(feature = "mpi")]
+    let leading = split::leading();
+    #[cfg(not(feature = "mpi"))]
+    let leading = false;
+    let (resumed, step) = if leading {
+        let (saved, step, time_s) = crate::lab::cylinder_checkpoint::read_saved(&c.out)?;
+        (Resumed::Split(Box::new(saved), time_s), step)
+    } else {
+        let (w, saved) = crate::lab::cylinder_checkpoint::load(&c.out)?;
+        let step = w.state().step;
+        (Resumed::Whole(Box::new((w, saved))), step)
+    };
+    let ck = &resumed.saved().progress.test;
     let mut given = ck.clone();
     if let Some(p) = &a.preset.preset {
         given.preset = p.clone();
     }
     a.preset.apply(&mut given);
     apply_cylinder_args(c, &mut given)?;
-    manifest::check_resume(
-        &c.out,
-        c.name,
-        ck,
-        &given,
-        w.state().step,
-        a.accept_mismatch,
-    )?;
-    Ok((w, saved))
+    manifest::check_resume(&c.out, c.name, ck, &given, step, a.accept_mismatch)?;
+    Ok(resumed)
 }
 
 fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
@@ -1071,7 +1092,7 @@ fn run_cylinder(c: &LabCommand) -> crate::Result<()> {
         }
         None => {
             let loaded = check_cylinder_resume(c)?;
-            (loaded.1.progress.test.clone(), Some(loaded))
+            (loaded.saved().progress.test.clone(), Some(loaded))
         }
     };
     let out = run_one_cylinder(&t, &c.out, a.quiet, checkpoint)?;
@@ -1404,10 +1425,7 @@ fn run_one_cylinder(
     t: &CylinderTest,
     out_dir: &std::path::Path,
     quiet: bool,
-    checkpoint: Option<(
-        crate::engine::world::World,
-        crate::lab::cylinder_checkpoint::SavedRun,
-    )>,
+    checkpoint: Option<Resumed>,
 ) -> crate::Result<cylinder::Outcome> {
     // Under mpirun, rank 0 hands the test to the other ranks and runs it split.
     #[cfg(feature = "mpi")]
@@ -1427,10 +1445,7 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
     t: &CylinderTest,
     out_dir: &std::path::Path,
     quiet: bool,
-    checkpoint: Option<(
-        crate::engine::world::World,
-        crate::lab::cylinder_checkpoint::SavedRun,
-    )>,
+    checkpoint: Option<Resumed>,
     split: Option<(C, crate::dist::DistOptions)>,
 ) -> crate::Result<cylinder::Outcome> {
     use crate::lab::cylinder_checkpoint;
@@ -1506,22 +1521,43 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
     if let Some((comm, opts)) = &split {
         say_split(comm.size(), opts);
     }
-    let out = if let Some(loaded) = checkpoint {
-        match split {
-            Some((comm, opts)) => cylinder_checkpoint::resume_loaded_split(
+    let out = if let Some(resumed) = checkpoint {
+        let stop = crate::cli::interrupt::install();
+        match (resumed, split) {
+            (Resumed::Split(saved, time_s), Some((comm, opts))) => {
+                cylinder_checkpoint::resume_split(
+                    out_dir,
+                    (&saved, time_s),
+                    Some(progress),
+                    &stop,
+                    comm,
+                    opts,
+                )
+            }
+            (Resumed::Whole(loaded), None) => {
+                cylinder_checkpoint::resume_loaded(out_dir, *loaded, Some(progress), &stop)
+            }
+            // A checkpoint read for the other kind of run: read again as this one
+            // needs it.
+            (Resumed::Split(..), None) => cylinder_checkpoint::resume_loaded(
                 out_dir,
-                loaded,
+                cylinder_checkpoint::load(out_dir)?,
                 Some(progress),
-                &crate::cli::interrupt::install(),
-                comm,
-                opts,
+                &stop,
             ),
-            None => cylinder_checkpoint::resume_loaded(
-                out_dir,
-                loaded,
-                Some(progress),
-                &crate::cli::interrupt::install(),
-            ),
+            (Resumed::Whole(loaded), Some((comm, opts))) => {
+                let (w, saved) = *loaded;
+                let time_s = w.state().time_s;
+                drop(w);
+                cylinder_checkpoint::resume_split(
+                    out_dir,
+                    (&saved, time_s),
+                    Some(progress),
+                    &stop,
+                    comm,
+                    opts,
+                )
+            }
         }
     } else {
         let specimen = cylinder::make_specimen(t)?;

@@ -209,8 +209,7 @@ fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
                     .map(|_| ())
             }),
             Job::Resume { dir, layout } => options(layout).and_then(|opts| {
-                let loaded = unready_on_error(comm, crate::lab::cylinder_checkpoint::load(&dir))?;
-                crate::lab::cylinder_checkpoint::resume_split_quietly(loaded, &mut *comm, opts)
+                crate::lab::cylinder_checkpoint::resume_split_quietly(&dir, &mut *comm, opts)
                     .map(|_| ())
             }),
             Job::Scene { ron, base, layout } => options(layout).and_then(|opts| {

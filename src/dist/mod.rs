@@ -263,6 +263,40 @@ pub struct RankLoad {
     pub redistributions: u64,
 }
 
+/// The options' problems, each naming its field and value.
+fn check_options(opts: &DistOptions) -> Result<()> {
+    let mut problems = Vec::new();
+    if opts.axis > 2 {
+        problems.push(Problem::new(
+            "decomposition.axis",
+            opts.axis.to_string(),
+            "must be 0 (x), 1 (y) or 2 (z)",
+        ));
+    }
+    if let Some(s) = opts.decomposition_skin_m {
+        crate::check_positive(&mut problems, "decomposition.skin_m", s);
+    }
+    if problems.is_empty() {
+        Ok(())
+    } else {
+        Err(DembondError::Invalid(problems))
+    }
+}
+
+/// What a split world starts from besides its first local world: the global index
+/// and nominal owner of each local particle, the bonds' serials, the failures this
+/// rank has logged and (rank 0) those logged before any split, the whole world's
+/// particle count and the decomposition skin.
+struct Start {
+    ids: Vec<u32>,
+    owner: Vec<u32>,
+    serial: HashMap<[u32; 2], u64>,
+    failures: Vec<FailureRecord>,
+    prior_failures: Vec<crate::engine::bond::BondFailure>,
+    n_global: usize,
+    skin_d_m: f64,
+}
+
 /// A world split over the ranks of `C`.
 pub struct DistWorld<C: Comm> {
     comm: C,
@@ -448,20 +482,7 @@ impl<C: Comm> DistWorld<C> {
     /// each builds it from the same scene, or loads it from the same checkpoint); each
     /// keeps its part. Collective.
     pub fn new(world: World, comm: C, opts: DistOptions) -> Result<Self> {
-        let mut problems = Vec::new();
-        if opts.axis > 2 {
-            problems.push(Problem::new(
-                "decomposition.axis",
-                opts.axis.to_string(),
-                "must be 0 (x), 1 (y) or 2 (z)",
-            ));
-        }
-        if let Some(s) = opts.decomposition_skin_m {
-            crate::check_positive(&mut problems, "decomposition.skin_m", s);
-        }
-        if !problems.is_empty() {
-            return Err(DembondError::Invalid(problems));
-        }
+        check_options(&opts)?;
         let n = world.len();
         let size = comm.size();
         let me = comm.rank();
@@ -484,6 +505,26 @@ impl<C: Comm> DistWorld<C> {
         let skin_d_m = opts
             .decomposition_skin_m
             .unwrap_or_else(|| default_decomposition_skin_m(&world));
+        Self::start(
+            world,
+            comm,
+            opts,
+            Start {
+                ids: (0..n as u32).collect(),
+                owner,
+                serial,
+                failures: Vec::new(),
+                prior_failures,
+                n_global: n,
+                skin_d_m,
+            },
+        )
+    }
+
+    /// The split world of `local` (this rank's first world, before the first
+    /// redistribution) and `s`; redistributes. Collective.
+    fn start(world: World, comm: C, opts: DistOptions, s: Start) -> Result<Self> {
+        let size = comm.size();
         let sanity = world.sanity().clone();
         let sanity_allows_growth = sanity.allows(Allow::EnergyGrowth);
         let critical = world.critical().clone();
@@ -500,17 +541,17 @@ impl<C: Comm> DistWorld<C> {
             anchor: local.state().position.clone(),
             local,
             opts,
-            ids: (0..n as u32).collect(),
-            owner,
+            ids: s.ids,
+            owner: s.owner,
             recvs: vec![Vec::new(); size],
             sends: vec![Vec::new(); size],
-            serial,
+            serial: s.serial,
             placement: Placement::Slabs(Vec::new()),
-            skin_d_m,
-            failures: Vec::new(),
-            prior_failures,
+            skin_d_m: s.skin_d_m,
+            failures: s.failures,
+            prior_failures: s.prior_failures,
             sanity,
-            n_global: n,
+            n_global: s.n_global,
             timers_before: StageTimers::default(),
             updates_before: PairListUpdates::default(),
             exchange: Duration::ZERO,
@@ -1816,6 +1857,200 @@ pub fn load_checkpoint_with<T: serde::de::DeserializeOwned>(
     let path = path.as_ref();
     let (w, extra) = whole_world(path, Some(kind))?;
     Ok((w, checkpoint::decode_extra(path, &extra)?))
+}
+
+/// [`load_split_with`] of a checkpoint with no driver state (a world's own,
+/// [`crate::engine::checkpoint::KIND_WORLD`]).
+pub fn load_split<C: Comm>(
+    path: impl AsRef<Path>,
+    comm: C,
+    opts: DistOptions,
+) -> Result<DistWorld<C>> {
+    let path = path.as_ref();
+    let (d, ()) = split_from(path, None, comm, opts, |_, _: &()| Ok(()))?;
+    Ok(d)
+}
+
+/// The checkpoint at `path`, of `kind`, split over the ranks of `comm`, with the
+/// driver's state; `prepare` runs on each rank's first world with that state (the
+/// checks the driver sets) before the split.
+///
+/// A split run's checkpoint is read part by part: rank r reads the part files r,
+/// r + N, … (of N ranks) and the particles its bonds and contacts need from the
+/// others' files, and the records then move to their new ranks as at a
+/// redistribution. No rank holds the whole world: its peak is its own share of the
+/// files plus its part. A one-file checkpoint is read whole on every rank and split
+/// ([`DistWorld::new`]). Either way the run continues with the bits of
+/// [`load_checkpoint_with`] followed by [`DistWorld::new`] (the cuts may differ: they
+/// weigh only the bonds and contacts each rank read). Collective: where one rank
+/// cannot read its share, every rank returns an error.
+pub fn load_split_with<T: serde::de::DeserializeOwned, C: Comm>(
+    path: impl AsRef<Path>,
+    kind: &str,
+    comm: C,
+    opts: DistOptions,
+    prepare: impl FnOnce(&mut World, &T) -> Result<()>,
+) -> Result<(DistWorld<C>, T)> {
+    split_from(path.as_ref(), Some(kind), comm, opts, prepare)
+}
+
+/// [`load_split_with`], the kind optional (none: no driver state is decoded).
+fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
+    path: &Path,
+    kind: Option<&str>,
+    mut comm: C,
+    opts: DistOptions,
+    prepare: impl FnOnce(&mut World, &T) -> Result<()>,
+) -> Result<(DistWorld<C>, T)> {
+    check_options(&opts)?;
+    let read = checkpoint::read(path).and_then(|b| {
+        let d = checkpoint::decode_envelope(path, &b, kind)?;
+        let extra: T = match kind {
+            Some(_) => checkpoint::decode_extra(path, &d.extra)?,
+            None => checkpoint::decode_extra(path, &[])?,
+        };
+        Ok((d, extra))
+    });
+    let (d, extra) = ready_everywhere(&mut comm, read)?;
+    if d.parts.is_empty() {
+        // One file: the whole world on every rank, then split.
+        let world = checkpoint::assemble_checked(path, d.world, None).and_then(|mut w| {
+            prepare(&mut w, &extra)?;
+            Ok(w)
+        });
+        let world = ready_everywhere(&mut comm, world)?;
+        return Ok((DistWorld::new(world, comm, opts)?, extra));
+    }
+    let (me, size) = (comm.rank(), comm.size());
+    // This rank's share of the part files.
+    let mine = (me..d.parts.len())
+        .step_by(size)
+        .map(|k| {
+            let f = &d.parts[k];
+            let bytes = checkpoint::read_part(path, f)?;
+            Part::decode(&bytes).map_err(|e| DembondError::Checkpoint {
+                path: checkpoint::parts_dir(path).join(&f.name),
+                problem: e.to_string(),
+            })
+        })
+        .collect::<Result<Vec<Part>>>();
+    let mut mine = Part::merge(ready_everywhere(&mut comm, mine)?);
+    let owned = mine.particles.len();
+    // The particles this share's bonds and contacts name that other files hold: asked
+    // of every rank, sent by the one that read them (as copies, not its own).
+    let held = |id: u32, p: &Part| p.particles.binary_search_by_key(&id, |r| r.id).is_ok();
+    let mut wanted: Vec<u32> = mine
+        .bonds
+        .iter()
+        .map(|b| b.pair)
+        .chain(mine.contacts.iter().map(|c| c.pair))
+        .flatten()
+        .filter(|&id| !held(id, &mine))
+        .collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let mut w = Writer::default();
+    for &id in &wanted {
+        w.u32(id);
+    }
+    let asked = comm.all_gather(w.0);
+    let answers = asked
+        .iter()
+        .enumerate()
+        .map(|(r, ids)| {
+            let mut copies = Part::default();
+            if r != me {
+                let mut rd = Reader::new(ids);
+                while !rd.done() {
+                    let id = rd.u32();
+                    if let Ok(k) = mine.particles.binary_search_by_key(&id, |p| p.id) {
+                        let mut c = mine.particles[k].clone();
+                        c.from_owner = false;
+                        copies.particles.push(c);
+                    }
+                }
+            }
+            copies.encode()
+        })
+        .collect();
+    let got = comm.exchange(answers);
+    let mut parts = vec![std::mem::take(&mut mine)];
+    for b in &got {
+        parts.push(Part::decode(b)?);
+    }
+    let failures = std::mem::take(&mut parts[0].failures);
+    let merged = Part::merge(parts);
+    let missing = wanted.iter().find(|&&id| !held(id, &merged));
+    let world = match missing {
+        Some(id) => Err(DembondError::Checkpoint {
+            path: path.to_path_buf(),
+            problem: format!("particle {id} of a bond or contact is in no part file"),
+        }),
+        None => Ok(()),
+    }
+    .and_then(|()| {
+        let (data, ids) = parts::local_data(&d.world, &merged);
+        let mut w = checkpoint::assemble_checked(path, data, None)?;
+        prepare(&mut w, &extra)?;
+        Ok((w, ids))
+    });
+    let (world, ids) = ready_everywhere(&mut comm, world)?;
+    // This rank owns what it read; the copies are the others'.
+    let me32 = me as u32;
+    let owner = merged
+        .particles
+        .iter()
+        .map(|p| if p.from_owner { me32 } else { u32::MAX })
+        .collect();
+    let serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
+    // The failures logged before the split are in the manifest's world, kept by rank
+    // 0 as at a split; those the parts logged stay with the rank that read them.
+    let prior_failures = if me == 0 {
+        d.world.bonds.broken.clone()
+    } else {
+        Vec::new()
+    };
+    let n_global = comm.sum_u64s(&[owned as u64])[0] as usize;
+    // The skin from the whole world's largest radius, as every rank's copy gives it.
+    let r_max = world.model().radius.iter().fold(0.0f64, |a, &r| a.max(r));
+    let r_max = comm
+        .all_gather_same_len(r_max.to_le_bytes().to_vec())
+        .iter()
+        .map(|b| f64::from_le_bytes(b[..8].try_into().expect("8 bytes")))
+        .fold(0.0f64, f64::max);
+    let skin_d_m = opts
+        .decomposition_skin_m
+        .unwrap_or_else(|| (2.0 * world.skin_m()).max(DECOMPOSITION_SKIN_OVER_RADIUS * r_max));
+    let d = DistWorld::start(
+        world,
+        comm,
+        opts,
+        Start {
+            ids,
+            owner,
+            serial,
+            failures,
+            prior_failures,
+            n_global,
+            skin_d_m,
+        },
+    )?;
+    Ok((d, extra))
+}
+
+/// `r` on this rank, once every rank says whether its own is ready: an error on
+/// every rank if one is not (this rank's own, or one naming the first rank that is
+/// not). Collective.
+fn ready_everywhere<T, C: Comm>(comm: &mut C, r: Result<T>) -> Result<T> {
+    let unready = first_unready(comm, r.is_ok());
+    let v = r?;
+    match unready {
+        Some(k) => Err(DembondError::Other(format!(
+            "rank {}: rank {k} could not read its share of the checkpoint",
+            comm.rank()
+        ))),
+        None => Ok(v),
+    }
 }
 
 /// The whole world of the checkpoint at `path` (of `kind`, if given), reading its part

@@ -162,23 +162,33 @@ pub fn run_in_dir_split<C: crate::dist::Comm>(
     finish(dir, &mut obs, out)
 }
 
-/// [`resume_loaded`] with the world split over the ranks of `comm`, on rank 0 (the
-/// others call [`resume_split_quietly`]): the checkpoint of one rank count resumes on
-/// any other. Rank 0 first says whether it could reopen its outputs, as
+/// The driver's state of the checkpoint in `dir`, with its step and time, without
+/// building its world: what a resume checks before the ranks read their shares
+/// ([`resume_split`]). A split run's manifest holds no particles, so this reads a few
+/// kilobytes; a one-file checkpoint is read and decoded whole.
+pub fn read_saved(dir: &Path) -> Result<(SavedRun, u64, f64)> {
+    let path = dir.join(CHECKPOINT_FILE);
+    let bytes = crate::engine::checkpoint::read(&path)?;
+    let d = crate::engine::checkpoint::decode_envelope(&path, &bytes, Some(KIND))?;
+    let saved = crate::engine::checkpoint::decode_extra(&path, &d.extra)?;
+    Ok((saved, d.world.state.step, d.world.state.time_s))
+}
+
+/// [`resume`] with the world split over the ranks of `comm`, on rank 0 (the others
+/// call [`resume_split_quietly`]): the checkpoint of one rank count resumes on any
+/// other, each rank reading its share of it ([`crate::dist::load_split_with`]).
+/// `saved` and `time_s` are the checkpoint's driver state and time
+/// ([`read_saved`]). Rank 0 first says whether it could reopen its outputs, as
 /// [`run_in_dir_split`].
-pub fn resume_loaded_split<C: crate::dist::Comm>(
+pub fn resume_split<C: crate::dist::Comm>(
     dir: &Path,
-    (mut w, saved): (World, SavedRun),
+    (saved, time_s): (&SavedRun, f64),
     progress: Option<ProgressFn>,
     stop: &StopFlag,
     mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    let obs = w
-        .set_sanity(saved.progress.test.checks.clone())
-        .and_then(|()| {
-            FileObserver::reopen(dir, &saved.progress.records, saved.frames, w.state().time_s)
-        });
+    let obs = FileObserver::reopen(dir, &saved.progress.records, saved.frames, time_s);
     let unready = crate::dist::first_unready(&mut comm, obs.is_ok());
     let mut obs = obs?;
     if let Some(r) = unready {
@@ -186,13 +196,30 @@ pub fn resume_loaded_split<C: crate::dist::Comm>(
     }
     obs.progress = progress;
     obs.stop = stop.clone();
-    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    let (d, saved) = load_split(dir, comm, opts)?;
     let out = super::cylinder::continue_on(
         crate::lab::runner::SplitRunner::new(d),
         saved.progress,
         &mut obs,
     );
     finish(dir, &mut obs, out)
+}
+
+/// The checkpoint of `dir` split over the ranks of `comm`, each rank's world with
+/// the run's checks (they are the run's options, not part of the world's
+/// checkpoint). Collective.
+fn load_split<C: crate::dist::Comm>(
+    dir: &Path,
+    comm: C,
+    opts: crate::dist::DistOptions,
+) -> Result<(crate::dist::DistWorld<C>, SavedRun)> {
+    crate::dist::load_split_with(
+        dir.join(CHECKPOINT_FILE),
+        KIND,
+        comm,
+        opts,
+        |w, saved: &SavedRun| w.set_sanity(saved.progress.test.checks.clone()),
+    )
 }
 
 /// A rank other than 0 of [`run_in_dir_split`]: the same run, writing nothing (an
@@ -222,20 +249,17 @@ fn unready_rank<C: crate::dist::Comm>(comm: &C, r: usize) -> crate::DembondError
     ))
 }
 
-/// A rank other than 0 of a split resume ([`resume_loaded_split`]): the run from the
-/// checkpoint, writing nothing.
+/// A rank other than 0 of a split resume ([`resume_split`]): the run from the
+/// checkpoint of `dir`, this rank reading its share of it, writing nothing.
 pub fn resume_split_quietly<C: crate::dist::Comm>(
-    (mut w, saved): (World, SavedRun),
+    dir: &Path,
     mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
-    let ready = w.set_sanity(saved.progress.test.checks.clone());
-    let unready = crate::dist::first_unready(&mut comm, ready.is_ok());
-    ready?;
-    if let Some(r) = unready {
+    if let Some(r) = crate::dist::first_unready(&mut comm, true) {
         return Err(unready_rank(&comm, r));
     }
-    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    let (d, saved) = load_split(dir, comm, opts)?;
     super::cylinder::continue_on(
         crate::lab::runner::SplitRunner::new(d),
         saved.progress,
