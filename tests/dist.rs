@@ -680,9 +680,11 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
         assert_eq!(owned, one.report.particles, "{n} ranks: owned particles");
         let full: u64 = report.ranks.iter().map(|r| r.pair_list_updates.full).sum();
         assert_eq!(full, report.pair_list_updates.full, "{n} ranks: rebuilds");
+        // Not asserted: that every rank owns some. The rebalance cuts by the ranks'
+        // measured speeds, which depend on the machine (one run here left a rank of
+        // three an empty slab).
         for (k, r) in report.ranks.iter().enumerate() {
             assert_eq!(r.rank, k);
-            assert!(r.owned > 0 && r.ghosts > 0, "{n} ranks: rank {k}: {r:?}");
         }
         let got = scene_outputs(&out, &report);
         assert_eq!(
