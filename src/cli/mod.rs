@@ -456,6 +456,17 @@ fn say_split(ranks: usize, opts: &crate::dist::DistOptions) {
     eprintln!("split over {ranks} ranks ({how})");
 }
 
+/// What a scene's world is, in a line: particles, bonds, time step and critical step.
+fn world_line(w: &crate::engine::world::World) -> String {
+    format!(
+        "{} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
+        w.len(),
+        w.bonds().len(),
+        w.dt(),
+        w.critical().critical_s
+    )
+}
+
 /// A scene's world built, the particles its outputs name resolved, its output folder
 /// claimed (the guard holds the lock) and its manifest written: the world first, so a
 /// scene that cannot be built touches no folder.
@@ -485,14 +496,7 @@ fn prepare_scene(
         }
         None => None,
     };
-    eprintln!(
-        "{}: {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
-        a.scene.display(),
-        world.len(),
-        world.bonds().len(),
-        world.dt(),
-        world.critical().critical_s
-    );
+    eprintln!("{}: {}", a.scene.display(), world_line(&world));
     Ok((scene, world, folder))
 }
 
@@ -545,14 +549,7 @@ fn run_scene(a: &RunArgs) -> crate::Result<()> {
     let base = a.scene.parent().unwrap_or(std::path::Path::new("."));
     if a.check {
         let w = crate::scene::build_world(&scene, base)?;
-        println!(
-            "{}: ok, {} particles, {} bonds, dt {:.3e} s (critical {:.3e} s)",
-            a.scene.display(),
-            w.len(),
-            w.bonds().len(),
-            w.dt(),
-            w.critical().critical_s
-        );
+        println!("{}: ok, {}", a.scene.display(), world_line(&w));
         return Ok(());
     }
     let mut progress = |p: &crate::scene::Progress| {
@@ -1537,27 +1534,10 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
             (Resumed::Whole(loaded), None) => {
                 cylinder_checkpoint::resume_loaded(out_dir, *loaded, Some(progress), &stop)
             }
-            // A checkpoint read for the other kind of run: read again as this one
-            // needs it.
-            (Resumed::Split(..), None) => cylinder_checkpoint::resume_loaded(
-                out_dir,
-                cylinder_checkpoint::load(out_dir)?,
-                Some(progress),
-                &stop,
-            ),
-            (Resumed::Whole(loaded), Some((comm, opts))) => {
-                let (w, saved) = *loaded;
-                let time_s = w.state().time_s;
-                drop(w);
-                cylinder_checkpoint::resume_split(
-                    out_dir,
-                    (&saved, time_s),
-                    Some(progress),
-                    &stop,
-                    comm,
-                    opts,
-                )
-            }
+            // `check_cylinder_resume` reads a split run's checkpoint as `Split` and
+            // one process's as `Whole`, by the same `split::leading()` that gives
+            // `split` here.
+            _ => unreachable!("a resume read for the other kind of run"),
         }
     } else {
         let specimen = cylinder::make_specimen(t)?;

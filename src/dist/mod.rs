@@ -215,8 +215,17 @@ pub const DECOMPOSITION_SKIN_OVER_RADIUS: f64 = 0.8;
 /// rank's 20 s with s_d = 2 skins (0.25 mm, 43 redistributions) and 0.6 s with 1 mm
 /// (8 redistributions), for 27 % more ghosts (docs/scaling.md).
 pub fn default_decomposition_skin_m(world: &World) -> f64 {
-    let r_max = world.model().radius.iter().fold(0.0f64, |a, &r| a.max(r));
-    (2.0 * world.skin_m()).max(DECOMPOSITION_SKIN_OVER_RADIUS * r_max)
+    decomposition_skin_m(world.skin_m(), largest_radius_m(world))
+}
+
+/// [`default_decomposition_skin_m`] from the Verlet skin and the largest radius.
+fn decomposition_skin_m(verlet_skin_m: f64, r_max_m: f64) -> f64 {
+    (2.0 * verlet_skin_m).max(DECOMPOSITION_SKIN_OVER_RADIUS * r_max_m)
+}
+
+/// The largest particle radius of `world` (m); 0 with no particle.
+fn largest_radius_m(world: &World) -> f64 {
+    world.model().radius.iter().fold(0.0f64, |a, &r| a.max(r))
 }
 
 /// Steps between two comparisons of the ranks' compute times.
@@ -1925,14 +1934,7 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     // This rank's share of the part files.
     let mine = (me..d.parts.len())
         .step_by(size)
-        .map(|k| {
-            let f = &d.parts[k];
-            let bytes = checkpoint::read_part(path, f)?;
-            Part::decode(&bytes).map_err(|e| DembondError::Checkpoint {
-                path: checkpoint::parts_dir(path).join(&f.name),
-                problem: e.to_string(),
-            })
-        })
+        .map(|k| read_part_records(path, &d.parts[k]))
         .collect::<Result<Vec<Part>>>();
     let mut mine = Part::merge(ready_everywhere(&mut comm, mine)?);
     let owned = mine.particles.len();
@@ -2012,15 +2014,14 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     };
     let n_global = comm.sum_u64s(&[owned as u64])[0] as usize;
     // The skin from the whole world's largest radius, as every rank's copy gives it.
-    let r_max = world.model().radius.iter().fold(0.0f64, |a, &r| a.max(r));
     let r_max = comm
-        .all_gather_same_len(r_max.to_le_bytes().to_vec())
+        .all_gather_same_len(largest_radius_m(&world).to_le_bytes().to_vec())
         .iter()
         .map(|b| f64::from_le_bytes(b[..8].try_into().expect("8 bytes")))
         .fold(0.0f64, f64::max);
     let skin_d_m = opts
         .decomposition_skin_m
-        .unwrap_or_else(|| (2.0 * world.skin_m()).max(DECOMPOSITION_SKIN_OVER_RADIUS * r_max));
+        .unwrap_or_else(|| decomposition_skin_m(world.skin_m(), r_max));
     let d = DistWorld::start(
         world,
         comm,
@@ -2053,6 +2054,16 @@ fn ready_everywhere<T, C: Comm>(comm: &mut C, r: Result<T>) -> Result<T> {
     }
 }
 
+/// The records of part file `f` of the checkpoint at `path`, checked against the
+/// manifest ([`checkpoint::read_part`]) and decoded; errors name the file.
+fn read_part_records(path: &Path, f: &checkpoint::PartFile) -> Result<Part> {
+    let bytes = checkpoint::read_part(path, f)?;
+    Part::decode(&bytes).map_err(|e| DembondError::Checkpoint {
+        path: checkpoint::parts_dir(path).join(&f.name),
+        problem: e.to_string(),
+    })
+}
+
 /// The whole world of the checkpoint at `path` (of `kind`, if given), reading its part
 /// files if it has them, and the driver's state still encoded.
 fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
@@ -2063,11 +2074,7 @@ fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
         let mut records = Vec::with_capacity(d.parts.len());
         let mut n = 0;
         for f in &d.parts {
-            let bytes = checkpoint::read_part(path, f)?;
-            let part = Part::decode(&bytes).map_err(|e| DembondError::Checkpoint {
-                path: checkpoint::parts_dir(path).join(&f.name),
-                problem: e.to_string(),
-            })?;
+            let part = read_part_records(path, f)?;
             n += part.particles.len();
             records.push(part);
         }
