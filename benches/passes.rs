@@ -194,6 +194,7 @@ fn passes(c: &mut Criterion) {
         let (mut f, mut t) = (state.force.clone(), state.torque.clone());
         b.iter(|| {
             integrate::gather::<true>(
+                0,
                 &mut f,
                 &mut t,
                 &model.mass,

@@ -18,6 +18,8 @@ struct Split {
     ghosts: usize,
     /// Ranks each rank exchanges ghosts with at the end.
     peers: Vec<usize>,
+    /// Steps each rank overlapped its ghost update with.
+    overlapped: Vec<u64>,
 }
 
 /// `world()` on `ranks` thread ranks for `steps` steps, gathered.
@@ -43,6 +45,7 @@ fn split_run(ranks: usize, steps: u64, world: fn() -> World, opts: DistOptions) 
                         redistributions,
                         ghosts: loads.iter().map(|l| l.ghosts).sum(),
                         peers: loads.iter().map(|l| l.ghost_peers).collect(),
+                        overlapped: loads.iter().map(|l| l.overlapped_steps).collect(),
                     })
                 })
             })
@@ -85,6 +88,88 @@ fn one_two_and_three_ranks_give_the_bits_of_one_world() {
         let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
         assert_eq!(first, None, "{ranks} ranks differ from one world");
     }
+}
+
+/// Each step's ghost update travelling while the next step computes the bonds and
+/// contacts that need no ghost (the default, where every rank is every other's
+/// neighbour) gives the bits of the blocking update, and of one world: the halves
+/// write each pair's own slot, and what the update's header decides one step late
+/// (redistributions, with a margin) does not change a sum.
+#[test]
+fn the_overlapped_ghost_update_gives_the_bits_of_the_blocking_one() {
+    let mut w = block();
+    w.run(STEPS).unwrap();
+    let serial = bits(&w);
+    for overlap in [true, false] {
+        let opts = DistOptions {
+            overlap,
+            ..split_options()
+        };
+        let s = split_run(2, STEPS, block, opts);
+        println!(
+            "overlap {overlap}: overlapped steps {:?}, {} redistributions",
+            s.overlapped, s.redistributions
+        );
+        if overlap {
+            // The steps that rebuild a pair list or follow a redistribution settle
+            // first; most steps overlap.
+            assert!(
+                s.overlapped.iter().all(|&n| n > STEPS / 2),
+                "{:?}",
+                s.overlapped
+            );
+        } else {
+            assert_eq!(s.overlapped, [0, 0]);
+        }
+        assert!(s.redistributions > 1, "the run must redistribute");
+        let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
+        assert_eq!(
+            first, None,
+            "overlap {overlap}: two ranks differ from one world"
+        );
+    }
+}
+
+/// The same for contacts: the granular drop settling on its floor, split across its
+/// height, where touching contacts cross the boundary (the bonded block's cross it
+/// as bonds).
+#[test]
+fn the_overlapped_ghost_update_gives_the_bits_of_one_world_for_contacts_too() {
+    let scene =
+        dembond::scene::load_scene(std::path::Path::new("assets/granular_drop.ron")).unwrap();
+    let world = || dembond::scene::build_world(&scene, std::path::Path::new("assets")).unwrap();
+    const DROP_STEPS: u64 = 35_000;
+    let mut w = world();
+    w.run(DROP_STEPS).unwrap();
+    let serial = bits(&w);
+    let touching = dembond::scene::run::touching_contacts(&w);
+    assert!(
+        touching > 50,
+        "the drop must settle into contacts ({touching})"
+    );
+    let got: Vec<Option<(Vec<u64>, Vec<u64>)>> = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(2)
+            .into_iter()
+            .map(|c| {
+                let w = world();
+                s.spawn(move || {
+                    let mut d = DistWorld::new(w, c, DistOptions::default()).unwrap();
+                    d.run(DROP_STEPS).unwrap();
+                    let overlapped = d.balance().iter().map(|l| l.overlapped_steps).collect();
+                    d.gather().unwrap().map(|g| (bits(&g), overlapped))
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let (split, overlapped) = got.into_iter().flatten().next().unwrap();
+    println!("{touching} contacts touching; overlapped steps {overlapped:?}");
+    assert!(
+        overlapped.iter().all(|&n| n > DROP_STEPS / 2),
+        "{overlapped:?}"
+    );
+    let first = split.iter().zip(&serial).position(|(a, b)| a != b);
+    assert_eq!(first, None, "two ranks differ from one world");
 }
 
 /// Recursive bisection on 2, 3 and 4 ranks gives the bits of one world too: the
@@ -378,6 +463,28 @@ fn the_energy_check_stops_a_split_blow_up_where_it_stops_one_world() {
         for g in &got {
             assert_eq!(g, &one, "{ranks} ranks");
         }
+    }
+    // Run in one call, the two ranks overlap their ghost updates and learn the sums a
+    // step late: the check still names the step it is of.
+    let got: Vec<(String, u64)> = std::thread::scope(|s| {
+        let hs: Vec<_> = ThreadComm::group(2)
+            .into_iter()
+            .map(|c| {
+                s.spawn(move || {
+                    let mut d = DistWorld::new(unstable_block(), c, split_options()).unwrap();
+                    let mut once = Some(());
+                    first_error(|| match once.take() {
+                        Some(()) => d.run(2_000),
+                        None => Ok(()),
+                    })
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    println!("2 ranks in one run: {got:?}");
+    for g in &got {
+        assert_eq!(g, &one, "2 ranks in one run");
     }
 }
 

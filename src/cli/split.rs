@@ -86,6 +86,19 @@ fn options(layout: Layout, skin_mm: Option<f64>) -> Result<DistOptions> {
         })?;
         opts.decomposition_skin_m = Some(mm * 1e-3);
     }
+    if let Ok(v) = std::env::var("DEMBOND_OVERLAP") {
+        opts.overlap = match v.as_str() {
+            "on" => true,
+            "off" => false,
+            _ => {
+                return Err(DembondError::Invalid(vec![crate::Problem::new(
+                    "DEMBOND_OVERLAP",
+                    &v,
+                    "must be on or off",
+                )]));
+            }
+        };
+    }
     Ok(opts)
 }
 

@@ -66,6 +66,23 @@ pub trait Comm {
             .collect()
     }
 
+    /// Starts [`Comm::exchange_with_any_len`]: hands each `(rank, buffer)` of `send` to
+    /// its rank and returns at once, the receives left to [`Comm::complete_posted`]
+    /// (a split world computes what needs no ghost in between). Every rank calls the
+    /// two in pairs, one post then its completion, and calls nothing else of this
+    /// trait in between. A transport without non-blocking messages runs the whole
+    /// exchange at the completion (the default); MPI posts the sends here.
+    fn post_any_len(&mut self, send: Vec<(usize, Vec<u8>)>) -> Posted {
+        Posted { send }
+    }
+
+    /// Completes [`Comm::post_any_len`]: returns, in the order of `recv`, the buffer
+    /// each rank of `recv` handed this one. This rank's own sends may still be on
+    /// their way (a transport finishes them before its next post).
+    fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
+        self.exchange_with_any_len(posted.send, recv)
+    }
+
     /// Every rank's `mine` summed element by element (integers: exact in any order),
     /// on every rank. Every rank's `mine` has the same length.
     fn sum_u64s(&mut self, mine: &[u64]) -> Vec<u64> {
@@ -81,6 +98,14 @@ pub trait Comm {
         }
         total
     }
+}
+
+/// A started exchange ([`Comm::post_any_len`]): what is still to be sent, for a
+/// transport that sends at the completion (empty where the sends are in flight).
+#[derive(Debug, Default)]
+#[must_use = "a posted exchange must be completed"]
+pub struct Posted {
+    pub(crate) send: Vec<(usize, Vec<u8>)>,
 }
 
 /// Point-to-point buffers as one full [`Comm::exchange`] (empty buffers to the ranks
@@ -124,6 +149,12 @@ impl<C: Comm + ?Sized> Comm for &mut C {
         recv: &[usize],
     ) -> Vec<Vec<u8>> {
         (**self).exchange_with_any_len(send, recv)
+    }
+    fn post_any_len(&mut self, send: Vec<(usize, Vec<u8>)>) -> Posted {
+        (**self).post_any_len(send)
+    }
+    fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
+        (**self).complete_posted(posted, recv)
     }
 }
 

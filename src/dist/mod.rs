@@ -38,8 +38,17 @@
 //! needs its reaction inside the step: the plate sum is then an all-gather of its
 //! own there. While every rank is every other's neighbour (two ranks), header,
 //! plate entries and ghosts are one message to each
-//! ([`Comm::exchange_with_any_len`]). Ghosts are integrated locally with an
-//! incomplete force and overwritten: only owned particles' results are ever used.
+//! ([`Comm::exchange_with_any_len`]). Ghosts are neither gathered nor integrated
+//! (their force would be incomplete): their state is what their owners last sent.
+//!
+//! Within [`DistWorld::run`] that message overlaps the computing (two ranks, no
+//! servo): step n posts its update without waiting ([`Comm::post_any_len`]); step
+//! n + 1 computes the bonds and sphere pairs that name no ghost, completes the update
+//! (the ghosts' state written), then computes the rest ([`PassHalves`]: each pair
+//! writes its own slot, so the halves give the bits of whole passes). The header's
+//! decisions are then a step late, and the lists are kept valid with a margin
+//! ([`OVERLAP_MARGIN`]; [`DistWorld::step_overlapped`] says how). A rank then waits
+//! only where another is late by more than the first half of a step.
 //! When a particle has drifted more than `s_d / 2` from where it was at the
 //! decomposition, a contact with a particle outside a rank's ghosts becomes possible,
 //! and every rank redistributes: new slab cuts at equal particle counts (a histogram
@@ -89,12 +98,12 @@ use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
 use crate::engine::timestep::CriticalStep;
-use crate::engine::world::step::StepHook;
+use crate::engine::world::step::{PassHalves, StepHook};
 use crate::engine::world::{
     Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World, WorldData,
 };
 use crate::error::{DembondError, Problem, Result};
-use comm::{Reader, Writer};
+use comm::{Posted, Reader, Writer};
 use parts::{BondRecord, FailureRecord, PairRecord, Part, ParticleRecord};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -113,6 +122,10 @@ pub struct DistOptions {
     pub decomposition_skin_m: Option<f64>,
     /// How the space is cut between the ranks.
     pub layout: Layout,
+    /// Whether [`DistWorld::run`] overlaps each step's ghost update with the next
+    /// step's bonds and contacts that need no ghost (default true; the same bits
+    /// either way).
+    pub overlap: bool,
 }
 
 impl Default for DistOptions {
@@ -121,6 +134,7 @@ impl Default for DistOptions {
             axis: 2,
             decomposition_skin_m: None,
             layout: Layout::Slabs,
+            overlap: true,
         }
     }
 }
@@ -270,6 +284,10 @@ pub struct RankLoad {
     pub gather_s: f64,
     /// Redistributions so far.
     pub redistributions: u64,
+    /// Steps whose ghost update travelled while the next step computed
+    /// ([`DistWorld::run`]).
+    #[serde(default)]
+    pub overlapped_steps: u64,
 }
 
 /// The options' problems, each naming its field and value.
@@ -365,6 +383,160 @@ pub struct DistWorld<C: Comm> {
     /// header in each buffer; otherwise the header is all-gathered and the ghosts go
     /// to the neighbours only.
     ghosts_to_all: bool,
+    /// This rank's ghost update of the last step, posted and not yet completed
+    /// ([`DistWorld::step_overlapped`]).
+    pending: Option<Pending>,
+    /// The pass halves of the local lists, and the lists' key they were made for.
+    halves: Option<PassHalves>,
+    halves_key: [u64; 5],
+    /// The largest squared drift since the decomposition over every rank, as of the
+    /// last completed update.
+    drift2: f64,
+    /// Whether a ghost came within the overlap's margin of the Verlet limit at the
+    /// last completed update.
+    ghosts_near_limit: bool,
+    /// Steps whose update was completed within the next step's passes.
+    overlapped_steps: u64,
+}
+
+/// How near the limits of its lists an overlapped step keeps them, as a fraction of
+/// half the Verlet skin (the ghosts) and of half the decomposition skin (the
+/// redistribution): the most any particle may move in one step without stopping an
+/// overlapped run. A tenth: 6 µm a step on the default cylinder, whose particles move
+/// about 10⁻⁹ m a step.
+pub const OVERLAP_MARGIN: f64 = 0.1;
+
+/// The granularity of the pass halves: groups of this many bond blocks, and of this
+/// many sphere pairs, go whole to one half or the other (runs of whole groups keep
+/// each pass's calls few and long).
+const HALF_GROUP_BLOCKS: usize = 16;
+const HALF_GROUP_PAIRS: usize = 128;
+
+/// The runs of `len` items (in groups of `group`, `needs_ghost` of each) before and
+/// after the ghosts arrive, consecutive groups of one kind merged.
+fn runs(
+    needs_ghost: impl Iterator<Item = bool>,
+    group: usize,
+    len: usize,
+) -> [Vec<std::ops::Range<usize>>; 2] {
+    let mut out: [Vec<std::ops::Range<usize>>; 2] = [Vec::new(), Vec::new()];
+    for (g, ghost) in needs_ghost.enumerate() {
+        let r = g * group..((g + 1) * group).min(len);
+        let half = &mut out[ghost as usize];
+        match half.last_mut() {
+            Some(last) if last.end == r.start => last.end = r.end,
+            _ => half.push(r),
+        }
+    }
+    out
+}
+
+/// A ghost update posted and not completed: what its completion needs, and what its
+/// step left to do once the others' updates are in.
+struct Pending {
+    posted: Posted,
+    /// The ranks whose updates come.
+    from: Vec<usize>,
+    /// This rank's own header and plate entries (every rank's are read in rank
+    /// order).
+    header: Vec<u8>,
+    entries: Vec<u8>,
+    /// Where the step's failures start in the log (their positions need the ghosts).
+    logged: usize,
+    /// Each plate's displacement in the step (the plate work waits for the sum).
+    plate_dx_m: Vec<Vec3>,
+    plates_on: bool,
+    /// Whether the headers carry the energy check's terms, and the step they are of.
+    check_energy: bool,
+    checked_at: crate::engine::sanity::CheckedAt,
+}
+
+/// What a completed update brought ([`complete_update`]).
+struct Completed {
+    peer_failed: bool,
+    drift2: f64,
+    sums: [f64; 3],
+    plates: Vec<Vec<u8>>,
+    plate_dx_m: Vec<Vec3>,
+    plates_on: bool,
+    check_energy: bool,
+    checked_at: crate::engine::sanity::CheckedAt,
+    near_limit: bool,
+}
+
+/// Completes `p`: the others' updates received, the ghosts' state written, the
+/// failures logged since `p` placed, the ghosts checked against the Verlet limit.
+/// `mid_step`: between the halves of a step, whose pair list must then hold for the
+/// ghosts as they are (a ghost past the limit is an error naming it); otherwise the
+/// list is marked out of date. Collective with the others' posts.
+#[allow(clippy::too_many_arguments)]
+fn complete_update<C: Comm>(
+    comm: &mut C,
+    p: Pending,
+    recvs: &[Vec<u32>],
+    ids: &[u32],
+    failures: &mut [FailureRecord],
+    data: &mut WorldData,
+    margin_m: f64,
+    mid_step: bool,
+) -> Result<Completed> {
+    let me = comm.rank() as u32;
+    let got = comm.complete_posted(p.posted, &p.from);
+    let (headers, peers, ghosts, plates) =
+        read_messages_from_all(me, recvs, p.header, p.entries, got)?;
+    let (peer_failed, drift2, sums) = read_headers(&headers);
+    let mut c = Completed {
+        peer_failed,
+        drift2,
+        sums,
+        plates,
+        plate_dx_m: p.plate_dx_m,
+        plates_on: p.plates_on,
+        check_energy: p.check_energy,
+        checked_at: p.checked_at,
+        near_limit: false,
+    };
+    if peer_failed {
+        return Ok(c);
+    }
+    write_ghosts(&mut data.state, me, recvs, &peers, &ghosts)?;
+    let half = 0.5 * data.skin_m;
+    let (mut far2, mut who) = (0.0f64, 0u32);
+    for ks in recvs {
+        for &k in ks {
+            let d2 = (data.state.position[k as usize] - data.reference[k as usize]).norm_squared();
+            if d2 > far2 {
+                (far2, who) = (d2, k);
+            }
+        }
+    }
+    if far2 > half * half {
+        if mid_step {
+            return Err(DembondError::Other(format!(
+                "rank {me}: particle {} moved {:.3e} m from its Verlet reference, past half the skin ({half:.3e} m), within one step of the last check: more than the overlapped ghost update's margin ({margin_m:.3e} m a step); run it with the overlap off (DEMBOND_OVERLAP=off)",
+                ids[who as usize],
+                far2.sqrt()
+            )));
+        }
+        data.needs_rebuild = true;
+    }
+    let near = half - margin_m;
+    c.near_limit = far2 > near * near;
+    place_failures(&mut failures[p.logged..], ids, data);
+    Ok(c)
+}
+
+/// Where each failure of `failures` happened: its bond's contact point, from both
+/// particles' positions now (the end of the failure's step, the ghost's included).
+fn place_failures(failures: &mut [FailureRecord], ids: &[u32], data: &WorldData) {
+    let (x, r) = (&data.state.position, &data.model.radius);
+    for f in failures {
+        let [i, j] = f
+            .failure
+            .particles
+            .map(|g| ids.binary_search(&g).expect("a bond's particles are local"));
+        f.failure.position = failure_point(x[i], x[j], r[i], r[j]);
+    }
 }
 
 /// The energy-growth check of a split world: the baseline summed over every rank at
@@ -394,6 +566,18 @@ struct PlateSum<'a, C: Comm> {
     entries: Vec<u8>,
     /// Each plate's displacement this step, when deferred.
     dx_m: Vec<Vec3>,
+    /// The last step's update, completed between the halves of the passes.
+    overlap: Option<Overlap<'a>>,
+}
+
+/// What an overlapped step's hook completes between its halves.
+struct Overlap<'a> {
+    pending: Option<Pending>,
+    recvs: &'a [Vec<u32>],
+    failures: &'a mut Vec<FailureRecord>,
+    margin_m: f64,
+    done: Option<Completed>,
+    wait: Duration,
 }
 
 /// Whether a split world sums its plate reactions after the step, in the ghost
@@ -466,7 +650,46 @@ impl<C: Comm> PlateSum<'_, C> {
     }
 }
 
+impl<'a, C: Comm> PlateSum<'a, C> {
+    fn new(comm: &'a mut C, ids: &'a [u32], owner: &'a [u32], defer: bool) -> Self {
+        PlateSum {
+            comm,
+            ids,
+            owner,
+            defer,
+            failed: false,
+            ran: false,
+            peer_failed: false,
+            spent: Duration::ZERO,
+            entries: Vec::new(),
+            dx_m: Vec::new(),
+            overlap: None,
+        }
+    }
+}
+
 impl<C: Comm> StepHook for PlateSum<'_, C> {
+    fn between_halves(&mut self, data: &mut WorldData) -> Result<()> {
+        let Some(o) = &mut self.overlap else {
+            return Ok(());
+        };
+        let Some(p) = o.pending.take() else {
+            return Ok(());
+        };
+        let t0 = Instant::now();
+        let c = complete_update(
+            self.comm, p, o.recvs, self.ids, o.failures, data, o.margin_m, true,
+        );
+        o.wait += t0.elapsed();
+        let c = c?;
+        let stop = c.peer_failed;
+        o.done = Some(c);
+        if stop {
+            return Err(DembondError::Other("another rank stopped the run".into()));
+        }
+        Ok(())
+    }
+
     fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) -> bool {
         if self.defer {
             self.ran = true;
@@ -575,6 +798,12 @@ impl<C: Comm> DistWorld<C> {
             speed: Vec::new(),
             energy: (!sanity_allows_growth).then(GlobalEnergy::default),
             ghosts_to_all: false,
+            pending: None,
+            halves: None,
+            halves_key: [0; 5],
+            drift2: 0.0,
+            ghosts_near_limit: false,
+            overlapped_steps: 0,
         };
         w.redistribute()?;
         Ok(w)
@@ -637,6 +866,40 @@ impl<C: Comm> DistWorld<C> {
     /// Advances every rank by one step. Collective: if one rank fails, every rank
     /// returns an error (the failing one its own).
     pub fn step(&mut self) -> Result<()> {
+        self.run(1)
+    }
+
+    /// Runs `n` steps. Collective. Where it may (more than one step, every rank
+    /// every other's neighbour, no servo plate, [`DistOptions::overlap`]), each
+    /// step's ghost update travels while the next step computes the bonds and
+    /// contacts that need no ghost ([`DistWorld::step_overlapped`]); the last
+    /// update is complete when this returns, so what a caller reads between calls is
+    /// as after [`DistWorld::step`].
+    pub fn run(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            if n > 1 && self.can_overlap() {
+                self.step_overlapped()?;
+            } else {
+                self.settle()?;
+                self.step_blocking()?;
+            }
+        }
+        self.settle()
+    }
+
+    /// Whether the next step may leave its ghost update in flight: more than one rank,
+    /// one message to each (`ghosts_to_all`), the plate sum deferred to the update,
+    /// the energy check's baseline taken, and the overlap not turned off.
+    fn can_overlap(&self) -> bool {
+        self.opts.overlap
+            && self.comm.size() > 1
+            && self.ghosts_to_all
+            && plate_sum_deferred(&self.local.data().plates)
+            && self.energy.as_ref().is_none_or(|e| e.baseline.is_some())
+    }
+
+    /// One step whose ghost update waits for nothing: posted and completed within it.
+    fn step_blocking(&mut self) -> Result<()> {
         let listed = if self.energy.as_ref().is_some_and(|e| e.baseline.is_none()) {
             // The baseline counts the contacts touching now, and a split world lists
             // its pairs at its first step: list them first, as that step would (a
@@ -648,21 +911,15 @@ impl<C: Comm> DistWorld<C> {
             Ok(())
         };
         let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
-        let me = self.comm.rank() as u32;
         let defer = plate_sum_deferred(&self.local.data().plates);
-        let mut hook = PlateSum {
-            comm: &mut self.comm,
-            ids: &self.ids,
-            owner: &self.owner,
-            defer,
-            failed: false,
-            ran: false,
-            peer_failed: false,
-            spent: Duration::ZERO,
-            entries: Vec::new(),
-            dx_m: Vec::new(),
-        };
-        let result = listed.and_then(|()| self.local.step_with(&mut hook));
+        // The lists brought up to date first, for the halves (and the particles the
+        // gather and integration run over: the owned ones) to be theirs.
+        let listed = listed.and_then(|()| self.local.check_inputs_and_pairs());
+        if listed.is_ok() {
+            self.update_halves();
+        }
+        let mut hook = PlateSum::new(&mut self.comm, &self.ids, &self.owner, defer);
+        let result = listed.and_then(|()| self.local.step_with(&mut hook, self.halves.as_ref()));
         if plates_on && !hook.ran && !defer {
             // Failed before the plate pass: take part in the sum all the same.
             hook.failed = true;
@@ -674,15 +931,297 @@ impl<C: Comm> DistWorld<C> {
         let plate_dx_m = std::mem::take(&mut hook.dx_m);
         let peer_failed = hook.peer_failed;
         self.exchange += hook.spent;
+        self.plate_wait += hook.spent;
+        self.note_critical();
+        let logged = self.log_failures();
+        let (check_energy, mine) = self.energy_terms();
+        let (drift2, peer_failed2, sums, plate_bufs) =
+            self.update_ghosts(result.is_err(), mine, plate_entries)?;
+        // What an overlapped step next reads of this update.
+        self.drift2 = drift2;
+        let d = self.local.data();
+        let near = (1.0 - OVERLAP_MARGIN) * 0.5 * d.skin_m;
+        let far2 = self
+            .recvs
+            .iter()
+            .map(|ks| d.farthest_moved2(ks))
+            .fold(0.0, f64::max);
+        self.ghosts_near_limit = far2 > near * near;
+        if let Some(bufs) = plate_bufs
+            && result.is_ok()
+            && !peer_failed2
+        {
+            self.finish_plate_sum(&bufs, &plate_dx_m);
+        }
+        // Where a failure is logged needs the ghost's position at the end of the step,
+        // which the ghost update has just brought.
+        let d = self.local.data();
+        place_failures(&mut self.failures[logged..], &self.ids, d);
+        if let Err(e) = result {
+            return Err(self.in_global_terms(e));
+        }
+        if peer_failed || peer_failed2 {
+            return Err(self.peer_stopped());
+        }
+        if check_energy {
+            self.check_global_energy(sums, self.local.checked_at())?;
+        }
+        let half = 0.5 * self.skin_d_m;
+        // Past the drift allowance, or (checked only then, on every rank alike) when
+        // the ranks' compute times have spread.
+        if drift2 > half * half || (self.balance_check_due() && self.imbalanced()) {
+            self.redistribute()?;
+        }
+        Ok(())
+    }
+
+    /// One step that completes the last step's ghost update between the halves of its
+    /// passes and leaves its own in flight. Collective.
+    ///
+    /// - The bonds and sphere pairs that name no ghost are computed first, while the
+    ///   other ranks' updates travel; then the update is completed (the ghosts' state
+    ///   written), then the rest ([`PassHalves`]). Each pair's result goes to its own
+    ///   slot and the gather reads them all after, so the bits are those of a blocking
+    ///   step.
+    /// - What the update's header decides (another rank's failure, the energy check,
+    ///   the drift behind a redistribution) is known one step late. A rank whose
+    ///   step fails posts its update with the failure flag and completes it before
+    ///   returning; a rank that learns of another's failure returns without posting:
+    ///   no message is ever left without its receive.
+    /// - The pair lists and the decomposition are kept valid with a margin
+    ///   ([`OVERLAP_MARGIN`]): a step whose own pair list is out of date, or whose
+    ///   ghosts came within the margin of the skin's limit at the last update,
+    ///   completes the update before its passes (no overlap that step); a
+    ///   redistribution is decided on the last known drift with the margin taken off
+    ///   the allowance, on the exact drift after a completion. A ghost found past the
+    ///   limit once its state arrives (it moved more than the margin in one step)
+    ///   stops the run with an error naming it, never a silent result.
+    fn step_overlapped(&mut self) -> Result<()> {
+        if self.pending.is_some() && (self.local.data().needs_rebuild || self.ghosts_near_limit) {
+            // A rebuild lists the pairs of every ghost where it is now.
+            self.settle()?;
+        }
+        let listed = self.local.check_inputs_and_pairs();
+        if listed.is_ok() {
+            self.update_halves();
+        }
+        let margin = OVERLAP_MARGIN * 0.5 * self.local.data().skin_m;
+        let mut hook = PlateSum::new(&mut self.comm, &self.ids, &self.owner, true);
+        hook.overlap = Some(Overlap {
+            pending: self.pending.take(),
+            recvs: &self.recvs,
+            failures: &mut self.failures,
+            margin_m: margin,
+            done: None,
+            wait: Duration::ZERO,
+        });
+        let result = listed.and_then(|()| self.local.step_with(&mut hook, self.halves.as_ref()));
+        let plates_on = self.local.kernels().plates && self.local.kernels().contacts.is_some();
+        let entries = if plates_on {
+            std::mem::take(&mut hook.entries)
+        } else {
+            Vec::new()
+        };
+        let plate_dx_m = std::mem::take(&mut hook.dx_m);
+        let o = hook.overlap.take().expect("set above");
+        let (left, done) = (o.pending, o.done);
+        // (The wait is outside the pass timers, unlike the blocking plate sum's.)
+        self.exchange += o.wait;
+
+        let mut err = result.err();
+        // The last step's update: completed between the halves, or (the step failed
+        // before them) now.
+        let completed = match left {
+            Some(p) => Some(self.complete(p, margin, false)),
+            None => {
+                self.overlapped_steps += done.is_some() as u64;
+                done.map(Ok)
+            }
+        };
+        let mut peer_failed = false;
+        match completed {
+            Some(Ok(c)) => {
+                peer_failed = c.peer_failed;
+                if let Err(e) = self.finish_completed(c) {
+                    err.get_or_insert(e);
+                }
+            }
+            Some(Err(e)) => {
+                err.get_or_insert(e);
+            }
+            None => {}
+        }
+        if peer_failed {
+            // The others have stopped and wait for nothing from this rank.
+            return Err(self.peer_stopped());
+        }
+        self.note_critical();
+        let logged = self.log_failures();
+        let (check_energy, mine) = self.energy_terms();
+        let (header, _) = self.ghost_header(err.is_some(), mine);
+        let (send, from) = self.messages_to_all(&header, &entries);
+        let t0 = Instant::now();
+        let posted = self.comm.post_any_len(send);
+        self.exchange += t0.elapsed();
+
+        self.pending = Some(Pending {
+            posted,
+            from,
+            header,
+            entries,
+            logged,
+            plate_dx_m,
+            plates_on,
+            check_energy,
+            checked_at: self.local.checked_at(),
+        });
+        if let Some(e) = err {
+            // Every other rank learns of it from this update.
+            let _ = self.settle();
+            return Err(self.in_global_terms(e));
+        }
+        let half = 0.5 * self.skin_d_m;
+        let allowance = half - OVERLAP_MARGIN * half;
+        if self.drift2 > allowance * allowance || self.balance_check_due() {
+            // Every rank holds the same drift and step: every rank settles here.
+            self.settle()?;
+            if self.drift2 > allowance * allowance
+                || (self.balance_check_due() && self.imbalanced())
+            {
+                self.redistribute()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Completes the ghost update in flight, if any, and acts on what it brought.
+    /// Collective (every rank settles at the same step, or in its own step's course).
+    fn settle(&mut self) -> Result<()> {
+        let Some(p) = self.pending.take() else {
+            return Ok(());
+        };
+        let margin = OVERLAP_MARGIN * 0.5 * self.local.data().skin_m;
+        let c = self.complete(p, margin, false)?;
+        let peer_failed = c.peer_failed;
+        let r = self.finish_completed(c);
+        if peer_failed {
+            return Err(self.peer_stopped());
+        }
+        r
+    }
+
+    /// [`complete_update`] of `p` on this rank's world.
+    fn complete(&mut self, p: Pending, margin_m: f64, mid_step: bool) -> Result<Completed> {
+        let t0 = Instant::now();
+        let d = self.local.data_mut();
+        let c = complete_update(
+            &mut self.comm,
+            p,
+            &self.recvs,
+            &self.ids,
+            &mut self.failures,
+            d,
+            margin_m,
+            mid_step,
+        );
+        self.exchange += t0.elapsed();
+        c
+    }
+
+    /// What a completed update decides: the deferred plate sum and plate work of its
+    /// step, its energy check, the drift and the ghosts' nearness to the skin's limit
+    /// for the next steps. An error where the energy check fails or another rank
+    /// failed.
+    fn finish_completed(&mut self, c: Completed) -> Result<()> {
+        if c.peer_failed {
+            return Err(self.peer_stopped());
+        }
+        if c.plates_on {
+            self.finish_plate_sum(&c.plates, &c.plate_dx_m);
+        }
+        self.drift2 = c.drift2;
+        self.ghosts_near_limit = c.near_limit;
+        if c.check_energy {
+            self.check_global_energy(c.sums, c.checked_at)?;
+        }
+        Ok(())
+    }
+
+    /// Every rank's plate entries summed into the plates' reactions, then the plate
+    /// work as the step would have done it: plate by plate, `reaction · dx`.
+    fn finish_plate_sum(&mut self, bufs: &[Vec<u8>], plate_dx_m: &[Vec3]) {
+        let d = self.local.data_mut();
+        sum_plate_entries(&mut d.plates, bufs.iter().map(|b| Reader::new(b)));
+        for (p, dx) in d.plates.iter().zip(plate_dx_m) {
+            d.plate_work_j -= p.reaction.dot(dx);
+        }
+    }
+
+    /// The pass halves of the local lists as they are now (kept while the lists are
+    /// the same): runs of bond blocks and sphere pairs that name no ghost, and the
+    /// rest; and the runs of owned particles, which alone are gathered and
+    /// integrated.
+    fn update_halves(&mut self) {
+        let d = self.local.data();
+        let u = self.local.pair_list_updates();
+        let key = [
+            u.full,
+            u.partial,
+            d.bonds.len() as u64,
+            d.contacts.pairs.len() as u64,
+            self.redistributions,
+        ];
+        if self.halves.is_some() && self.halves_key == key {
+            return;
+        }
+        let me = self.comm.rank() as u32;
+        let ghost: Vec<bool> = self.owner.iter().map(|&o| o != me).collect();
+        let names_ghost = |p: &[u32; 2]| ghost[p[0] as usize] || ghost[p[1] as usize];
+        let lanes = crate::engine::bond::blocks::LANES;
+        let bond_groups = d.bonds.pairs.chunks(lanes * HALF_GROUP_BLOCKS);
+        let bond_blocks = runs(
+            bond_groups.map(|g| g.iter().any(names_ghost)),
+            HALF_GROUP_BLOCKS,
+            d.bonds.blocks(),
+        );
+        let pairs = &d.contacts.pairs;
+        let sphere_pairs = runs(
+            pairs
+                .chunks(HALF_GROUP_PAIRS)
+                .map(|g| g.iter().any(names_ghost)),
+            HALF_GROUP_PAIRS,
+            pairs.len(),
+        );
+        let mut particles: Vec<std::ops::Range<usize>> = Vec::new();
+        for (k, _) in ghost.iter().enumerate().filter(|(_, g)| !**g) {
+            match particles.last_mut() {
+                Some(last) if last.end == k => last.end = k + 1,
+                _ => particles.push(k..k + 1),
+            }
+        }
+        self.halves = Some(PassHalves {
+            bond_blocks,
+            sphere_pairs,
+            particles,
+        });
+        self.halves_key = key;
+    }
+
+    /// A rebuild's re-estimate of this part found a lower step: keep it with its
+    /// particle as the whole world numbers it.
+    fn note_critical(&mut self) {
         if self.local.critical().critical_s < self.critical.critical_s {
-            // A rebuild's re-estimate of this part found a lower step: keep it with its
-            // particle as the whole world numbers it.
             let c = self.local.critical();
             self.critical = c.renumbered(self.ids[c.particle.min(self.ids.len() - 1)] as usize);
         }
-        self.plate_wait += hook.spent;
-        // Failures of bonds whose first particle is owned here, in global terms.
-        // The parts' failure logs are emptied here every step: this step's failures.
+    }
+
+    /// Logs this step's failures of bonds whose first particle is owned here, in
+    /// global terms (their positions wait for the ghosts: [`place_failures`]); returns
+    /// where they start in the log. The parts' failure logs are emptied here every
+    /// step.
+    fn log_failures(&mut self) -> usize {
+        let me = self.comm.rank() as u32;
         let broken = std::mem::take(&mut self.local.data_mut().bonds.broken);
         let logged = self.failures.len();
         for mut f in broken {
@@ -698,6 +1237,14 @@ impl<C: Comm> DistWorld<C> {
                 });
             }
         }
+        logged
+    }
+
+    /// Whether this step's header carries the energy check's terms, and this rank's
+    /// terms: its owned particles' kinetic energy and gravity potential, and the work
+    /// put in so far.
+    fn energy_terms(&mut self) -> (bool, [f64; 3]) {
+        let me = self.comm.rank() as u32;
         let check_energy = self.energy.is_some()
             && self
                 .local
@@ -718,86 +1265,63 @@ impl<C: Comm> DistWorld<C> {
         } else {
             [0.0; 3]
         };
-        let (drift2, peer_failed2, sums, plate_bufs) =
-            self.update_ghosts(result.is_err(), mine, plate_entries)?;
-        if let Some(bufs) = plate_bufs
-            && result.is_ok()
-            && !peer_failed2
-        {
-            // The deferred plate sum, then the plate work as the step would have done
-            // it: plate by plate, `reaction · dx`.
-            let d = self.local.data_mut();
-            sum_plate_entries(&mut d.plates, bufs.iter().map(|b| Reader::new(b)));
-            for (p, dx) in d.plates.iter().zip(&plate_dx_m) {
-                d.plate_work_j -= p.reaction.dot(dx);
-            }
+        (check_energy, mine)
+    }
+
+    /// The energy-growth check on every rank's sums (in rank order: every rank
+    /// decides alike) of the step `at`.
+    fn check_global_energy(
+        &self,
+        sums: [f64; 3],
+        at: crate::engine::sanity::CheckedAt,
+    ) -> Result<()> {
+        let Some(b) = self.energy.as_ref().and_then(|e| e.baseline) else {
+            return Ok(());
+        };
+        let now = crate::engine::sanity::EnergyNow {
+            kinetic_j: sums[0],
+            gravity_potential_j: sums[1],
+            plate_work_j: self.local.data().plate_work_j,
+            work_in_j: sums[2],
+        };
+        crate::engine::sanity::check_energy_growth(&b, &now, self.sanity.energy_growth_factor, at)
+    }
+
+    /// A local error with its particle as the whole world numbers it.
+    fn in_global_terms(&self, e: DembondError) -> DembondError {
+        match e {
+            DembondError::NonFinite {
+                quantity,
+                particle,
+                step,
+                time_s,
+                value,
+            } => DembondError::NonFinite {
+                quantity,
+                particle: self.ids[particle] as usize,
+                step,
+                time_s,
+                value,
+            },
+            e => e,
         }
-        // Where a failure is logged needs the ghost's position at the end of the step,
-        // which the ghost update has just brought.
-        let s = self.local.state();
-        let r = &self.local.model().radius;
-        for f in &mut self.failures[logged..] {
-            let [i, j] = f.failure.particles.map(|g| {
-                self.ids
-                    .binary_search(&g)
-                    .expect("a bond's particles are local")
-            });
-            f.failure.position = failure_point(s.position[i], s.position[j], r[i], r[j]);
-        }
-        if let Err(e) = result {
-            return Err(match e {
-                // The particle as the whole world numbers it.
-                DembondError::NonFinite {
-                    quantity,
-                    particle,
-                    step,
-                    time_s,
-                    value,
-                } => DembondError::NonFinite {
-                    quantity,
-                    particle: self.ids[particle] as usize,
-                    step,
-                    time_s,
-                    value,
-                },
-                e => e,
-            });
-        }
-        if peer_failed || peer_failed2 {
-            return Err(DembondError::Other(format!(
-                "rank {}: another rank stopped the run at step {}",
-                me,
-                self.local.state().step
-            )));
-        }
-        if check_energy && let Some(b) = self.energy.as_ref().and_then(|e| e.baseline) {
-            // Every rank holds the same sums (in rank order), so every rank decides
-            // alike.
-            let now = crate::engine::sanity::EnergyNow {
-                kinetic_j: sums[0],
-                gravity_potential_j: sums[1],
-                plate_work_j: self.local.data().plate_work_j,
-                work_in_j: sums[2],
-            };
-            crate::engine::sanity::check_energy_growth(
-                &b,
-                &now,
-                self.sanity.energy_growth_factor,
-                self.local.checked_at(),
-            )?;
-        }
-        let half = 0.5 * self.skin_d_m;
-        // Past the drift allowance, or (checked only then, on every rank alike) when
-        // the ranks' compute times have spread.
-        let check = self
-            .local
+    }
+
+    /// The error of a rank that learnt another stopped the run.
+    fn peer_stopped(&self) -> DembondError {
+        DembondError::Other(format!(
+            "rank {}: another rank stopped the run at step {}",
+            self.comm.rank(),
+            self.local.state().step
+        ))
+    }
+
+    /// Whether this step is one of the rebalance checks (every rank alike).
+    fn balance_check_due(&self) -> bool {
+        self.local
             .state()
             .step
-            .is_multiple_of(BALANCE_CHECK_EVERY_STEPS);
-        if drift2 > half * half || (check && self.imbalanced()) {
-            self.redistribute()?;
-        }
-        Ok(())
+            .is_multiple_of(BALANCE_CHECK_EVERY_STEPS)
     }
 
     /// Whether the slowest rank's compute time (its world's passes, less its wait in
@@ -825,14 +1349,6 @@ impl<C: Comm> DistWorld<C> {
             .map(|(&secs, &w)| w.max(1) as f64 / secs)
             .collect();
         max > REBALANCE_THRESHOLD * mean
-    }
-
-    /// Runs `n` steps.
-    pub fn run(&mut self, n: u64) -> Result<()> {
-        for _ in 0..n {
-            self.step()?;
-        }
-        Ok(())
     }
 
     /// The energy-growth check's baseline: kinetic and elastic energy and gravity
@@ -864,100 +1380,20 @@ impl<C: Comm> DistWorld<C> {
     ) -> Result<(f64, bool, [f64; 3], Option<Vec<Vec<u8>>>)> {
         let t0 = Instant::now();
         let me = self.comm.rank() as u32;
+        let (header, mut drift2) = self.ghost_header(failed, mine);
         let s = self.local.state();
-        let mut drift2: f64 = 0.0;
-        for (k, (x, a)) in s.position.iter().zip(&self.anchor).enumerate() {
-            if self.owner[k] == me {
-                drift2 = drift2.max((x - a).norm_squared());
-            }
-        }
-        // The header (failure, drift, energy terms, and the deferred plate entries) to
-        // every rank; the ghosts' state only to the ranks that hold some of this
-        // rank's particles.
-        let mut w = Writer(Vec::with_capacity(GHOST_HEADER_BYTES));
-        w.u8(failed as u8);
-        w.f64(drift2);
-        for x in mine {
-            w.f64(x);
-        }
-        let header = w.0;
-        let ghosts_of = |ks: &[u32], w: &mut Writer| {
-            for &k in ks {
-                let k = k as usize;
-                w.f64s(s.position[k].as_slice());
-                w.f64s(s.velocity[k].as_slice());
-                w.f64s(s.angular_velocity[k].as_slice());
-                w.f64s(s.orientation[k].as_ref().coords.as_slice());
-            }
-        };
         let deferred = plate_entries.is_some();
-        let mut plates: Vec<Vec<u8>> = Vec::new();
         // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
-        let (headers, peers, got) = if self.ghosts_to_all {
+        let (headers, peers, got, plates) = if self.ghosts_to_all {
             // One message to each other rank: header, the plate entries' length and
             // the entries (none where they are not deferred), the ghosts. Its length
             // is known only from the message.
             let entries = plate_entries.unwrap_or_default();
-            let send = self
-                .sends
-                .iter()
-                .enumerate()
-                .filter(|(to, _)| *to as u32 != me)
-                .map(|(to, ks)| {
-                    let mut w = Writer(Vec::with_capacity(
-                        header.len() + 4 + entries.len() + ks.len() * GHOST_BYTES,
-                    ));
-                    w.0.extend_from_slice(&header);
-                    w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
-                    w.0.extend_from_slice(&entries);
-                    ghosts_of(ks, &mut w);
-                    (to, w.0)
-                })
-                .collect();
-            let from: Vec<usize> = (0..self.recvs.len()).filter(|&r| r as u32 != me).collect();
+            let (send, from) = self.messages_to_all(&header, &entries);
             let got = self.comm.exchange_with_any_len(send, &from);
-            let mut headers = Vec::with_capacity(self.recvs.len());
-            let mut ghosts = Vec::with_capacity(from.len());
-            let mut peers = Vec::with_capacity(from.len());
-            let mut got = got.into_iter();
-            for r in 0..self.recvs.len() {
-                if r as u32 == me {
-                    headers.push(header.clone());
-                    plates.push(entries.clone());
-                    continue;
-                }
-                let mut b = got.next().expect("one message from each other rank");
-                let short = || {
-                    DembondError::Other(format!(
-                        "rank {me}: rank {r}'s ghost update is too short ({} bytes)",
-                        b.len()
-                    ))
-                };
-                if b.len() < GHOST_HEADER_BYTES + 4 {
-                    return Err(short());
-                }
-                let n = u32::from_le_bytes(
-                    b[GHOST_HEADER_BYTES..GHOST_HEADER_BYTES + 4]
-                        .try_into()
-                        .expect("4 bytes"),
-                ) as usize;
-                if b.len() < GHOST_HEADER_BYTES + 4 + n {
-                    return Err(short());
-                }
-                let rest = b.split_off(GHOST_HEADER_BYTES + 4 + n);
-                if rest.len() != GHOST_BYTES * self.recvs[r].len() {
-                    return Err(DembondError::Other(format!(
-                        "rank {me}: rank {r}'s ghost update has the wrong length"
-                    )));
-                }
-                plates.push(b[GHOST_HEADER_BYTES + 4..].to_vec());
-                b.truncate(GHOST_HEADER_BYTES);
-                headers.push(b);
-                peers.push((r, rest.len()));
-                ghosts.push(rest);
-            }
-            (headers, peers, ghosts)
+            read_messages_from_all(me, &self.recvs, header, entries, got)?
         } else {
+            let mut plates: Vec<Vec<u8>> = Vec::new();
             let headers = if let Some(entries) = plate_entries {
                 let mut h = header;
                 h.extend_from_slice(&entries);
@@ -982,7 +1418,7 @@ impl<C: Comm> DistWorld<C> {
                 .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
                 .map(|(to, ks)| {
                     let mut w = Writer(Vec::with_capacity(ks.len() * GHOST_BYTES));
-                    ghosts_of(ks, &mut w);
+                    ghosts_of(s, ks, &mut w);
                     (to, w.0)
                 })
                 .collect();
@@ -994,46 +1430,68 @@ impl<C: Comm> DistWorld<C> {
                 .map(|(r, ks)| (r, GHOST_BYTES * ks.len()))
                 .collect();
             let got = self.comm.exchange_with(send, &peers);
-            (headers, peers, got)
+            (headers, peers, got, plates)
         };
-        let mut peer_failed = false;
-        let mut sums = [0.0; 3];
-        for buf in &headers {
-            let mut r = Reader::new(buf);
-            if r.u8() != 0 {
-                peer_failed = true;
-            }
-            drift2 = drift2.max(r.f64());
-            for s in &mut sums {
-                *s += r.f64();
-            }
-        }
-        let s = self.local.data_mut();
-        let st = &mut s.state;
-        for (&(from, _), buf) in peers.iter().zip(&got) {
-            let mut r = Reader::new(buf);
-            for &k in &self.recvs[from] {
-                let k = k as usize;
-                st.position[k] = Vec3::new(r.f64(), r.f64(), r.f64());
-                st.velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
-                st.angular_velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
-                // The quaternion's coordinates as stored, (i, j, k, w).
-                let q = nalgebra::Vector4::new(r.f64(), r.f64(), r.f64(), r.f64());
-                st.orientation[k] = nalgebra::UnitQuaternion::new_unchecked(q.into());
-            }
-            if !r.done() {
-                return Err(DembondError::Other(format!(
-                    "rank {me}: rank {from}'s ghost update has the wrong length"
-                )));
-            }
-        }
+        let (peer_failed, d2, sums) = read_headers(&headers);
+        drift2 = drift2.max(d2);
+        let data = self.local.data_mut();
+        write_ghosts(&mut data.state, me, &self.recvs, &peers, &got)?;
         for ks in &self.recvs {
-            self.local.note_moved(ks);
+            data.note_moved(ks);
         }
         self.exchange += t0.elapsed();
         Ok((drift2, peer_failed, sums, deferred.then_some(plates)))
     }
 
+    /// The header of this rank's ghost update: whether it failed, its largest squared
+    /// drift since the decomposition, and its energy-check terms.
+    fn ghost_header(&self, failed: bool, mine: [f64; 3]) -> (Vec<u8>, f64) {
+        let me = self.comm.rank() as u32;
+        let s = self.local.state();
+        let mut drift2: f64 = 0.0;
+        for (k, (x, a)) in s.position.iter().zip(&self.anchor).enumerate() {
+            if self.owner[k] == me {
+                drift2 = drift2.max((x - a).norm_squared());
+            }
+        }
+        let mut w = Writer(Vec::with_capacity(GHOST_HEADER_BYTES));
+        w.u8(failed as u8);
+        w.f64(drift2);
+        for x in mine {
+            w.f64(x);
+        }
+        (w.0, drift2)
+    }
+
+    /// The ghost update as one message to every other rank (while every rank holds
+    /// ghosts of every other): header, the plate entries' length and the entries, the
+    /// ghosts' state; and the ranks whose messages come.
+    fn messages_to_all(
+        &self,
+        header: &[u8],
+        entries: &[u8],
+    ) -> (Vec<(usize, Vec<u8>)>, Vec<usize>) {
+        let me = self.comm.rank();
+        let s = self.local.state();
+        let send = self
+            .sends
+            .iter()
+            .enumerate()
+            .filter(|(to, _)| *to != me)
+            .map(|(to, ks)| {
+                let mut w = Writer(Vec::with_capacity(
+                    header.len() + 4 + entries.len() + ks.len() * GHOST_BYTES,
+                ));
+                w.0.extend_from_slice(header);
+                w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+                w.0.extend_from_slice(entries);
+                ghosts_of(s, ks, &mut w);
+                (to, w.0)
+            })
+            .collect();
+        let from = (0..self.recvs.len()).filter(|&r| r != me).collect();
+        (send, from)
+    }
     /// New slab cuts, and every particle, bond and touching contact to the ranks that
     /// need it; the local world made afresh from what arrived. Collective.
     fn redistribute(&mut self) -> Result<()> {
@@ -1234,6 +1692,11 @@ impl<C: Comm> DistWorld<C> {
             .all(|b| b[..] == ((size - 1) as u32).to_le_bytes());
         self.slab_work = slab_work;
         self.redistributions += 1;
+        // Every particle at its anchor and its Verlet reference: nothing has drifted.
+        debug_assert!(self.pending.is_none(), "settled before a redistribution");
+        self.drift2 = 0.0;
+        self.ghosts_near_limit = false;
+        self.halves = None;
         self.redistribute += t0.elapsed();
         Ok(())
     }
@@ -1809,6 +2272,7 @@ impl<C: Comm> DistWorld<C> {
             u.full as f64,
             u.partial as f64,
             u.refreshed_particles as f64,
+            self.overlapped_steps as f64,
         ]);
         self.comm
             .all_gather(w.0)
@@ -1843,10 +2307,133 @@ impl<C: Comm> DistWorld<C> {
                         partial: f() as u64,
                         refreshed_particles: f() as u64,
                     },
+                    overlapped_steps: f() as u64,
                 }
             })
             .collect()
     }
+}
+
+/// Writes each ghost's state, each `(rank, length)` of `peers` with its buffer of
+/// `got`, in the order its owner sends them (`recvs`).
+fn write_ghosts(
+    st: &mut crate::engine::state::State,
+    me: u32,
+    recvs: &[Vec<u32>],
+    peers: &[(usize, usize)],
+    got: &[Vec<u8>],
+) -> Result<()> {
+    for (&(from, _), buf) in peers.iter().zip(got) {
+        let mut r = Reader::new(buf);
+        for &k in &recvs[from] {
+            let k = k as usize;
+            st.position[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+            st.velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+            st.angular_velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
+            // The quaternion's coordinates as stored, (i, j, k, w).
+            let q = nalgebra::Vector4::new(r.f64(), r.f64(), r.f64(), r.f64());
+            st.orientation[k] = nalgebra::UnitQuaternion::new_unchecked(q.into());
+        }
+        if !r.done() {
+            return Err(DembondError::Other(format!(
+                "rank {me}: rank {from}'s ghost update has the wrong length"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The state of the particles `ks` as a ghost update carries it: 13 numbers each.
+fn ghosts_of(s: &crate::engine::state::State, ks: &[u32], w: &mut Writer) {
+    for &k in ks {
+        let k = k as usize;
+        w.f64s(s.position[k].as_slice());
+        w.f64s(s.velocity[k].as_slice());
+        w.f64s(s.angular_velocity[k].as_slice());
+        w.f64s(s.orientation[k].as_ref().coords.as_slice());
+    }
+}
+
+/// Every rank's header, in rank order: whether any failed, the largest squared
+/// drift, and the energy-check terms summed in rank order.
+fn read_headers(headers: &[Vec<u8>]) -> (bool, f64, [f64; 3]) {
+    let mut peer_failed = false;
+    let mut drift2: f64 = 0.0;
+    let mut sums = [0.0; 3];
+    for buf in headers {
+        let mut r = Reader::new(buf);
+        if r.u8() != 0 {
+            peer_failed = true;
+        }
+        drift2 = drift2.max(r.f64());
+        for s in &mut sums {
+            *s += r.f64();
+        }
+    }
+    (peer_failed, drift2, sums)
+}
+
+/// What came of [`DistWorld::messages_to_all`] from every other rank (`got`, in rank
+/// order without this one), with this rank's own `header` and plate `entries` put in
+/// its place: every rank's header and plate entries in rank order, and the ghosts'
+/// buffers with their ranks and lengths.
+#[allow(clippy::type_complexity)]
+fn read_messages_from_all(
+    me: u32,
+    recvs: &[Vec<u32>],
+    header: Vec<u8>,
+    entries: Vec<u8>,
+    got: Vec<Vec<u8>>,
+) -> Result<(
+    Vec<Vec<u8>>,
+    Vec<(usize, usize)>,
+    Vec<Vec<u8>>,
+    Vec<Vec<u8>>,
+)> {
+    let mut headers = Vec::with_capacity(recvs.len());
+    let mut plates = Vec::with_capacity(recvs.len());
+    let mut ghosts = Vec::with_capacity(got.len());
+    let mut peers = Vec::with_capacity(got.len());
+    let mut got = got.into_iter();
+    let mut own = Some((header, entries));
+    for (r, ks) in recvs.iter().enumerate() {
+        if r as u32 == me {
+            let (h, e) = own.take().expect("one own header");
+            headers.push(h);
+            plates.push(e);
+            continue;
+        }
+        let mut b = got.next().expect("one message from each other rank");
+        let short = |b: &[u8]| {
+            DembondError::Other(format!(
+                "rank {me}: rank {r}'s ghost update is too short ({} bytes)",
+                b.len()
+            ))
+        };
+        if b.len() < GHOST_HEADER_BYTES + 4 {
+            return Err(short(&b));
+        }
+        let n = u32::from_le_bytes(
+            b[GHOST_HEADER_BYTES..GHOST_HEADER_BYTES + 4]
+                .try_into()
+                .expect("4 bytes"),
+        ) as usize;
+        if b.len() < GHOST_HEADER_BYTES + 4 + n {
+            return Err(short(&b));
+        }
+        let rest = b.split_off(GHOST_HEADER_BYTES + 4 + n);
+        if rest.len() != GHOST_BYTES * ks.len() {
+            return Err(DembondError::Other(format!(
+                "rank {me}: rank {r}'s ghost update has the wrong length"
+            )));
+        }
+        plates.push(b[GHOST_HEADER_BYTES + 4..].to_vec());
+        b.truncate(GHOST_HEADER_BYTES);
+        headers.push(b);
+        peers.push((r, rest.len()));
+        ghosts.push(rest);
+    }
+    Ok((headers, peers, ghosts, plates))
 }
 
 /// Loads a checkpoint of either kind (see [`crate::engine::checkpoint`]): one file

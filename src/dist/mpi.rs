@@ -3,13 +3,15 @@
 //! [`Comm::all_gather`] as `MPI_Allgather(v)`, [`Comm::exchange_with`] as
 //! non-blocking sends and receives with the named ranks only and
 //! [`Comm::exchange_with_any_len`] as non-blocking sends and matched probes and
-//! receives, on `MPI_COMM_WORLD`.
+//! receives, and [`Comm::post_any_len`] as sends left in flight until the next post,
+//! on `MPI_COMM_WORLD`.
 //! Not here: anything about worlds.
 
 use super::Comm;
+use super::comm::Posted;
 use mpi::datatype::{Partition, PartitionMut};
 use mpi::environment::Universe;
-use mpi::request::{LocalScope, Request};
+use mpi::request::{LocalScope, Request, StaticScope};
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 
@@ -19,6 +21,15 @@ pub struct MpiComm {
     world: SimpleCommunicator,
     rank: usize,
     size: usize,
+    /// The sends of [`Comm::post_any_len`] in flight, each with its buffer (owned
+    /// here, freed once its request is complete).
+    in_flight: Vec<InFlight>,
+}
+
+/// A non-blocking send and the buffer it reads.
+struct InFlight {
+    request: Request<'static, [u8], StaticScope>,
+    buffer: *mut [u8],
 }
 
 impl MpiComm {
@@ -34,6 +45,7 @@ impl MpiComm {
             world,
             rank,
             size,
+            in_flight: Vec::new(),
         })
     }
 }
@@ -177,7 +189,77 @@ impl Comm for MpiComm {
             got
         })
     }
+
+    /// Non-blocking sends (`MPI_Isend`) whose buffers this communicator keeps until
+    /// they are done. The last post's sends are waited for here, not at their
+    /// completion: a completion then needs only the others' messages to have arrived
+    /// (Open MPI's shared-memory transport reads a large one straight from the
+    /// sender's memory), not the others to have reached their completions too, which
+    /// would tie the ranks together at every step again.
+    fn post_any_len(&mut self, send: Vec<(usize, Vec<u8>)>) -> Posted {
+        self.wait_in_flight();
+        for (to, b) in send {
+            let n = b.len();
+            let buffer: *mut [u8] = Box::into_raw(non_empty(b).into_boxed_slice());
+            // SAFETY: the buffer is freed only in `wait_in_flight`, after its request
+            // has completed; nothing writes it meanwhile.
+            let data: &'static [u8] = unsafe { &(&*buffer)[..n] };
+            let request = self
+                .world
+                .process_at_rank(to as i32)
+                .immediate_send_with_tag(StaticScope, data, POSTED_TAG);
+            self.in_flight.push(InFlight { request, buffer });
+        }
+        Posted::default()
+    }
+
+    /// From each rank of `recv`, in turn, a matched probe and receive of its posted
+    /// message (`MPI_Mprobe`, `MPI_Mrecv`). This rank's sends may still be in flight
+    /// (done at the next post, or when the communicator is dropped).
+    fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
+        debug_assert!(posted.send.is_empty(), "MPI sends at the post");
+        recv.iter()
+            .map(|&from| {
+                let (msg, status) = self
+                    .world
+                    .process_at_rank(from as i32)
+                    .matched_probe_with_tag(POSTED_TAG);
+                let n: usize = status
+                    .count(u8::equivalent_datatype())
+                    .try_into()
+                    .expect("a message's length is not negative");
+                let mut buf = vec![0u8; n.max(1)];
+                msg.matched_receive_into(&mut buf[..n]);
+                buf.truncate(n);
+                buf
+            })
+            .collect()
+    }
 }
+
+impl MpiComm {
+    /// Each buffer's send completed, and its buffer freed.
+    fn wait_in_flight(&mut self) {
+        for f in self.in_flight.drain(..) {
+            f.request.wait();
+            // SAFETY: `buffer` came from `Box::into_raw` in `post_any_len` and was
+            // read only by this request, which has completed.
+            drop(unsafe { Box::from_raw(f.buffer) });
+        }
+    }
+}
+
+impl Drop for MpiComm {
+    fn drop(&mut self) {
+        // A send still in flight reads its buffer: complete it before it is freed
+        // (and before MPI is finalised).
+        self.wait_in_flight();
+    }
+}
+
+/// The tag of [`Comm::post_any_len`]'s messages (apart from the blocking
+/// exchanges', so that no receive of theirs can match one of these).
+const POSTED_TAG: i32 = 21;
 
 /// The tag of [`Comm::exchange_with`]'s messages.
 const GHOST_TAG: i32 = 19;

@@ -48,6 +48,7 @@ const GATHER_CHUNK: usize = 1024;
 /// zero no later step can see).
 #[allow(clippy::too_many_arguments)]
 pub fn gather<const GRAVITY: bool>(
+    first: usize,
     force: &mut [Vec3],
     torque: &mut [Vec3],
     mass: &[f64],
@@ -60,7 +61,7 @@ pub fn gather<const GRAVITY: bool>(
         .zip(torque.par_chunks_mut(GATHER_CHUNK))
         .enumerate()
         .for_each(|(c, (fc, tc))| {
-            let k0 = c * GATHER_CHUNK;
+            let k0 = first + c * GATHER_CHUNK;
             for (i, (f, t)) in fc.iter_mut().zip(tc.iter_mut()).enumerate() {
                 let k = k0 + i;
                 let (mut fs, ts) = sum_of_pairs(k, lists, plate_list.as_ref());

@@ -406,11 +406,21 @@ impl LawVisitor for Choose<'_> {
 /// The integrator signature.
 pub type IntegrateKernel =
     fn(Motion, &[Vec3], &[Vec3], &[f64], &[f64], &[Vec3], Damping, f64) -> (f64, IntegrateCount);
-/// The gather signature: returns (particles gathered, particles given gravity).
-pub type GatherKernel =
-    fn(&mut [Vec3], &mut [Vec3], &[f64], Vec3, &[GatherList], Option<GatherList>) -> (u64, u64);
-/// The bond pass signature: updates every bond of the graph, returns how many.
-pub type BondKernel = fn(&mut BondGraph, &[Vec3], &[Vec3], &[Vec3], &[f64], f64) -> u64;
+/// The gather signature: the particles from `first` on, as many as the force and
+/// torque slices hold; returns (particles gathered, particles given gravity).
+pub type GatherKernel = fn(
+    usize,
+    &mut [Vec3],
+    &mut [Vec3],
+    &[f64],
+    Vec3,
+    &[GatherList],
+    Option<GatherList>,
+) -> (u64, u64);
+/// The bond pass signature: updates the bonds of a range of the graph's blocks
+/// ([`BondGraph::pass_blocks`]), returns how many; the failures are collected after.
+pub type BondKernel =
+    fn(&mut BondGraph, std::ops::Range<usize>, &[Vec3], &[Vec3], &[Vec3], &[f64], f64) -> u64;
 
 /// The kernels chosen for a run.
 pub struct Kernels {
@@ -465,7 +475,7 @@ impl Kernels {
         } else {
             integrate::gather::<false>
         };
-        let bonds: Option<BondKernel> = e.bonds.then_some(BondGraph::pass::<ParallelBond>);
+        let bonds: Option<BondKernel> = e.bonds.then_some(BondGraph::pass_blocks::<ParallelBond>);
         Kernels {
             plates: e.plates && contacts.is_some(),
             contacts,

@@ -1756,11 +1756,21 @@ pub fn continue_on<R: Runner>(
         }
     };
     while p.step < p.max_steps {
-        if let Some(m) = &membrane {
+        // The steps up to the next one that records, writes a frame or checkpoints
+        // by count, run at once (a split world overlaps their ghost updates with
+        // their passes); the membrane's loads are set at every step.
+        let n = if let Some(m) = &membrane {
             w.apply_membrane(m, &mut cells);
-        }
-        w.step()?;
-        p.step += 1;
+            1
+        } else {
+            steps_to_next(
+                p.step,
+                &[p.steps_per_record, p.frame_every, t.checkpoint_every_steps],
+            )
+            .min(p.max_steps - p.step)
+        };
+        w.run(n)?;
+        p.step += n;
         let mut interrupted = false;
         if p.step.is_multiple_of(p.steps_per_record) {
             let mut stop = false;
@@ -1950,4 +1960,14 @@ fn summarize(
         sm.poisson_ratio_surface = slope_through_origin(&eh, &es, h40).unwrap_or(f64::NAN);
     }
     sm
+}
+
+/// Steps from `step` to the next multiple of any of `periods` (0: none), at least 1.
+fn steps_to_next(step: u64, periods: &[u64]) -> u64 {
+    periods
+        .iter()
+        .filter(|&&e| e > 0)
+        .map(|&e| e - step % e)
+        .min()
+        .unwrap_or(u64::MAX)
 }

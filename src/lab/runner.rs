@@ -62,6 +62,14 @@ impl Reading {
 pub trait Runner {
     /// One step (collective when split).
     fn step(&mut self) -> Result<()>;
+    /// `n` steps with nothing read between them (collective when split: a split
+    /// world overlaps each step's ghost update with the next step's passes).
+    fn run(&mut self, n: u64) -> Result<()> {
+        for _ in 0..n {
+            self.step()?;
+        }
+        Ok(())
+    }
     /// The whole world as it is now: `None` on the ranks that do not hold it
     /// (collective when split: every rank calls it at the same steps).
     fn whole(&mut self) -> Result<Option<&World>>;
@@ -197,6 +205,9 @@ impl<C: Comm> SplitRunner<C> {
 impl<C: Comm> Runner for SplitRunner<C> {
     fn step(&mut self) -> Result<()> {
         self.world.step()
+    }
+    fn run(&mut self, n: u64) -> Result<()> {
+        self.world.run(n)
     }
     fn whole(&mut self) -> Result<Option<&World>> {
         self.whole.get(&mut self.world)

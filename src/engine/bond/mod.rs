@@ -507,27 +507,64 @@ impl BondGraph {
         radius: &[f64],
         dt: f64,
     ) -> u64 {
+        let n = self.pass_blocks::<B>(
+            0..self.prop_blocks.len(),
+            position,
+            velocity,
+            angular_velocity,
+            radius,
+            dt,
+        );
+        self.collect_failed();
+        n
+    }
+
+    /// The number of blocks of [`LANES`] bonds the pass runs over.
+    pub fn blocks(&self) -> usize {
+        self.prop_blocks.len()
+    }
+
+    /// [`BondGraph::pass`] over the blocks `blocks` only (a split world runs the bonds
+    /// that need no ghost before its ghost update arrives, the rest after: each block
+    /// is computed once, into its own slots, so the halves give the whole pass's bits).
+    /// The failures are collected by [`BondGraph::collect_failed`] once every block
+    /// has run. Returns the number of bonds processed.
+    pub fn pass_blocks<B: BondLaw>(
+        &mut self,
+        blocks: std::ops::Range<usize>,
+        position: &[Vec3],
+        velocity: &[Vec3],
+        angular_velocity: &[Vec3],
+        radius: &[f64],
+        dt: f64,
+    ) -> u64 {
         let s = lanes::Particles {
             position,
             velocity,
             angular_velocity,
             radius,
         };
+        let bonds = blocks.start * LANES..(blocks.end * LANES).min(self.pairs.len());
+        let n = bonds.len() as u64;
         match B::block_pass() {
             Some(f) => lanes::pass(
                 f,
-                &self.pairs,
-                &self.prop_blocks,
-                &mut self.loads,
-                &mut self.out,
-                &mut self.failed_mask,
+                &self.pairs[bonds.clone()],
+                &self.prop_blocks[blocks.clone()],
+                &mut self.loads[blocks.clone()],
+                &mut self.out[bonds],
+                &mut self.failed_mask[blocks],
                 s,
                 dt,
             ),
-            None => self.scalar_pass::<B>(s, dt),
+            None => self.scalar_pass::<B>(blocks, s, dt),
         }
-        // Failing bonds in index order whatever the thread count, so the failure log
-        // is too.
+        n
+    }
+
+    /// The failing bonds of the last pass, from every block's mask: in index order
+    /// whatever the thread count or the halves, so the failure log is too.
+    pub fn collect_failed(&mut self) {
         self.failed.clear();
         for (k, &m) in self.failed_mask.iter().enumerate() {
             if m != 0 {
@@ -538,19 +575,27 @@ impl BondGraph {
                 }
             }
         }
-        self.pairs.len() as u64
     }
 
-    /// The pass of a law without a block pass: its scalar update, lane by lane.
-    fn scalar_pass<B: BondLaw>(&mut self, s: lanes::Particles, dt: f64) {
+    /// The pass of a law without a block pass: its scalar update, lane by lane, over
+    /// the blocks `blocks`.
+    fn scalar_pass<B: BondLaw>(
+        &mut self,
+        blocks: std::ops::Range<usize>,
+        s: lanes::Particles,
+        dt: f64,
+    ) {
         let (pairs, props) = (&self.pairs, &self.props);
-        self.loads
+        let first = blocks.start;
+        let bonds = blocks.start * LANES..(blocks.end * LANES).min(self.out.len());
+        self.loads[blocks.clone()]
             .par_iter_mut()
-            .zip(self.out.par_chunks_mut(LANES))
-            .zip(self.failed_mask.par_iter_mut())
+            .zip(self.out[bonds].par_chunks_mut(LANES))
+            .zip(self.failed_mask[blocks].par_iter_mut())
             .enumerate()
             .with_min_len(128)
             .for_each(|(k, ((block, out), mask))| {
+                let k = first + k;
                 *mask = 0;
                 for (l, o) in out.iter_mut().enumerate() {
                     let b = k * LANES + l;

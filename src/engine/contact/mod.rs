@@ -549,6 +549,17 @@ pub struct PairSlots<'a> {
     pub touching: &'a mut [bool],
 }
 
+impl PairSlots<'_> {
+    /// The slots of the pairs `r` only.
+    pub fn range(&mut self, r: std::ops::Range<usize>) -> PairSlots<'_> {
+        PairSlots {
+            history: &mut self.history[r.clone()],
+            out: &mut self.out[r.clone()],
+            touching: &mut self.touching[r],
+        }
+    }
+}
+
 /// Sphere–sphere contacts: the candidate pairs, their history and results.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct ContactStore {

@@ -3,16 +3,18 @@
 //! a non-finite result stops the run naming where it appeared. Not here: building,
 //! energies, checkpoints.
 
-use super::World;
+use super::{World, WorldData};
 use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
 use crate::engine::integrate::{Damping, GatherList, Motion};
+use crate::engine::model::Model;
 use crate::engine::plates::{Plate, gather_reactions};
 use crate::engine::sanity::{
     self, Allow, CheckedAt, EnergyBaseline, EnergyNow, EnergyWatch, Sanity,
 };
-use crate::engine::state::Vec3;
+use crate::engine::state::{State, Vec3};
 use crate::error::{DembondError, Result};
-use std::time::Instant;
+use std::ops::Range;
+use std::time::{Duration, Instant};
 
 /// What a caller may do inside a step: a distributed world ([`crate::dist`]) replaces
 /// the plate reactions this world's pairs sum by the sum over every rank's, now or
@@ -28,6 +30,43 @@ pub(crate) trait StepHook {
     fn plate_reactions(&mut self, plates: &mut [Plate], pairs: &PlateContactStore) -> bool;
     /// A plate's displacement this step, when its reaction was not final.
     fn plate_displaced(&mut self, _dx_m: Vec3) {}
+    /// Called between the two halves of the bond and sphere passes
+    /// ([`PassHalves`]), or after the whole passes where the step has no halves: a
+    /// split world receives its ghosts' state here, which only the second half reads.
+    fn between_halves(&mut self, _data: &mut WorldData) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A step's bond and sphere passes in two halves: first the runs of bond blocks and
+/// sphere pairs that name no ghost particle, then [`StepHook::between_halves`], then
+/// the rest (a split world overlaps its ghost update with the first half,
+/// [`crate::dist`]). Each block and pair is computed once, into its own slots, and the
+/// gather reads them all after: the halves give the bits of the whole passes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct PassHalves {
+    /// Runs of bond blocks ([`crate::engine::bond::BondGraph::pass_blocks`]): those
+    /// before the ghosts arrive, and those after.
+    pub(crate) bond_blocks: [Vec<Range<usize>>; 2],
+    /// Runs of sphere pairs (indices into the contact store's pairs), likewise.
+    pub(crate) sphere_pairs: [Vec<Range<usize>>; 2],
+    /// Runs of the particles the gather and the integration run over (a split
+    /// world's owned particles: its ghosts' forces would be incomplete, and their
+    /// state is overwritten by their owners' update).
+    pub(crate) particles: Vec<Range<usize>>,
+}
+
+impl PassHalves {
+    /// Every one of `blocks` bond blocks and `pairs` sphere pairs in the first half,
+    /// every one of `particles` gathered and integrated.
+    fn whole(blocks: usize, pairs: usize, particles: usize) -> Self {
+        let all = |n: usize| std::iter::once(0..n).collect();
+        PassHalves {
+            bond_blocks: [all(blocks), Vec::new()],
+            sphere_pairs: [all(pairs), Vec::new()],
+            particles: all(particles),
+        }
+    }
 }
 
 impl StepHook for () {
@@ -40,11 +79,17 @@ impl StepHook for () {
 impl World {
     /// Advances the world by one time step.
     pub fn step(&mut self) -> Result<()> {
-        self.step_with(&mut ())
+        self.step_with(&mut (), None)
     }
 
-    /// [`World::step`] with a hook inside it.
-    pub(crate) fn step_with<H: StepHook>(&mut self, hook: &mut H) -> Result<()> {
+    /// [`World::step`] with a hook inside it, its bond and sphere passes in `halves`
+    /// where given (after the pair lists' update: the halves must be those of the
+    /// lists the passes run over).
+    pub(crate) fn step_with<H: StepHook>(
+        &mut self,
+        hook: &mut H,
+        halves: Option<&PassHalves>,
+    ) -> Result<()> {
         // Only what was set from outside needs the check: the step's own results are
         // checked where they are made (the integration's finiteness test).
         if self.inputs_unchecked {
@@ -59,46 +104,65 @@ impl World {
             self.update_pairs()?;
         }
         let dt = self.data.dt;
-        let t0 = Instant::now();
+        let counted = self.counted.as_deref();
         let data = &mut self.data;
         let k = &self.kernels;
-        if let Some(bond_pass) = k.bonds
-            && !data.bonds.is_empty()
-        {
-            data.counters.bonds += bond_pass(
-                &mut data.bonds,
-                &data.state.position,
-                &data.state.velocity,
-                &data.state.angular_velocity,
-                &data.model.radius,
-                dt,
-            );
+        let whole = PassHalves::whole(
+            data.bonds.blocks(),
+            data.contacts.pairs.len(),
+            data.model.len(),
+        );
+        let runs = halves.unwrap_or(&whole);
+        let mut bonds_s = Duration::ZERO;
+        let mut contacts_s = Duration::ZERO;
+        for half in 0..2 {
+            if half == 1 {
+                hook.between_halves(data)?;
+            }
+            let t0 = Instant::now();
+            if let Some(bond_pass) = k.bonds
+                && !data.bonds.is_empty()
+            {
+                for run in &runs.bond_blocks[half] {
+                    data.counters.bonds += bond_pass(
+                        &mut data.bonds,
+                        run.clone(),
+                        &data.state.position,
+                        &data.state.velocity,
+                        &data.state.angular_velocity,
+                        &data.model.radius,
+                        dt,
+                    );
+                }
+            }
+            let t1 = Instant::now();
+            if let Some(ck) = &k.contacts {
+                let pv = particle_view(&data.model, &data.state, counted);
+                let (pairs, mut slots) = data.contacts.slots();
+                for run in &runs.sphere_pairs[half] {
+                    let n = ck.sphere_pass(&pv, &pairs[run.clone()], slots.range(run.clone()), dt);
+                    data.counters.add_contacts(&n);
+                }
+            }
+            bonds_s += t1 - t0;
+            contacts_s += t1.elapsed();
+        }
+        if k.bonds.is_some() {
+            data.bonds.collect_failed();
         }
         let t1 = Instant::now();
-        let pv = ParticleView {
-            radius: &data.model.radius,
-            mass: &data.model.mass,
-            inertia: &data.model.inertia,
-            material: &data.model.material,
-            position: &data.state.position,
-            velocity: &data.state.velocity,
-            angular_velocity: &data.state.angular_velocity,
-            counted: self.counted.as_deref(),
-        };
+        let pv = particle_view(&data.model, &data.state, counted);
         let mut reactions_final = true;
-        if let Some(ck) = &k.contacts {
-            let (pairs, slots) = data.contacts.slots();
-            let n = ck.sphere_pass(&pv, pairs, slots, dt);
-            data.counters.add_contacts(&n);
-            if k.plates {
-                let views: Vec<PlateView> = data.plates.iter().map(|p| p.view()).collect();
-                let (pairs, slots) = data.plate_contacts.slots();
-                let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
-                data.counters.add_plate_contacts(&n);
-                let c = &data.plate_contacts;
-                gather_reactions(&mut data.plates, &c.pairs, &c.out, &c.touching);
-                reactions_final = hook.plate_reactions(&mut data.plates, c);
-            }
+        if let Some(ck) = &k.contacts
+            && k.plates
+        {
+            let views: Vec<PlateView> = data.plates.iter().map(|p| p.view()).collect();
+            let (pairs, slots) = data.plate_contacts.slots();
+            let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
+            data.counters.add_plate_contacts(&n);
+            let c = &data.plate_contacts;
+            gather_reactions(&mut data.plates, &c.pairs, &c.out, &c.touching);
+            reactions_final = hook.plate_reactions(&mut data.plates, c);
         }
         let t2 = Instant::now();
         let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
@@ -126,14 +190,20 @@ impl World {
                 touching: Some(&c.touching),
             }
         });
-        let (n, gravity) = (k.gather)(
-            &mut data.state.force,
-            &mut data.state.torque,
-            &data.model.mass,
-            g,
-            &lists,
-            plate_list,
-        );
+        let (mut n, mut gravity) = (0, 0);
+        for r in &runs.particles {
+            let (ni, gi) = (k.gather)(
+                r.start,
+                &mut data.state.force[r.clone()],
+                &mut data.state.torque[r.clone()],
+                &data.model.mass,
+                g,
+                &lists,
+                plate_list,
+            );
+            n += ni;
+            gravity += gi;
+        }
         data.counters.gather += n;
         data.counters.gravity += gravity;
         if let Some(ext) = &data.external_force {
@@ -151,22 +221,32 @@ impl World {
             local: data.effects.local_damping.unwrap_or(0.0),
             viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
         };
-        let (max_d2, done) = (k.integrate)(
-            Motion {
-                position: &mut data.state.position,
-                velocity: &mut data.state.velocity,
-                angular_velocity: &mut data.state.angular_velocity,
-                orientation: &mut data.state.orientation,
-            },
-            &data.state.force,
-            &data.state.torque,
-            &data.model.inv_mass,
-            &data.model.inv_inertia,
-            &data.reference,
-            damping,
-            dt,
-        );
-        data.counters.add_integration(&done);
+        let mut max_d2: f64 = 0.0;
+        for r in &runs.particles {
+            let st = &mut data.state;
+            let (d2, done) = (k.integrate)(
+                Motion {
+                    position: &mut st.position[r.clone()],
+                    velocity: &mut st.velocity[r.clone()],
+                    angular_velocity: &mut st.angular_velocity[r.clone()],
+                    orientation: &mut st.orientation[r.clone()],
+                },
+                &st.force[r.clone()],
+                &st.torque[r.clone()],
+                &data.model.inv_mass[r.clone()],
+                &data.model.inv_inertia[r.clone()],
+                &data.reference[r.clone()],
+                damping,
+                dt,
+            );
+            // NaN, if any, is kept: `max` would drop it.
+            max_d2 = if d2.is_nan() || max_d2.is_nan() {
+                f64::NAN
+            } else {
+                max_d2.max(d2)
+            };
+            data.counters.add_integration(&done);
+        }
         if watch_energy {
             self.watch.work_in_j += self.work_of_fixed_and_loads(dt);
         }
@@ -196,8 +276,8 @@ impl World {
             );
         }
         let t4 = Instant::now();
-        self.timers.bonds += t1 - t0;
-        self.timers.contacts += t2 - t1;
+        self.timers.bonds += bonds_s;
+        self.timers.contacts += contacts_s + (t2 - t1);
         self.timers.gather += t_gathered - t2;
         self.timers.integrate += t3 - t_gathered;
         self.timers.failures += t4 - t3;
@@ -487,5 +567,23 @@ impl World {
             }
         }
         DembondError::Other("non-finite state".into())
+    }
+}
+
+/// The particles as the contact passes read them.
+fn particle_view<'a>(
+    model: &'a Model,
+    state: &'a State,
+    counted: Option<&'a [bool]>,
+) -> ParticleView<'a> {
+    ParticleView {
+        radius: &model.radius,
+        mass: &model.mass,
+        inertia: &model.inertia,
+        material: &model.material,
+        position: &state.position,
+        velocity: &state.velocity,
+        angular_velocity: &state.angular_velocity,
+        counted,
     }
 }
