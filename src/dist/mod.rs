@@ -218,6 +218,19 @@ const PARTICLE_WEIGHT: usize = 6;
 /// ghost (position, velocity, spin, orientation).
 const GHOST_HEADER_BYTES: usize = 1 + 8 + 3 * 8;
 const GHOST_BYTES: usize = 13 * 8;
+/// A ghost's bytes without the orientation, where no particle's orientation is
+/// integrated (it then never changes, and the ghost keeps the one it came with).
+const GHOST_BYTES_NO_ORIENTATION: usize = 9 * 8;
+
+/// Bytes per ghost in an update of a world that does (`orientation`) or does not
+/// integrate orientations.
+fn ghost_bytes(orientation: bool) -> usize {
+    if orientation {
+        GHOST_BYTES
+    } else {
+        GHOST_BYTES_NO_ORIENTATION
+    }
+}
 
 /// The default decomposition skin over the largest particle radius (with at least
 /// twice the Verlet skin): [`default_decomposition_skin_m`].
@@ -482,8 +495,9 @@ fn complete_update<C: Comm>(
 ) -> Result<Completed> {
     let me = comm.rank() as u32;
     let got = comm.complete_posted(p.posted, &p.from);
+    let turns = data.effects.orientation;
     let (headers, peers, ghosts, plates) =
-        read_messages_from_all(me, recvs, p.header, p.entries, got)?;
+        read_messages_from_all(me, recvs, turns, p.header, p.entries, got)?;
     let (peer_failed, drift2, sums) = read_headers(&headers);
     let mut c = Completed {
         peer_failed,
@@ -499,7 +513,7 @@ fn complete_update<C: Comm>(
     if peer_failed {
         return Ok(c);
     }
-    write_ghosts(&mut data.state, me, recvs, &peers, &ghosts)?;
+    write_ghosts(&mut data.state, me, recvs, turns, &peers, &ghosts)?;
     let half = 0.5 * data.skin_m;
     let (mut far2, mut who) = (0.0f64, 0u32);
     for ks in recvs {
@@ -1382,6 +1396,7 @@ impl<C: Comm> DistWorld<C> {
         let me = self.comm.rank() as u32;
         let (header, mut drift2) = self.ghost_header(failed, mine);
         let s = self.local.state();
+        let turns = self.local.data().effects.orientation;
         let deferred = plate_entries.is_some();
         // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
         let (headers, peers, got, plates) = if self.ghosts_to_all {
@@ -1391,7 +1406,7 @@ impl<C: Comm> DistWorld<C> {
             let entries = plate_entries.unwrap_or_default();
             let (send, from) = self.messages_to_all(&header, &entries);
             let got = self.comm.exchange_with_any_len(send, &from);
-            read_messages_from_all(me, &self.recvs, header, entries, got)?
+            read_messages_from_all(me, &self.recvs, turns, header, entries, got)?
         } else {
             let mut plates: Vec<Vec<u8>> = Vec::new();
             let headers = if let Some(entries) = plate_entries {
@@ -1417,8 +1432,8 @@ impl<C: Comm> DistWorld<C> {
                 .enumerate()
                 .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
                 .map(|(to, ks)| {
-                    let mut w = Writer(Vec::with_capacity(ks.len() * GHOST_BYTES));
-                    ghosts_of(s, ks, &mut w);
+                    let mut w = Writer(Vec::with_capacity(ks.len() * ghost_bytes(turns)));
+                    ghosts_of(s, ks, turns, &mut w);
                     (to, w.0)
                 })
                 .collect();
@@ -1427,7 +1442,7 @@ impl<C: Comm> DistWorld<C> {
                 .iter()
                 .enumerate()
                 .filter(|(r, ks)| *r as u32 != me && !ks.is_empty())
-                .map(|(r, ks)| (r, GHOST_BYTES * ks.len()))
+                .map(|(r, ks)| (r, ghost_bytes(turns) * ks.len()))
                 .collect();
             let got = self.comm.exchange_with(send, &peers);
             (headers, peers, got, plates)
@@ -1435,7 +1450,7 @@ impl<C: Comm> DistWorld<C> {
         let (peer_failed, d2, sums) = read_headers(&headers);
         drift2 = drift2.max(d2);
         let data = self.local.data_mut();
-        write_ghosts(&mut data.state, me, &self.recvs, &peers, &got)?;
+        write_ghosts(&mut data.state, me, &self.recvs, turns, &peers, &got)?;
         for ks in &self.recvs {
             data.note_moved(ks);
         }
@@ -1473,6 +1488,7 @@ impl<C: Comm> DistWorld<C> {
     ) -> (Vec<(usize, Vec<u8>)>, Vec<usize>) {
         let me = self.comm.rank();
         let s = self.local.state();
+        let turns = self.local.data().effects.orientation;
         let send = self
             .sends
             .iter()
@@ -1480,12 +1496,12 @@ impl<C: Comm> DistWorld<C> {
             .filter(|(to, _)| *to != me)
             .map(|(to, ks)| {
                 let mut w = Writer(Vec::with_capacity(
-                    header.len() + 4 + entries.len() + ks.len() * GHOST_BYTES,
+                    header.len() + 4 + entries.len() + ks.len() * ghost_bytes(turns),
                 ));
                 w.0.extend_from_slice(header);
                 w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
                 w.0.extend_from_slice(entries);
-                ghosts_of(s, ks, &mut w);
+                ghosts_of(s, ks, turns, &mut w);
                 (to, w.0)
             })
             .collect();
@@ -2315,11 +2331,13 @@ impl<C: Comm> DistWorld<C> {
 }
 
 /// Writes each ghost's state, each `(rank, length)` of `peers` with its buffer of
-/// `got`, in the order its owner sends them (`recvs`).
+/// `got`, in the order its owner sends them (`recvs`); its orientation too where
+/// orientations are integrated (`turns`).
 fn write_ghosts(
     st: &mut crate::engine::state::State,
     me: u32,
     recvs: &[Vec<u32>],
+    turns: bool,
     peers: &[(usize, usize)],
     got: &[Vec<u8>],
 ) -> Result<()> {
@@ -2330,9 +2348,11 @@ fn write_ghosts(
             st.position[k] = Vec3::new(r.f64(), r.f64(), r.f64());
             st.velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
             st.angular_velocity[k] = Vec3::new(r.f64(), r.f64(), r.f64());
-            // The quaternion's coordinates as stored, (i, j, k, w).
-            let q = nalgebra::Vector4::new(r.f64(), r.f64(), r.f64(), r.f64());
-            st.orientation[k] = nalgebra::UnitQuaternion::new_unchecked(q.into());
+            if turns {
+                // The quaternion's coordinates as stored, (i, j, k, w).
+                let q = nalgebra::Vector4::new(r.f64(), r.f64(), r.f64(), r.f64());
+                st.orientation[k] = nalgebra::UnitQuaternion::new_unchecked(q.into());
+            }
         }
         if !r.done() {
             return Err(DembondError::Other(format!(
@@ -2343,14 +2363,17 @@ fn write_ghosts(
     Ok(())
 }
 
-/// The state of the particles `ks` as a ghost update carries it: 13 numbers each.
-fn ghosts_of(s: &crate::engine::state::State, ks: &[u32], w: &mut Writer) {
+/// The state of the particles `ks` as a ghost update carries it: position,
+/// velocity, spin and, where orientations are integrated (`turns`), orientation.
+fn ghosts_of(s: &crate::engine::state::State, ks: &[u32], turns: bool, w: &mut Writer) {
     for &k in ks {
         let k = k as usize;
         w.f64s(s.position[k].as_slice());
         w.f64s(s.velocity[k].as_slice());
         w.f64s(s.angular_velocity[k].as_slice());
-        w.f64s(s.orientation[k].as_ref().coords.as_slice());
+        if turns {
+            w.f64s(s.orientation[k].as_ref().coords.as_slice());
+        }
     }
 }
 
@@ -2381,6 +2404,7 @@ fn read_headers(headers: &[Vec<u8>]) -> (bool, f64, [f64; 3]) {
 fn read_messages_from_all(
     me: u32,
     recvs: &[Vec<u32>],
+    turns: bool,
     header: Vec<u8>,
     entries: Vec<u8>,
     got: Vec<Vec<u8>>,
@@ -2422,7 +2446,7 @@ fn read_messages_from_all(
             return Err(short(&b));
         }
         let rest = b.split_off(GHOST_HEADER_BYTES + 4 + n);
-        if rest.len() != GHOST_BYTES * ks.len() {
+        if rest.len() != ghost_bytes(turns) * ks.len() {
             return Err(DembondError::Other(format!(
                 "rank {me}: rank {r}'s ghost update has the wrong length"
             )));
