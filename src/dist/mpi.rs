@@ -168,20 +168,7 @@ impl Comm for MpiComm {
             let sends = post_sends(world, scope, &send, ANY_LEN_TAG);
             let got = recv
                 .iter()
-                .map(|&from| {
-                    let (msg, status) = world
-                        .process_at_rank(from as i32)
-                        .matched_probe_with_tag(ANY_LEN_TAG);
-                    let n: usize = status
-                        .count(u8::equivalent_datatype())
-                        .try_into()
-                        .expect("a message's length is not negative");
-                    // At least one byte of buffer (see `move_bytes`), trimmed after.
-                    let mut buf = vec![0u8; n.max(1)];
-                    msg.matched_receive_into(&mut buf[..n]);
-                    buf.truncate(n);
-                    buf
-                })
+                .map(|&from| probe_and_receive(world, from, ANY_LEN_TAG))
                 .collect();
             for s in sends {
                 s.wait();
@@ -219,20 +206,7 @@ impl Comm for MpiComm {
     fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
         debug_assert!(posted.send.is_empty(), "MPI sends at the post");
         recv.iter()
-            .map(|&from| {
-                let (msg, status) = self
-                    .world
-                    .process_at_rank(from as i32)
-                    .matched_probe_with_tag(POSTED_TAG);
-                let n: usize = status
-                    .count(u8::equivalent_datatype())
-                    .try_into()
-                    .expect("a message's length is not negative");
-                let mut buf = vec![0u8; n.max(1)];
-                msg.matched_receive_into(&mut buf[..n]);
-                buf.truncate(n);
-                buf
-            })
+            .map(|&from| probe_and_receive(&self.world, from, POSTED_TAG))
             .collect()
     }
 }
@@ -260,6 +234,23 @@ impl Drop for MpiComm {
 /// The tag of [`Comm::post_any_len`]'s messages (apart from the blocking
 /// exchanges', so that no receive of theirs can match one of these).
 const POSTED_TAG: i32 = 21;
+
+/// The message with `tag` from rank `from`: a matched probe (`MPI_Mprobe`), which
+/// gives its length, and its receive (`MPI_Mrecv`).
+fn probe_and_receive(world: &SimpleCommunicator, from: usize, tag: i32) -> Vec<u8> {
+    let (msg, status) = world
+        .process_at_rank(from as i32)
+        .matched_probe_with_tag(tag);
+    let n: usize = status
+        .count(u8::equivalent_datatype())
+        .try_into()
+        .expect("a message's length is not negative");
+    // At least one byte of buffer (see `move_bytes`), trimmed after.
+    let mut buf = vec![0u8; n.max(1)];
+    msg.matched_receive_into(&mut buf[..n]);
+    buf.truncate(n);
+    buf
+}
 
 /// The tag of [`Comm::exchange_with`]'s messages.
 const GHOST_TAG: i32 = 19;
