@@ -87,16 +87,7 @@ fn passes(c: &mut Criterion) {
                 .map(move |p| law.plate_pair(a, &model.materials[p.material as usize], &p.contact))
         })
         .collect();
-    let pv = ParticleView {
-        radius: &model.radius,
-        mass: &model.mass,
-        inertia: &model.inertia,
-        material: &model.material,
-        position: &state.position,
-        velocity: &state.velocity,
-        angular_velocity: &state.angular_velocity,
-        counted: None,
-    };
+    let pv = ParticleView::new(model, state, None);
     let (bonds, contacts, plates) = (w.bonds(), w.contacts(), w.plate_contacts());
     println!(
         "items per call: {} particles, {} bonds, {} sphere candidate pairs ({} touching), {} plate pairs",

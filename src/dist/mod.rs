@@ -490,7 +490,6 @@ fn complete_update<C: Comm>(
     ids: &[u32],
     failures: &mut [FailureRecord],
     data: &mut WorldData,
-    margin_m: f64,
     mid_step: bool,
 ) -> Result<Completed> {
     let me = comm.rank() as u32;
@@ -514,30 +513,38 @@ fn complete_update<C: Comm>(
         return Ok(c);
     }
     write_ghosts(&mut data.state, me, recvs, turns, &peers, &ghosts)?;
+    let (far2, who, near_limit) = ghosts_arrived(data, recvs);
+    c.near_limit = near_limit;
     let half = 0.5 * data.skin_m;
-    let (mut far2, mut who) = (0.0f64, 0u32);
-    for ks in recvs {
-        for &k in ks {
-            let d2 = (data.state.position[k as usize] - data.reference[k as usize]).norm_squared();
-            if d2 > far2 {
-                (far2, who) = (d2, k);
-            }
-        }
+    if far2 > half * half && mid_step {
+        return Err(DembondError::Other(format!(
+            "rank {me}: particle {} moved {:.3e} m from its Verlet reference, past half the skin ({half:.3e} m), within one step of the last check: more than the overlapped ghost update's margin ({:.3e} m a step); run it with the overlap off (DEMBOND_OVERLAP=off)",
+            ids[who as usize],
+            far2.sqrt(),
+            OVERLAP_MARGIN * half
+        )));
     }
-    if far2 > half * half {
-        if mid_step {
-            return Err(DembondError::Other(format!(
-                "rank {me}: particle {} moved {:.3e} m from its Verlet reference, past half the skin ({half:.3e} m), within one step of the last check: more than the overlapped ghost update's margin ({margin_m:.3e} m a step); run it with the overlap off (DEMBOND_OVERLAP=off)",
-                ids[who as usize],
-                far2.sqrt()
-            )));
-        }
-        data.needs_rebuild = true;
-    }
-    let near = half - margin_m;
-    c.near_limit = far2 > near * near;
     place_failures(&mut failures[p.logged..], ids, data);
     Ok(c)
+}
+
+/// The ghosts `recvs` just written: the farthest from its Verlet reference (squared
+/// distance, local index) and whether it came within the overlap's margin of half the
+/// skin. Marks the pair list out of date where one is past half the skin.
+fn ghosts_arrived(data: &mut WorldData, recvs: &[Vec<u32>]) -> (f64, u32, bool) {
+    let (mut far2, mut who) = (0.0f64, 0u32);
+    for &k in recvs.iter().flatten() {
+        let d2 = (data.state.position[k as usize] - data.reference[k as usize]).norm_squared();
+        if d2 > far2 {
+            (far2, who) = (d2, k);
+        }
+    }
+    let half = 0.5 * data.skin_m;
+    if far2 > half * half {
+        data.needs_rebuild = true;
+    }
+    let near = (1.0 - OVERLAP_MARGIN) * half;
+    (far2, who, far2 > near * near)
 }
 
 /// Where each failure of `failures` happened: its bond's contact point, from both
@@ -589,7 +596,6 @@ struct Overlap<'a> {
     pending: Option<Pending>,
     recvs: &'a [Vec<u32>],
     failures: &'a mut Vec<FailureRecord>,
-    margin_m: f64,
     done: Option<Completed>,
     wait: Duration,
 }
@@ -691,9 +697,7 @@ impl<C: Comm> StepHook for PlateSum<'_, C> {
             return Ok(());
         };
         let t0 = Instant::now();
-        let c = complete_update(
-            self.comm, p, o.recvs, self.ids, o.failures, data, o.margin_m, true,
-        );
+        let c = complete_update(self.comm, p, o.recvs, self.ids, o.failures, data, true);
         o.wait += t0.elapsed();
         let c = c?;
         let stop = c.peer_failed;
@@ -953,14 +957,6 @@ impl<C: Comm> DistWorld<C> {
             self.update_ghosts(result.is_err(), mine, plate_entries)?;
         // What an overlapped step next reads of this update.
         self.drift2 = drift2;
-        let d = self.local.data();
-        let near = (1.0 - OVERLAP_MARGIN) * 0.5 * d.skin_m;
-        let far2 = self
-            .recvs
-            .iter()
-            .map(|ks| d.farthest_moved2(ks))
-            .fold(0.0, f64::max);
-        self.ghosts_near_limit = far2 > near * near;
         if let Some(bufs) = plate_bufs
             && result.is_ok()
             && !peer_failed2
@@ -1019,13 +1015,11 @@ impl<C: Comm> DistWorld<C> {
         if listed.is_ok() {
             self.update_halves();
         }
-        let margin = OVERLAP_MARGIN * 0.5 * self.local.data().skin_m;
         let mut hook = PlateSum::new(&mut self.comm, &self.ids, &self.owner, true);
         hook.overlap = Some(Overlap {
             pending: self.pending.take(),
             recvs: &self.recvs,
             failures: &mut self.failures,
-            margin_m: margin,
             done: None,
             wait: Duration::ZERO,
         });
@@ -1046,7 +1040,7 @@ impl<C: Comm> DistWorld<C> {
         // The last step's update: completed between the halves, or (the step failed
         // before them) now.
         let completed = match left {
-            Some(p) => Some(self.complete(p, margin, false)),
+            Some(p) => Some(self.complete(p, false)),
             None => {
                 self.overlapped_steps += done.is_some() as u64;
                 done.map(Ok)
@@ -1114,8 +1108,7 @@ impl<C: Comm> DistWorld<C> {
         let Some(p) = self.pending.take() else {
             return Ok(());
         };
-        let margin = OVERLAP_MARGIN * 0.5 * self.local.data().skin_m;
-        let c = self.complete(p, margin, false)?;
+        let c = self.complete(p, false)?;
         let peer_failed = c.peer_failed;
         let r = self.finish_completed(c);
         if peer_failed {
@@ -1125,7 +1118,7 @@ impl<C: Comm> DistWorld<C> {
     }
 
     /// [`complete_update`] of `p` on this rank's world.
-    fn complete(&mut self, p: Pending, margin_m: f64, mid_step: bool) -> Result<Completed> {
+    fn complete(&mut self, p: Pending, mid_step: bool) -> Result<Completed> {
         let t0 = Instant::now();
         let d = self.local.data_mut();
         let c = complete_update(
@@ -1135,7 +1128,6 @@ impl<C: Comm> DistWorld<C> {
             &self.ids,
             &mut self.failures,
             d,
-            margin_m,
             mid_step,
         );
         self.exchange += t0.elapsed();
@@ -1451,9 +1443,7 @@ impl<C: Comm> DistWorld<C> {
         drift2 = drift2.max(d2);
         let data = self.local.data_mut();
         write_ghosts(&mut data.state, me, &self.recvs, turns, &peers, &got)?;
-        for ks in &self.recvs {
-            data.note_moved(ks);
-        }
+        self.ghosts_near_limit = ghosts_arrived(data, &self.recvs).2;
         self.exchange += t0.elapsed();
         Ok((drift2, peer_failed, sums, deferred.then_some(plates)))
     }

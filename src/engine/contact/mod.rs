@@ -530,6 +530,26 @@ pub struct ParticleView<'a> {
     pub counted: Option<&'a [bool]>,
 }
 
+impl<'a> ParticleView<'a> {
+    /// The view of `model`'s and `state`'s particles; `counted` as the field says.
+    pub fn new(
+        model: &'a crate::engine::model::Model,
+        state: &'a crate::engine::state::State,
+        counted: Option<&'a [bool]>,
+    ) -> Self {
+        ParticleView {
+            radius: &model.radius,
+            mass: &model.mass,
+            inertia: &model.inertia,
+            material: &model.material,
+            position: &state.position,
+            velocity: &state.velocity,
+            angular_velocity: &state.angular_velocity,
+            counted,
+        }
+    }
+}
+
 impl ParticleView<'_> {
     /// Whether an ended contact whose first particle is `i` is counted.
     #[inline(always)]

@@ -155,24 +155,6 @@ pub(crate) struct WorldData {
 }
 
 impl WorldData {
-    /// Marks the pair list out of date if any of `particles` has moved more than half
-    /// the skin from its reference (their positions set from outside the step: a split
-    /// world's ghosts).
-    pub(crate) fn note_moved(&mut self, particles: &[u32]) {
-        let half = 0.5 * self.skin_m;
-        if self.farthest_moved2(particles) > half * half {
-            self.needs_rebuild = true;
-        }
-    }
-
-    /// The largest squared distance of any of `particles` from its Verlet reference.
-    pub(crate) fn farthest_moved2(&self, particles: &[u32]) -> f64 {
-        particles
-            .iter()
-            .map(|&k| (self.state.position[k as usize] - self.reference[k as usize]).norm_squared())
-            .fold(0.0, f64::max)
-    }
-
     /// Hands the contact stores a new candidate list (histories carried over by pair)
     /// and counts the update; the caller sets the Verlet references.
     fn sync_pairs(&mut self, c: Candidates) {

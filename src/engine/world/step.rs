@@ -6,12 +6,11 @@
 use super::{World, WorldData};
 use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
 use crate::engine::integrate::{Damping, GatherList, Motion};
-use crate::engine::model::Model;
 use crate::engine::plates::{Plate, gather_reactions};
 use crate::engine::sanity::{
     self, Allow, CheckedAt, EnergyBaseline, EnergyNow, EnergyWatch, Sanity,
 };
-use crate::engine::state::{State, Vec3};
+use crate::engine::state::Vec3;
 use crate::error::{DembondError, Result};
 use std::ops::Range;
 use std::time::{Duration, Instant};
@@ -57,16 +56,21 @@ pub(crate) struct PassHalves {
 }
 
 impl PassHalves {
-    /// Every one of `blocks` bond blocks and `pairs` sphere pairs in the first half,
-    /// every one of `particles` gathered and integrated.
-    fn whole(blocks: usize, pairs: usize, particles: usize) -> Self {
-        let all = |n: usize| std::iter::once(0..n).collect();
-        PassHalves {
-            bond_blocks: [all(blocks), Vec::new()],
-            sphere_pairs: [all(pairs), Vec::new()],
-            particles: all(particles),
+    /// The runs as the step reads them.
+    fn runs(&self) -> Runs<'_> {
+        Runs {
+            bond_blocks: [&self.bond_blocks[0], &self.bond_blocks[1]],
+            sphere_pairs: [&self.sphere_pairs[0], &self.sphere_pairs[1]],
+            particles: &self.particles,
         }
     }
+}
+
+/// [`PassHalves`] borrowed: what a step runs (one world's runs need no allocation).
+struct Runs<'a> {
+    bond_blocks: [&'a [Range<usize>]; 2],
+    sphere_pairs: [&'a [Range<usize>]; 2],
+    particles: &'a [Range<usize>],
 }
 
 impl StepHook for () {
@@ -107,12 +111,20 @@ impl World {
         let counted = self.counted.as_deref();
         let data = &mut self.data;
         let k = &self.kernels;
-        let whole = PassHalves::whole(
-            data.bonds.blocks(),
-            data.contacts.pairs.len(),
-            data.model.len(),
-        );
-        let runs = halves.unwrap_or(&whole);
+        // One world: every block, pair and particle in one run, the second half empty.
+        let all = [
+            0..data.bonds.blocks(),
+            0..data.contacts.pairs.len(),
+            0..data.model.len(),
+        ];
+        let runs = match halves {
+            Some(h) => h.runs(),
+            None => Runs {
+                bond_blocks: [std::slice::from_ref(&all[0]), &[]],
+                sphere_pairs: [std::slice::from_ref(&all[1]), &[]],
+                particles: std::slice::from_ref(&all[2]),
+            },
+        };
         let mut bonds_s = Duration::ZERO;
         let mut contacts_s = Duration::ZERO;
         for half in 0..2 {
@@ -123,7 +135,7 @@ impl World {
             if let Some(bond_pass) = k.bonds
                 && !data.bonds.is_empty()
             {
-                for run in &runs.bond_blocks[half] {
+                for run in runs.bond_blocks[half] {
                     data.counters.bonds += bond_pass(
                         &mut data.bonds,
                         run.clone(),
@@ -137,9 +149,9 @@ impl World {
             }
             let t1 = Instant::now();
             if let Some(ck) = &k.contacts {
-                let pv = particle_view(&data.model, &data.state, counted);
+                let pv = ParticleView::new(&data.model, &data.state, counted);
                 let (pairs, mut slots) = data.contacts.slots();
-                for run in &runs.sphere_pairs[half] {
+                for run in runs.sphere_pairs[half] {
                     let n = ck.sphere_pass(&pv, &pairs[run.clone()], slots.range(run.clone()), dt);
                     data.counters.add_contacts(&n);
                 }
@@ -151,7 +163,7 @@ impl World {
             data.bonds.collect_failed();
         }
         let t1 = Instant::now();
-        let pv = particle_view(&data.model, &data.state, counted);
+        let pv = ParticleView::new(&data.model, &data.state, counted);
         let mut reactions_final = true;
         if let Some(ck) = &k.contacts
             && k.plates
@@ -191,7 +203,7 @@ impl World {
             }
         });
         let (mut n, mut gravity) = (0, 0);
-        for r in &runs.particles {
+        for r in runs.particles {
             let (ni, gi) = (k.gather)(
                 r.start,
                 &mut data.state.force[r.clone()],
@@ -222,7 +234,7 @@ impl World {
             viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
         };
         let mut max_d2: f64 = 0.0;
-        for r in &runs.particles {
+        for r in runs.particles {
             let st = &mut data.state;
             let (d2, done) = (k.integrate)(
                 Motion {
@@ -567,23 +579,5 @@ impl World {
             }
         }
         DembondError::Other("non-finite state".into())
-    }
-}
-
-/// The particles as the contact passes read them.
-fn particle_view<'a>(
-    model: &'a Model,
-    state: &'a State,
-    counted: Option<&'a [bool]>,
-) -> ParticleView<'a> {
-    ParticleView {
-        radius: &model.radius,
-        mass: &model.mass,
-        inertia: &model.inertia,
-        material: &model.material,
-        position: &state.position,
-        velocity: &state.velocity,
-        angular_velocity: &state.angular_velocity,
-        counted,
     }
 }
