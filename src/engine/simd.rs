@@ -40,6 +40,20 @@ pub fn prefetch<T>(x: &T) {
     let _ = x;
 }
 
+/// [`prefetch`] of the line `x` starts in only: half the hints for a value that
+/// straddles two lines in a third of the cases (a 24-byte vector).
+#[inline(always)]
+pub fn prefetch_first_line<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: as in `prefetch`.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(x as *const T as *const i8) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Which instruction set a vector pass uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Isa {
@@ -114,6 +128,30 @@ pub trait Lane: Copy {
     #[inline(always)]
     fn is_finite(self) -> Self::Mask {
         self.abs().lt(Self::splat(f64::INFINITY))
+    }
+    /// Writes lane `l` of `c[0]`, …, `c[8]` to `out[l][0..9]`: nine vectors of lanes
+    /// transposed into one row of nine per lane (a pair's force and torques).
+    #[inline(always)]
+    fn transpose9(c: &[Self; 9], out: &mut [[f64; 9]; LANES]) {
+        for (k, c) in c.iter().enumerate() {
+            let a = c.to_array();
+            for l in 0..LANES {
+                out[l][k] = a[l];
+            }
+        }
+    }
+    /// Lane `l` holds `of[idx[l]]`, by components: the state of [`LANES`] particles
+    /// gathered for a pass (the values as they are, so any instance has the same bits).
+    #[inline(always)]
+    fn gather3(of: &[Vec3], idx: &[usize; LANES]) -> V<Self> {
+        let mut c = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let a = &of[idx[l]];
+            c[0][l] = a.x;
+            c[1][l] = a.y;
+            c[2][l] = a.z;
+        }
+        V::load(&c)
     }
 }
 
@@ -236,7 +274,8 @@ impl Lane for Lanes {
 /// is not exported from the crate.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx {
-    use super::{LANES, Lane, Lanes};
+    use super::{LANES, Lane, Lanes, V};
+    use crate::engine::state::Vec3;
     use std::arch::x86_64::*;
 
     #[derive(Clone, Copy)]
@@ -329,6 +368,64 @@ pub(crate) mod avx {
         fn bits(m: Self) -> u8 {
             // SAFETY: as above.
             (unsafe { _mm256_movemask_pd(m.0) }) as u8 & ((1 << LANES) - 1)
+        }
+        /// Two 4 × 4 transposes (rows 0–3 and 4–7) stored as a lane's first eight
+        /// values, and row 8 lane by lane: 8 vector and 4 scalar stores where the
+        /// generic form takes 36 scalar ones.
+        #[inline(always)]
+        fn transpose9(c: &[Self; 9], out: &mut [[f64; 9]; LANES]) {
+            // SAFETY: as above; each store writes four f64 of one `out[l]` row.
+            unsafe {
+                // A macro, not a closure: a closure would not inherit the caller's
+                // AVX2 and would call each intrinsic out of line.
+                macro_rules! transpose4 {
+                    ($r0:expr, $r1:expr, $r2:expr, $r3:expr) => {{
+                        let t0 = _mm256_unpacklo_pd($r0, $r1); // r0₀ r1₀ r0₂ r1₂
+                        let t1 = _mm256_unpackhi_pd($r0, $r1); // r0₁ r1₁ r0₃ r1₃
+                        let t2 = _mm256_unpacklo_pd($r2, $r3);
+                        let t3 = _mm256_unpackhi_pd($r2, $r3);
+                        [
+                            _mm256_permute2f128_pd::<0x20>(t0, t2),
+                            _mm256_permute2f128_pd::<0x20>(t1, t3),
+                            _mm256_permute2f128_pd::<0x31>(t0, t2),
+                            _mm256_permute2f128_pd::<0x31>(t1, t3),
+                        ]
+                    }};
+                }
+                let lo = transpose4!(c[0].0, c[1].0, c[2].0, c[3].0);
+                let hi = transpose4!(c[4].0, c[5].0, c[6].0, c[7].0);
+                let last = c[8].to_array();
+                for l in 0..LANES {
+                    _mm256_storeu_pd(out[l].as_mut_ptr(), lo[l]);
+                    _mm256_storeu_pd(out[l].as_mut_ptr().add(4), hi[l]);
+                    out[l][8] = last[l];
+                }
+            }
+        }
+        /// Four masked loads of (x, y, z, ·) and a 4 × 4 transpose: 11 instructions
+        /// where the scalar gather takes 12 loads and 8 inserts.
+        #[inline(always)]
+        fn gather3(of: &[Vec3], idx: &[usize; LANES]) -> V<Self> {
+            let p = idx.map(|i| of[i].as_ptr());
+            // SAFETY: as above; each `p[l]` points at a `Vec3`, three contiguous f64
+            // (nalgebra's array storage), and the mask reads only those three: a masked
+            // lane is never accessed and cannot fault.
+            unsafe {
+                let m = _mm256_setr_epi64x(-1, -1, -1, 0);
+                let a = _mm256_maskload_pd(p[0], m);
+                let b = _mm256_maskload_pd(p[1], m);
+                let c = _mm256_maskload_pd(p[2], m);
+                let d = _mm256_maskload_pd(p[3], m);
+                let ab_xz = _mm256_unpacklo_pd(a, b); // ax bx az bz
+                let ab_y = _mm256_unpackhi_pd(a, b); // ay by · ·
+                let cd_xz = _mm256_unpacklo_pd(c, d);
+                let cd_y = _mm256_unpackhi_pd(c, d);
+                V {
+                    x: F4(_mm256_permute2f128_pd::<0x20>(ab_xz, cd_xz)),
+                    y: F4(_mm256_permute2f128_pd::<0x20>(ab_y, cd_y)),
+                    z: F4(_mm256_permute2f128_pd::<0x31>(ab_xz, cd_xz)),
+                }
+            }
         }
     }
 }
@@ -457,7 +554,7 @@ impl<F: Lane> V<F> {
 }
 
 /// [`crate::engine::contact::rotate_into_plane`] lane by lane: both of its branches
-/// computed, the taken one selected.
+/// computed, the taken one selected (the square root only where a lane takes it).
 #[inline(always)]
 pub fn rotate_into_plane<F: Lane>(v: V<F>, n: V<F>, spin: F) -> V<F> {
     let len2 = v.norm_squared();
@@ -467,7 +564,14 @@ pub fn rotate_into_plane<F: Lane>(v: V<F>, n: V<F>, spin: F) -> V<F> {
     let q = len2.div(plen2);
     let newton = F::splat(0.5).mul(F::splat(1.0).add(q));
     let near = q.sub(F::splat(1.0)).abs().lt(F::splat(1e-4));
-    let scale = F::select(near, newton, q.sqrt());
+    // The square root only where a lane needs it: a step turns a stored vector by a
+    // tiny angle, so every lane of a block is near in practice, and the root is the
+    // slowest instruction of the block (the selected lanes are the same either way).
+    let scale = if F::bits(near) == (1 << LANES) - 1 {
+        newton
+    } else {
+        F::select(near, newton, q.sqrt())
+    };
     let scaled = V::select(plen2.gt(F::splat(0.0)), p.scale(scale), p);
     V::select(len2.eq(F::splat(0.0)), v, scaled)
 }

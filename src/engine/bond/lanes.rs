@@ -20,7 +20,7 @@ use super::blocks::{LANES, LoadBlock, PropBlock};
 use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx;
-use crate::engine::simd::{Lane, Lanes, V, prefetch, rotate_into_plane};
+use crate::engine::simd::{Lane, Lanes, V, prefetch_first_line, rotate_into_plane};
 use crate::engine::state::Vec3;
 use rayon::prelude::*;
 
@@ -144,9 +144,9 @@ fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
         let ahead = (k + AHEAD_BLOCKS) * LANES;
         for b in run.pairs.iter().skip(ahead).take(LANES) {
             let j = b[1] as usize;
-            prefetch(&s.position[j]);
-            prefetch(&s.velocity[j]);
-            prefetch(&s.angular_velocity[j]);
+            prefetch_first_line(&s.position[j]);
+            prefetch_first_line(&s.velocity[j]);
+            prefetch_first_line(&s.angular_velocity[j]);
         }
         let first = k * LANES;
         let pairs = &run.pairs[first..(first + LANES).min(run.pairs.len())];
@@ -155,16 +155,7 @@ fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
         for (l, p) in pairs.iter().enumerate() {
             idx[l] = [p[0] as usize, p[1] as usize];
         }
-        let gather = |end: usize, of: &[Vec3]| {
-            let mut c = [[0.0; LANES]; 3];
-            for l in 0..LANES {
-                let a = &of[idx[l][end]];
-                c[0][l] = a.x;
-                c[1][l] = a.y;
-                c[2][l] = a.z;
-            }
-            V::<F>::load(&c)
-        };
+        let gather = |end: usize, of: &[Vec3]| F::gather3(of, &idx.map(|i| i[end]));
         let radius = |end: usize| {
             let mut r = [0.0; LANES];
             for (l, r) in r.iter_mut().enumerate() {
@@ -179,6 +170,15 @@ fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
             r: [radius(0), radius(1)],
         };
         let (o, failing) = update(p, load, &ends, dt);
+        if failing == 0
+            && let Ok(out) = <&mut [PairForce; LANES]>::try_from(&mut *out)
+        {
+            let (f, ti, tj) = (o.force_j, o.torque_i, o.torque_j);
+            let rows = [f.x, f.y, f.z, ti.x, ti.y, ti.z, tj.x, tj.y, tj.z];
+            F::transpose9(&rows, PairForce::rows_mut(out));
+            *mask = 0;
+            continue;
+        }
         let lanes = |v: V<F>| {
             let mut c = [[0.0; LANES]; 3];
             v.store(&mut c);

@@ -485,8 +485,10 @@ pub struct ContactHistory {
     pub steps: u32,
 }
 
-/// One pair's result for the gather: force on j, torques on i and j.
+/// One pair's result for the gather: force on j, torques on i and j. Laid out as
+/// nine f64 in that order ([`PairForce::rows_mut`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[repr(C)]
 pub struct PairForce {
     /// Force on j (N); i receives the opposite.
     pub force_j: Vec3,
@@ -494,6 +496,24 @@ pub struct PairForce {
     pub torque_i: Vec3,
     /// Torque on j (N·m) (unused for plates).
     pub torque_j: Vec3,
+}
+
+impl PairForce {
+    /// [`LANES`](crate::engine::simd::LANES) results as rows of nine f64 (force on j,
+    /// torque on i, torque on j, each x, y, z), for a vector pass to store at once.
+    #[inline(always)]
+    pub fn rows_mut(
+        out: &mut [PairForce; crate::engine::simd::LANES],
+    ) -> &mut [[f64; 9]; crate::engine::simd::LANES] {
+        const _: () = assert!(std::mem::size_of::<PairForce>() == 9 * 8);
+        const _: () = assert!(std::mem::align_of::<PairForce>() == 8);
+        // SAFETY: `PairForce` is `repr(C)` of three `Vec3`, each nalgebra's array
+        // storage of three f64: nine contiguous f64, no padding (asserted above).
+        unsafe {
+            &mut *(out as *mut [PairForce; crate::engine::simd::LANES]
+                as *mut [[f64; 9]; crate::engine::simd::LANES])
+        }
+    }
 }
 
 /// Which optional slots of the contact model are on.
