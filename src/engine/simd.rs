@@ -19,39 +19,37 @@ pub type Lanes = [f64; LANES];
 
 use crate::engine::state::Vec3;
 
-/// Asks the CPU to bring `x`'s cache line(s) closer: a hint that changes nothing but
-/// when the memory arrives. The passes ask for what they will read out of order a few
-/// items ahead, so the loads overlap the arithmetic instead of waiting in turn.
+/// Asks the CPU to bring the cache line holding `p` closer: a hint that changes
+/// nothing but when the memory arrives.
 #[inline(always)]
-pub fn prefetch<T>(x: &T) {
+fn prefetch_line(p: *const i8) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p = x as *const T as *const i8;
         // SAFETY: a prefetch never faults and reads nothing the program sees; SSE is
-        // part of the x86-64 baseline. The second line covers a value that straddles
-        // one (a 72-byte pair result).
-        unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(p);
-            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(std::mem::size_of::<T>() - 1));
-        }
+        // part of the x86-64 baseline.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p) }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
+    let _ = p;
+}
+
+/// Asks the CPU to bring `x`'s cache line(s) closer. The passes ask for what they
+/// will read out of order a few items ahead, so the loads overlap the arithmetic
+/// instead of waiting in turn. The second line covers a value that straddles one (a
+/// 72-byte pair result).
+#[inline(always)]
+pub fn prefetch<T>(x: &T) {
+    let p = x as *const T as *const i8;
+    prefetch_line(p);
+    prefetch_line(p.wrapping_add(std::mem::size_of::<T>() - 1));
 }
 
 /// [`prefetch`] of the line `x` starts in only: half the hints for a value that
 /// straddles two lines in a third of the cases (a 24-byte vector).
 #[inline(always)]
 pub fn prefetch_first_line<T>(x: &T) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        // SAFETY: as in `prefetch`.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(x as *const T as *const i8) }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
+    prefetch_line(x as *const T as *const i8);
 }
 
 /// Which instruction set a vector pass uses.

@@ -170,32 +170,26 @@ fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
             r: [radius(0), radius(1)],
         };
         let (o, failing) = update(p, load, &ends, dt);
+        let (f, ti, tj) = (o.force_j, o.torque_i, o.torque_j);
+        let rows = [f.x, f.y, f.z, ti.x, ti.y, ti.z, tj.x, tj.y, tj.z];
         if failing == 0
             && let Ok(out) = <&mut [PairForce; LANES]>::try_from(&mut *out)
         {
-            let (f, ti, tj) = (o.force_j, o.torque_i, o.torque_j);
-            let rows = [f.x, f.y, f.z, ti.x, ti.y, ti.z, tj.x, tj.y, tj.z];
             F::transpose9(&rows, PairForce::rows_mut(out));
             *mask = 0;
             continue;
         }
-        let lanes = |v: V<F>| {
-            let mut c = [[0.0; LANES]; 3];
-            v.store(&mut c);
-            c
-        };
-        let (f, ti, tj) = (lanes(o.force_j), lanes(o.torque_i), lanes(o.torque_j));
+        // A short last block or a failing bond: the block's results through a buffer,
+        // then each real lane's, zero where its bond fails.
+        let mut all = [PairForce::default(); LANES];
+        F::transpose9(&rows, PairForce::rows_mut(&mut all));
         let mut m = 0u8;
-        for (l, out) in out.iter_mut().enumerate() {
+        for (l, (out, r)) in out.iter_mut().zip(all).enumerate() {
             if failing >> l & 1 == 1 {
                 *out = PairForce::default();
                 m |= 1 << l;
             } else {
-                *out = PairForce {
-                    force_j: Vec3::new(f[0][l], f[1][l], f[2][l]),
-                    torque_i: Vec3::new(ti[0][l], ti[1][l], ti[2][l]),
-                    torque_j: Vec3::new(tj[0][l], tj[1][l], tj[2][l]),
-                };
+                *out = r;
             }
         }
         *mask = m;
