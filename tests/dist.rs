@@ -91,8 +91,8 @@ fn one_two_and_three_ranks_give_the_bits_of_one_world() {
 }
 
 /// Each step's ghost update travelling while the next step computes the bonds and
-/// contacts that need no ghost (the default, where every rank is every other's
-/// neighbour) gives the bits of the blocking update, and of one world: the halves
+/// contacts that need no ghost (the default) gives the bits of the blocking update,
+/// and of one world, whether every rank is every other's neighbour or not: the halves
 /// write each pair's own slot, and what the update's header decides one step late
 /// (redistributions, with a margin) does not change a sum.
 #[test]
@@ -100,16 +100,26 @@ fn the_overlapped_ghost_update_gives_the_bits_of_the_blocking_one() {
     let mut w = block();
     w.run(STEPS).unwrap();
     let serial = bits(&w);
-    for overlap in [true, false] {
+    // Two ranks, each the other's neighbour: one message to each, header included.
+    // Four slabs across the floor plate: the end slabs are not neighbours, so the
+    // headers are all-gathered and every rank's plate entries go to every other.
+    for (ranks, overlap) in [(2, true), (2, false), (4, true)] {
         let opts = DistOptions {
             overlap,
             ..split_options()
         };
-        let s = split_run(2, STEPS, block, opts);
+        let s = split_run(ranks, STEPS, block, opts);
         println!(
-            "overlap {overlap}: overlapped steps {:?}, {} redistributions",
-            s.overlapped, s.redistributions
+            "{ranks} ranks, overlap {overlap}: overlapped steps {:?}, {} redistributions, ghost peers {:?}",
+            s.overlapped, s.redistributions, s.peers
         );
+        if ranks == 4 {
+            assert!(
+                s.peers.iter().any(|&p| p < ranks - 1),
+                "some rank must not be every other's neighbour: {:?}",
+                s.peers
+            );
+        }
         if overlap {
             // The steps that rebuild a pair list or follow a redistribution settle
             // first; most steps overlap.
@@ -125,7 +135,7 @@ fn the_overlapped_ghost_update_gives_the_bits_of_the_blocking_one() {
         let first = s.bits.iter().zip(&serial).position(|(a, b)| a != b);
         assert_eq!(
             first, None,
-            "overlap {overlap}: two ranks differ from one world"
+            "overlap {overlap}: {ranks} ranks differ from one world"
         );
     }
 }

@@ -73,7 +73,7 @@ pub trait Comm {
     /// trait in between. A transport without non-blocking messages runs the whole
     /// exchange at the completion (the default); MPI posts the sends here.
     fn post_any_len(&mut self, send: Vec<(usize, Vec<u8>)>) -> Posted {
-        Posted { send }
+        Posted { send, header: None }
     }
 
     /// Completes [`Comm::post_any_len`]: returns, in the order of `recv`, the buffer
@@ -81,6 +81,33 @@ pub trait Comm {
     /// their way (a transport finishes them before its next post).
     fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
         self.exchange_with_any_len(posted.send, recv)
+    }
+
+    /// [`Comm::post_any_len`] of `send` together with an all-gather of `header` (every
+    /// rank's of the same length), both left in flight: the update of a layout where
+    /// not every rank is every other's neighbour, whose header all need and whose
+    /// messages go to a few. [`Comm::complete_header`] then returns every rank's
+    /// header, in rank order, and [`Comm::complete_posted`] the messages (a receiver
+    /// learns from the headers whom to expect). The rules of
+    /// [`Comm::post_any_len`], with the two completions in that order. A transport
+    /// without non-blocking collectives all-gathers at the completion (the default);
+    /// MPI starts an `MPI_Iallgather` here.
+    fn post_with_header(&mut self, send: Vec<(usize, Vec<u8>)>, header: Vec<u8>) -> Posted {
+        Posted {
+            send,
+            header: Some(header),
+        }
+    }
+
+    /// The headers of [`Comm::post_with_header`], every rank's in rank order.
+    /// Collective. Called once on a posted update, before its
+    /// [`Comm::complete_posted`].
+    fn complete_header(&mut self, posted: &mut Posted) -> Vec<Vec<u8>> {
+        let h = posted
+            .header
+            .take()
+            .expect("an update posted with a header");
+        self.all_gather_same_len(h)
     }
 
     /// Every rank's `mine` summed element by element (integers: exact in any order),
@@ -106,6 +133,9 @@ pub trait Comm {
 #[must_use = "a posted exchange must be completed"]
 pub struct Posted {
     pub(crate) send: Vec<(usize, Vec<u8>)>,
+    /// The header of [`Comm::post_with_header`] still to be all-gathered, for a
+    /// transport that gathers at the completion.
+    pub(crate) header: Option<Vec<u8>>,
 }
 
 /// Point-to-point buffers as one full [`Comm::exchange`] (empty buffers to the ranks
@@ -155,6 +185,12 @@ impl<C: Comm + ?Sized> Comm for &mut C {
     }
     fn complete_posted(&mut self, posted: Posted, recv: &[usize]) -> Vec<Vec<u8>> {
         (**self).complete_posted(posted, recv)
+    }
+    fn post_with_header(&mut self, send: Vec<(usize, Vec<u8>)>, header: Vec<u8>) -> Posted {
+        (**self).post_with_header(send, header)
+    }
+    fn complete_header(&mut self, posted: &mut Posted) -> Vec<Vec<u8>> {
+        (**self).complete_header(posted)
     }
 }
 

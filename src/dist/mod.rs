@@ -41,8 +41,11 @@
 //! ([`Comm::exchange_with_any_len`]). Ghosts are neither gathered nor integrated
 //! (their force would be incomplete): their state is what their owners last sent.
 //!
-//! Within [`DistWorld::run`] that message overlaps the computing (two ranks, no
-//! servo): step n posts its update without waiting ([`Comm::post_any_len`]); step
+//! Within [`DistWorld::run`] that update overlaps the computing (no servo): step n
+//! posts its update without waiting ([`Comm::post_any_len`]; where not every rank is
+//! every other's neighbour, [`Comm::post_with_header`]: the header, with the plate
+//! entries' length, in a non-blocking all-gather, the ghosts to the neighbours and
+//! the plate entries, where there are any, to every rank); step
 //! n + 1 computes the bonds and sphere pairs that name no ghost, completes the update
 //! (the ghosts' state written), then computes the rest ([`PassHalves`]: each pair
 //! writes its own slot, so the halves give the bits of whole passes). The header's
@@ -394,7 +397,7 @@ pub struct DistWorld<C: Comm> {
     /// Whether every rank exchanges ghosts with every other (decided together at each
     /// redistribution): the ghost update is then one exchange with all of them, the
     /// header in each buffer; otherwise the header is all-gathered and the ghosts go
-    /// to the neighbours only.
+    /// to the neighbours only (overlapped: [`DistWorld::post_update`]).
     ghosts_to_all: bool,
     /// This rank's ghost update of the last step, posted and not yet completed
     /// ([`DistWorld::step_overlapped`]).
@@ -448,8 +451,9 @@ fn runs(
 /// step left to do once the others' updates are in.
 struct Pending {
     posted: Posted,
-    /// The ranks whose updates come.
-    from: Vec<usize>,
+    /// The ranks whose updates come; `None` where the headers were all-gathered and
+    /// say it ([`DistWorld::post_update`]).
+    from: Option<Vec<usize>>,
     /// This rank's own header and plate entries (every rank's are read in rank
     /// order).
     header: Vec<u8>,
@@ -493,10 +497,20 @@ fn complete_update<C: Comm>(
     mid_step: bool,
 ) -> Result<Completed> {
     let me = comm.rank() as u32;
-    let got = comm.complete_posted(p.posted, &p.from);
     let turns = data.effects.orientation;
-    let (headers, peers, ghosts, plates) =
-        read_messages_from_all(me, recvs, turns, p.header, p.entries, got)?;
+    let mut posted = p.posted;
+    let (headers, peers, ghosts, plates) = match p.from {
+        Some(from) => {
+            let got = comm.complete_posted(posted, &from);
+            read_messages_from_all(me, recvs, turns, p.header, p.entries, got)?
+        }
+        None => {
+            let headers = comm.complete_header(&mut posted);
+            let from = senders(me, recvs, &headers)?;
+            let got = comm.complete_posted(posted, &from);
+            read_messages_with_headers(me, recvs, turns, headers, p.entries, &from, got)?
+        }
+    };
     let (peer_failed, drift2, sums) = read_headers(&headers);
     let mut c = Completed {
         peer_failed,
@@ -887,8 +901,8 @@ impl<C: Comm> DistWorld<C> {
         self.run(1)
     }
 
-    /// Runs `n` steps. Collective. Where it may (more than one step, every rank
-    /// every other's neighbour, no servo plate, [`DistOptions::overlap`]), each
+    /// Runs `n` steps. Collective. Where it may (more than one step, no servo plate,
+    /// [`DistOptions::overlap`]), each
     /// step's ghost update travels while the next step computes the bonds and
     /// contacts that need no ghost ([`DistWorld::step_overlapped`]); the last
     /// update is complete when this returns, so what a caller reads between calls is
@@ -906,12 +920,11 @@ impl<C: Comm> DistWorld<C> {
     }
 
     /// Whether the next step may leave its ghost update in flight: more than one rank,
-    /// one message to each (`ghosts_to_all`), the plate sum deferred to the update,
+    /// the plate sum deferred to the update,
     /// the energy check's baseline taken, and the overlap not turned off.
     fn can_overlap(&self) -> bool {
         self.opts.overlap
             && self.comm.size() > 1
-            && self.ghosts_to_all
             && plate_sum_deferred(&self.local.data().plates)
             && self.energy.as_ref().is_none_or(|e| e.baseline.is_some())
     }
@@ -1067,9 +1080,8 @@ impl<C: Comm> DistWorld<C> {
         let logged = self.log_failures();
         let (check_energy, mine) = self.energy_terms();
         let (header, _) = self.ghost_header(err.is_some(), mine);
-        let (send, from) = self.messages_to_all(&header, &entries);
         let t0 = Instant::now();
-        let posted = self.comm.post_any_len(send);
+        let (posted, from) = self.post_update(&header, &entries);
         self.exchange += t0.elapsed();
 
         self.pending = Some(Pending {
@@ -1466,6 +1478,44 @@ impl<C: Comm> DistWorld<C> {
             w.f64(x);
         }
         (w.0, drift2)
+    }
+
+    /// Posts this rank's ghost update ([`Comm::post_any_len`]) and says whose updates
+    /// will come:
+    /// - while every rank holds ghosts of every other, one message to each
+    ///   ([`DistWorld::messages_to_all`]), and from each;
+    /// - otherwise the header, with the plate entries' length, is all-gathered
+    ///   ([`Comm::post_with_header`], an `MPI_Iallgather`: a few rounds however many
+    ///   ranks), and one message of the plate entries and the ghosts goes to each
+    ///   neighbour, and to every other rank where the entries are not empty (only the
+    ///   ranks with particles on a plate: the end slabs). The senders are then known
+    ///   only from the headers (`None`; [`senders`]).
+    fn post_update(&mut self, header: &[u8], entries: &[u8]) -> (Posted, Option<Vec<usize>>) {
+        if self.ghosts_to_all {
+            let (send, from) = self.messages_to_all(header, entries);
+            return (self.comm.post_any_len(send), Some(from));
+        }
+        let me = self.comm.rank();
+        let s = self.local.state();
+        let turns = self.local.data().effects.orientation;
+        let send = self
+            .sends
+            .iter()
+            .enumerate()
+            .filter(|(to, ks)| *to != me && (!ks.is_empty() || !entries.is_empty()))
+            .map(|(to, ks)| {
+                let mut w = Writer(Vec::with_capacity(
+                    entries.len() + ks.len() * ghost_bytes(turns),
+                ));
+                w.0.extend_from_slice(entries);
+                ghosts_of(s, ks, turns, &mut w);
+                (to, w.0)
+            })
+            .collect();
+        let mut h = Writer(Vec::with_capacity(GHOST_HEADER_BYTES + 4));
+        h.0.extend_from_slice(header);
+        h.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+        (self.comm.post_with_header(send, h.0), None)
     }
 
     /// The ghost update as one message to every other rank (while every rank holds
@@ -2446,6 +2496,81 @@ fn read_messages_from_all(
         headers.push(b);
         peers.push((r, rest.len()));
         ghosts.push(rest);
+    }
+    Ok((headers, peers, ghosts, plates))
+}
+
+/// The ranks whose messages come to this one in an update posted with its header
+/// all-gathered ([`DistWorld::post_update`]): those whose particles it holds as ghosts,
+/// and those whose header announces plate entries. `headers`: every rank's, in rank
+/// order, each the ghost header and the entries' length.
+fn senders(me: u32, recvs: &[Vec<u32>], headers: &[Vec<u8>]) -> Result<Vec<usize>> {
+    let mut from = Vec::new();
+    for (r, (ks, h)) in recvs.iter().zip(headers).enumerate() {
+        if h.len() != GHOST_HEADER_BYTES + 4 {
+            return Err(DembondError::Other(format!(
+                "rank {me}: rank {r}'s ghost update header has {} bytes, not {}",
+                h.len(),
+                GHOST_HEADER_BYTES + 4
+            )));
+        }
+        if r as u32 != me && (!ks.is_empty() || entries_len(h) > 0) {
+            from.push(r);
+        }
+    }
+    Ok(from)
+}
+
+/// The plate entries' length a gathered header announces.
+fn entries_len(h: &[u8]) -> usize {
+    u32::from_le_bytes(
+        h[GHOST_HEADER_BYTES..GHOST_HEADER_BYTES + 4]
+            .try_into()
+            .expect("4 bytes"),
+    ) as usize
+}
+
+/// What came of an update posted with its header all-gathered ([`senders`]): the
+/// headers (the entries' length taken off), every rank's plate entries in rank order
+/// (this rank's own `entries` in its place), and the ghosts' buffers with their ranks
+/// and lengths.
+#[allow(clippy::type_complexity)]
+fn read_messages_with_headers(
+    me: u32,
+    recvs: &[Vec<u32>],
+    turns: bool,
+    mut headers: Vec<Vec<u8>>,
+    entries: Vec<u8>,
+    from: &[usize],
+    got: Vec<Vec<u8>>,
+) -> Result<(
+    Vec<Vec<u8>>,
+    Vec<(usize, usize)>,
+    Vec<Vec<u8>>,
+    Vec<Vec<u8>>,
+)> {
+    let mut plates: Vec<Vec<u8>> = vec![Vec::new(); recvs.len()];
+    plates[me as usize] = entries;
+    let mut ghosts = Vec::with_capacity(got.len());
+    let mut peers = Vec::with_capacity(got.len());
+    for (&r, mut b) in from.iter().zip(got) {
+        let n = entries_len(&headers[r]);
+        let want = n + ghost_bytes(turns) * recvs[r].len();
+        if b.len() != want {
+            return Err(DembondError::Other(format!(
+                "rank {me}: rank {r}'s ghost update has {} bytes, not {want}",
+                b.len()
+            )));
+        }
+        let rest = b.split_off(n);
+        plates[r] = b;
+        if !recvs[r].is_empty() {
+            peers.push((r, rest.len()));
+            ghosts.push(rest);
+        }
+    }
+    for h in &mut headers {
+        h.truncate(GHOST_HEADER_BYTES);
     }
     Ok((headers, peers, ghosts, plates))
 }

@@ -3,8 +3,9 @@
 //! [`Comm::all_gather`] as `MPI_Allgather(v)`, [`Comm::exchange_with`] as
 //! non-blocking sends and receives with the named ranks only and
 //! [`Comm::exchange_with_any_len`] as non-blocking sends and matched probes and
-//! receives, and [`Comm::post_any_len`] as sends left in flight until the next post,
-//! on `MPI_COMM_WORLD`.
+//! receives, [`Comm::post_any_len`] as sends left in flight until the next post, and
+//! [`Comm::post_with_header`] as those sends and an `MPI_Iallgather` left in flight
+//! until [`Comm::complete_header`], on `MPI_COMM_WORLD`.
 //! Not here: anything about worlds.
 
 use super::Comm;
@@ -24,6 +25,16 @@ pub struct MpiComm {
     /// The sends of [`Comm::post_any_len`] in flight, each with its buffer (owned
     /// here, freed once its request is complete).
     in_flight: Vec<InFlight>,
+    /// The header all-gather of [`Comm::post_with_header`] in flight.
+    gathering: Option<Gathering>,
+}
+
+/// A non-blocking all-gather (`MPI_Iallgather`) and the two buffers it reads and
+/// writes.
+struct Gathering {
+    request: Request<'static, [u8], StaticScope>,
+    mine: *mut [u8],
+    all: *mut [u8],
 }
 
 /// A non-blocking send and the buffer it reads.
@@ -46,6 +57,7 @@ impl MpiComm {
             rank,
             size,
             in_flight: Vec::new(),
+            gathering: None,
         })
     }
 }
@@ -200,6 +212,39 @@ impl Comm for MpiComm {
         Posted::default()
     }
 
+    /// The sends as [`Comm::post_any_len`]'s, and an `MPI_Iallgather` of `header`
+    /// (its buffers owned here until [`Comm::complete_header`]).
+    fn post_with_header(&mut self, send: Vec<(usize, Vec<u8>)>, header: Vec<u8>) -> Posted {
+        assert!(self.gathering.is_none(), "one header gather at a time");
+        let posted = self.post_any_len(send);
+        let n = header.len();
+        let mine: *mut [u8] = Box::into_raw(non_empty(header).into_boxed_slice());
+        let all: *mut [u8] = Box::into_raw(vec![0u8; (n * self.size).max(1)].into_boxed_slice());
+        // SAFETY: both buffers are freed only in `complete_header` (or on drop), after
+        // the request has completed; nothing else reads or writes them meanwhile.
+        let (send_buf, recv_buf): (&'static [u8], &'static mut [u8]) =
+            unsafe { (&(&*mine)[..n], &mut (&mut *all)[..n * self.size]) };
+        let request = self
+            .world
+            .immediate_all_gather_into(StaticScope, send_buf, recv_buf);
+        self.gathering = Some(Gathering { request, mine, all });
+        posted
+    }
+
+    /// Waits for the `MPI_Iallgather` and splits what it gathered.
+    fn complete_header(&mut self, _posted: &mut Posted) -> Vec<Vec<u8>> {
+        let g = self.gathering.take().expect("a header gather in flight");
+        g.request.wait();
+        // SAFETY: the request has completed; the buffers came from `Box::into_raw`.
+        let (mine, all) = unsafe { (Box::from_raw(g.mine), Box::from_raw(g.all)) };
+        let n = all.len() / self.size;
+        drop(mine);
+        if n == 0 {
+            return vec![Vec::new(); self.size];
+        }
+        all.chunks_exact(n).map(<[u8]>::to_vec).collect()
+    }
+
     /// From each rank of `recv`, in turn, a matched probe and receive of its posted
     /// message (`MPI_Mprobe`, `MPI_Mrecv`). This rank's sends may still be in flight
     /// (done at the next post, or when the communicator is dropped).
@@ -226,8 +271,13 @@ impl MpiComm {
 impl Drop for MpiComm {
     fn drop(&mut self) {
         // A send still in flight reads its buffer: complete it before it is freed
-        // (and before MPI is finalised).
+        // (and before MPI is finalised), and so does a header gather.
         self.wait_in_flight();
+        if let Some(g) = self.gathering.take() {
+            g.request.wait();
+            // SAFETY: as in `complete_header`.
+            drop(unsafe { (Box::from_raw(g.mine), Box::from_raw(g.all)) });
+        }
     }
 }
 
