@@ -1495,23 +1495,7 @@ impl<C: Comm> DistWorld<C> {
             let (send, from) = self.messages_to_all(header, entries);
             return (self.comm.post_any_len(send), Some(from));
         }
-        let me = self.comm.rank();
-        let s = self.local.state();
-        let turns = self.local.data().effects.orientation;
-        let send = self
-            .sends
-            .iter()
-            .enumerate()
-            .filter(|(to, ks)| *to != me && (!ks.is_empty() || !entries.is_empty()))
-            .map(|(to, ks)| {
-                let mut w = Writer(Vec::with_capacity(
-                    entries.len() + ks.len() * ghost_bytes(turns),
-                ));
-                w.0.extend_from_slice(entries);
-                ghosts_of(s, ks, turns, &mut w);
-                (to, w.0)
-            })
-            .collect();
+        let send = self.update_messages(&[], entries, false);
         let mut h = Writer(Vec::with_capacity(GHOST_HEADER_BYTES + 4));
         h.0.extend_from_slice(header);
         h.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
@@ -1526,28 +1510,44 @@ impl<C: Comm> DistWorld<C> {
         header: &[u8],
         entries: &[u8],
     ) -> (Vec<(usize, Vec<u8>)>, Vec<usize>) {
+        let mut prefix = Writer(Vec::with_capacity(header.len() + 4));
+        prefix.0.extend_from_slice(header);
+        prefix.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+        let send = self.update_messages(&prefix.0, entries, true);
+        let me = self.comm.rank();
+        let from = (0..self.recvs.len()).filter(|&r| r != me).collect();
+        (send, from)
+    }
+
+    /// The messages of a ghost update: to each other rank `prefix`, the plate
+    /// `entries` and the ghosts it holds of this rank; to every other rank where
+    /// `every_rank` or the entries are not empty, to the neighbours only otherwise.
+    fn update_messages(
+        &self,
+        prefix: &[u8],
+        entries: &[u8],
+        every_rank: bool,
+    ) -> Vec<(usize, Vec<u8>)> {
         let me = self.comm.rank();
         let s = self.local.state();
         let turns = self.local.data().effects.orientation;
-        let send = self
-            .sends
+        let to_all = every_rank || !entries.is_empty();
+        self.sends
             .iter()
             .enumerate()
-            .filter(|(to, _)| *to != me)
+            .filter(|(to, ks)| *to != me && (to_all || !ks.is_empty()))
             .map(|(to, ks)| {
                 let mut w = Writer(Vec::with_capacity(
-                    header.len() + 4 + entries.len() + ks.len() * ghost_bytes(turns),
+                    prefix.len() + entries.len() + ks.len() * ghost_bytes(turns),
                 ));
-                w.0.extend_from_slice(header);
-                w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+                w.0.extend_from_slice(prefix);
                 w.0.extend_from_slice(entries);
                 ghosts_of(s, ks, turns, &mut w);
                 (to, w.0)
             })
-            .collect();
-        let from = (0..self.recvs.len()).filter(|&r| r != me).collect();
-        (send, from)
+            .collect()
     }
+
     /// New slab cuts, and every particle, bond and touching contact to the ranks that
     /// need it; the local world made afresh from what arrived. Collective.
     fn redistribute(&mut self) -> Result<()> {
@@ -2436,11 +2436,19 @@ fn read_headers(headers: &[Vec<u8>]) -> (bool, f64, [f64; 3]) {
     (peer_failed, drift2, sums)
 }
 
+/// What a ghost update brought: every rank's header and plate entries, in rank order,
+/// and the ghosts' buffers with their ranks and lengths.
+type Arrived = (
+    Vec<Vec<u8>>,
+    Vec<(usize, usize)>,
+    Vec<Vec<u8>>,
+    Vec<Vec<u8>>,
+);
+
 /// What came of [`DistWorld::messages_to_all`] from every other rank (`got`, in rank
 /// order without this one), with this rank's own `header` and plate `entries` put in
 /// its place: every rank's header and plate entries in rank order, and the ghosts'
 /// buffers with their ranks and lengths.
-#[allow(clippy::type_complexity)]
 fn read_messages_from_all(
     me: u32,
     recvs: &[Vec<u32>],
@@ -2448,12 +2456,7 @@ fn read_messages_from_all(
     header: Vec<u8>,
     entries: Vec<u8>,
     got: Vec<Vec<u8>>,
-) -> Result<(
-    Vec<Vec<u8>>,
-    Vec<(usize, usize)>,
-    Vec<Vec<u8>>,
-    Vec<Vec<u8>>,
-)> {
+) -> Result<Arrived> {
     let mut headers = Vec::with_capacity(recvs.len());
     let mut plates = Vec::with_capacity(recvs.len());
     let mut ghosts = Vec::with_capacity(got.len());
@@ -2534,7 +2537,6 @@ fn entries_len(h: &[u8]) -> usize {
 /// headers (the entries' length taken off), every rank's plate entries in rank order
 /// (this rank's own `entries` in its place), and the ghosts' buffers with their ranks
 /// and lengths.
-#[allow(clippy::type_complexity)]
 fn read_messages_with_headers(
     me: u32,
     recvs: &[Vec<u32>],
@@ -2543,12 +2545,7 @@ fn read_messages_with_headers(
     entries: Vec<u8>,
     from: &[usize],
     got: Vec<Vec<u8>>,
-) -> Result<(
-    Vec<Vec<u8>>,
-    Vec<(usize, usize)>,
-    Vec<Vec<u8>>,
-    Vec<Vec<u8>>,
-)> {
+) -> Result<Arrived> {
     let mut plates: Vec<Vec<u8>> = vec![Vec::new(); recvs.len()];
     plates[me as usize] = entries;
     let mut ghosts = Vec::with_capacity(got.len());
