@@ -1465,12 +1465,22 @@ impl<C: Comm> DistWorld<C> {
     fn ghost_header(&self, failed: bool, mine: [f64; 3]) -> (Vec<u8>, f64) {
         let me = self.comm.rank() as u32;
         let s = self.local.state();
-        let mut drift2: f64 = 0.0;
-        for (k, (x, a)) in s.position.iter().zip(&self.anchor).enumerate() {
-            if self.owner[k] == me {
-                drift2 = drift2.max((x - a).norm_squared());
-            }
-        }
+        let drift_of = |k: usize| (s.position[k] - self.anchor[k]).norm_squared();
+        // Over the runs of owned particles where they are known (every step after
+        // the first since a redistribution), with no test of each particle's owner:
+        // the same particles, and a maximum is the same in any order.
+        let drift2 = match &self.halves {
+            Some(h) => h
+                .particles
+                .iter()
+                .flat_map(Clone::clone)
+                .map(drift_of)
+                .fold(0.0f64, f64::max),
+            None => (0..s.position.len())
+                .filter(|&k| self.owner[k] == me)
+                .map(drift_of)
+                .fold(0.0f64, f64::max),
+        };
         let mut w = Writer(Vec::with_capacity(GHOST_HEADER_BYTES));
         w.u8(failed as u8);
         w.f64(drift2);
@@ -2408,9 +2418,16 @@ fn write_ghosts(
 fn ghosts_of(s: &crate::engine::state::State, ks: &[u32], turns: bool, w: &mut Writer) {
     for &k in ks {
         let k = k as usize;
-        w.f64s(s.position[k].as_slice());
-        w.f64s(s.velocity[k].as_slice());
-        w.f64s(s.angular_velocity[k].as_slice());
+        // The nine numbers every ghost sends, as one append.
+        let mut b = [0u8; 72];
+        let nine = s.position[k]
+            .iter()
+            .chain(s.velocity[k].iter())
+            .chain(s.angular_velocity[k].iter());
+        for (slot, x) in b.chunks_exact_mut(8).zip(nine) {
+            slot.copy_from_slice(&x.to_le_bytes());
+        }
+        w.0.extend_from_slice(&b);
         if turns {
             w.f64s(s.orientation[k].as_ref().coords.as_slice());
         }
