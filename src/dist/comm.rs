@@ -30,31 +30,13 @@ pub trait Comm {
     }
 
     /// Point to point with a few ranks only: hands each `(rank, buffer)` of `send` to
-    /// its rank and returns, in the order of `recv`, the buffer each `(rank, length)`
-    /// of `recv` hands this one (of that length). Every rank calls it the same number
-    /// of times, and the lists agree: `r` is in this rank's `send` exactly when this
-    /// rank is in `r`'s `recv`. The ranks in neither list are not waited for (with
-    /// MPI; the default runs it as a full [`Comm::exchange`]).
-    fn exchange_with(
-        &mut self,
-        send: Vec<(usize, Vec<u8>)>,
-        recv: &[(usize, usize)],
-    ) -> Vec<Vec<u8>> {
-        let mut got = exchange_in_full(self, send);
-        recv.iter()
-            .map(|&(from, n)| {
-                let b = std::mem::take(&mut got[from]);
-                debug_assert_eq!(b.len(), n);
-                b
-            })
-            .collect()
-    }
-
-    /// [`Comm::exchange_with`] where this rank does not know the lengths of what comes:
-    /// hands each `(rank, buffer)` of `send` to its rank and returns, in the order of
-    /// `recv`, the buffer each rank of `recv` hands this one. The same rules as
-    /// [`Comm::exchange_with`]; with MPI each receive learns its length from a probe
-    /// of the arrived message (`MPI_Mprobe`, `MPI_Mrecv`), so it costs no extra round.
+    /// its rank and returns, in the order of `recv`, the buffer each rank of `recv`
+    /// hands this one. Every rank calls it the same number of times, and the lists
+    /// agree: `r` is in this rank's `send` exactly when this rank is in `r`'s `recv`.
+    /// The ranks in neither list are not waited for (with MPI, where each receive
+    /// learns its length from a probe of the arrived message, `MPI_Mprobe` and
+    /// `MPI_Mrecv`, so it costs no extra round; the default runs it as a full
+    /// [`Comm::exchange`]).
     fn exchange_with_any_len(
         &mut self,
         send: Vec<(usize, Vec<u8>)>,
@@ -165,13 +147,6 @@ impl<C: Comm + ?Sized> Comm for &mut C {
     }
     fn all_gather_same_len(&mut self, mine: Vec<u8>) -> Vec<Vec<u8>> {
         (**self).all_gather_same_len(mine)
-    }
-    fn exchange_with(
-        &mut self,
-        send: Vec<(usize, Vec<u8>)>,
-        recv: &[(usize, usize)],
-    ) -> Vec<Vec<u8>> {
-        (**self).exchange_with(send, recv)
     }
     fn exchange_with_any_len(
         &mut self,
@@ -367,7 +342,7 @@ mod tests {
                         let next = (me + 1) % n;
                         let prev = (me + n - 1) % n;
                         let send = vec![(next, vec![me as u8, round, 7])];
-                        let got = c.exchange_with(send, &[(prev, 3)]);
+                        let got = c.exchange_with_any_len(send, &[prev]);
                         assert_eq!(got, vec![vec![prev as u8, round, 7]]);
                         // Lengths the receiver does not know: round-dependent.
                         let send = vec![(next, vec![me as u8; 1 + (round as usize + me) % 5])];

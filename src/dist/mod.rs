@@ -29,16 +29,17 @@
 //! Per step: the plate reactions are summed over every rank's owned touching plate
 //! contacts, sorted by particle (the order of one rank's sum); after the integration
 //! each owner sends its particles' new position, velocity, spin and orientation to
-//! the ranks holding them as ghosts — point to point, with those neighbours only
-//! ([`Comm::exchange_with`]) — and every rank all-gathers a header of 33 bytes:
-//! whether it failed, the largest drift since the decomposition and its energy-check
-//! terms. Where no plate's motion reads its reaction (no servo), the plate entries
-//! travel in that header and the reactions and the plate work are finished after the
-//! ghost update, with the step's own arithmetic: one synchronisation a step. A servo
-//! needs its reaction inside the step: the plate sum is then an all-gather of its
-//! own there. While every rank is every other's neighbour (two ranks), header,
-//! plate entries and ghosts are one message to each
-//! ([`Comm::exchange_with_any_len`]). Ghosts are neither gathered nor integrated
+//! the ranks holding them as ghosts — point to point, with those neighbours only —
+//! and every rank all-gathers a header of 33 bytes: whether it failed, the largest
+//! drift since the decomposition and its energy-check terms
+//! ([`DistWorld::post_update`], [`Comm::post_with_header`]). Where no plate's motion
+//! reads its reaction (no servo), the plate entries travel with the ghosts (to every
+//! rank, from a rank that has some; the header gives their length) and the reactions
+//! and the plate work are finished after the ghost update, with the step's own
+//! arithmetic: one synchronisation a step. A servo needs its reaction inside the
+//! step: the plate sum is then an all-gather of its own there. While every rank is
+//! every other's neighbour (two ranks), header, plate entries and ghosts are one
+//! message to each ([`Comm::post_any_len`]). Ghosts are neither gathered nor integrated
 //! (their force would be incomplete): their state is what their owners last sent.
 //!
 //! Within [`DistWorld::run`] that update overlaps the computing (no servo): step n
@@ -498,19 +499,8 @@ fn complete_update<C: Comm>(
 ) -> Result<Completed> {
     let me = comm.rank() as u32;
     let turns = data.effects.orientation;
-    let mut posted = p.posted;
-    let (headers, peers, ghosts, plates) = match p.from {
-        Some(from) => {
-            let got = comm.complete_posted(posted, &from);
-            read_messages_from_all(me, recvs, turns, p.header, p.entries, got)?
-        }
-        None => {
-            let headers = comm.complete_header(&mut posted);
-            let from = senders(me, recvs, &headers)?;
-            let got = comm.complete_posted(posted, &from);
-            read_messages_with_headers(me, recvs, turns, headers, p.entries, &from, got)?
-        }
-    };
+    let (headers, peers, ghosts, plates) =
+        receive_update(comm, p.posted, p.from, p.header, p.entries, recvs, turns)?;
     let (peer_failed, drift2, sums) = read_headers(&headers);
     let mut c = Completed {
         peer_failed,
@@ -559,6 +549,33 @@ fn ghosts_arrived(data: &mut WorldData, recvs: &[Vec<u32>]) -> (f64, u32, bool) 
     }
     let near = (1.0 - OVERLAP_MARGIN) * half;
     (far2, who, far2 > near * near)
+}
+
+/// Receives the others' parts of an update [`DistWorld::post_update`] posted
+/// (`from`: its senders, `None` where the headers name them), this rank's own `header`
+/// and plate `entries` put in its place. Collective with the others' posts.
+fn receive_update<C: Comm>(
+    comm: &mut C,
+    mut posted: Posted,
+    from: Option<Vec<usize>>,
+    header: Vec<u8>,
+    entries: Vec<u8>,
+    recvs: &[Vec<u32>],
+    turns: bool,
+) -> Result<Arrived> {
+    let me = comm.rank() as u32;
+    match from {
+        Some(from) => {
+            let got = comm.complete_posted(posted, &from);
+            read_messages_from_all(me, recvs, turns, header, entries, got)
+        }
+        None => {
+            let headers = comm.complete_header(&mut posted);
+            let from = senders(me, recvs, &headers)?;
+            let got = comm.complete_posted(posted, &from);
+            read_messages_with_headers(me, recvs, turns, headers, entries, &from, got)
+        }
+    }
 }
 
 /// Where each failure of `failures` happened: its bond's contact point, from both
@@ -1399,58 +1416,21 @@ impl<C: Comm> DistWorld<C> {
         let t0 = Instant::now();
         let me = self.comm.rank() as u32;
         let (header, mut drift2) = self.ghost_header(failed, mine);
-        let s = self.local.state();
         let turns = self.local.data().effects.orientation;
         let deferred = plate_entries.is_some();
-        // The ranks whose ghosts come, and how many bytes: 13 numbers a ghost.
-        let (headers, peers, got, plates) = if self.ghosts_to_all {
-            // One message to each other rank: header, the plate entries' length and
-            // the entries (none where they are not deferred), the ghosts. Its length
-            // is known only from the message.
-            let entries = plate_entries.unwrap_or_default();
-            let (send, from) = self.messages_to_all(&header, &entries);
-            let got = self.comm.exchange_with_any_len(send, &from);
-            read_messages_from_all(me, &self.recvs, turns, header, entries, got)?
-        } else {
-            let mut plates: Vec<Vec<u8>> = Vec::new();
-            let headers = if let Some(entries) = plate_entries {
-                let mut h = header;
-                h.extend_from_slice(&entries);
-                let mut all = self.comm.all_gather(h);
-                for b in &mut all {
-                    if b.len() < GHOST_HEADER_BYTES {
-                        return Err(DembondError::Other(format!(
-                            "rank {me}: a ghost update header is too short ({} bytes)",
-                            b.len()
-                        )));
-                    }
-                    plates.push(b.split_off(GHOST_HEADER_BYTES));
-                }
-                all
-            } else {
-                self.comm.all_gather_same_len(header)
-            };
-            let send = self
-                .sends
-                .iter()
-                .enumerate()
-                .filter(|(to, ks)| *to as u32 != me && !ks.is_empty())
-                .map(|(to, ks)| {
-                    let mut w = Writer(Vec::with_capacity(ks.len() * ghost_bytes(turns)));
-                    ghosts_of(s, ks, turns, &mut w);
-                    (to, w.0)
-                })
-                .collect();
-            let peers: Vec<(usize, usize)> = self
-                .recvs
-                .iter()
-                .enumerate()
-                .filter(|(r, ks)| *r as u32 != me && !ks.is_empty())
-                .map(|(r, ks)| (r, ghost_bytes(turns) * ks.len()))
-                .collect();
-            let got = self.comm.exchange_with(send, &peers);
-            (headers, peers, got, plates)
-        };
+        // Posted and completed at once: the overlapped step's messages (none left in
+        // flight here, the step having settled first).
+        let entries = plate_entries.unwrap_or_default();
+        let (posted, from) = self.post_update(&header, &entries);
+        let (headers, peers, got, plates) = receive_update(
+            &mut self.comm,
+            posted,
+            from,
+            header,
+            entries,
+            &self.recvs,
+            turns,
+        )?;
         let (peer_failed, d2, sums) = read_headers(&headers);
         drift2 = drift2.max(d2);
         let data = self.local.data_mut();
@@ -1506,10 +1486,8 @@ impl<C: Comm> DistWorld<C> {
             return (self.comm.post_any_len(send), Some(from));
         }
         let send = self.update_messages(&[], entries, false);
-        let mut h = Writer(Vec::with_capacity(GHOST_HEADER_BYTES + 4));
-        h.0.extend_from_slice(header);
-        h.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
-        (self.comm.post_with_header(send, h.0), None)
+        let h = with_entries_len(header, entries);
+        (self.comm.post_with_header(send, h), None)
     }
 
     /// The ghost update as one message to every other rank (while every rank holds
@@ -1520,10 +1498,7 @@ impl<C: Comm> DistWorld<C> {
         header: &[u8],
         entries: &[u8],
     ) -> (Vec<(usize, Vec<u8>)>, Vec<usize>) {
-        let mut prefix = Writer(Vec::with_capacity(header.len() + 4));
-        prefix.0.extend_from_slice(header);
-        prefix.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
-        let send = self.update_messages(&prefix.0, entries, true);
+        let send = self.update_messages(&with_entries_len(header, entries), entries, true);
         let me = self.comm.rank();
         let from = (0..self.recvs.len()).filter(|&r| r != me).collect();
         (send, from)
@@ -2539,6 +2514,15 @@ fn senders(me: u32, recvs: &[Vec<u32>], headers: &[Vec<u8>]) -> Result<Vec<usize
         }
     }
     Ok(from)
+}
+
+/// `header` followed by the length of the plate `entries` (what a receiver reads to
+/// split entries from ghosts).
+fn with_entries_len(header: &[u8], entries: &[u8]) -> Vec<u8> {
+    let mut w = Writer(Vec::with_capacity(header.len() + 4));
+    w.0.extend_from_slice(header);
+    w.u32(u32::try_from(entries.len()).expect("plate entries under 4 GiB"));
+    w.0
 }
 
 /// The plate entries' length a gathered header announces.

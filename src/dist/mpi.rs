@@ -1,9 +1,7 @@
 //! The ranks as MPI processes (feature `mpi`): [`MpiComm`] runs [`Comm::exchange`] as
 //! an `MPI_Alltoall` of the byte counts and an `MPI_Alltoallv` of the bytes,
-//! [`Comm::all_gather`] as `MPI_Allgather(v)`, [`Comm::exchange_with`] as
-//! non-blocking sends and receives with the named ranks only and
-//! [`Comm::exchange_with_any_len`] as non-blocking sends and matched probes and
-//! receives, [`Comm::post_any_len`] as sends left in flight until the next post, and
+//! [`Comm::all_gather`] as `MPI_Allgather(v)`, [`Comm::exchange_with_any_len`] as
+//! non-blocking sends to the named ranks only and matched probes and receives, [`Comm::post_any_len`] as sends left in flight until the next post, and
 //! [`Comm::post_with_header`] as those sends and an `MPI_Iallgather` left in flight
 //! until [`Comm::complete_header`], on `MPI_COMM_WORLD`.
 //! Not here: anything about worlds.
@@ -35,6 +33,22 @@ struct Gathering {
     request: Request<'static, [u8], StaticScope>,
     mine: *mut [u8],
     all: *mut [u8],
+    /// Each rank's header length (not zero).
+    n: usize,
+}
+
+impl Gathering {
+    /// Waits for the all-gather, frees both buffers, and returns every rank's header.
+    fn finish(self) -> Vec<Vec<u8>> {
+        self.request.wait();
+        // SAFETY: the request has completed; both buffers came from `Box::into_raw`
+        // and nothing else holds them.
+        let all = unsafe {
+            drop(Box::from_raw(self.mine));
+            Box::from_raw(self.all)
+        };
+        all.chunks_exact(self.n).map(<[u8]>::to_vec).collect()
+    }
 }
 
 /// A non-blocking send and the buffer it reads.
@@ -131,41 +145,6 @@ impl Comm for MpiComm {
         flat.chunks_exact(n).map(<[u8]>::to_vec).collect()
     }
 
-    /// Non-blocking sends and receives (`MPI_Isend`, `MPI_Irecv`) with the named
-    /// ranks only, then a wait for all of them.
-    fn exchange_with(
-        &mut self,
-        send: Vec<(usize, Vec<u8>)>,
-        recv: &[(usize, usize)],
-    ) -> Vec<Vec<u8>> {
-        // Buffers of at least one byte (see `move_bytes`), trimmed after.
-        let mut got: Vec<Vec<u8>> = recv.iter().map(|&(_, n)| vec![0u8; n.max(1)]).collect();
-        let send = with_lengths(send);
-        let world = &self.world;
-        mpi::request::scope(|scope| {
-            let receives: Vec<_> = recv
-                .iter()
-                .zip(got.iter_mut())
-                .map(|(&(from, n), buf)| {
-                    world
-                        .process_at_rank(from as i32)
-                        .immediate_receive_into_with_tag(scope, &mut buf[..n], GHOST_TAG)
-                })
-                .collect();
-            let sends = post_sends(world, scope, &send, GHOST_TAG);
-            for r in receives {
-                r.wait();
-            }
-            for s in sends {
-                s.wait();
-            }
-        });
-        for (buf, &(_, n)) in got.iter_mut().zip(recv) {
-            buf.truncate(n);
-        }
-        got
-    }
-
     /// Non-blocking sends (`MPI_Isend`) to the named ranks; from each rank of `recv`,
     /// in turn, a matched probe of its message (`MPI_Mprobe`), which gives the length,
     /// and its receive (`MPI_Mrecv`); then a wait for the sends.
@@ -216,8 +195,9 @@ impl Comm for MpiComm {
     /// (its buffers owned here until [`Comm::complete_header`]).
     fn post_with_header(&mut self, send: Vec<(usize, Vec<u8>)>, header: Vec<u8>) -> Posted {
         assert!(self.gathering.is_none(), "one header gather at a time");
-        let posted = self.post_any_len(send);
         let n = header.len();
+        assert!(n > 0, "a header is not empty");
+        let posted = self.post_any_len(send);
         let mine: *mut [u8] = Box::into_raw(non_empty(header).into_boxed_slice());
         let all: *mut [u8] = Box::into_raw(vec![0u8; (n * self.size).max(1)].into_boxed_slice());
         // SAFETY: both buffers are freed only in `complete_header` (or on drop), after
@@ -227,22 +207,19 @@ impl Comm for MpiComm {
         let request = self
             .world
             .immediate_all_gather_into(StaticScope, send_buf, recv_buf);
-        self.gathering = Some(Gathering { request, mine, all });
+        self.gathering = Some(Gathering {
+            request,
+            mine,
+            all,
+            n,
+        });
         posted
     }
 
     /// Waits for the `MPI_Iallgather` and splits what it gathered.
     fn complete_header(&mut self, _posted: &mut Posted) -> Vec<Vec<u8>> {
         let g = self.gathering.take().expect("a header gather in flight");
-        g.request.wait();
-        // SAFETY: the request has completed; the buffers came from `Box::into_raw`.
-        let (mine, all) = unsafe { (Box::from_raw(g.mine), Box::from_raw(g.all)) };
-        let n = all.len() / self.size;
-        drop(mine);
-        if n == 0 {
-            return vec![Vec::new(); self.size];
-        }
-        all.chunks_exact(n).map(<[u8]>::to_vec).collect()
+        g.finish()
     }
 
     /// From each rank of `recv`, in turn, a matched probe and receive of its posted
@@ -274,9 +251,7 @@ impl Drop for MpiComm {
         // (and before MPI is finalised), and so does a header gather.
         self.wait_in_flight();
         if let Some(g) = self.gathering.take() {
-            g.request.wait();
-            // SAFETY: as in `complete_header`.
-            drop(unsafe { (Box::from_raw(g.mine), Box::from_raw(g.all)) });
+            g.finish();
         }
     }
 }
@@ -301,9 +276,6 @@ fn probe_and_receive(world: &SimpleCommunicator, from: usize, tag: i32) -> Vec<u
     buf.truncate(n);
     buf
 }
-
-/// The tag of [`Comm::exchange_with`]'s messages.
-const GHOST_TAG: i32 = 19;
 
 /// The tag of [`Comm::exchange_with_any_len`]'s messages.
 const ANY_LEN_TAG: i32 = 20;
