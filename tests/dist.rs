@@ -5,6 +5,8 @@
 
 #[path = "common/block.rs"]
 mod common;
+#[path = "common/vtk.rs"]
+mod vtk;
 
 use common::{bits, block, split_options, unstable_block};
 use dembond::dist::{Comm, DistOptions, DistWorld, Layout, ThreadComm};
@@ -751,6 +753,43 @@ struct Outputs {
     json: serde_json::Value,
 }
 
+/// The frames a split run wrote in pieces (`X.pvtp` naming `ranks` `.vtp` pieces),
+/// each checked against one world's `X.vtp` ([`vtk::assert_pieces_are_the_whole`]) and
+/// then replaced in `got` by that file, and the collections' references to them by
+/// its name, so that the rest compares byte for byte. Returns how many there were.
+fn frames_from_pieces(
+    got: &mut std::collections::BTreeMap<String, Vec<u8>>,
+    want: &std::collections::BTreeMap<String, Vec<u8>>,
+    ranks: usize,
+) -> usize {
+    let text = |b: &[u8]| String::from_utf8(b.to_vec()).unwrap();
+    let indexes: Vec<String> = got
+        .keys()
+        .filter(|k| k.ends_with(".pvtp"))
+        .cloned()
+        .collect();
+    for name in &indexes {
+        let sources = vtk::pvtp_sources(&text(&got[name]));
+        assert_eq!(sources.len(), ranks, "{name}: one piece per rank");
+        let pieces: Vec<vtk::Vtp> = sources
+            .iter()
+            .map(|s| vtk::read_vtp(&text(&got.remove(&format!("vtk/{s}")).unwrap())))
+            .collect();
+        let one = name.replace(".pvtp", ".vtp");
+        let whole = vtk::read_vtp(&text(&want[&one]));
+        let (lines, points) = vtk::assert_pieces_are_the_whole(&whole, &pieces, name);
+        assert!(lines + points > 0, "{name}: empty");
+        got.remove(name);
+        got.insert(one.clone(), want[&one].clone());
+    }
+    for pvd in ["particles.pvd", "bonds.pvd"] {
+        if let Some(b) = got.get_mut(pvd) {
+            *b = text(b).replace(".pvtp\"", ".vtp\"").into_bytes();
+        }
+    }
+    indexes.len()
+}
+
 /// `scene` run on one world, then split over `ranks` thread ranks: the same files,
 /// byte for byte, and the same report (stop reason, steps, energies, bonds, plates,
 /// centre of mass).
@@ -803,7 +842,9 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
         for (k, r) in report.ranks.iter().enumerate() {
             assert_eq!(r.rank, k);
         }
-        let got = scene_outputs(&out, &report);
+        let mut got = scene_outputs(&out, &report);
+        let pieced = frames_from_pieces(&mut got.files, &want.files, n);
+        assert!(pieced > 0, "{n} ranks: no frame written in pieces");
         assert_eq!(
             got.files.keys().collect::<Vec<_>>(),
             want.files.keys().collect::<Vec<_>>(),
@@ -891,4 +932,115 @@ fn a_granular_drop_split_over_three_ranks_stops_at_the_step_one_world_does() {
         r["stop_reason"]
     );
     assert!(steps > 80_000 && steps < 200_000, "{steps} steps");
+}
+
+/// A frame drawn by the ranks without a gather: the pieces of the breaking block on 2
+/// and 3 ranks, put together by whole-world number, are the gathered world's frame —
+/// every particle once with its position and broken-bond count, every intact bond and
+/// every broken one (with its mode) once, every line's ends at their particles' bits.
+#[test]
+fn frame_pieces_put_together_are_the_whole_worlds_frame() {
+    use dembond::dist::FramePiece;
+    use std::collections::BTreeMap;
+    for ranks in [2, 3] {
+        let (pieces, whole) = std::thread::scope(|s| {
+            let hs: Vec<_> = ThreadComm::group(ranks)
+                .into_iter()
+                .map(|c| {
+                    s.spawn(move || {
+                        let mut d = DistWorld::new(block(), c, split_options()).unwrap();
+                        d.run(STEPS).unwrap();
+                        let piece = d.frame_piece().unwrap();
+                        let positions: Vec<[u64; 3]> = piece
+                            .point_positions(d.local())
+                            .iter()
+                            .map(|x| x.map(f64::to_bits))
+                            .collect();
+                        let g = d.gather().unwrap();
+                        ((piece, positions), g)
+                    })
+                })
+                .collect();
+            let mut pieces = Vec::new();
+            let mut whole = None;
+            for h in hs {
+                let (p, g) = h.join().unwrap();
+                pieces.push(p);
+                whole = whole.or(g);
+            }
+            (pieces, whole.unwrap())
+        });
+        let want = FramePiece::whole(&whole);
+        let x = |g: u32| whole.state().position[g as usize].map(f64::to_bits);
+        let mut particles = BTreeMap::new();
+        let mut bonds = BTreeMap::new();
+        let mut broken = Vec::new();
+        let mut far_ends = 0;
+        for (piece, positions) in &pieces {
+            assert_eq!(positions.len(), piece.points());
+            assert_eq!(piece.end_points.len(), piece.end_ids.len());
+            let id_of = |p: u32| {
+                let p = p as usize;
+                if p < piece.ids.len() {
+                    piece.ids[p]
+                } else {
+                    piece.end_ids[p - piece.ids.len()]
+                }
+            };
+            for (p, pos) in positions.iter().enumerate() {
+                let g = id_of(p as u32);
+                assert_eq!(*pos, [x(g)[0], x(g)[1], x(g)[2]], "particle {g}'s point");
+            }
+            for (k, &g) in piece.ids.iter().enumerate() {
+                let before = particles.insert(g, piece.broken_at[k]);
+                assert!(before.is_none(), "particle {g} drawn twice");
+            }
+            far_ends += piece.end_ids.len();
+            for &(_, [a, b]) in &piece.bonds {
+                let pair = [id_of(a), id_of(b)];
+                assert!(
+                    bonds.insert(pair, ()).is_none(),
+                    "bond {pair:?} drawn twice"
+                );
+            }
+            for &(mode, [a, b]) in &piece.broken {
+                broken.push((format!("{mode:?}"), [id_of(a), id_of(b)]));
+            }
+        }
+        let want_particles: BTreeMap<u32, i32> = want
+            .ids
+            .iter()
+            .copied()
+            .zip(want.broken_at.iter().copied())
+            .collect();
+        assert!(
+            particles == want_particles,
+            "{ranks} ranks: particles and broken counts ({} drawn of {})",
+            particles.len(),
+            want_particles.len()
+        );
+        let want_bonds: BTreeMap<[u32; 2], ()> = want.bonds.iter().map(|&(_, p)| (p, ())).collect();
+        assert!(
+            bonds == want_bonds,
+            "{ranks} ranks: intact bonds ({} drawn of {})",
+            bonds.len(),
+            want_bonds.len()
+        );
+        let mut want_broken: Vec<_> = want
+            .broken
+            .iter()
+            .map(|&(m, p)| (format!("{m:?}"), p))
+            .collect();
+        broken.sort();
+        want_broken.sort();
+        assert!(!want_broken.is_empty(), "the block breaks bonds");
+        assert_eq!(broken, want_broken, "{ranks} ranks: broken bonds");
+        println!(
+            "{ranks} ranks: {} particles, {} bonds, {} broken, {far_ends} ends drawn by a rank not owning them",
+            particles.len(),
+            bonds.len(),
+            broken.len()
+        );
+        assert!(far_ends > 0, "some bonds cross a rank boundary");
+    }
 }

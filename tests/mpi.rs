@@ -12,6 +12,8 @@
 
 #[path = "common/block.rs"]
 mod common;
+#[path = "common/vtk.rs"]
+mod vtk;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -162,7 +164,7 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     // A checkpoint every 2,000 steps, and the last one at the end: written by one
     // process, and by each rank its part without a gather.
     let one = p("cyl-1");
-    let every = ["--checkpoint-every-steps", "2000"];
+    let every = ["--checkpoint-every-steps", "2000", "--vtk-frames", "3"];
     let st = Command::new(env!("CARGO_BIN_EXE_dembond"))
         .args(["cylinder", "--preset", "quick", "--quiet", "--out"])
         .arg(&one)
@@ -206,6 +208,23 @@ fn mpi_ranks_give_the_bits_of_one_world() {
             got == want,
             "the quick cylinder's CSV on {ranks} ranks ({layout}) differs"
         );
+        // Its frames, each rank's piece written without a gather, hold one process's.
+        let text = |p: PathBuf| std::fs::read_to_string(&p).unwrap();
+        let mut frames = 0;
+        for e in std::fs::read_dir(one.join("vtk")).unwrap() {
+            let name = e.unwrap().file_name().into_string().unwrap();
+            let whole = vtk::read_vtp(&text(one.join("vtk").join(&name)));
+            let index = name.replace(".vtp", ".pvtp");
+            let sources = vtk::pvtp_sources(&text(d.join("vtk").join(&index)));
+            assert_eq!(sources.len(), ranks, "{index}: one piece per rank");
+            let pieces: Vec<vtk::Vtp> = sources
+                .iter()
+                .map(|s| vtk::read_vtp(&text(d.join("vtk").join(s))))
+                .collect();
+            vtk::assert_pieces_are_the_whole(&whole, &pieces, &format!("{ranks} ranks' {index}"));
+            frames += 1;
+        }
+        assert!(frames >= 2, "a particle and a bond frame at least");
         let parts = std::fs::read_dir(d.join("checkpoint.parts"))
             .unwrap()
             .count();

@@ -82,18 +82,22 @@
 //! rank writes its own records to a part file, rank 0 a manifest, and
 //! [`load_checkpoint`] puts them together for any number of ranks.
 //!
+//! Frames are written without a gather too: each rank draws its piece
+//! ([`DistWorld::frame_piece`], [`frame`]).
+//!
 //! Left out so far: a redistribution is still an all-to-all (empty buffers to most
 //! ranks), a start without the whole world on every rank (each rank builds it, or
-//! reads every part of a checkpoint), frames written without gathering onto rank 0,
-//! and a distributed critical-step estimate.
+//! reads every part of a checkpoint), and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
+pub mod frame;
 #[cfg(feature = "mpi")]
 pub mod mpi;
 pub(crate) mod parts;
 
 pub use comm::{Comm, SingleRank, ThreadComm};
+pub use frame::FramePiece;
 
 use crate::engine::bond::failure_point;
 use crate::engine::checkpoint;

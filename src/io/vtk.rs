@@ -13,6 +13,9 @@
 //!   indices) per bond; the caller's per-bond arrays as `CellData` (for example
 //!   `state`: 0 intact, 1 broken in tension, 2 broken in shear), per-point arrays as
 //!   `PointData`.
+//! * **Pieces** ([`write_parallel`]): a `VTKFile type="PPolyData"` naming the `.vtp`
+//!   files a split run's ranks wrote, one each, and declaring their arrays; ParaView
+//!   reads it as one dataset. A collection's frame can be one.
 //! * **Collection** ([`PvdCollection`]): `VTKFile type="Collection"` with one
 //!   `DataSet timestep=… part=… file=…` per frame; rewritten atomically after every
 //!   frame, so ParaView can open it while the run goes on and a killed run leaves a
@@ -162,6 +165,137 @@ pub fn write_bonds(
     x.cells("Lines", &conn, &offs);
     x.close_piece();
     write_atomic(path, x.out.as_bytes())
+}
+
+/// Writes a parallel PolyData file (`.pvtp`, `VTKFile type="PPolyData"`) that puts
+/// together the `.vtp` pieces `sources` (paths relative to the `.pvtp`'s folder), each
+/// written by [`write_particles`] or [`write_bonds`] with arrays of the names, types
+/// and components of `point_data` and `cell_data` (only those are read here, not the
+/// values). ParaView opens it as one dataset.
+pub fn write_parallel(
+    path: impl AsRef<Path>,
+    sources: &[String],
+    point_data: &[DataArray<'_>],
+    cell_data: &[DataArray<'_>],
+) -> io::Result<()> {
+    let mut out = String::new();
+    out.push_str("<?xml version=\"1.0\"?>\n");
+    out.push_str(
+        "<VTKFile type=\"PPolyData\" version=\"1.0\" byte_order=\"LittleEndian\" \
+         header_type=\"UInt64\">\n  <PPolyData GhostLevel=\"0\">\n",
+    );
+    let declare = |out: &mut String, tag: &str, arrays: &[DataArray<'_>]| {
+        if arrays.is_empty() {
+            return;
+        }
+        writeln!(out, "    <{tag}>").unwrap();
+        for a in arrays {
+            let (ty, comps) = match a.values {
+                Values::F64(_) => ("Float64", ""),
+                Values::I32(_) => ("Int32", ""),
+                Values::Vec3(_) => ("Float64", " NumberOfComponents=\"3\""),
+            };
+            writeln!(
+                out,
+                "      <PDataArray type=\"{ty}\" Name=\"{}\"{comps}/>",
+                escape(a.name)
+            )
+            .unwrap();
+        }
+        writeln!(out, "    </{tag}>").unwrap();
+    };
+    declare(&mut out, "PPointData", point_data);
+    declare(&mut out, "PCellData", cell_data);
+    out.push_str(
+        "    <PPoints>\n      <PDataArray type=\"Float64\" NumberOfComponents=\"3\"/>\n    \
+         </PPoints>\n",
+    );
+    for s in sources {
+        writeln!(out, "    <Piece Source=\"{}\"/>", escape(s)).unwrap();
+    }
+    out.push_str("  </PPolyData>\n</VTKFile>\n");
+    write_atomic(path, out.as_bytes())
+}
+
+/// One frame's pair of files: the particles (points, with `particle_data`) and the
+/// bonds (lines between `bond_points`, with `bond_data` per line). A split run's piece
+/// also gives its points' whole-world numbers (`ids`, `bond_point_ids`), written as
+/// an `id` point array in each file.
+pub struct Frame<'a> {
+    /// The particles' positions (m).
+    pub points: &'a [[f64; 3]],
+    /// Their whole-world numbers (a piece).
+    pub ids: Option<&'a [i32]>,
+    /// One array per particle each.
+    pub particle_data: Vec<DataArray<'a>>,
+    /// The points the bond lines join (m).
+    pub bond_points: &'a [[f64; 3]],
+    /// Their whole-world numbers (a piece).
+    pub bond_point_ids: Option<&'a [i32]>,
+    /// The lines, as two indices into `bond_points`.
+    pub bonds: &'a [[u32; 2]],
+    /// One array per line each.
+    pub bond_data: Vec<DataArray<'a>>,
+}
+
+impl<'a> Frame<'a> {
+    fn particle_arrays(&self) -> Vec<DataArray<'a>> {
+        let mut a = self.particle_data.clone();
+        a.extend(self.ids.map(|ids| DataArray::i32("id", ids)));
+        a
+    }
+
+    fn bond_point_arrays(&self) -> Vec<DataArray<'a>> {
+        self.bond_point_ids
+            .map(|ids| DataArray::i32("id", ids))
+            .into_iter()
+            .collect()
+    }
+
+    /// Writes the particle file and the bond file; an error names the file.
+    pub fn write(&self, particles: &Path, bonds: &Path) -> io::Result<()> {
+        write_particles(
+            particles,
+            self.points,
+            &self.particle_arrays(),
+            Encoding::Base64,
+        )
+        .map_err(|e| naming(particles, e))?;
+        write_bonds(
+            bonds,
+            self.bond_points,
+            self.bonds,
+            &self.bond_point_arrays(),
+            &self.bond_data,
+            Encoding::Base64,
+        )
+        .map_err(|e| naming(bonds, e))
+    }
+
+    /// Writes the `.pvtp` files ([`write_parallel`]) that put together pieces written
+    /// by [`Frame::write`] with this frame's arrays: `particle_sources` and
+    /// `bond_sources` (relative to the index files' folder); an error names the file.
+    pub fn write_index(
+        &self,
+        particles: &Path,
+        bonds: &Path,
+        particle_sources: &[String],
+        bond_sources: &[String],
+    ) -> io::Result<()> {
+        write_parallel(particles, particle_sources, &self.particle_arrays(), &[])
+            .map_err(|e| naming(particles, e))?;
+        write_parallel(
+            bonds,
+            bond_sources,
+            &self.bond_point_arrays(),
+            &self.bond_data,
+        )
+        .map_err(|e| naming(bonds, e))
+    }
+}
+
+fn naming(path: &Path, e: io::Error) -> io::Error {
+    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
 }
 
 fn invalid(m: String) -> io::Error {

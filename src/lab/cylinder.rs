@@ -20,6 +20,7 @@
 //! stress has fallen below `stop_below_peak` × peak (default 0.7) — well into
 //! softening — or at `max_strain`.
 
+use crate::dist::FramePiece;
 use crate::engine::bond::{BondFailure, ParallelBond};
 use crate::engine::contact::{ContactModel, HertzMindlin, PlateContact};
 use crate::engine::effects::Effects;
@@ -30,6 +31,7 @@ use crate::engine::world::{
     PairListUpdates, ParticleSpec, StageSeconds, TimeStep, World, WorldBuilder,
 };
 use crate::error::{DembondError, Result};
+use crate::lab::cylinder_output::FramePieces;
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
 use crate::lab::runner::{CheckpointFile, Reading, Runner};
 use serde::{Deserialize, Serialize};
@@ -1254,8 +1256,27 @@ pub trait Observer {
     fn record(&mut self, _w: Option<&World>, _r: &Record, _peak_pa: f64) -> Result<()> {
         Ok(())
     }
-    /// Called when a VTK frame is due.
+    /// Called when a VTK frame is due, with the whole world (one process).
     fn frame(&mut self, _w: &World, _r: &Record) -> Result<()> {
+        Ok(())
+    }
+    /// Where the ranks of a split run write their pieces of the frame due now (asked
+    /// on rank 0; `None`: no frame files). The ranks draw their pieces without a
+    /// gather ([`crate::dist::DistWorld::frame_piece`]).
+    fn frame_pieces(&mut self) -> Option<FramePieces> {
+        None
+    }
+    /// Called on rank 0 once every rank has written its piece of the frame `at`
+    /// (`time_s` its time), with rank 0's world and piece, whose arrays every piece
+    /// has: the observer puts the pieces together.
+    fn pieces_written(
+        &mut self,
+        _at: &FramePieces,
+        _ranks: usize,
+        _w: &World,
+        _piece: &FramePiece,
+        _time_s: f64,
+    ) -> Result<()> {
         Ok(())
     }
     /// Called when a checkpoint is due (by [`CylinderTest::checkpoint_every_steps`] or
@@ -1281,6 +1302,45 @@ fn save_checkpoint<R: Runner>(w: &mut R, obs: &mut dyn Observer, p: &RunProgress
     };
     w.save_checkpoint(file)?;
     outputs
+}
+
+/// The frame due now: drawn whole by one process; split, each rank writes its piece
+/// where rank 0's observer says and rank 0's observer puts them together, with no
+/// gather ([`crate::dist::DistWorld::frame_piece`]). A rank that cannot write its
+/// piece stops the run on every rank, naming itself.
+fn draw_frame<R: Runner>(
+    w: &mut R,
+    obs: &mut dyn Observer,
+    gauge: &LateralGauge,
+    record: &dyn Fn(&Reading) -> Record,
+) -> Result<()> {
+    let Some(split) = w.frame_piece()? else {
+        if let Some(whole) = w.whole()? {
+            let r = record(&Reading::of(whole, gauge));
+            obs.frame(whole, &r)?;
+        }
+        return Ok(());
+    };
+    let at: Option<FramePieces> = w.share(Some(obs.frame_pieces()))?;
+    let Some(at) = at else { return Ok(()) };
+    let (rank, piece) = (split.rank, &split.piece);
+    let written = crate::lab::cylinder_output::write_vtk_piece(
+        w.here(),
+        piece,
+        &at.dir.join(at.particles(rank)),
+        &at.dir.join(at.bonds(rank)),
+    );
+    if let Some(r) = w.first_failed(written.is_ok()) {
+        return written.and(Err(DembondError::Other(format!(
+            "rank {r} could not write its piece of VTK frame {}",
+            at.frame
+        ))));
+    }
+    if rank == 0 {
+        let here = w.here();
+        obs.pieces_written(&at, split.ranks, here, piece, here.state().time_s)?;
+    }
+    Ok(())
 }
 
 /// The state of a compression run between two steps, apart from the world: with the
@@ -1800,11 +1860,8 @@ pub fn continue_on<R: Runner>(
             }
             interrupted = w.agree(interrupted);
         }
-        if p.step.is_multiple_of(p.frame_every)
-            && let Some(whole) = w.whole()?
-        {
-            let r = record(&Reading::of(whole, &p.gauge));
-            obs.frame(whole, &r)?;
+        if p.step.is_multiple_of(p.frame_every) {
+            draw_frame(&mut w, obs, &p.gauge, &record)?;
         }
         let by_steps =
             t.checkpoint_every_steps > 0 && p.step.is_multiple_of(t.checkpoint_every_steps);

@@ -12,17 +12,23 @@
 //!   (the thesis's Figures 28–35);
 //! - `broken_bonds_section.{png,svg}` (the mid-slab) and `broken_bonds_projection.{png,svg}`
 //!   (every broken bond projected on the x–z plane), coloured by mode;
-//! - `vtk/particles_NNNN.vtp`, `vtk/bonds_NNNN.vtp` and `particles.pvd`, `bonds.pvd`.
+//! - `vtk/particles_NNNN.vtp`, `vtk/bonds_NNNN.vtp` and `particles.pvd`, `bonds.pvd`;
+//!   a run split over ranks writes each frame as pieces, one per rank
+//!   (`vtk/particles_NNNN_R.vtp`, `vtk/bonds_NNNN_R.vtp`, each with the particles'
+//!   whole-world numbers, `id`), put together by `vtk/particles_NNNN.pvtp` and
+//!   `vtk/bonds_NNNN.pvtp`, which the collections list.
 
 use super::cylinder::{Observer, Outcome, Record, RunProgress};
 use super::cylinder_checkpoint::{self as ckpt, WholeCsv};
+use crate::dist::FramePiece;
+use crate::dist::frame::PieceGeometry;
 use crate::engine::bond::FailureMode;
 use crate::engine::world::World;
 use crate::error::{DembondError, Result};
 use crate::io::plot::{
     BondPicture, Colormap, Disc, LegendPos, LineChart, SectionPicture, Segment, Series,
 };
-use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
+use crate::io::vtk::{self, DataArray, PvdCollection};
 use crate::io::write_json;
 use crate::lab::runner::CheckpointFile;
 use std::path::{Path, PathBuf};
@@ -178,6 +184,32 @@ impl Observer for FileObserver {
         Ok(())
     }
 
+    fn frame_pieces(&mut self) -> Option<FramePieces> {
+        Some(FramePieces {
+            dir: self.dir.clone(),
+            frame: self.frame,
+        })
+    }
+
+    fn pieces_written(
+        &mut self,
+        at: &FramePieces,
+        ranks: usize,
+        w: &World,
+        piece: &FramePiece,
+        time_s: f64,
+    ) -> Result<()> {
+        write_piece_index(at, ranks, w, piece)?;
+        self.particles_pvd
+            .push(time_s, at.particles_index())
+            .map_err(io("writing", &self.dir))?;
+        self.bonds_pvd
+            .push(time_s, at.bonds_index())
+            .map_err(io("writing", &self.dir))?;
+        self.frame += 1;
+        Ok(())
+    }
+
     fn checkpoint(&mut self, p: &RunProgress) -> Result<Option<CheckpointFile>> {
         ckpt::observer_checkpoint(&self.dir, &mut self.csv, self.frame as u64, p).map(Some)
     }
@@ -186,51 +218,134 @@ impl Observer for FileObserver {
 /// Writes one VTK frame: particles with radius, displacement, velocity and broken-bond
 /// count; bonds as lines, intact (state 0) and broken (1 tension, 2 shear).
 pub fn write_vtk_frame(w: &World, particles: &Path, bonds: &Path) -> Result<()> {
-    let s = &w.state();
-    let points: Vec<[f64; 3]> = s.position.iter().map(|x| [x.x, x.y, x.z]).collect();
-    let disp: Vec<[f64; 3]> = s
-        .position
-        .iter()
-        .zip(&s.initial_position)
-        .map(|(x, x0)| [x.x - x0.x, x.y - x0.y, x.z - x0.z])
-        .collect();
-    let vel: Vec<[f64; 3]> = s.velocity.iter().map(|v| [v.x, v.y, v.z]).collect();
-    let mut broken_count = vec![0i32; w.len()];
-    for f in &w.bonds().broken {
-        broken_count[f.particles[0] as usize] += 1;
-        broken_count[f.particles[1] as usize] += 1;
+    let a = FrameArrays::of(w, &FramePiece::whole(w), false);
+    a.write(particles, bonds)
+}
+
+/// Writes this rank's piece of a split run's frame ([`FramePiece`] of its world `w`):
+/// [`write_vtk_frame`]'s arrays for the particles it owns, with their whole-world
+/// numbers (`id`), and the bonds it draws.
+pub fn write_vtk_piece(
+    w: &World,
+    piece: &FramePiece,
+    particles: &Path,
+    bonds: &Path,
+) -> Result<()> {
+    FrameArrays::of(w, piece, true).write(particles, bonds)
+}
+
+/// The files of one frame of a split run, relative to the output folder: each rank's
+/// pieces and the `.pvtp` files that put them together.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FramePieces {
+    /// The output folder.
+    pub dir: PathBuf,
+    /// The frame's number.
+    pub frame: usize,
+}
+
+impl FramePieces {
+    /// Rank `rank`'s particle piece (`vtk/particles_NNNN_R.vtp`).
+    pub fn particles(&self, rank: usize) -> String {
+        format!("vtk/particles_{:04}_{rank}.vtp", self.frame)
     }
-    vtk::write_particles(
-        particles,
-        &points,
-        &[
-            DataArray::f64("radius", &w.model().radius),
-            DataArray::vec3("displacement", &disp),
-            DataArray::vec3("velocity", &vel),
-            DataArray::i32("broken_bonds", &broken_count),
-        ],
-        Encoding::Base64,
-    )
-    .map_err(io("writing", particles))?;
-    let mut pairs: Vec<[u32; 2]> = w.bonds().pairs.clone();
-    let mut state = vec![0i32; pairs.len()];
-    for f in &w.bonds().broken {
-        pairs.push(f.particles);
-        state.push(match f.mode {
+    /// Rank `rank`'s bond piece (`vtk/bonds_NNNN_R.vtp`).
+    pub fn bonds(&self, rank: usize) -> String {
+        format!("vtk/bonds_{:04}_{rank}.vtp", self.frame)
+    }
+    /// The particles' index of the pieces (`vtk/particles_NNNN.pvtp`).
+    pub fn particles_index(&self) -> String {
+        format!("vtk/particles_{:04}.pvtp", self.frame)
+    }
+    /// The bonds' index (`vtk/bonds_NNNN.pvtp`).
+    pub fn bonds_index(&self) -> String {
+        format!("vtk/bonds_{:04}.pvtp", self.frame)
+    }
+}
+
+/// A frame's arrays over one [`FramePiece`].
+struct FrameArrays {
+    geometry: PieceGeometry,
+    radius: Vec<f64>,
+    disp: Vec<[f64; 3]>,
+    vel: Vec<[f64; 3]>,
+    broken_at: Vec<i32>,
+    lines: Vec<[u32; 2]>,
+    state: Vec<i32>,
+}
+
+impl FrameArrays {
+    fn of(w: &World, piece: &FramePiece, with_ids: bool) -> Self {
+        let s = w.state();
+        let v3 = |v: crate::engine::state::Vec3| [v.x, v.y, v.z];
+        let rows = &piece.rows;
+        let mut state = vec![0i32; piece.bonds.len()];
+        state.extend(piece.broken.iter().map(|b| match b.0 {
             FailureMode::Tension => 1,
             FailureMode::Shear => 2,
-        });
+        }));
+        FrameArrays {
+            geometry: piece.geometry(w, with_ids),
+            radius: rows.iter().map(|&k| w.model().radius[k]).collect(),
+            disp: rows
+                .iter()
+                .map(|&k| v3(s.position[k] - s.initial_position[k]))
+                .collect(),
+            vel: rows.iter().map(|&k| v3(s.velocity[k])).collect(),
+            broken_at: piece.broken_at.clone(),
+            lines: piece.lines(),
+            state,
+        }
     }
-    vtk::write_bonds(
-        bonds,
-        &points,
-        &pairs,
-        &[],
-        &[DataArray::i32("state", &state)],
-        Encoding::Base64,
-    )
-    .map_err(io("writing", bonds))?;
-    Ok(())
+
+    fn frame(&self) -> vtk::Frame<'_> {
+        let g = &self.geometry;
+        vtk::Frame {
+            points: &g.points,
+            ids: g.ids.as_deref(),
+            particle_data: vec![
+                DataArray::f64("radius", &self.radius),
+                DataArray::vec3("displacement", &self.disp),
+                DataArray::vec3("velocity", &self.vel),
+                DataArray::i32("broken_bonds", &self.broken_at),
+            ],
+            bond_points: &g.bond_points,
+            bond_point_ids: g.bond_point_ids.as_deref(),
+            bonds: &self.lines,
+            bond_data: vec![DataArray::i32("state", &self.state)],
+        }
+    }
+
+    fn write(&self, particles: &Path, bonds: &Path) -> Result<()> {
+        let dir = particles.parent().unwrap_or(particles);
+        self.frame()
+            .write(particles, bonds)
+            .map_err(io("writing a frame in", dir))
+    }
+}
+
+/// Writes the `.pvtp` index files of the frame `at`, whose `ranks` pieces are written,
+/// declaring the arrays of `piece` (of `w`), which every piece has.
+pub fn write_piece_index(
+    at: &FramePieces,
+    ranks: usize,
+    w: &World,
+    piece: &FramePiece,
+) -> Result<()> {
+    let a = FrameArrays::of(w, piece, true);
+    let names = |f: &dyn Fn(usize) -> String| -> Vec<String> {
+        (0..ranks)
+            .map(|r| f(r).trim_start_matches("vtk/").to_string())
+            .collect()
+    };
+    a.frame()
+        .write_index(
+            &at.dir.join(at.particles_index()),
+            &at.dir.join(at.bonds_index()),
+            &names(&|r| at.particles(r)),
+            &names(&|r| at.bonds(r)),
+        )
+        .map_err(io("writing a frame in", &at.dir))
 }
 
 /// Writes the summary, plots and crack pictures of a finished test.

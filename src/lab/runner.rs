@@ -1,11 +1,11 @@
 //! What a laboratory test steps: one [`World`], or a world split over ranks
 //! ([`SplitRunner`] over a [`DistWorld`]). The test's loop asks for the whole world
-//! only where it draws a frame and at the end (a record gathers what it reads, a
-//! checkpoint is written by every rank, its part), and takes its decisions from rank
-//! 0, so every rank runs the same steps and only rank 0 writes the outputs. Not here:
-//! the tests.
+//! only at the end (a record gathers what it reads; a frame and a checkpoint are
+//! written by every rank, its part), and takes its decisions from rank
+//! 0, so every rank runs the same steps and only rank 0 writes the other outputs. Not
+//! here: the tests.
 
-use crate::dist::{Comm, DistWorld, GatherOnce};
+use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
@@ -112,14 +112,40 @@ pub trait Runner {
     /// world: each writes its own part ([`DistWorld::save_checkpoint`]). Collective
     /// when split.
     fn save_checkpoint(&mut self, file: Option<CheckpointFile>) -> Result<()>;
+    /// This rank's world: the whole world for one process, this rank's part when split.
+    fn here(&self) -> &World;
+    /// This rank's piece of a frame (over [`Runner::here`]'s rows), this rank and the
+    /// number of ranks, where the run is split (`None` for one world, whose frames are drawn whole from
+    /// [`Runner::whole`]). Collective when split.
+    fn frame_piece(&mut self) -> Result<Option<SplitPiece>> {
+        Ok(None)
+    }
+    /// The first rank (in rank order) whose `ok` is false, on every rank (collective
+    /// when split).
+    fn first_failed(&mut self, ok: bool) -> Option<usize> {
+        (!ok).then_some(0)
+    }
     /// The whole world at the end on the rank that writes (this rank's part on the
     /// others).
     fn into_world(self) -> Result<World>;
 }
 
+/// What a rank of a split run draws of a frame ([`Runner::frame_piece`]).
+pub struct SplitPiece {
+    /// The piece, over [`Runner::here`]'s rows.
+    pub piece: FramePiece,
+    /// This rank.
+    pub rank: usize,
+    /// The number of ranks.
+    pub ranks: usize,
+}
+
 impl Runner for World {
     fn step(&mut self) -> Result<()> {
         World::step(self)
+    }
+    fn here(&self) -> &World {
+        self
     }
     fn whole(&mut self) -> Result<Option<&World>> {
         Ok(Some(self))
@@ -303,8 +329,21 @@ impl<C: Comm> Runner for SplitRunner<C> {
         let (kind, extra) = file.map_or(("", Vec::new()), |f| (f.kind, f.extra));
         self.world.save_checkpoint(&path, kind, &extra)
     }
+    fn here(&self) -> &World {
+        self.world.local()
+    }
+    fn frame_piece(&mut self) -> Result<Option<SplitPiece>> {
+        Ok(Some(SplitPiece {
+            piece: self.world.frame_piece()?,
+            rank: self.world.rank(),
+            ranks: self.world.size(),
+        }))
+    }
+    fn first_failed(&mut self, ok: bool) -> Option<usize> {
+        crate::dist::first_unready(self.world.comm(), ok)
+    }
     fn into_world(self) -> Result<World> {
-        // Gathered at this step already (the last frame's), or now.
+        // Gathered at this step already, or now.
         self.whole.into_world(self.world)
     }
 }

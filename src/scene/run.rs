@@ -14,7 +14,7 @@ use crate::engine::world::{
 };
 use crate::error::{DembondError, Result};
 use crate::io::csv::Field;
-use crate::io::vtk::{self, DataArray, Encoding, PvdCollection};
+use crate::io::vtk::{self, DataArray, PvdCollection};
 use crate::io::{CsvLog, write_json};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -513,53 +513,53 @@ impl Recorders {
             return Ok(());
         };
         let step = w.state().step;
-        let pts: Vec<[f64; 3]> = w.state().position.iter().map(|x| [x.x, x.y, x.z]).collect();
-        let vel: Vec<[f64; 3]> = w.state().velocity.iter().map(|x| [x.x, x.y, x.z]).collect();
-        let om: Vec<[f64; 3]> = w
-            .state()
-            .angular_velocity
-            .iter()
-            .map(|x| [x.x, x.y, x.z])
-            .collect();
-        let coord: Vec<i32> = w.bonds().coordination().iter().map(|&c| c as i32).collect();
-        let name = format!("vtk/particles_{step:08}.vtp");
-        vtk::write_particles(
-            self.dir.join(&name),
-            &pts,
-            &[
-                DataArray::f64("radius_m", &w.model().radius),
-                DataArray::vec3("velocity_m_s", &vel),
-                DataArray::vec3("angular_velocity_rad_s", &om),
-                DataArray::i32("bonds", &coord),
-            ],
-            Encoding::Base64,
-        )
-        .map_err(io("vtk frame"))?;
+        let (name, bname) = (
+            format!("vtk/particles_{step:08}.vtp"),
+            format!("vtk/bonds_{step:08}.vtp"),
+        );
+        let f = SceneFrame::of(w, &crate::dist::FramePiece::whole(w), false);
+        f.frame()
+            .write(&self.dir.join(&name), &self.dir.join(&bname))
+            .map_err(io("vtk frame"))?;
         pp.push(w.state().time_s, &name)
             .map_err(io("particles.pvd"))?;
-        let bname = format!("vtk/bonds_{step:08}.vtp");
-        let ratio: Vec<f64> = w
-            .bonds()
-            .props()
-            .iter()
-            .zip(w.bonds().loads())
-            .map(|(p, l)| {
-                let (s, t) = bond_stresses(p, &l);
-                (s / p.tensile_strength).max(t / p.shear_strength)
-            })
-            .collect();
-        vtk::write_bonds(
-            self.dir.join(&bname),
-            &pts,
-            &w.bonds().pairs,
-            &[],
-            &[DataArray::f64("stress_ratio", &ratio)],
-            Encoding::Base64,
-        )
-        .map_err(io("vtk bonds frame"))?;
         bp.push(w.state().time_s, &bname).map_err(io("bonds.pvd"))?;
-        self.files.push(self.dir.join(name));
-        self.files.push(self.dir.join(bname));
+        Ok(())
+    }
+
+    /// Puts together the pieces of the frame at the step of `w` (rank 0's world, whose
+    /// `piece` has the arrays every piece has) that `ranks` ranks wrote.
+    fn pieces_written(
+        &mut self,
+        w: &World,
+        piece: &crate::dist::FramePiece,
+        ranks: usize,
+    ) -> Result<()> {
+        let Some((pp, bp)) = &mut self.vtk else {
+            return Ok(());
+        };
+        let step = w.state().step;
+        let f = SceneFrame::of(w, piece, true);
+        let sources = |kind: &str| -> Vec<String> {
+            (0..ranks)
+                .map(|r| format!("{kind}_{step:08}_{r}.vtp"))
+                .collect()
+        };
+        let (name, bname) = (
+            format!("vtk/particles_{step:08}.pvtp"),
+            format!("vtk/bonds_{step:08}.pvtp"),
+        );
+        f.frame()
+            .write_index(
+                &self.dir.join(&name),
+                &self.dir.join(&bname),
+                &sources("particles"),
+                &sources("bonds"),
+            )
+            .map_err(io("vtk frame"))?;
+        pp.push(w.state().time_s, &name)
+            .map_err(io("particles.pvd"))?;
+        bp.push(w.state().time_s, &bname).map_err(io("bonds.pvd"))?;
         Ok(())
     }
 
@@ -631,6 +631,105 @@ fn fraction_done(w: &World, stop: &Stop) -> Option<f64> {
         (Some(a), Some(b)) => Some(a.max(b).min(1.0)),
         (a, b) => a.or(b).map(|f| f.min(1.0)),
     }
+}
+
+/// A scene frame's arrays over one [`crate::dist::FramePiece`]: particles with radius,
+/// velocity, spin and bond count (and, in a split run's piece, their whole-world
+/// numbers, `id`); the intact bonds as lines with their stress ratio.
+struct SceneFrame {
+    geometry: crate::dist::frame::PieceGeometry,
+    radius: Vec<f64>,
+    vel: Vec<[f64; 3]>,
+    om: Vec<[f64; 3]>,
+    coord: Vec<i32>,
+    lines: Vec<[u32; 2]>,
+    ratio: Vec<f64>,
+}
+
+impl SceneFrame {
+    fn of(w: &World, piece: &crate::dist::FramePiece, with_ids: bool) -> Self {
+        let s = w.state();
+        let v3 = |v: crate::engine::state::Vec3| [v.x, v.y, v.z];
+        let rows = &piece.rows;
+        let coord = w.bonds().coordination();
+        let (props, bonds) = (w.bonds().props(), w.bonds());
+        SceneFrame {
+            geometry: piece.geometry(w, with_ids),
+            radius: rows.iter().map(|&k| w.model().radius[k]).collect(),
+            vel: rows.iter().map(|&k| v3(s.velocity[k])).collect(),
+            om: rows.iter().map(|&k| v3(s.angular_velocity[k])).collect(),
+            coord: rows.iter().map(|&k| coord[k] as i32).collect(),
+            lines: piece.bonds.iter().map(|b| b.1).collect(),
+            ratio: piece
+                .bonds
+                .iter()
+                .map(|&(b, _)| {
+                    let p = &props[b];
+                    let (s, t) = bond_stresses(p, &bonds.load(b));
+                    (s / p.tensile_strength).max(t / p.shear_strength)
+                })
+                .collect(),
+        }
+    }
+
+    fn frame(&self) -> vtk::Frame<'_> {
+        let g = &self.geometry;
+        vtk::Frame {
+            points: &g.points,
+            ids: g.ids.as_deref(),
+            particle_data: vec![
+                DataArray::f64("radius_m", &self.radius),
+                DataArray::vec3("velocity_m_s", &self.vel),
+                DataArray::vec3("angular_velocity_rad_s", &self.om),
+                DataArray::i32("bonds", &self.coord),
+            ],
+            bond_points: &g.bond_points,
+            bond_point_ids: g.bond_point_ids.as_deref(),
+            bonds: &self.lines,
+            bond_data: vec![DataArray::f64("stress_ratio", &self.ratio)],
+        }
+    }
+}
+
+/// The frame due now: drawn whole by one world; split, each rank writes its piece into
+/// rank 0's folder (`vtk/particles_SSSSSSSS_R.vtp`, `vtk/bonds_SSSSSSSS_R.vtp`) and rank
+/// 0 puts them together in `.pvtp` files its collections list, with no gather
+/// ([`crate::dist::DistWorld::frame_piece`]). A rank that cannot write its piece stops
+/// the run on every rank, naming itself.
+fn scene_frame<W: SceneWorld>(w: &mut W, rec: &mut Option<Recorders>) -> Result<()> {
+    let Some((piece, rank, ranks)) = w.frame_piece()? else {
+        if let Some(whole) = w.whole()?
+            && let Some(r) = rec
+        {
+            r.frame(whole)?;
+        }
+        return Ok(());
+    };
+    let mine = rec
+        .as_ref()
+        .filter(|r| r.vtk.is_some())
+        .map(|r| r.dir.clone());
+    let Some(dir) = w.share_dir(mine)? else {
+        return Ok(());
+    };
+    let step = w.here().state().step;
+    let f = SceneFrame::of(w.here(), &piece, true);
+    let written = f
+        .frame()
+        .write(
+            &dir.join(format!("vtk/particles_{step:08}_{rank}.vtp")),
+            &dir.join(format!("vtk/bonds_{step:08}_{rank}.vtp")),
+        )
+        .map_err(io("vtk frame"));
+    if let Some(r) = w.first_failed(written.is_ok()) {
+        return written.and(Err(DembondError::Other(format!(
+            "rank {r} could not write its piece of the VTK frame at step {step}"
+        ))));
+    }
+    if let Some(r) = rec {
+        r.pieces_written(w.here(), &piece, ranks)?;
+    }
+    Ok(())
 }
 
 /// The run's steps, output bytes and frames, estimated from the stop rule and the time
@@ -786,6 +885,20 @@ trait SceneWorld {
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         Vec::new()
     }
+    /// This rank's piece of a frame, this rank and the number of ranks, where the
+    /// world is split (`None` for one world, drawn whole). Collective when split.
+    fn frame_piece(&mut self) -> Result<Option<(crate::dist::FramePiece, usize, usize)>> {
+        Ok(None)
+    }
+    /// Rank 0's `dir` on every rank (collective when split).
+    fn share_dir(&mut self, dir: Option<PathBuf>) -> Result<Option<PathBuf>> {
+        Ok(dir)
+    }
+    /// The first rank (in rank order) whose `ok` is false, on every rank (collective
+    /// when split).
+    fn first_failed(&mut self, ok: bool) -> Option<usize> {
+        (!ok).then_some(0)
+    }
     /// The whole world at the end on rank 0 (this rank's part on the others).
     fn into_world(self) -> Result<World>;
 }
@@ -875,6 +988,22 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         self.world.balance()
     }
+    fn frame_piece(&mut self) -> Result<Option<(crate::dist::FramePiece, usize, usize)>> {
+        let piece = self.world.frame_piece()?;
+        Ok(Some((piece, self.world.rank(), self.world.size())))
+    }
+    fn share_dir(&mut self, dir: Option<PathBuf>) -> Result<Option<PathBuf>> {
+        let mine = match (&dir, self.world.rank()) {
+            (Some(d), 0) => d.to_string_lossy().into_owned().into_bytes(),
+            _ => Vec::new(),
+        };
+        let got = self.world.comm().all_gather(mine);
+        Ok((!got[0].is_empty())
+            .then(|| PathBuf::from(String::from_utf8_lossy(&got[0]).into_owned())))
+    }
+    fn first_failed(&mut self, ok: bool) -> Option<usize> {
+        crate::dist::first_unready(self.world.comm(), ok)
+    }
     fn into_world(self) -> Result<World> {
         self.whole.into_world(self.world)
     }
@@ -898,11 +1027,8 @@ fn run_on<W: SceneWorld>(
         {
             r.record(&reading)?;
         }
-        if o.vtk_every_steps.is_some()
-            && let Some(whole) = w.whole()?
-            && let Some(r) = &mut rec
-        {
-            r.frame(whole)?;
+        if o.vtk_every_steps.is_some() {
+            scene_frame(&mut w, &mut rec)?;
         }
     }
     let t0 = Instant::now();
@@ -945,11 +1071,8 @@ fn run_on<W: SceneWorld>(
             {
                 r.record(&reading)?;
             }
-            if frame
-                && let Some(whole) = w.whole()?
-                && let Some(r) = &mut rec
-            {
-                r.frame(whole)?;
+            if frame {
+                scene_frame(&mut w, &mut rec)?;
             }
         }
     };
