@@ -85,9 +85,11 @@
 //! Frames are written without a gather too: each rank draws its piece
 //! ([`DistWorld::frame_piece`], [`frame`]).
 //!
-//! Left out so far: a redistribution is still an all-to-all (empty buffers to most
-//! ranks), a start without the whole world on every rank (each rank builds it, or
-//! reads every part of a checkpoint), and a distributed critical-step estimate.
+//! A redistribution's parts go point to point to the ranks they are for
+//! ([`send_parts`]), not in an all-to-all.
+//!
+//! Left out so far: a start without the whole world on every rank (each rank builds
+//! it, or reads every part of a checkpoint), and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -1672,12 +1674,7 @@ impl<C: Comm> DistWorld<C> {
                 owned(k),
             ));
         }
-        let got = self.comm.exchange(parts.iter().map(Part::encode).collect());
-        let received = got
-            .iter()
-            .map(|b| Part::decode(b))
-            .collect::<Result<Vec<_>>>()?;
-        let merged = Part::merge(received);
+        let merged = Part::merge(send_parts(&mut self.comm, parts)?);
         let (data, ids) = parts::local_data(d, &merged);
         self.owner = merged.particles.iter().map(|p| p.owner).collect();
         self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
@@ -2812,6 +2809,41 @@ fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
         })?
     };
     Ok((checkpoint::assemble_checked(path, data, None)?, d.extra))
+}
+
+/// Hands `parts[r]` to rank `r` and returns the parts every rank handed this one (its
+/// own first): point to point, from the ranks with something for it only, which say
+/// whom they send to in one small all-gather (a redistribution's parts go to the
+/// neighbours, and an all-to-all over every rank cost O(P) mostly empty messages a
+/// rank). The parts are merged by sorting ([`Part::merge`]), so which arrive, and in
+/// what order, does not change the bits. Collective.
+fn send_parts<C: Comm>(comm: &mut C, parts: Vec<Part>) -> Result<Vec<Part>> {
+    let me = comm.rank();
+    let mut received = Vec::new();
+    let mut send = Vec::new();
+    let mut to = Writer::default();
+    for (r, p) in parts.into_iter().enumerate() {
+        if r == me {
+            received.push(p);
+        } else if !p.is_empty() {
+            to.u32(r as u32);
+            send.push((r, p.encode()));
+        }
+    }
+    let from: Vec<usize> = comm
+        .all_gather(to.0)
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| {
+            let mut r = Reader::new(b);
+            std::iter::from_fn(|| (!r.done()).then(|| r.u32())).any(|t| t as usize == me)
+        })
+        .map(|(r, _)| r)
+        .collect();
+    for b in comm.exchange_with_any_len(send, &from) {
+        received.push(Part::decode(&b)?);
+    }
+    Ok(received)
 }
 
 /// Rank 0's `decision`, on every rank of `comm`. Collective.

@@ -112,6 +112,15 @@ impl Part {
         postcard::to_allocvec(self).expect("a part always encodes")
     }
 
+    /// Whether it holds no record.
+    pub(crate) fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+            && self.bonds.is_empty()
+            && self.contacts.is_empty()
+            && self.plate_contacts.is_empty()
+            && self.failures.is_empty()
+    }
+
     pub(crate) fn decode(buf: &[u8]) -> Result<Part> {
         postcard::from_bytes(buf)
             .map_err(|e| DembondError::Other(format!("a rank's part does not decode: {e}")))
