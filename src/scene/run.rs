@@ -993,13 +993,24 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
         Ok(Some((piece, self.world.rank(), self.world.size())))
     }
     fn share_dir(&mut self, dir: Option<PathBuf>) -> Result<Option<PathBuf>> {
+        // The path's bytes as the OS holds them (Unix), so any folder name goes
+        // through; elsewhere its UTF-8 form.
+        #[cfg(unix)]
+        use std::os::unix::ffi::{OsStrExt, OsStringExt};
         let mine = match (&dir, self.world.rank()) {
+            #[cfg(unix)]
+            (Some(d), 0) => d.as_os_str().as_bytes().to_vec(),
+            #[cfg(not(unix))]
             (Some(d), 0) => d.to_string_lossy().into_owned().into_bytes(),
             _ => Vec::new(),
         };
-        let got = self.world.comm().all_gather(mine);
-        Ok((!got[0].is_empty())
-            .then(|| PathBuf::from(String::from_utf8_lossy(&got[0]).into_owned())))
+        let mut got = self.world.comm().all_gather(mine);
+        let bytes = std::mem::take(&mut got[0]);
+        #[cfg(unix)]
+        let path = PathBuf::from(std::ffi::OsString::from_vec(bytes.clone()));
+        #[cfg(not(unix))]
+        let path = PathBuf::from(String::from_utf8_lossy(&bytes).into_owned());
+        Ok((!bytes.is_empty()).then_some(path))
     }
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         crate::dist::first_unready(self.world.comm(), ok)
