@@ -1332,8 +1332,9 @@ fn draw_frame<R: Runner>(
     );
     if let Some(r) = w.first_failed(written.is_ok()) {
         return written.and(Err(DembondError::Other(format!(
-            "rank {r} could not write its piece of VTK frame {}",
-            at.frame
+            "rank {r} could not write its piece of VTK frame {} into {} (the output folder must be one every rank can write, as for a checkpoint's parts)",
+            at.frame,
+            at.dir.display()
         ))));
     }
     if rank == 0 {

@@ -723,7 +723,8 @@ fn scene_frame<W: SceneWorld>(w: &mut W, rec: &mut Option<Recorders>) -> Result<
         .map_err(io("vtk frame"));
     if let Some(r) = w.first_failed(written.is_ok()) {
         return written.and(Err(DembondError::Other(format!(
-            "rank {r} could not write its piece of the VTK frame at step {step}"
+            "rank {r} could not write its piece of the VTK frame at step {step} into {} (the output folder must be one every rank can write)",
+            dir.display()
         ))));
     }
     if let Some(r) = rec {
