@@ -33,8 +33,9 @@
 //! and every rank all-gathers a header of 33 bytes: whether it failed, the largest
 //! drift since the decomposition and its energy-check terms
 //! ([`DistWorld::post_update`], [`Comm::post_with_header`]). Where no plate's motion
-//! reads its reaction (no servo), the plate entries travel with the ghosts (to every
-//! rank, from a rank that has some; the header gives their length) and the reactions
+//! reads its reaction (no servo), the plate entries travel with the ghost update (the
+//! header gives their length; they are all-gathered at its completion where any rank
+//! has some) and the reactions
 //! and the plate work are finished after the ghost update, with the step's own
 //! arithmetic: one synchronisation a step. A servo needs its reaction inside the
 //! step: the plate sum is then an all-gather of its own there. While every rank is
@@ -45,8 +46,8 @@
 //! Within [`DistWorld::run`] that update overlaps the computing (no servo): step n
 //! posts its update without waiting ([`Comm::post_any_len`]; where not every rank is
 //! every other's neighbour, [`Comm::post_with_header`]: the header, with the plate
-//! entries' length, in a non-blocking all-gather, the ghosts to the neighbours and
-//! the plate entries, where there are any, to every rank); step
+//! entries' length, in a non-blocking all-gather, the ghosts to the neighbours; the
+//! completion all-gathers the plate entries, where there are any); step
 //! n + 1 computes the bonds and sphere pairs that name no ghost, completes the update
 //! (the ghosts' state written), then computes the rest ([`PassHalves`]: each pair
 //! writes its own slot, so the halves give the bits of whole passes). The header's
@@ -578,8 +579,16 @@ fn receive_update<C: Comm>(
         None => {
             let headers = comm.complete_header(&mut posted);
             let from = senders(me, recvs, &headers)?;
+            // Every rank's plate entries, where any rank has some, in one all-gather
+            // (a few rounds however many ranks), not a message from each rank on a
+            // plate to every other. The headers say alike on every rank whether any has.
+            let plates = if headers.iter().any(|h| entries_len(h) > 0) {
+                comm.all_gather(entries)
+            } else {
+                vec![Vec::new(); recvs.len()]
+            };
             let got = comm.complete_posted(posted, &from);
-            read_messages_with_headers(me, recvs, turns, headers, entries, &from, got)
+            read_messages_with_headers(me, recvs, turns, headers, plates, &from, got)
         }
     }
 }
@@ -1482,16 +1491,16 @@ impl<C: Comm> DistWorld<C> {
     ///   ([`DistWorld::messages_to_all`]), and from each;
     /// - otherwise the header, with the plate entries' length, is all-gathered
     ///   ([`Comm::post_with_header`], an `MPI_Iallgather`: a few rounds however many
-    ///   ranks), and one message of the plate entries and the ghosts goes to each
-    ///   neighbour, and to every other rank where the entries are not empty (only the
-    ///   ranks with particles on a plate: the end slabs). The senders are then known
-    ///   only from the headers (`None`; [`senders`]).
+    ///   ranks), and the ghosts go to each neighbour; the completion all-gathers the
+    ///   plate entries where a header announces some (only the ranks with particles on
+    ///   a plate have any), and the senders are known from the headers (`None`;
+    ///   [`senders`]).
     fn post_update(&mut self, header: &[u8], entries: &[u8]) -> (Posted, Option<Vec<usize>>) {
         if self.ghosts_to_all {
             let (send, from) = self.messages_to_all(header, entries);
             return (self.comm.post_any_len(send), Some(from));
         }
-        let send = self.update_messages(&[], entries, false);
+        let send = self.update_messages(&[], &[], false);
         let h = with_entries_len(header, entries);
         (self.comm.post_with_header(send, h), None)
     }
@@ -2497,9 +2506,9 @@ fn read_messages_from_all(
 }
 
 /// The ranks whose messages come to this one in an update posted with its header
-/// all-gathered ([`DistWorld::post_update`]): those whose particles it holds as ghosts,
-/// and those whose header announces plate entries. `headers`: every rank's, in rank
-/// order, each the ghost header and the entries' length.
+/// all-gathered ([`DistWorld::post_update`]): those whose particles it holds as ghosts
+/// (the plate entries come in an all-gather). `headers`: every rank's, in rank order,
+/// each the ghost header and the entries' length (checked here).
 fn senders(me: u32, recvs: &[Vec<u32>], headers: &[Vec<u8>]) -> Result<Vec<usize>> {
     let mut from = Vec::new();
     for (r, (ks, h)) in recvs.iter().zip(headers).enumerate() {
@@ -2510,7 +2519,7 @@ fn senders(me: u32, recvs: &[Vec<u32>], headers: &[Vec<u8>]) -> Result<Vec<usize
                 GHOST_HEADER_BYTES + 4
             )));
         }
-        if r as u32 != me && (!ks.is_empty() || entries_len(h) > 0) {
+        if r as u32 != me && !ks.is_empty() {
             from.push(r);
         }
     }
@@ -2537,36 +2546,38 @@ fn entries_len(h: &[u8]) -> usize {
 
 /// What came of an update posted with its header all-gathered ([`senders`]): the
 /// headers (the entries' length taken off), every rank's plate entries in rank order
-/// (this rank's own `entries` in its place), and the ghosts' buffers with their ranks
-/// and lengths.
+/// (`plates`, as all-gathered, each checked against its header), and the ghosts'
+/// buffers with their ranks and lengths.
 fn read_messages_with_headers(
     me: u32,
     recvs: &[Vec<u32>],
     turns: bool,
     mut headers: Vec<Vec<u8>>,
-    entries: Vec<u8>,
+    plates: Vec<Vec<u8>>,
     from: &[usize],
     got: Vec<Vec<u8>>,
 ) -> Result<Arrived> {
-    let mut plates: Vec<Vec<u8>> = vec![Vec::new(); recvs.len()];
-    plates[me as usize] = entries;
+    for (r, (h, e)) in headers.iter().zip(&plates).enumerate() {
+        if e.len() != entries_len(h) {
+            return Err(DembondError::Other(format!(
+                "rank {me}: rank {r}'s plate entries have {} bytes, its header says {}",
+                e.len(),
+                entries_len(h)
+            )));
+        }
+    }
     let mut ghosts = Vec::with_capacity(got.len());
     let mut peers = Vec::with_capacity(got.len());
-    for (&r, mut b) in from.iter().zip(got) {
-        let n = entries_len(&headers[r]);
-        let want = n + ghost_bytes(turns) * recvs[r].len();
+    for (&r, b) in from.iter().zip(got) {
+        let want = ghost_bytes(turns) * recvs[r].len();
         if b.len() != want {
             return Err(DembondError::Other(format!(
                 "rank {me}: rank {r}'s ghost update has {} bytes, not {want}",
                 b.len()
             )));
         }
-        let rest = b.split_off(n);
-        plates[r] = b;
-        if !recvs[r].is_empty() {
-            peers.push((r, rest.len()));
-            ghosts.push(rest);
-        }
+        peers.push((r, b.len()));
+        ghosts.push(b);
     }
     for h in &mut headers {
         h.truncate(GHOST_HEADER_BYTES);
