@@ -124,15 +124,10 @@ impl FramePiece {
     }
 }
 
-/// A failure of the whole world's log as the frame pieces share it.
-type LoggedBreak = (u64, u64, [u32; 2], u8);
-
-fn mode_code(m: FailureMode) -> u8 {
-    match m {
-        FailureMode::Tension => 0,
-        FailureMode::Shear => 1,
-    }
-}
+/// A failure of the whole world's log as the frame pieces share it: the key it is
+/// sorted by (0 for those logged before the split, else its step + 1, and its bond's
+/// place in the global order), its particles and how it broke.
+type LoggedBreak = (u64, u64, [u32; 2], FailureMode);
 
 fn encode<T: serde::Serialize>(v: &T) -> Result<Vec<u8>> {
     postcard::to_allocvec(v).map_err(|e| DembondError::Other(format!("a frame piece: {e}")))
@@ -160,10 +155,10 @@ impl<C: Comm> DistWorld<C> {
         let mine: Vec<LoggedBreak> = self
             .prior_failures
             .iter()
-            .map(|f| (0, 0, f.particles, mode_code(f.mode)))
+            .map(|f| (0, 0, f.particles, f.mode))
             .chain(self.failures.iter().map(|f| {
                 let g = &f.failure;
-                (g.step + 1, f.serial, g.particles, mode_code(g.mode))
+                (g.step + 1, f.serial, g.particles, g.mode)
             }))
             .collect();
         let mut log: Vec<LoggedBreak> = Vec::new();
@@ -173,25 +168,22 @@ impl<C: Comm> DistWorld<C> {
         // Prior failures keep their logged order (a stable sort on key 0, 0).
         log.sort_by_key(|f| (f.0, f.1));
 
-        let mut point: HashMap<u32, u32> = ids
-            .iter()
-            .enumerate()
-            .map(|(p, &g)| (g, p as u32))
-            .collect();
-        let local_of = |g: u32| self.ids.binary_search(&g).ok();
-        let owned_now = |g: u32| local_of(g).is_some_and(|k| self.owner[k] == me);
-        let mut end_ids = Vec::new();
-        let mut end_points = Vec::new();
-        let mut far = Vec::new();
-        let mut point_of = |g: u32, end_ids: &mut Vec<u32>, end_points: &mut Vec<Vec3>| {
-            let n = rows.len() as u32;
-            *point.entry(g).or_insert_with(|| {
-                let p = n + end_ids.len() as u32;
+        // A particle's point: its row where this rank owns it (`ids` ascends), else a
+        // further end, its position from the ghosts or, past them (`far`), from its
+        // owner below.
+        let row_of = |g: u32| ids.binary_search(&g).ok();
+        let mut end_of: HashMap<u32, u32> = HashMap::new();
+        let (mut end_ids, mut end_points, mut far) = (Vec::new(), Vec::new(), Vec::new());
+        let mut point_of = |g: u32| -> u32 {
+            if let Some(p) = row_of(g) {
+                return p as u32;
+            }
+            *end_of.entry(g).or_insert_with(|| {
+                let p = (rows.len() + end_ids.len()) as u32;
                 end_ids.push(g);
-                // A far end's position comes from its owner below.
-                end_points.push(match local_of(g) {
-                    Some(k) => self.local.state().position[k],
-                    None => {
+                end_points.push(match self.ids.binary_search(&g) {
+                    Ok(k) => self.local.state().position[k],
+                    Err(_) => {
                         far.push((g, p));
                         Vec3::zeros()
                     }
@@ -199,38 +191,21 @@ impl<C: Comm> DistWorld<C> {
                 p
             })
         };
-        let pairs = &self.local.bonds().pairs;
         let mut bonds = Vec::new();
-        for (b, p) in pairs.iter().enumerate() {
+        for (b, p) in self.local.bonds().pairs.iter().enumerate() {
             if self.owner[p[0] as usize] == me {
                 let [gi, gj] = [self.ids[p[0] as usize], self.ids[p[1] as usize]];
-                let line = [
-                    point_of(gi, &mut end_ids, &mut end_points),
-                    point_of(gj, &mut end_ids, &mut end_points),
-                ];
-                bonds.push((b, line));
+                bonds.push((b, [point_of(gi), point_of(gj)]));
             }
         }
         let mut broken = Vec::new();
         let mut broken_at = vec![0i32; rows.len()];
-        let row_of: HashMap<u32, usize> = ids.iter().enumerate().map(|(p, &g)| (g, p)).collect();
         for &(_, _, [gi, gj], mode) in &log {
-            for g in [gi, gj] {
-                if let Some(&p) = row_of.get(&g) {
-                    broken_at[p] += 1;
-                }
+            for p in [gi, gj].into_iter().filter_map(row_of) {
+                broken_at[p] += 1;
             }
-            if owned_now(gi) {
-                let line = [
-                    point_of(gi, &mut end_ids, &mut end_points),
-                    point_of(gj, &mut end_ids, &mut end_points),
-                ];
-                let mode = if mode == 0 {
-                    FailureMode::Tension
-                } else {
-                    FailureMode::Shear
-                };
-                broken.push((mode, line));
+            if row_of(gi).is_some() {
+                broken.push((mode, [point_of(gi), point_of(gj)]));
             }
         }
 
@@ -240,8 +215,8 @@ impl<C: Comm> DistWorld<C> {
         let mut answer: Vec<(u32, [f64; 3])> = Vec::new();
         for b in &asked {
             for g in decode::<Vec<u32>>(b)? {
-                if let Some(k) = local_of(g).filter(|&k| self.owner[k] == me) {
-                    let x = self.local.state().position[k];
+                if let Some(p) = row_of(g) {
+                    let x = self.local.state().position[rows[p]];
                     answer.push((g, [x.x, x.y, x.z]));
                 }
             }

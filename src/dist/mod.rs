@@ -1521,7 +1521,7 @@ impl<C: Comm> DistWorld<C> {
 
     /// The messages of a ghost update: to each other rank `prefix`, the plate
     /// `entries` and the ghosts it holds of this rank; to every other rank where
-    /// `every_rank` or the entries are not empty, to the neighbours only otherwise.
+    /// `every_rank`, to the neighbours only otherwise.
     fn update_messages(
         &self,
         prefix: &[u8],
@@ -1531,11 +1531,10 @@ impl<C: Comm> DistWorld<C> {
         let me = self.comm.rank();
         let s = self.local.state();
         let turns = self.local.data().effects.orientation;
-        let to_all = every_rank || !entries.is_empty();
         self.sends
             .iter()
             .enumerate()
-            .filter(|(to, ks)| *to != me && (to_all || !ks.is_empty()))
+            .filter(|(to, ks)| *to != me && (every_rank || !ks.is_empty()))
             .map(|(to, ks)| {
                 let mut w = Writer(Vec::with_capacity(
                     prefix.len() + entries.len() + ks.len() * ghost_bytes(turns),

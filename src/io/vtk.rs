@@ -63,6 +63,17 @@ pub enum Values<'a> {
     Vec3(&'a [[f64; 3]]),
 }
 
+impl Values<'_> {
+    /// The VTK type and the number of components of an entry.
+    fn vtk_type(&self) -> (&'static str, usize) {
+        match self {
+            Values::F64(_) => ("Float64", 1),
+            Values::I32(_) => ("Int32", 1),
+            Values::Vec3(_) => ("Float64", 3),
+        }
+    }
+}
+
 /// A named array of per-point or per-cell values.
 #[derive(Debug, Clone, Copy)]
 pub struct DataArray<'a> {
@@ -190,17 +201,17 @@ pub fn write_parallel(
         }
         writeln!(out, "    <{tag}>").unwrap();
         for a in arrays {
-            let (ty, comps) = match a.values {
-                Values::F64(_) => ("Float64", ""),
-                Values::I32(_) => ("Int32", ""),
-                Values::Vec3(_) => ("Float64", " NumberOfComponents=\"3\""),
-            };
-            writeln!(
+            let (ty, comps) = a.values.vtk_type();
+            write!(
                 out,
-                "      <PDataArray type=\"{ty}\" Name=\"{}\"{comps}/>",
+                "      <PDataArray type=\"{ty}\" Name=\"{}\"",
                 escape(a.name)
             )
             .unwrap();
+            if comps != 1 {
+                write!(out, " NumberOfComponents=\"{comps}\"").unwrap();
+            }
+            out.push_str("/>\n");
         }
         writeln!(out, "    </{tag}>").unwrap();
     };
@@ -351,13 +362,13 @@ impl Xml {
         }
         writeln!(self.out, "      <{tag}>").unwrap();
         for a in arrays {
-            match a.values {
-                Values::F64(v) => self.array("Float64", Some(a.name), 1, Num::F64(v)),
-                Values::I32(v) => self.array("Int32", Some(a.name), 1, Num::I32(v)),
-                Values::Vec3(v) => {
-                    self.array("Float64", Some(a.name), 3, Num::F64(v.as_flattened()))
-                }
-            }
+            let (ty, comps) = a.values.vtk_type();
+            let data = match a.values {
+                Values::F64(v) => Num::F64(v),
+                Values::I32(v) => Num::I32(v),
+                Values::Vec3(v) => Num::F64(v.as_flattened()),
+            };
+            self.array(ty, Some(a.name), comps, data);
         }
         writeln!(self.out, "      </{tag}>").unwrap();
     }

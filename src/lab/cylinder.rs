@@ -1327,8 +1327,8 @@ fn draw_frame<R: Runner>(
     let written = crate::lab::cylinder_output::write_vtk_piece(
         w.here(),
         piece,
-        &at.dir.join(at.particles(rank)),
-        &at.dir.join(at.bonds(rank)),
+        &at.dir.join("vtk").join(at.particles(rank)),
+        &at.dir.join("vtk").join(at.bonds(rank)),
     );
     if let Some(r) = w.first_failed(written.is_ok()) {
         return written.and(Err(DembondError::Other(format!(

@@ -245,13 +245,14 @@ pub struct FramePieces {
 }
 
 impl FramePieces {
-    /// Rank `rank`'s particle piece (`vtk/particles_NNNN_R.vtp`).
+    /// Rank `rank`'s particle piece (`particles_NNNN_R.vtp`, in `vtk/`, where the
+    /// index names it).
     pub fn particles(&self, rank: usize) -> String {
-        format!("vtk/particles_{:04}_{rank}.vtp", self.frame)
+        format!("particles_{:04}_{rank}.vtp", self.frame)
     }
-    /// Rank `rank`'s bond piece (`vtk/bonds_NNNN_R.vtp`).
+    /// Rank `rank`'s bond piece (`bonds_NNNN_R.vtp`, in `vtk/`).
     pub fn bonds(&self, rank: usize) -> String {
-        format!("vtk/bonds_{:04}_{rank}.vtp", self.frame)
+        format!("bonds_{:04}_{rank}.vtp", self.frame)
     }
     /// The particles' index of the pieces (`vtk/particles_NNNN.pvtp`).
     pub fn particles_index(&self) -> String {
@@ -333,11 +334,7 @@ pub fn write_piece_index(
     piece: &FramePiece,
 ) -> Result<()> {
     let a = FrameArrays::of(w, piece, true);
-    let names = |f: &dyn Fn(usize) -> String| -> Vec<String> {
-        (0..ranks)
-            .map(|r| f(r).trim_start_matches("vtk/").to_string())
-            .collect()
-    };
+    let names = |f: &dyn Fn(usize) -> String| -> Vec<String> { (0..ranks).map(f).collect() };
     a.frame()
         .write_index(
             &at.dir.join(at.particles_index()),

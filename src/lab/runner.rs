@@ -303,16 +303,30 @@ impl<C: Comm> Runner for SplitRunner<C> {
             .set_external_loads(Some(force), torque);
     }
     fn share<T: Serialize + DeserializeOwned>(&mut self, value: Option<T>) -> Result<T> {
-        let mine = match &value {
-            Some(v) if self.world.rank() == 0 => postcard::to_allocvec(v)
-                .map_err(|e| DembondError::Other(format!("sharing a value: {e}")))?,
-            _ => Vec::new(),
+        // Rank 0 takes part in the gather even when its value does not encode (a
+        // path that is not UTF-8), so that no rank waits for it: a first byte says
+        // whether the value follows, and every rank returns an error where it does not.
+        let rank0 = self.world.rank() == 0;
+        let encoded = match &value {
+            Some(v) if rank0 => postcard::to_allocvec(v)
+                .map_err(|e| DembondError::Other(format!("sharing a value: {e}"))),
+            _ => Ok(Vec::new()),
+        };
+        let mine = match &encoded {
+            Ok(b) => [&[1u8][..], b].concat(),
+            Err(_) => vec![0u8],
         };
         let got = self.world.comm().all_gather(mine);
+        encoded?;
         match value {
-            Some(v) if self.world.rank() == 0 => Ok(v),
-            _ => postcard::from_bytes(&got[0])
-                .map_err(|e| DembondError::Other(format!("a value from rank 0: {e}"))),
+            Some(v) if rank0 => Ok(v),
+            _ => match got[0].split_first() {
+                Some((1, b)) => postcard::from_bytes(b)
+                    .map_err(|e| DembondError::Other(format!("a value from rank 0: {e}"))),
+                _ => Err(DembondError::Other(
+                    "rank 0 could not share a value with the other ranks".into(),
+                )),
+            },
         }
     }
     fn agree(&mut self, decision: bool) -> bool {

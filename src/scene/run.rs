@@ -524,6 +524,8 @@ impl Recorders {
         pp.push(w.state().time_s, &name)
             .map_err(io("particles.pvd"))?;
         bp.push(w.state().time_s, &bname).map_err(io("bonds.pvd"))?;
+        self.files.push(self.dir.join(name));
+        self.files.push(self.dir.join(bname));
         Ok(())
     }
 
@@ -560,6 +562,12 @@ impl Recorders {
         pp.push(w.state().time_s, &name)
             .map_err(io("particles.pvd"))?;
         bp.push(w.state().time_s, &bname).map_err(io("bonds.pvd"))?;
+        let vtk = self.dir.join("vtk");
+        for piece in sources("particles").into_iter().chain(sources("bonds")) {
+            self.files.push(vtk.join(piece));
+        }
+        self.files.push(self.dir.join(name));
+        self.files.push(self.dir.join(bname));
         Ok(())
     }
 
@@ -1007,11 +1015,14 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
         };
         let mut got = self.world.comm().all_gather(mine);
         let bytes = std::mem::take(&mut got[0]);
+        if bytes.is_empty() {
+            return Ok(None);
+        }
         #[cfg(unix)]
-        let path = PathBuf::from(std::ffi::OsString::from_vec(bytes.clone()));
+        let path = PathBuf::from(std::ffi::OsString::from_vec(bytes));
         #[cfg(not(unix))]
         let path = PathBuf::from(String::from_utf8_lossy(&bytes).into_owned());
-        Ok((!bytes.is_empty()).then_some(path))
+        Ok(Some(path))
     }
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         crate::dist::first_unready(self.world.comm(), ok)
