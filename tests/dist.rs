@@ -559,7 +559,7 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
     let want: Vec<Vec<u64>> = one.records.iter().map(record_bits).collect();
     assert!(one.summary.stop_reason.contains("below"));
     for ranks in [2, 3] {
-        let (records, summary) = std::thread::scope(|sc| {
+        let (records, summary, end) = std::thread::scope(|sc| {
             let hs: Vec<_> = ThreadComm::group(ranks)
                 .into_iter()
                 .map(|c| {
@@ -572,7 +572,7 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
                         };
                         let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut save)
                             .unwrap();
-                        (rank == 0).then_some((out.records, out.summary))
+                        (rank == 0).then_some((out.records, out.summary, out.end))
                     })
                 })
                 .collect();
@@ -604,6 +604,42 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
             "{ranks} ranks"
         );
         assert!(summary.contact_steps.ended > 0);
+        // The end of the run, read without a gather: the failure log, the broken
+        // bonds' ends and the mid-section the pictures draw, and the summary's counts
+        // over the whole world, as one world's, bit for bit.
+        assert_eq!(end.broken, one.end.broken, "{ranks} ranks: failure log");
+        assert!(!end.broken.is_empty());
+        let bits = |e: &dembond::lab::end_of_run::EndOfRun| {
+            let ends: Vec<[u64; 6]> = e
+                .broken_ends_m
+                .iter()
+                .map(|[a, b]| [a.x, a.y, a.z, b.x, b.y, b.z].map(f64::to_bits))
+                .collect();
+            (ends, e.mean_radius_m.to_bits(), e.section.clone())
+        };
+        assert_eq!(
+            bits(&end),
+            bits(&one.end),
+            "{ranks} ranks: what the pictures draw"
+        );
+        assert!(!end.section.is_empty());
+        assert_eq!(
+            summary.bond_coordination_by_height.map(f64::to_bits),
+            one.summary.bond_coordination_by_height.map(f64::to_bits),
+            "{ranks} ranks: bond coordination by height"
+        );
+        assert_eq!(
+            summary.broken_bonds_by_height,
+            one.summary.broken_bonds_by_height
+        );
+        assert_eq!(
+            (summary.particles, summary.bonds, summary.warnings.clone()),
+            (
+                one.summary.particles,
+                one.summary.bonds,
+                one.summary.warnings.clone()
+            )
+        );
         // The critical step: the lowest any part's re-estimates saw (the parts
         // rebuild at other steps than one world, on their own springs), within 1 % of
         // one world's here (0.02-0.06 % measured).

@@ -3,7 +3,8 @@
 //! skipped with a message otherwise): the bonded block with breaking bonds on 1, 2 and
 //! 3 ranks gives the bits of one world; a 2-rank checkpoint resumes on 1 rank and a
 //! 1-rank one on 3, bit for bit; the quick cylinder's stress–strain CSV on 2 and 3
-//! ranks, in slabs and in boxes, is byte-identical to one process's, and so are a
+//! ranks, in slabs and in boxes, is byte-identical to one process's (its crack
+//! pictures and summary, read without a gather, too), and so are a
 //! triaxial series', a calibration's trials and a scene run's records and frames (the
 //! bonded beam) on 2 ranks.
 //!
@@ -69,6 +70,14 @@ fn build() -> PathBuf {
         String::from_utf8_lossy(&out.stderr)
     );
     release
+}
+
+/// Asserts that each file `names` is the same bytes in `got` as in `want`.
+fn same_files(got: &Path, want: &Path, names: &[&str], what: &str) {
+    for f in names {
+        let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
+        assert!(read(got) == read(want), "{f} {what} differs");
+    }
 }
 
 fn mpirun(ranks: usize, program: &Path, args: &[&str]) -> String {
@@ -208,6 +217,41 @@ fn mpi_ranks_give_the_bits_of_one_world() {
             got == want,
             "the quick cylinder's CSV on {ranks} ranks ({layout}) differs"
         );
+        // The end of the run, read without a gather: the crack pictures are one
+        // process's, byte for byte, and so are the summary's whole-world fields.
+        same_files(
+            &d,
+            &one,
+            &[
+                "section_axial_displacement.svg",
+                "section_lateral_displacement.svg",
+                "broken_bonds_section.svg",
+                "broken_bonds_projection.svg",
+            ],
+            &format!("on {ranks} ranks ({layout})"),
+        );
+        let summary = |d: &Path| -> serde_json::Value {
+            serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap()
+        };
+        let (sd, s1) = (summary(&d), summary(&one));
+        for key in [
+            "particles",
+            "bonds",
+            "mean_bond_coordination",
+            "broken_bonds_tension",
+            "broken_bonds_shear",
+            "broken_bonds_by_height",
+            "broken_bonds_near_plates_fraction",
+            "bond_coordination_by_height",
+            "contact_steps",
+            "peak_stress_pa",
+            "strain_at_peak",
+        ] {
+            assert_eq!(
+                sd[key], s1[key],
+                "summary's {key} on {ranks} ranks ({layout})"
+            );
+        }
         // Its frames, each rank's piece written without a gather, hold one process's.
         let text = |p: PathBuf| std::fs::read_to_string(&p).unwrap();
         let mut frames = 0;
@@ -327,18 +371,17 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     let two_s = s(&two);
     args.push(&two_s);
     mpirun(2, &dembond, &args);
-    for f in [
-        "energies.csv",
-        "plates.csv",
-        "vtk/bonds_00069359.vtp",
-        "vtk/particles_00069359.vtp",
-    ] {
-        let read = |d: &Path| std::fs::read(d.join(f)).unwrap();
-        assert!(
-            read(&one) == read(&two),
-            "the beam's {f} on 2 ranks differs"
-        );
-    }
+    same_files(
+        &two,
+        &one,
+        &[
+            "energies.csv",
+            "plates.csv",
+            "vtk/bonds_00069359.vtp",
+            "vtk/particles_00069359.vtp",
+        ],
+        "of the beam on 2 ranks",
+    );
     // Rank 0 hands the scene out before it builds its world and claims the folder:
     // when the claim fails (the folder holds a run, no --overwrite) every rank stops
     // with an error, none waits for it.

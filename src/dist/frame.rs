@@ -124,11 +124,6 @@ impl FramePiece {
     }
 }
 
-/// A failure of the whole world's log as the frame pieces share it: the key it is
-/// sorted by (0 for those logged before the split, else its step + 1, and its bond's
-/// place in the global order), its particles and how it broke.
-type LoggedBreak = (u64, u64, [u32; 2], FailureMode);
-
 fn encode<T: serde::Serialize>(v: &T) -> Result<Vec<u8>> {
     postcard::to_allocvec(v).map_err(|e| DembondError::Other(format!("a frame piece: {e}")))
 }
@@ -150,23 +145,8 @@ impl<C: Comm> DistWorld<C> {
             .filter(|&k| self.owner[k] == me)
             .collect();
         let ids: Vec<u32> = rows.iter().map(|&k| self.ids[k]).collect();
-        // The whole world's failure log, in the order one world logs it: those logged
-        // before the split (rank 0's), then by step and bond order.
-        let mine: Vec<LoggedBreak> = self
-            .prior_failures
-            .iter()
-            .map(|f| (0, 0, f.particles, f.mode))
-            .chain(self.failures.iter().map(|f| {
-                let g = &f.failure;
-                (g.step + 1, f.serial, g.particles, g.mode)
-            }))
-            .collect();
-        let mut log: Vec<LoggedBreak> = Vec::new();
-        for b in self.comm.all_gather(encode(&mine)?) {
-            log.extend(decode::<Vec<LoggedBreak>>(&b)?);
-        }
-        // Prior failures keep their logged order (a stable sort on key 0, 0).
-        log.sort_by_key(|f| (f.0, f.1));
+        // The whole world's failure log, in the order one world logs it.
+        let log = self.whole_failure_log(|f| (f.particles, f.mode))?;
 
         // A particle's point: its row where this rank owns it (`ids` ascends), else a
         // further end, its position from the ghosts or, past them (`far`), from its
@@ -200,7 +180,7 @@ impl<C: Comm> DistWorld<C> {
         }
         let mut broken = Vec::new();
         let mut broken_at = vec![0i32; rows.len()];
-        for &(_, _, [gi, gj], mode) in &log {
+        for &([gi, gj], mode) in &log {
             for p in [gi, gj].into_iter().filter_map(row_of) {
                 broken_at[p] += 1;
             }

@@ -89,11 +89,17 @@
 //! A redistribution's parts go point to point to the ranks they are for
 //! ([`send_parts`]), not in an all-to-all.
 //!
+//! The end of a laboratory test reads what its summary and pictures need without a
+//! gather either ([`end`]: the whole failure log, rows to rank 0, counts and exact
+//! sums over the ranks).
+//!
 //! Left out so far: a start without the whole world on every rank (each rank builds
-//! it, or reads every part of a checkpoint), and a distributed critical-step estimate.
+//! it, or reads every part of a checkpoint), the end of a scene run without a gather,
+//! and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
+pub mod end;
 pub mod frame;
 #[cfg(feature = "mpi")]
 pub mod mpi;

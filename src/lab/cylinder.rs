@@ -32,6 +32,7 @@ use crate::engine::world::{
 };
 use crate::error::{DembondError, Result};
 use crate::lab::cylinder_output::FramePieces;
+use crate::lab::end_of_run::EndOfRun;
 use crate::lab::measure::{LateralGauge, at_first_crossing, slope_through_origin};
 use crate::lab::runner::{CheckpointFile, Reading, Runner};
 use serde::{Deserialize, Serialize};
@@ -833,31 +834,8 @@ pub fn central_band_fraction(broken: &[BondFailure], radius_m: f64) -> f64 {
 
 /// Which tenth of the height `l0_m` above `z0_m` holds `z_m` (0 = bottom; points
 /// outside fall in the end tenths).
-fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
+pub(crate) fn tenth_of_height(z_m: f64, z0_m: f64, l0_m: f64) -> usize {
     (((z_m - z0_m) / l0_m * 10.0).floor().max(0.0) as usize).min(9)
-}
-
-/// Bonds per particle in ten slices of the initial height above `z0_m`, by initial
-/// positions, over every bond formed (intact and broken).
-fn coordination_by_height(w: &World, z0_m: f64, l0_m: f64) -> [f64; 10] {
-    let x0 = &w.state().initial_position;
-    let slice: Vec<usize> = x0
-        .iter()
-        .map(|x| tenth_of_height(x.z, z0_m, l0_m))
-        .collect();
-    let pairs = w
-        .bonds()
-        .pairs
-        .iter()
-        .chain(w.bonds().broken.iter().map(|f| &f.particles));
-    let (particles, ends) = bond_ends_by_tenth(&slice, pairs);
-    std::array::from_fn(|s| {
-        if particles[s] > 0 {
-            ends[s] as f64 / particles[s] as f64
-        } else {
-            f64::NAN
-        }
-    })
 }
 
 /// Particles and bond ends in each tenth, for particles in the tenths `slice` and the
@@ -1404,8 +1382,11 @@ pub struct Outcome {
     pub records: Vec<Record>,
     /// The summary.
     pub summary: Summary,
-    /// The world at the end.
+    /// The world at the end: the whole world for one process, this rank's part when
+    /// split (the summary and the pictures read `end`, which needs no gather).
     pub world: World,
+    /// What the summary and the crack pictures read of the whole world at the end.
+    pub end: EndOfRun,
     /// The gauge.
     pub gauge: LateralGauge,
 }
@@ -1527,7 +1508,7 @@ fn prepare<R: Runner>(
 }
 
 /// The bottom and top plates' faces (m): [`bottom_face_z`], [`top_face_z`].
-fn faces_z(plates: &[Plate]) -> (f64, f64) {
+pub(crate) fn faces_z(plates: &[Plate]) -> (f64, f64) {
     let (b, t) = (&plates[0], &plates[1]);
     (
         b.center.z + b.half_extents.z - jaw_depth(b),
@@ -1894,6 +1875,12 @@ pub fn continue_on<R: Runner>(
     }
     let stages = w.stage_seconds();
     let ranks = w.balance();
+    // What the summary and the crack pictures read of the whole world, without a
+    // gather when split.
+    let end = EndOfRun::read(&mut w, l0)?;
+    let step = w.here().state().step;
+    let dt = w.dt();
+    let pair_list_updates = w.here().pair_list_updates();
     let w = w.into_world()?;
     let s = Specimen {
         density: p.packing_density,
@@ -1903,7 +1890,8 @@ pub fn continue_on<R: Runner>(
     let mut summary = summarize(
         &t,
         &s,
-        &w,
+        &end,
+        (dt, step),
         &p.records,
         p.peak_idx,
         p.max_ke_before_peak,
@@ -1911,14 +1899,14 @@ pub fn continue_on<R: Runner>(
         stop_reason,
     );
     summary.initial_height_m = l0;
-    let z0 = bottom_face_z(&w);
-    let (hist, near) = crack_distribution(&w.bonds().broken, z0, l0, t.particle_radius_m);
+    let z0 = faces_z(w.plates()).0;
+    let (hist, near) = crack_distribution(&end.broken, z0, l0, t.particle_radius_m);
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
-    summary.bond_coordination_by_height = coordination_by_height(&w, z0, l0);
+    summary.bond_coordination_by_height = end.coordination_by_height;
     summary.peak_load_n = (summary.peak_stress_pa + confining) * area;
     summary.broken_bonds_central_band_fraction = match t.loading {
-        Loading::Brazilian => central_band_fraction(&w.bonds().broken, t.specimen_radius_m),
+        Loading::Brazilian => central_band_fraction(&end.broken, t.specimen_radius_m),
         Loading::Uniaxial | Loading::Triaxial => f64::NAN,
     };
     summary.confining_pa = confining;
@@ -1926,7 +1914,7 @@ pub fn continue_on<R: Runner>(
     summary.stage_wall_s = stages;
     // Split: every rank's own lists' updates, summed (each rank rebuilds its own).
     summary.pair_list_updates = if ranks.is_empty() {
-        w.pair_list_updates()
+        pair_list_updates
     } else {
         ranks
             .iter()
@@ -1937,6 +1925,7 @@ pub fn continue_on<R: Runner>(
         records: p.records,
         summary,
         world: w,
+        end,
         gauge: p.gauge,
     })
 }
@@ -1945,7 +1934,8 @@ pub fn continue_on<R: Runner>(
 fn summarize(
     t: &CylinderTest,
     s: &Specimen,
-    w: &World,
+    end: &EndOfRun,
+    (dt, step): (f64, u64),
     records: &[Record],
     peak_idx: usize,
     max_ke: f64,
@@ -1954,27 +1944,27 @@ fn summarize(
 ) -> Summary {
     let mut sm = Summary {
         test: Some(t.clone()),
-        particles: w.len(),
-        bonds: w.bonds().len() + w.bonds().broken.len(),
+        particles: end.particles,
+        bonds: end.bonds_intact + end.broken.len(),
         packing_density: s.density,
-        dt_s: w.dt(),
-        critical_dt_s: w.critical().critical_s,
-        critical_gershgorin_dt_s: w.critical().gershgorin_s,
-        critical_limit: w.critical().limit.clone(),
-        time_step_above_critical: w.dt() > w.critical().critical_s,
-        warnings: w.summary_warnings(),
-        contact_steps: w.counters().contact_durations.report(),
-        steps: w.state().step,
+        dt_s: dt,
+        critical_dt_s: end.critical.critical_s,
+        critical_gershgorin_dt_s: end.critical.gershgorin_s,
+        critical_limit: end.critical.limit.clone(),
+        time_step_above_critical: dt > end.critical.critical_s,
+        warnings: end.warnings.clone(),
+        contact_steps: end.contact_durations.report(),
+        steps: step,
         packing_wall_s: s.wall_s,
         wall_s: wall,
-        particle_steps_per_s: w.len() as f64 * w.state().step as f64 / wall,
+        particle_steps_per_s: end.particles as f64 * step as f64 / wall,
         threads: rayon::current_num_threads(),
         stop_reason,
         max_kinetic_energy_before_peak_j: max_ke,
         ..Default::default()
     };
-    sm.mean_bond_coordination = 2.0 * sm.bonds as f64 / w.len().max(1) as f64;
-    let (bt, bs) = w.bonds().broken_counts();
+    sm.mean_bond_coordination = 2.0 * sm.bonds as f64 / end.particles.max(1) as f64;
+    let (bt, bs) = end.broken_counts();
     sm.broken_bonds_tension = bt;
     sm.broken_bonds_shear = bs;
     if records.is_empty() {

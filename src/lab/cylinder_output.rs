@@ -23,6 +23,7 @@ use super::cylinder_checkpoint::{self as ckpt, WholeCsv};
 use crate::dist::FramePiece;
 use crate::dist::frame::PieceGeometry;
 use crate::engine::bond::FailureMode;
+use crate::engine::state::Vec3;
 use crate::engine::world::World;
 use crate::error::{DembondError, Result};
 use crate::io::plot::{
@@ -30,6 +31,7 @@ use crate::io::plot::{
 };
 use crate::io::vtk::{self, DataArray, PvdCollection};
 use crate::io::write_json;
+use crate::lab::end_of_run::EndOfRun;
 use crate::lab::runner::CheckpointFile;
 use std::path::{Path, PathBuf};
 
@@ -408,31 +410,26 @@ pub fn write_final(dir: &Path, out: &Outcome) -> Result<()> {
         ));
     chart.legend = LegendPos::UpperLeft;
     save("broken_bonds", chart.save(dir.join("broken_bonds")))?;
-    write_crack_pictures(dir, &out.world)
+    write_crack_pictures(dir, &out.end)
 }
 
-/// The mid-section pictures (thesis Figures 28–35) and the broken-bond pictures.
-pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
-    let s = &w.state();
-    let r_mean = w.model().radius.iter().sum::<f64>() / w.len().max(1) as f64;
-    let slab: Vec<usize> = (0..w.len())
-        .filter(|&k| s.position[k].y.abs() < r_mean)
-        .collect();
-    let discs: Vec<Disc> = slab
+/// The mid-section pictures (thesis Figures 28–35) and the broken-bond pictures, from
+/// what the end of the run read of the whole world (on the rank that writes).
+pub fn write_crack_pictures(dir: &Path, end: &EndOfRun) -> Result<()> {
+    let r_mean = end.mean_radius_m;
+    let discs: Vec<Disc> = end
+        .section
         .iter()
-        .map(|&k| Disc {
-            x: s.position[k].x * 1e3,
-            y: s.position[k].z * 1e3,
-            r: w.model().radius[k] * 1e3,
+        .map(|p| Disc {
+            x: p.x_m * 1e3,
+            y: p.z_m * 1e3,
+            r: p.radius_m * 1e3,
         })
         .collect();
     let save = |name: &str, r: std::io::Result<[PathBuf; 2]>| {
         r.map(|_| ()).map_err(io("writing", &dir.join(name)))
     };
-    let axial: Vec<f64> = slab
-        .iter()
-        .map(|&k| (s.position[k].z - s.initial_position[k].z) * 1e3)
-        .collect();
+    let axial: Vec<f64> = end.section.iter().map(|p| p.dz_m * 1e3).collect();
     let pic = SectionPicture::new(
         "Mid-section: axial displacement",
         discs.clone(),
@@ -445,10 +442,7 @@ pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
         "section_axial_displacement",
         pic.save(dir.join("section_axial_displacement")),
     )?;
-    let lateral: Vec<f64> = slab
-        .iter()
-        .map(|&k| (s.position[k].x - s.initial_position[k].x) * 1e3)
-        .collect();
+    let lateral: Vec<f64> = end.section.iter().map(|p| p.dx_m * 1e3).collect();
     let pic = SectionPicture::new(
         "Mid-section: lateral (x) displacement",
         discs.clone(),
@@ -461,23 +455,17 @@ pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
         "section_lateral_displacement",
         pic.save(dir.join("section_lateral_displacement")),
     )?;
-    let seg = |f: &crate::engine::bond::BondFailure| {
-        let a = s.position[f.particles[0] as usize];
-        let b = s.position[f.particles[1] as usize];
-        Segment {
-            a: (a.x * 1e3, a.z * 1e3),
-            b: (b.x * 1e3, b.z * 1e3),
-            category: match f.mode {
-                FailureMode::Tension => 0,
-                FailureMode::Shear => 1,
-            },
-        }
+    let seg = |(f, [a, b]): (&crate::engine::bond::BondFailure, &[Vec3; 2])| Segment {
+        a: (a.x * 1e3, a.z * 1e3),
+        b: (b.x * 1e3, b.z * 1e3),
+        category: match f.mode {
+            FailureMode::Tension => 0,
+            FailureMode::Shear => 1,
+        },
     };
-    let in_slab: Vec<Segment> = w
-        .bonds()
-        .broken
-        .iter()
-        .filter(|f| f.position[1].abs() < 2.0 * r_mean)
+    let broken = || end.broken.iter().zip(&end.broken_ends_m);
+    let in_slab: Vec<Segment> = broken()
+        .filter(|(f, _)| f.position[1].abs() < 2.0 * r_mean)
         .map(seg)
         .collect();
     let pic = BondPicture::new("Broken bonds, mid-slab |y| < 2 r", discs.clone(), in_slab)
@@ -486,7 +474,7 @@ pub fn write_crack_pictures(dir: &Path, w: &World) -> Result<()> {
         "broken_bonds_section",
         pic.save(dir.join("broken_bonds_section")),
     )?;
-    let all: Vec<Segment> = w.bonds().broken.iter().map(seg).collect();
+    let all: Vec<Segment> = broken().map(seg).collect();
     let pic = BondPicture::new("Broken bonds, all, projected on x–z", discs, all)
         .labels("x [mm]", "z [mm]");
     save(

@@ -9,6 +9,7 @@ pub mod calibrate;
 pub mod cylinder;
 pub mod cylinder_checkpoint;
 pub mod cylinder_output;
+pub mod end_of_run;
 pub mod measure;
 pub mod membrane;
 pub mod runner;
