@@ -80,6 +80,28 @@ fn same_files(got: &Path, want: &Path, names: &[&str], what: &str) {
     }
 }
 
+/// Asserts that every frame one process wrote into `want/vtk` is, in `got/vtk`, a
+/// `.pvtp` of one piece per rank (of `ranks`) whose pieces hold its arrays, particle
+/// for particle by `id`; returns the number of frames.
+fn frames_are_pieces(got: &Path, want: &Path, ranks: usize) -> usize {
+    let text = |p: PathBuf| std::fs::read_to_string(&p).unwrap();
+    let mut frames = 0;
+    for e in std::fs::read_dir(want.join("vtk")).unwrap() {
+        let name = e.unwrap().file_name().into_string().unwrap();
+        let whole = vtk::read_vtp(&text(want.join("vtk").join(&name)));
+        let index = name.replace(".vtp", ".pvtp");
+        let sources = vtk::pvtp_sources(&text(got.join("vtk").join(&index)));
+        assert_eq!(sources.len(), ranks, "{index}: one piece per rank");
+        let pieces: Vec<vtk::Vtp> = sources
+            .iter()
+            .map(|s| vtk::read_vtp(&text(got.join("vtk").join(s))))
+            .collect();
+        vtk::assert_pieces_are_the_whole(&whole, &pieces, &format!("{ranks} ranks' {index}"));
+        frames += 1;
+    }
+    frames
+}
+
 fn mpirun(ranks: usize, program: &Path, args: &[&str]) -> String {
     let out = Command::new("mpirun")
         .args(["--allow-run-as-root", "--oversubscribe", "-np"])
@@ -253,21 +275,7 @@ fn mpi_ranks_give_the_bits_of_one_world() {
             );
         }
         // Its frames, each rank's piece written without a gather, hold one process's.
-        let text = |p: PathBuf| std::fs::read_to_string(&p).unwrap();
-        let mut frames = 0;
-        for e in std::fs::read_dir(one.join("vtk")).unwrap() {
-            let name = e.unwrap().file_name().into_string().unwrap();
-            let whole = vtk::read_vtp(&text(one.join("vtk").join(&name)));
-            let index = name.replace(".vtp", ".pvtp");
-            let sources = vtk::pvtp_sources(&text(d.join("vtk").join(&index)));
-            assert_eq!(sources.len(), ranks, "{index}: one piece per rank");
-            let pieces: Vec<vtk::Vtp> = sources
-                .iter()
-                .map(|s| vtk::read_vtp(&text(d.join("vtk").join(s))))
-                .collect();
-            vtk::assert_pieces_are_the_whole(&whole, &pieces, &format!("{ranks} ranks' {index}"));
-            frames += 1;
-        }
+        let frames = frames_are_pieces(&d, &one, ranks);
         assert!(frames >= 2, "a particle and a bond frame at least");
         let parts = std::fs::read_dir(d.join("checkpoint.parts"))
             .unwrap()
@@ -374,13 +382,14 @@ fn mpi_ranks_give_the_bits_of_one_world() {
     same_files(
         &two,
         &one,
-        &[
-            "energies.csv",
-            "plates.csv",
-            "vtk/bonds_00069359.vtp",
-            "vtk/particles_00069359.vtp",
-        ],
+        &["energies.csv", "plates.csv"],
         "of the beam on 2 ranks",
+    );
+    // Every frame, the last one at step 69,359 too, in pieces.
+    let frames = frames_are_pieces(&two, &one, 2);
+    assert!(
+        frames >= 2,
+        "the beam's last particle and bond frames at least"
     );
     // Rank 0 hands the scene out before it builds its world and claims the folder:
     // when the claim fails (the folder holds a run, no --overwrite) every rank stops

@@ -89,13 +89,12 @@
 //! A redistribution's parts go point to point to the ranks they are for
 //! ([`send_parts`]), not in an all-to-all.
 //!
-//! The end of a laboratory test reads what its summary and pictures need without a
+//! The end of a run reads what its summary, pictures or report need without a
 //! gather either ([`end`]: the whole failure log, rows to rank 0, counts and exact
 //! sums over the ranks).
 //!
 //! Left out so far: a start without the whole world on every rank (each rank builds
-//! it, or reads every part of a checkpoint), the end of a scene run without a gather,
-//! and a distributed critical-step estimate.
+//! it, or reads every part of a checkpoint), and a distributed critical-step estimate.
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -106,6 +105,7 @@ pub mod mpi;
 pub(crate) mod parts;
 
 pub use comm::{Comm, SingleRank, ThreadComm};
+pub use end::Reductions;
 pub use frame::FramePiece;
 
 use crate::engine::bond::failure_point;
@@ -2867,8 +2867,8 @@ pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
     comm.all_gather(vec![decision as u8])[0] == [1]
 }
 
-/// The whole world gathered onto rank 0 at most once a step: a frame and the end of a
-/// run at one step share one [`DistWorld::gather`]. Every rank keeps one and
+/// The whole world gathered onto rank 0 at most once a step, for what asks for it
+/// whole (frames, records and the ends of runs read the world without it). Every rank keeps one and
 /// calls it at the same steps (the ranks gather together).
 #[derive(Default)]
 pub struct GatherOnce {
@@ -2896,13 +2896,6 @@ impl GatherOnce {
     /// The whole world if it was gathered at this step (rank 0), without a collective.
     pub fn held<C: Comm>(&self, d: &DistWorld<C>) -> Option<&World> {
         self.world.as_ref().filter(|_| self.gathered_now(d))
-    }
-
-    /// The whole world at the end on rank 0, this rank's part on the others.
-    /// Collective, unless it was gathered at this step already.
-    pub fn into_world<C: Comm>(mut self, mut d: DistWorld<C>) -> Result<World> {
-        self.get(&mut d)?;
-        Ok(self.world.take().unwrap_or_else(|| d.into_local()))
     }
 }
 

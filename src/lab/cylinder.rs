@@ -1877,7 +1877,7 @@ pub fn continue_on<R: Runner>(
     let ranks = w.balance();
     // What the summary and the crack pictures read of the whole world, without a
     // gather when split.
-    let end = EndOfRun::read(&mut w, l0)?;
+    let end = EndOfRun::read(w.reductions(), l0)?;
     let step = w.here().state().step;
     let dt = w.dt();
     let pair_list_updates = w.here().pair_list_updates();

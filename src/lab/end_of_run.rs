@@ -1,5 +1,5 @@
 //! What a finished laboratory test reads of its world for its summary and its crack
-//! pictures ([`EndOfRun`]), from what a [`Runner`] gives without gathering the world:
+//! pictures ([`EndOfRun`]), from what [`Reductions`] give without gathering the world:
 //! the whole failure log, counts and an exact sum over the ranks, and, on the rank
 //! that writes, the mid-section's particles and the broken bonds' ends. One process
 //! and any number of ranks give the same values, bit for bit; what travels is the
@@ -10,7 +10,7 @@
 //! pictures' drawing ([`super::cylinder_output`]).
 
 use super::cylinder::{faces_z, tenth_of_height};
-use super::runner::Runner;
+use crate::dist::Reductions;
 use crate::engine::bond::BondFailure;
 use crate::engine::contact::ContactDurations;
 use crate::engine::exact_sum::ExactSum;
@@ -64,16 +64,18 @@ pub struct EndOfRun {
 }
 
 impl EndOfRun {
-    /// Reads it from `w`, `l0_m` the specimen's initial height. Collective when split.
-    pub fn read<R: Runner>(w: &mut R, l0_m: f64) -> Result<EndOfRun> {
+    /// Reads it through `w` (a [`super::runner::Runner`]'s `reductions()`), `l0_m` the
+    /// specimen's initial height. Collective when split.
+    pub fn read<W: Reductions>(w: &mut W, l0_m: f64) -> Result<EndOfRun> {
         let broken = w.failure_log()?;
-        let bonds_intact = w.bonds_intact();
-        let critical = w.critical();
-        let contact_durations = w.contact_durations();
-        let warnings = w.summary_warnings();
-        let z0_m = faces_z(w.plates()).0;
+        let bonds_intact = w.intact_bonds();
+        let critical = w.critical_step();
+        let contact_durations = w.ended_contacts();
+        let warnings = w.warnings_over_ranks();
+        let particles = w.whole_len();
         let owned = w.owned_rows();
         let here = w.here();
+        let z0_m = faces_z(here.plates()).0;
         let s = here.state();
         let radius = &here.model().radius;
         let mut is_owned = vec![false; here.len()];
@@ -104,7 +106,7 @@ impl EndOfRun {
             }
         }
 
-        // The broken bonds' ends now, and the mid-section, from their owners.
+        // The broken bonds' ends now, from their owners.
         let mut ends: Vec<u32> = broken.iter().flat_map(|f| f.particles).collect();
         ends.sort_unstable();
         ends.dedup();
@@ -112,8 +114,8 @@ impl EndOfRun {
             .into_iter()
             .filter_map(|g| row_of(g).map(|k| (g, s.position[k].into())))
             .collect();
-        let particles = w.particles();
         let mean_radius_m = w.sum_exact(&radii)? / particles.max(1) as f64;
+        // The mid-section, from its owners.
         let here = w.here();
         let s = here.state();
         let section: Vec<(u32, SectionParticle)> = owned
@@ -133,10 +135,10 @@ impl EndOfRun {
             .collect();
         let counts = w.sum_counts(&counts);
         let section = w
-            .to_writer(section)?
+            .to_root(section)?
             .map(|v| v.into_iter().map(|e| e.1).collect())
             .unwrap_or_default();
-        let broken_ends_m = match w.to_writer(end_points)? {
+        let broken_ends_m = match w.to_root(end_points)? {
             Some(points) => {
                 let at = |g: u32| {
                     let i = points

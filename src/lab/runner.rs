@@ -5,12 +5,8 @@
 //! 0, so every rank runs the same steps and only rank 0 writes the other outputs. Not
 //! here: the tests.
 
-use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce};
-use crate::engine::bond::BondFailure;
-use crate::engine::contact::ContactDurations;
-use crate::engine::exact_sum::ExactSum;
+use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce, Reductions};
 use crate::engine::plates::{Plate, PlateMotion};
-use crate::engine::timestep::CriticalStep;
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
 use crate::lab::measure::LateralGauge;
@@ -129,31 +125,11 @@ pub trait Runner {
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         (!ok).then_some(0)
     }
-    /// The whole world's failure log on every rank, in the order one world logs it
-    /// (collective when split: one all-gather of the failures).
-    fn failure_log(&mut self) -> Result<Vec<BondFailure>>;
-    /// The rows of [`Runner::here`] this rank owns and their whole-world numbers,
-    /// ascending (every row, numbered as itself, for one world).
-    fn owned_rows(&self) -> Vec<(usize, u32)>;
-    /// Every rank's `items` (whole-world number, value) on the rank that writes,
-    /// sorted by number (`None` on the others). Collective when split: one gather.
-    fn to_writer<T: Serialize + DeserializeOwned>(
-        &mut self,
-        items: Vec<(u32, T)>,
-    ) -> Result<Option<Vec<(u32, T)>>>;
-    /// Counts summed over every rank, on every rank (collective when split).
-    fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64>;
-    /// The exact sum of every rank's `mine`, on every rank (collective when split).
-    fn sum_exact(&mut self, mine: &ExactSum) -> Result<f64>;
-    /// The critical step, the lowest over the ranks when split (collective then).
-    fn critical(&mut self) -> CriticalStep;
-    /// The durations of the contacts that ended, as one world counts them
-    /// (collective when split).
-    fn contact_durations(&mut self) -> ContactDurations;
-    /// Warnings of checks allowed to pass, as [`World::summary_warnings`] gives them
-    /// (split: every rank's, each once, in rank order, then the contact durations'
-    /// over every rank; complete on rank 0). Collective when split.
-    fn summary_warnings(&mut self) -> Vec<String>;
+    /// What the whole world's measures at the end are read through (the world
+    /// itself for one process, the split world's reductions over the ranks).
+    type Whole: Reductions;
+    /// [`Runner::Whole`].
+    fn reductions(&mut self) -> &mut Self::Whole;
     /// The world at the end: the whole world for one process, this rank's part when
     /// split (no gather: the summary and the pictures read
     /// [`crate::lab::end_of_run::EndOfRun`]).
@@ -225,32 +201,9 @@ impl Runner for World {
             None => Ok(()),
         }
     }
-    fn failure_log(&mut self) -> Result<Vec<BondFailure>> {
-        Ok(self.bonds().broken.clone())
-    }
-    fn owned_rows(&self) -> Vec<(usize, u32)> {
-        (0..self.len()).map(|k| (k, k as u32)).collect()
-    }
-    fn to_writer<T: Serialize + DeserializeOwned>(
-        &mut self,
-        items: Vec<(u32, T)>,
-    ) -> Result<Option<Vec<(u32, T)>>> {
-        Ok(Some(items))
-    }
-    fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64> {
-        mine.to_vec()
-    }
-    fn sum_exact(&mut self, mine: &ExactSum) -> Result<f64> {
-        Ok(mine.value())
-    }
-    fn critical(&mut self) -> CriticalStep {
-        World::critical(self).clone()
-    }
-    fn contact_durations(&mut self) -> ContactDurations {
-        self.counters().contact_durations
-    }
-    fn summary_warnings(&mut self) -> Vec<String> {
-        World::summary_warnings(self)
+    type Whole = World;
+    fn reductions(&mut self) -> &mut World {
+        self
     }
     fn into_world(self) -> Result<World> {
         Ok(self)
@@ -413,42 +366,9 @@ impl<C: Comm> Runner for SplitRunner<C> {
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         crate::dist::first_unready(self.world.comm(), ok)
     }
-    fn failure_log(&mut self) -> Result<Vec<BondFailure>> {
-        self.world.failure_log()
-    }
-    fn owned_rows(&self) -> Vec<(usize, u32)> {
-        self.world.owned_rows()
-    }
-    fn to_writer<T: Serialize + DeserializeOwned>(
-        &mut self,
-        items: Vec<(u32, T)>,
-    ) -> Result<Option<Vec<(u32, T)>>> {
-        self.world.to_root(items)
-    }
-    fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64> {
-        self.world.sum_counts(mine)
-    }
-    fn sum_exact(&mut self, mine: &ExactSum) -> Result<f64> {
-        self.world.sum_exact(mine)
-    }
-    fn critical(&mut self) -> CriticalStep {
-        self.world.critical()
-    }
-    fn contact_durations(&mut self) -> ContactDurations {
-        self.world.contact_durations()
-    }
-    fn summary_warnings(&mut self) -> Vec<String> {
-        // Every rank's own warnings on rank 0, in rank order, each once.
-        let durations = self.world.contact_durations();
-        let rank = self.world.rank() as u32;
-        let mine = self.world.local().warnings().to_vec();
-        let mut all: Vec<String> = match self.world.to_root(vec![(rank, mine.clone())]) {
-            Ok(Some(by_rank)) => by_rank.into_iter().flat_map(|(_, w)| w).collect(),
-            _ => mine,
-        };
-        let mut seen = std::collections::HashSet::new();
-        all.retain(|w| seen.insert(w.clone()));
-        all.into_iter().chain(durations.warning()).collect()
+    type Whole = DistWorld<C>;
+    fn reductions(&mut self) -> &mut DistWorld<C> {
+        &mut self.world
     }
     fn into_world(self) -> Result<World> {
         // No gather: what the end of a run reads of the whole world, it reads

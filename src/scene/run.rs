@@ -6,9 +6,12 @@
 //! with `particles.pvd` and `bonds.pvd`, and `summary.json` (the [`SceneReport`]).
 
 use super::schema::{Outputs, Scene, Stop};
+use crate::dist::Reductions;
 use crate::engine::bond::parallel::bond_stresses;
 use crate::engine::effects::PassCounters;
+use crate::engine::exact_sum::ExactSum;
 use crate::engine::state::Vec3;
+use crate::engine::timestep::CriticalStep;
 use crate::engine::world::{
     Energies, PairForces, PairListUpdates, ParticleRow, StageSeconds, World,
 };
@@ -130,19 +133,30 @@ pub struct SceneRun {
 
 /// Sphere pairs with overlap > 0 now.
 pub fn touching_contacts(w: &World) -> usize {
+    touching_contacts_of(w, |_| true)
+}
+
+/// Sphere pairs with overlap > 0 now whose first particle is `counted` (a split
+/// world's part counts those whose first particle it owns).
+fn touching_contacts_of(w: &World, counted: impl Fn(usize) -> bool) -> usize {
     let (x, r) = (&w.state().position, &w.model().radius);
     w.contacts()
         .pairs
         .iter()
         .filter(|&&[i, j]| {
             let (i, j) = (i as usize, j as usize);
-            (x[j] - x[i]).norm() < r[i] + r[j]
+            counted(i) && (x[j] - x[i]).norm() < r[i] + r[j]
         })
         .count()
 }
 
 /// Sphere–plate pairs with overlap > 0 now.
 pub fn touching_plate_contacts(w: &World) -> usize {
+    touching_plate_contacts_of(w, |_| true)
+}
+
+/// Sphere–plate pairs with overlap > 0 now whose particle is `counted`.
+fn touching_plate_contacts_of(w: &World, counted: impl Fn(usize) -> bool) -> usize {
     let (x, r) = (&w.state().position, &w.model().radius);
     w.plate_contacts()
         .pairs
@@ -152,21 +166,34 @@ pub fn touching_plate_contacts(w: &World) -> usize {
                 &x[i as usize],
                 &w.plates()[k as usize].view(),
             );
-            d < r[i as usize]
+            counted(i as usize) && d < r[i as usize]
         })
         .count()
 }
 
-/// Mass-weighted centre of all particles (m), summed in index order.
+/// Mass-weighted centre of all particles (m): Σ mₖ xₖ / Σ mₖ, each sum exact
+/// ([`ExactSum`]: the same bits in any order, so on any number of ranks).
 pub fn centre_of_mass(w: &World) -> [f64; 3] {
+    let [m, mx, my, mz] = centre_of_mass_sums(w, |_| true);
+    centre_of_mass_from([m.value(), mx.value(), my.value(), mz.value()])
+}
+
+/// Σ m, Σ m x, Σ m y, Σ m z over the `counted` particles, exact.
+fn centre_of_mass_sums(w: &World, counted: impl Fn(usize) -> bool) -> [ExactSum; 4] {
     let (x, m) = (&w.state().position, &w.model().mass);
-    let total: f64 = m.iter().sum();
-    let s = x
-        .iter()
-        .zip(m)
-        .fold(crate::engine::state::Vec3::zeros(), |a, (x, m)| a + x * *m);
-    if total > 0.0 {
-        (s / total).into()
+    let mut sums: [ExactSum; 4] = std::array::from_fn(|_| ExactSum::new());
+    for k in (0..w.len()).filter(|&k| counted(k)) {
+        sums[0].add(m[k]);
+        for (s, mx) in sums[1..].iter_mut().zip((x[k] * m[k]).iter()) {
+            s.add(*mx);
+        }
+    }
+    sums
+}
+
+fn centre_of_mass_from([m, mx, my, mz]: [f64; 4]) -> [f64; 3] {
+    if m > 0.0 {
+        [mx / m, my / m, mz / m]
     } else {
         [0.0; 3]
     }
@@ -908,7 +935,13 @@ trait SceneWorld {
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         (!ok).then_some(0)
     }
-    /// The whole world at the end on rank 0 (this rank's part on the others).
+    /// What the whole world's measures at the end are read through (the world itself,
+    /// or the split world's reductions over the ranks).
+    type Whole: Reductions;
+    /// [`SceneWorld::Whole`].
+    fn reductions(&mut self) -> &mut Self::Whole;
+    /// The world at the end: the whole world for one world, this rank's part when
+    /// split (no gather: the report reads [`SceneEnd`]).
     fn into_world(self) -> Result<World>;
 }
 
@@ -946,12 +979,17 @@ impl SceneWorld for World {
     fn pair_list_updates(&self) -> PairListUpdates {
         World::pair_list_updates(self)
     }
+    type Whole = World;
+    fn reductions(&mut self) -> &mut World {
+        self
+    }
     fn into_world(self) -> Result<World> {
         Ok(self)
     }
 }
 
-/// A split world, the whole gathered onto rank 0 at most once per step.
+/// A split world (the whole gathered onto rank 0 at most once per step, where a
+/// frame is drawn whole: never, since frames are drawn in pieces).
 struct SplitScene<C: crate::dist::Comm> {
     world: crate::dist::DistWorld<C>,
     whole: crate::dist::GatherOnce,
@@ -1027,8 +1065,12 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         crate::dist::first_unready(self.world.comm(), ok)
     }
+    type Whole = crate::dist::DistWorld<C>;
+    fn reductions(&mut self) -> &mut crate::dist::DistWorld<C> {
+        &mut self.world
+    }
     fn into_world(self) -> Result<World> {
-        self.whole.into_world(self.world)
+        Ok(self.world.into_local())
     }
 }
 
@@ -1107,47 +1149,36 @@ fn run_on<W: SceneWorld>(
         stage_wall_s: w.stage_seconds(),
         counters: *here.counters(),
         pair_list_updates,
-        warnings: here.summary_warnings(),
-        contact_steps: here.counters().contact_durations.report(),
         time_step_rule: here.time_step_rule().to_string(),
     };
-    let mut report = None;
-    if let Some(world) = w.whole()? {
-        let k = world.state().step;
-        let mut r = report_of(scene, world, reason, bonds_initial, loop_diag.clone());
-        // The whole world's count (a split world's gather sums its parts' counts).
-        r.contact_steps = world.counters().contact_durations.report();
-        r.ranks = ranks;
-        if let Some(rc) = &mut rec {
-            if !k.is_multiple_of(o.every_steps) {
-                rc.record(&reading_of(world, o))?;
-            }
-            if let Some(v) = o.vtk_every_steps
-                && !k.is_multiple_of(v)
-            {
-                rc.frame(world)?;
-            }
-            rc.finish()?;
-            r.files = rc.files.clone();
-            if o.summary {
-                let p = rc.dir.join("summary.json");
-                r.files.push(p.clone());
-                write_json(&p, &r).map_err(io("summary.json"))?;
-            }
+    // The last record and frame, where the last step wrote none, as the loop writes
+    // them (split: from the owners and in pieces, no gather).
+    if recording {
+        let k = w.here().state().step;
+        if !k.is_multiple_of(o.every_steps)
+            && let Some(reading) = w.reading(o)?
+            && let Some(r) = &mut rec
+        {
+            r.record(&reading)?;
         }
-        report = Some(r);
+        if o.vtk_every_steps.is_some_and(|v| !k.is_multiple_of(v)) {
+            scene_frame(&mut w, &mut rec)?;
+        }
+    }
+    // The whole world's measures, on every rank, without a gather.
+    let end = SceneEnd::read(&mut w)?;
+    let mut report = report_of(scene, &end, reason, bonds_initial, loop_diag);
+    if let Some(rc) = &mut rec {
+        report.ranks = ranks;
+        rc.finish()?;
+        report.files = rc.files.clone();
+        if o.summary {
+            let p = rc.dir.join("summary.json");
+            report.files.push(p.clone());
+            write_json(&p, &report).map_err(io("summary.json"))?;
+        }
     }
     let world = w.into_world()?;
-    // The others' report: of their part, the stop reason left to rank 0's.
-    let report = report.unwrap_or_else(|| {
-        report_of(
-            scene,
-            &world,
-            "(rank 0 reports)".into(),
-            bonds_initial,
-            loop_diag,
-        )
-    });
     Ok(SceneRun { report, world })
 }
 
@@ -1158,41 +1189,48 @@ struct LoopDiagnostics {
     stage_wall_s: StageSeconds,
     counters: PassCounters,
     pair_list_updates: PairListUpdates,
-    warnings: Vec<String>,
-    contact_steps: crate::engine::contact::ContactStepsReport,
     time_step_rule: String,
 }
 
-/// The report of `world` (the whole world, or a rank's part) with the loop's
-/// diagnostics `d`.
-fn report_of(
-    scene: &Scene,
-    world: &World,
-    stop_reason: String,
-    bonds_initial: usize,
-    d: LoopDiagnostics,
-) -> SceneReport {
-    let (t, s) = world.bonds().broken_counts();
-    SceneReport {
-        name: scene.name.clone(),
-        stop_reason,
-        warnings: d.warnings,
-        contact_steps: d.contact_steps,
-        time_step_rule: d.time_step_rule,
-        steps: world.state().step,
-        time_s: world.state().time_s,
-        dt_s: world.dt(),
-        critical_dt_s: world.critical().critical_s,
-        critical_limit: world.critical().limit.clone(),
-        particles: world.len(),
-        bonds_initial,
-        bonds_intact: world.bonds().len(),
-        bonds_broken_tension: t,
-        bonds_broken_shear: s,
-        max_bond_stress_ratio: max_bond_stress_ratio(world),
-        energies: world.energies(),
-        counters: d.counters,
-        plates: world
+/// What a scene's report reads of the whole world at the end ([`SceneEnd::read`]):
+/// on every rank, the same bits for one world and for any number of ranks.
+struct SceneEnd {
+    steps: u64,
+    time_s: f64,
+    dt_s: f64,
+    critical: CriticalStep,
+    particles: usize,
+    bonds_intact: usize,
+    broken: (usize, usize),
+    max_bond_stress_ratio: f64,
+    energies: Energies,
+    plates: Vec<PlateReport>,
+    touching_contacts: usize,
+    touching_plate_contacts: usize,
+    centre_of_mass_m: [f64; 3],
+    contact_steps: crate::engine::contact::ContactStepsReport,
+    warnings: Vec<String>,
+}
+
+impl SceneEnd {
+    /// Reads it: counts, maxima and exact sums over the ranks, each rank counting the
+    /// particles it owns and the contacts whose first particle it owns. Collective
+    /// when split.
+    fn read<W: SceneWorld>(w: &mut W) -> Result<SceneEnd> {
+        let max_bond_stress_ratio = w.max_bond_stress_ratio();
+        let r = w.reductions();
+        let mut owned = vec![false; r.here().len()];
+        for (k, _) in r.owned_rows() {
+            owned[k] = true;
+        }
+        let here = r.here();
+        let mine = [
+            touching_contacts_of(here, |i| owned[i]) as u64,
+            touching_plate_contacts_of(here, |i| owned[i]) as u64,
+        ];
+        let sums = centre_of_mass_sums(here, |k| owned[k]);
+        let (steps, time_s, dt_s) = (here.state().step, here.state().time_s, here.dt());
+        let plates = here
             .plates()
             .iter()
             .map(|p| PlateReport {
@@ -1200,14 +1238,68 @@ fn report_of(
                 reaction_n: p.reaction.into(),
                 displacement_m: p.displacement.into(),
             })
-            .collect(),
+            .collect();
+        let touching = r.sum_counts(&mine);
+        let mut com = [0.0; 4];
+        for (c, s) in com.iter_mut().zip(&sums) {
+            *c = r.sum_exact(s)?;
+        }
+        Ok(SceneEnd {
+            steps,
+            time_s,
+            dt_s,
+            critical: r.critical_step(),
+            particles: r.whole_len(),
+            bonds_intact: r.intact_bonds(),
+            broken: r.broken_by_mode(),
+            max_bond_stress_ratio,
+            energies: r.energies_over_ranks(),
+            plates,
+            touching_contacts: touching[0] as usize,
+            touching_plate_contacts: touching[1] as usize,
+            centre_of_mass_m: centre_of_mass_from(com),
+            contact_steps: r.ended_contacts().report(),
+            warnings: r.warnings_over_ranks(),
+        })
+    }
+}
+
+/// The report of the whole world's `end` with the loop's diagnostics `d` (this
+/// rank's).
+fn report_of(
+    scene: &Scene,
+    end: &SceneEnd,
+    stop_reason: String,
+    bonds_initial: usize,
+    d: LoopDiagnostics,
+) -> SceneReport {
+    SceneReport {
+        name: scene.name.clone(),
+        stop_reason,
+        warnings: end.warnings.clone(),
+        contact_steps: end.contact_steps,
+        time_step_rule: d.time_step_rule,
+        steps: end.steps,
+        time_s: end.time_s,
+        dt_s: end.dt_s,
+        critical_dt_s: end.critical.critical_s,
+        critical_limit: end.critical.limit.clone(),
+        particles: end.particles,
+        bonds_initial,
+        bonds_intact: end.bonds_intact,
+        bonds_broken_tension: end.broken.0,
+        bonds_broken_shear: end.broken.1,
+        max_bond_stress_ratio: end.max_bond_stress_ratio,
+        energies: end.energies,
+        counters: d.counters,
+        plates: end.plates.clone(),
         wall_s: d.wall_s,
         stage_wall_s: d.stage_wall_s,
         pair_list_updates: d.pair_list_updates,
         ranks: Vec::new(),
-        touching_contacts: touching_contacts(world),
-        touching_plate_contacts: touching_plate_contacts(world),
-        centre_of_mass_m: centre_of_mass(world),
+        touching_contacts: end.touching_contacts,
+        touching_plate_contacts: end.touching_plate_contacts,
+        centre_of_mass_m: end.centre_of_mass_m,
         files: Vec::new(),
     }
 }
