@@ -228,6 +228,32 @@ pub fn write_parallel(
     write_atomic(path, out.as_bytes())
 }
 
+/// Removes what an earlier run wrote into `dir` for the frame file `stem` (say
+/// `particles_0003`) in another form than the one now written: with `pieces` =
+/// `None` (one whole `stem.vtp`), its `stem.pvtp` and pieces `stem_R.vtp`; with
+/// `Some(n)` (`n` pieces and a `stem.pvtp`), the whole `stem.vtp` and the pieces
+/// `stem_R.vtp` for R ≥ n. A run resumed in another form (one process after ranks, or
+/// on fewer ranks) rewrites its later frames, and the files of the old form would stay
+/// beside them, named like them but listed by no collection. Missing files are fine.
+pub fn remove_other_forms(dir: &Path, stem: &str, pieces: Option<usize>) -> io::Result<()> {
+    let remove = |name: String| match std::fs::remove_file(dir.join(&name)) {
+        Err(e) if e.kind() != io::ErrorKind::NotFound => Err(e),
+        _ => Ok(()),
+    };
+    match pieces {
+        None => remove(format!("{stem}.pvtp"))?,
+        Some(_) => remove(format!("{stem}.vtp"))?,
+    }
+    // The pieces are numbered 0, 1, … with no gap: the old ones end at the first
+    // missing number.
+    let mut r = pieces.unwrap_or(0);
+    while dir.join(format!("{stem}_{r}.vtp")).exists() {
+        remove(format!("{stem}_{r}.vtp"))?;
+        r += 1;
+    }
+    Ok(())
+}
+
 /// One frame's pair of files: the particles (points, with `particle_data`) and the
 /// bonds (lines between `bond_points`, with `bond_data` per line). A split run's piece
 /// also gives its points' whole-world numbers (`ids`, `bond_point_ids`), written as
@@ -283,9 +309,19 @@ impl<'a> Frame<'a> {
         .map_err(|e| naming(bonds, e))
     }
 
+    /// [`Frame::write`] for a whole frame, then removes the index and pieces an
+    /// earlier run may have written for the same files ([`remove_other_forms`]).
+    pub fn write_whole(&self, particles: &Path, bonds: &Path) -> io::Result<()> {
+        self.write(particles, bonds)?;
+        remove_other_forms_of(particles, None)?;
+        remove_other_forms_of(bonds, None)
+    }
+
     /// Writes the `.pvtp` files ([`write_parallel`]) that put together pieces written
     /// by [`Frame::write`] with this frame's arrays: `particle_sources` and
-    /// `bond_sources` (relative to the index files' folder); an error names the file.
+    /// `bond_sources` (relative to the index files' folder), then removes the whole
+    /// file or further pieces an earlier run may have written for them
+    /// ([`remove_other_forms`]); an error names the file.
     pub fn write_index(
         &self,
         particles: &Path,
@@ -301,8 +337,21 @@ impl<'a> Frame<'a> {
             &self.bond_point_arrays(),
             &self.bond_data,
         )
-        .map_err(|e| naming(bonds, e))
+        .map_err(|e| naming(bonds, e))?;
+        remove_other_forms_of(particles, Some(particle_sources.len()))?;
+        remove_other_forms_of(bonds, Some(bond_sources.len()))
     }
+}
+
+/// [`remove_other_forms`] for the frame file `path` (`DIR/STEM.vtp` or
+/// `DIR/STEM.pvtp`); an error names the folder.
+fn remove_other_forms_of(path: &Path, pieces: Option<usize>) -> io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or_default();
+    remove_other_forms(dir, stem, pieces).map_err(|e| naming(dir, e))
 }
 
 fn naming(path: &Path, e: io::Error) -> io::Error {
@@ -599,6 +648,36 @@ impl PvdCollection {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn files_of_a_frame_in_another_form_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let touch = |names: &[&str]| {
+            for n in names {
+                std::fs::write(d.join(n), b"x").unwrap();
+            }
+        };
+        let exists = |n: &str| d.join(n).exists();
+        // Three pieces of an earlier run on 3 ranks; now on 2 ranks.
+        touch(&[
+            "p_0001_0.vtp",
+            "p_0001_1.vtp",
+            "p_0001_2.vtp",
+            "p_0001.pvtp",
+            "p_0001.vtp",
+        ]);
+        remove_other_forms(d, "p_0001", Some(2)).unwrap();
+        assert!(exists("p_0001_0.vtp") && exists("p_0001_1.vtp") && exists("p_0001.pvtp"));
+        assert!(!exists("p_0001_2.vtp") && !exists("p_0001.vtp"));
+        // Now one whole file: every piece and the index go; other frames stay.
+        touch(&["p_0001.vtp", "p_0002_0.vtp"]);
+        remove_other_forms(d, "p_0001", None).unwrap();
+        assert!(exists("p_0001.vtp") && exists("p_0002_0.vtp"));
+        assert!(!exists("p_0001_0.vtp") && !exists("p_0001_1.vtp") && !exists("p_0001.pvtp"));
+        // Nothing to remove is fine.
+        remove_other_forms(d, "p_0009", Some(1)).unwrap();
+    }
 
     #[test]
     fn mismatched_lengths_and_bad_indices_are_rejected() {

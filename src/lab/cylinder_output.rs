@@ -221,7 +221,10 @@ impl Observer for FileObserver {
 /// count; bonds as lines, intact (state 0) and broken (1 tension, 2 shear).
 pub fn write_vtk_frame(w: &World, particles: &Path, bonds: &Path) -> Result<()> {
     let a = FrameArrays::of(w, &FramePiece::whole(w), false);
-    a.write(particles, bonds)
+    let dir = particles.parent().unwrap_or(particles);
+    a.frame()
+        .write_whole(particles, bonds)
+        .map_err(io("writing a frame in", dir))
 }
 
 /// Writes this rank's piece of a split run's frame ([`FramePiece`] of its world `w`):

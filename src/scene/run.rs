@@ -546,7 +546,7 @@ impl Recorders {
         );
         let f = SceneFrame::of(w, &crate::dist::FramePiece::whole(w), false);
         f.frame()
-            .write(&self.dir.join(&name), &self.dir.join(&bname))
+            .write_whole(&self.dir.join(&name), &self.dir.join(&bname))
             .map_err(io("vtk frame"))?;
         pp.push(w.state().time_s, &name)
             .map_err(io("particles.pvd"))?;
