@@ -11,14 +11,18 @@
 //! Not here: what the summaries compute from them (the lab, the scenes), the frames
 //! ([`super::frame`]).
 
-use super::{Comm, DistWorld};
+use super::{Comm, DistWorld, decode, encode};
 use crate::engine::bond::BondFailure;
 use crate::engine::contact::ContactDurations;
 use crate::engine::exact_sum::ExactSum;
+use crate::engine::state::Vec3;
 use crate::engine::timestep::CriticalStep;
 use crate::engine::world::{Energies, World};
 use crate::error::{DembondError, Result};
 use serde::{Serialize, de::DeserializeOwned};
+
+/// What the messages of this module carry, for their errors.
+const WHAT: &str = "the end of a run";
 
 /// The whole world's measures at the end of a run, on every rank (collective where
 /// the world is split: every rank calls each at the same point), except
@@ -40,6 +44,18 @@ pub trait Reductions {
         &mut self,
         items: Vec<(u32, T)>,
     ) -> Result<Option<Vec<(u32, T)>>>;
+    /// Whether this rank owns each row of [`Reductions::here`].
+    fn owned_mask(&self) -> Vec<bool> {
+        let mut owned = vec![false; self.here().len()];
+        for (k, _) in self.owned_rows() {
+            owned[k] = true;
+        }
+        owned
+    }
+    /// The positions (m) of the whole world's particles `ids` (ascending, distinct;
+    /// the same on every rank) on rank 0, in that order (`None` on the others), from
+    /// their owners.
+    fn positions_on_root(&mut self, ids: &[u32]) -> Result<Option<Vec<Vec3>>>;
     /// Counts summed over every rank.
     fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64>;
     /// The exact sum of every rank's `mine`.
@@ -78,6 +94,10 @@ impl Reductions for World {
         items: Vec<(u32, T)>,
     ) -> Result<Option<Vec<(u32, T)>>> {
         Ok(Some(items))
+    }
+    fn positions_on_root(&mut self, ids: &[u32]) -> Result<Option<Vec<Vec3>>> {
+        let x = &self.state().position;
+        Ok(Some(ids.iter().map(|&g| x[g as usize]).collect()))
     }
     fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64> {
         mine.to_vec()
@@ -127,17 +147,20 @@ impl<C: Comm> Reductions for DistWorld<C> {
         items: Vec<(u32, T)>,
     ) -> Result<Option<Vec<(u32, T)>>> {
         let mut send = vec![Vec::new(); self.comm.size()];
-        send[0] = encode(&items)?;
+        send[0] = encode(&items, WHAT)?;
         let got = self.comm.exchange(send);
         if self.comm.rank() != 0 {
             return Ok(None);
         }
         let mut all = Vec::new();
         for b in &got {
-            all.extend(decode::<Vec<(u32, T)>>(b)?);
+            all.extend(decode::<Vec<(u32, T)>>(b, WHAT)?);
         }
         all.sort_by_key(|e| e.0);
         Ok(Some(all))
+    }
+    fn positions_on_root(&mut self, ids: &[u32]) -> Result<Option<Vec<Vec3>>> {
+        self.positions_of(ids)
     }
     fn sum_counts(&mut self, mine: &[u64]) -> Vec<u64> {
         self.comm.sum_u64s(mine)
@@ -182,14 +205,6 @@ impl<C: Comm> Reductions for DistWorld<C> {
     }
 }
 
-fn encode<T: Serialize>(v: &T) -> Result<Vec<u8>> {
-    postcard::to_allocvec(v).map_err(|e| DembondError::Other(format!("the end of a run: {e}")))
-}
-
-fn decode<T: DeserializeOwned>(b: &[u8]) -> Result<T> {
-    postcard::from_bytes(b).map_err(|e| DembondError::Other(format!("the end of a run: {e}")))
-}
-
 impl<C: Comm> DistWorld<C> {
     /// `f` of every failure of the whole world's log, on every rank, in the order one
     /// world logs them: those logged before the split (rank 0's, in their order), then
@@ -212,8 +227,8 @@ impl<C: Comm> DistWorld<C> {
             )
             .collect();
         let mut log: Vec<(u64, u64, T)> = Vec::new();
-        for b in self.comm.all_gather(encode(&mine)?) {
-            log.extend(decode::<Vec<(u64, u64, T)>>(&b)?);
+        for b in self.comm.all_gather(encode(&mine, WHAT)?) {
+            log.extend(decode::<Vec<(u64, u64, T)>>(&b, WHAT)?);
         }
         log.sort_by_key(|e| (e.0, e.1));
         Ok(log.into_iter().map(|e| e.2).collect())

@@ -10,7 +10,10 @@
 //! Not here: the arrays a frame carries and the files (the lab tests' and the scenes'
 //! writers, over [`crate::io::vtk`]).
 
-use super::{Comm, DistWorld};
+use super::{Comm, DistWorld, Reductions, decode, encode};
+
+/// What the messages of this module carry, for their errors.
+const WHAT: &str = "a frame piece";
 use crate::engine::bond::FailureMode;
 use crate::engine::state::Vec3;
 use crate::engine::world::World;
@@ -124,14 +127,6 @@ impl FramePiece {
     }
 }
 
-fn encode<T: serde::Serialize>(v: &T) -> Result<Vec<u8>> {
-    postcard::to_allocvec(v).map_err(|e| DembondError::Other(format!("a frame piece: {e}")))
-}
-
-fn decode<'a, T: serde::Deserialize<'a>>(b: &'a [u8]) -> Result<T> {
-    postcard::from_bytes(b).map_err(|e| DembondError::Other(format!("a frame piece: {e}")))
-}
-
 impl<C: Comm> DistWorld<C> {
     /// This rank's piece of a frame of the whole world ([`FramePiece`]): the particles
     /// it owns, the intact bonds whose first particle it owns, the broken bonds of the
@@ -141,10 +136,7 @@ impl<C: Comm> DistWorld<C> {
     /// gathers of the failure log and of the few far ends, not of the world.
     pub fn frame_piece(&mut self) -> Result<FramePiece> {
         let me = self.comm.rank() as u32;
-        let rows: Vec<usize> = (0..self.ids.len())
-            .filter(|&k| self.owner[k] == me)
-            .collect();
-        let ids: Vec<u32> = rows.iter().map(|&k| self.ids[k]).collect();
+        let (rows, ids): (Vec<usize>, Vec<u32>) = self.owned_rows().into_iter().unzip();
         // The whole world's failure log, in the order one world logs it.
         let log = self.whole_failure_log(|f| (f.particles, f.mode))?;
 
@@ -191,10 +183,10 @@ impl<C: Comm> DistWorld<C> {
 
         // The far ends' positions, from whichever rank owns each.
         let wanted: Vec<u32> = far.iter().map(|f| f.0).collect();
-        let asked = self.comm.all_gather(encode(&wanted)?);
+        let asked = self.comm.all_gather(encode(&wanted, WHAT)?);
         let mut answer: Vec<(u32, [f64; 3])> = Vec::new();
         for b in &asked {
-            for g in decode::<Vec<u32>>(b)? {
+            for g in decode::<Vec<u32>>(b, WHAT)? {
                 if let Some(p) = row_of(g) {
                     let x = self.local.state().position[rows[p]];
                     answer.push((g, [x.x, x.y, x.z]));
@@ -204,8 +196,8 @@ impl<C: Comm> DistWorld<C> {
         answer.sort_unstable_by_key(|a| a.0);
         answer.dedup_by_key(|a| a.0);
         let mut found: HashMap<u32, Vec3> = HashMap::new();
-        for b in self.comm.all_gather(encode(&answer)?) {
-            for (g, x) in decode::<Vec<(u32, [f64; 3])>>(&b)? {
+        for b in self.comm.all_gather(encode(&answer, WHAT)?) {
+            for (g, x) in decode::<Vec<(u32, [f64; 3])>>(&b, WHAT)? {
                 found.insert(g, Vec3::new(x[0], x[1], x[2]));
             }
         }

@@ -2061,17 +2061,11 @@ impl<C: Comm> DistWorld<C> {
     /// `world.bonds().broken_counts()` on one rank; the same on every rank.
     /// Collective: one gather of two numbers per rank.
     pub fn broken_counts(&mut self) -> (usize, usize) {
-        use crate::engine::bond::FailureMode;
-        let tension = self
-            .failures
-            .iter()
-            .map(|f| &f.failure)
-            .chain(&self.prior_failures)
-            .filter(|f| f.mode == FailureMode::Tension)
-            .count();
-        let all = self.failures.len() + self.prior_failures.len();
+        let logged = self.failures.iter().map(|f| &f.failure);
+        let (tension, shear) =
+            crate::engine::bond::count_by_mode(logged.chain(&self.prior_failures));
         let mut w = Writer::default();
-        w.f64s(&[tension as f64, (all - tension) as f64]);
+        w.f64s(&[tension as f64, shear as f64]);
         let (mut t, mut s) = (0, 0);
         for b in self.comm.all_gather(w.0) {
             let mut r = Reader::new(&b);
@@ -2827,6 +2821,16 @@ fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
     Ok((checkpoint::assemble_checked(path, data, None)?, d.extra))
 }
 
+/// `v` in the messages' format (postcard); an error names `what` the message carries.
+fn encode<T: serde::Serialize>(v: &T, what: &str) -> Result<Vec<u8>> {
+    postcard::to_allocvec(v).map_err(|e| DembondError::Other(format!("{what}: {e}")))
+}
+
+/// A value of a message ([`encode`]); an error names `what` the message carries.
+fn decode<T: serde::de::DeserializeOwned>(b: &[u8], what: &str) -> Result<T> {
+    postcard::from_bytes(b).map_err(|e| DembondError::Other(format!("{what}: {e}")))
+}
+
 /// Hands `parts[r]` to rank `r` and returns the parts every rank handed this one (its
 /// own first): point to point, from the ranks with something for it only, which say
 /// whom they send to in one small all-gather (a redistribution's parts go to the
@@ -2861,6 +2865,68 @@ fn send_parts<C: Comm>(comm: &mut C, parts: Vec<Part>) -> Result<Vec<Part>> {
     }
     Ok(received)
 }
+
+/// Rank 0's `value` on every rank of `comm` (read on rank 0 only). Rank 0 takes part
+/// in the gather even when its value does not encode, so that no rank waits for it: a
+/// first byte says whether the value follows, and every rank returns an error where it
+/// does not. Collective.
+pub fn share<C: Comm, T: serde::Serialize + serde::de::DeserializeOwned>(
+    comm: &mut C,
+    value: Option<T>,
+) -> Result<T> {
+    let rank0 = comm.rank() == 0;
+    let encoded = match &value {
+        Some(v) if rank0 => encode(v, "sharing a value"),
+        _ => Ok(Vec::new()),
+    };
+    let mine = match &encoded {
+        Ok(b) => [&[1u8][..], b].concat(),
+        Err(_) => vec![0u8],
+    };
+    let got = comm.all_gather(mine);
+    encoded?;
+    match value {
+        Some(v) if rank0 => Ok(v),
+        _ => match got[0].split_first() {
+            Some((1, b)) => decode(b, "a value from rank 0"),
+            _ => Err(DembondError::Other(
+                "rank 0 could not share a value with the other ranks".into(),
+            )),
+        },
+    }
+}
+
+/// A path as the OS holds its bytes (Unix; elsewhere its UTF-8 form) in what the ranks
+/// share ([`share`]), so that any folder name goes through: serde's own `PathBuf`
+/// refuses a name that is not UTF-8. For a field, `#[serde(with = "os_path")]`.
+pub mod os_path {
+    use serde::{Deserialize, Deserializer, Serializer};
+    use std::path::{Path, PathBuf};
+
+    /// Writes `p`'s bytes.
+    pub fn serialize<S: Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+        #[cfg(unix)]
+        let bytes = std::os::unix::ffi::OsStrExt::as_bytes(p.as_os_str()).to_vec();
+        #[cfg(not(unix))]
+        let bytes = p.to_string_lossy().into_owned().into_bytes();
+        s.collect_seq(&bytes)
+    }
+
+    /// Reads a path written by [`serialize`].
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<PathBuf, D::Error> {
+        let bytes = <Vec<u8>>::deserialize(d)?;
+        #[cfg(unix)]
+        let p =
+            PathBuf::from(<std::ffi::OsString as std::os::unix::ffi::OsStringExt>::from_vec(bytes));
+        #[cfg(not(unix))]
+        let p = PathBuf::from(String::from_utf8_lossy(&bytes).into_owned());
+        Ok(p)
+    }
+}
+
+/// A [`share`]d path, its bytes as the OS holds them ([`os_path`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SharedPath(#[serde(with = "os_path")] pub std::path::PathBuf);
 
 /// Rank 0's `decision`, on every rank of `comm`. Collective.
 pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
@@ -2929,4 +2995,40 @@ fn add_timers(sum: &mut StageTimers, t: &StageTimers) {
     sum.gather += t.gather;
     sum.integrate += t.integrate;
     sum.failures += t.failures;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    /// Rank 0's path reaches every rank with its bytes, a name that is not UTF-8 too
+    /// (serde's `PathBuf` refuses one), and a value rank 0 cannot encode gives every
+    /// rank an error instead of leaving them waiting.
+    #[cfg(unix)]
+    #[test]
+    fn rank_zeros_path_reaches_every_rank_with_its_bytes() {
+        use std::os::unix::ffi::OsStringExt;
+        let name = PathBuf::from(std::ffi::OsString::from_vec(b"out-\xff\xfe".to_vec()));
+        assert!(name.to_str().is_none(), "the name is not UTF-8");
+        std::thread::scope(|sc| {
+            let hs: Vec<_> = ThreadComm::group(3)
+                .into_iter()
+                .map(|mut c| {
+                    let name = name.clone();
+                    sc.spawn(move || {
+                        let mine = (c.rank() == 0).then(|| SharedPath(name.clone()));
+                        let got = share(&mut c, mine).unwrap();
+                        assert_eq!(got.0, name, "rank {}", c.rank());
+                        // serde's own form of the same path does not encode on rank 0.
+                        let raw = (c.rank() == 0).then(|| name.clone());
+                        assert!(share(&mut c, raw).is_err(), "rank {}", c.rank());
+                    })
+                })
+                .collect();
+            for h in hs {
+                h.join().unwrap();
+            }
+        });
+    }
 }

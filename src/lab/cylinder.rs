@@ -1508,7 +1508,7 @@ fn prepare<R: Runner>(
 }
 
 /// The bottom and top plates' faces (m): [`bottom_face_z`], [`top_face_z`].
-pub(crate) fn faces_z(plates: &[Plate]) -> (f64, f64) {
+fn faces_z(plates: &[Plate]) -> (f64, f64) {
     let (b, t) = (&plates[0], &plates[1]);
     (
         b.center.z + b.half_extents.z - jaw_depth(b),
@@ -1899,7 +1899,7 @@ pub fn continue_on<R: Runner>(
         stop_reason,
     );
     summary.initial_height_m = l0;
-    let z0 = faces_z(w.plates()).0;
+    let z0 = bottom_face_z(&w);
     let (hist, near) = crack_distribution(&end.broken, z0, l0, t.particle_radius_m);
     summary.broken_bonds_by_height = hist;
     summary.broken_bonds_near_plates_fraction = near;
@@ -1964,7 +1964,7 @@ fn summarize(
         ..Default::default()
     };
     sm.mean_bond_coordination = 2.0 * sm.bonds as f64 / end.particles.max(1) as f64;
-    let (bt, bs) = end.broken_counts();
+    let (bt, bs) = crate::engine::bond::count_by_mode(&end.broken);
     sm.broken_bonds_tension = bt;
     sm.broken_bonds_shear = bs;
     if records.is_empty() {

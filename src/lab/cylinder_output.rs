@@ -220,11 +220,7 @@ impl Observer for FileObserver {
 /// Writes one VTK frame: particles with radius, displacement, velocity and broken-bond
 /// count; bonds as lines, intact (state 0) and broken (1 tension, 2 shear).
 pub fn write_vtk_frame(w: &World, particles: &Path, bonds: &Path) -> Result<()> {
-    let a = FrameArrays::of(w, &FramePiece::whole(w), false);
-    let dir = particles.parent().unwrap_or(particles);
-    a.frame()
-        .write_whole(particles, bonds)
-        .map_err(io("writing a frame in", dir))
+    FrameArrays::of(w, &FramePiece::whole(w), false).write(particles, bonds, true)
 }
 
 /// Writes this rank's piece of a split run's frame ([`FramePiece`] of its world `w`):
@@ -236,14 +232,15 @@ pub fn write_vtk_piece(
     particles: &Path,
     bonds: &Path,
 ) -> Result<()> {
-    FrameArrays::of(w, piece, true).write(particles, bonds)
+    FrameArrays::of(w, piece, true).write(particles, bonds, false)
 }
 
 /// The files of one frame of a split run, relative to the output folder: each rank's
 /// pieces and the `.pvtp` files that put them together.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FramePieces {
-    /// The output folder.
+    /// The output folder (shared with the other ranks as the OS's bytes).
+    #[serde(with = "crate::dist::os_path")]
     pub dir: PathBuf,
     /// The frame's number.
     pub frame: usize,
@@ -322,11 +319,17 @@ impl FrameArrays {
         }
     }
 
-    fn write(&self, particles: &Path, bonds: &Path) -> Result<()> {
+    /// Writes the two files: a whole frame (`whole`, removing an earlier run's pieces
+    /// of it, [`vtk::Frame::write_whole`]) or a rank's piece.
+    fn write(&self, particles: &Path, bonds: &Path, whole: bool) -> Result<()> {
         let dir = particles.parent().unwrap_or(particles);
-        self.frame()
-            .write(particles, bonds)
-            .map_err(io("writing a frame in", dir))
+        let f = self.frame();
+        let written = if whole {
+            f.write_whole(particles, bonds)
+        } else {
+            f.write(particles, bonds)
+        };
+        written.map_err(io("writing a frame in", dir))
     }
 }
 

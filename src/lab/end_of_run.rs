@@ -9,7 +9,7 @@
 //! Not here: the summary's other fields (from the records, [`super::cylinder`]), the
 //! pictures' drawing ([`super::cylinder_output`]).
 
-use super::cylinder::{faces_z, tenth_of_height};
+use super::cylinder::{bottom_face_z, tenth_of_height};
 use crate::dist::Reductions;
 use crate::engine::bond::BondFailure;
 use crate::engine::contact::ContactDurations;
@@ -74,15 +74,13 @@ impl EndOfRun {
         let warnings = w.warnings_over_ranks();
         let particles = w.whole_len();
         let owned = w.owned_rows();
+        let is_owned = w.owned_mask();
         let here = w.here();
-        let z0_m = faces_z(here.plates()).0;
+        let z0_m = bottom_face_z(here);
         let s = here.state();
-        let radius = &here.model().radius;
-        let mut is_owned = vec![false; here.len()];
         let mut radii = ExactSum::new();
         for &(k, _) in &owned {
-            is_owned[k] = true;
-            radii.add(radius[k]);
+            radii.add(here.model().radius[k]);
         }
         let ids: Vec<u32> = owned.iter().map(|o| o.1).collect();
         let row_of = |g: u32| ids.binary_search(&g).ok().map(|i| owned[i].0);
@@ -106,14 +104,6 @@ impl EndOfRun {
             }
         }
 
-        // The broken bonds' ends now, from their owners.
-        let mut ends: Vec<u32> = broken.iter().flat_map(|f| f.particles).collect();
-        ends.sort_unstable();
-        ends.dedup();
-        let end_points: Vec<(u32, [f64; 3])> = ends
-            .into_iter()
-            .filter_map(|g| row_of(g).map(|k| (g, s.position[k].into())))
-            .collect();
         let mean_radius_m = w.sum_exact(&radii)? / particles.max(1) as f64;
         // The mid-section, from its owners.
         let here = w.here();
@@ -138,14 +128,13 @@ impl EndOfRun {
             .to_root(section)?
             .map(|v| v.into_iter().map(|e| e.1).collect())
             .unwrap_or_default();
-        let broken_ends_m = match w.to_root(end_points)? {
+        // The broken bonds' ends now, from their owners.
+        let mut ends: Vec<u32> = broken.iter().flat_map(|f| f.particles).collect();
+        ends.sort_unstable();
+        ends.dedup();
+        let broken_ends_m = match w.positions_on_root(&ends)? {
             Some(points) => {
-                let at = |g: u32| {
-                    let i = points
-                        .binary_search_by_key(&g, |p| p.0)
-                        .expect("every particle has an owner");
-                    Vec3::from(points[i].1)
-                };
+                let at = |g: u32| points[ends.binary_search(&g).expect("an end of the log")];
                 broken
                     .iter()
                     .map(|f| [at(f.particles[0]), at(f.particles[1])])
@@ -172,15 +161,5 @@ impl EndOfRun {
             contact_durations,
             coordination_by_height,
         })
-    }
-
-    /// Bonds broken by mode, (tension, shear).
-    pub fn broken_counts(&self) -> (usize, usize) {
-        let tension = self
-            .broken
-            .iter()
-            .filter(|f| f.mode == crate::engine::bond::FailureMode::Tension)
-            .count();
-        (tension, self.broken.len() - tension)
     }
 }

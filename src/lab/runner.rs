@@ -5,7 +5,7 @@
 //! 0, so every rank runs the same steps and only rank 0 writes the other outputs. Not
 //! here: the tests.
 
-use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce, Reductions};
+use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce, Reductions, SharedPath};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
@@ -87,7 +87,9 @@ pub trait Runner {
     fn held(&self) -> Option<&World>;
     /// Intact bonds in the whole world, on every rank (the particles of
     /// [`Runner::measured`] carry no bonds). Collective when split.
-    fn bonds_intact(&mut self) -> usize;
+    fn bonds_intact(&mut self) -> usize {
+        self.reductions().intact_bonds()
+    }
     /// Every rank's load (empty for one world). Collective when split.
     fn balance(&mut self) -> Vec<crate::dist::RankLoad>;
     /// The plates (the same on every rank).
@@ -164,9 +166,6 @@ impl Runner for World {
     }
     fn held(&self) -> Option<&World> {
         Some(self)
-    }
-    fn bonds_intact(&mut self) -> usize {
-        self.bonds().len()
     }
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         Vec::new()
@@ -280,9 +279,6 @@ impl<C: Comm> Runner for SplitRunner<C> {
     fn held(&self) -> Option<&World> {
         self.whole.held(&self.world)
     }
-    fn bonds_intact(&mut self) -> usize {
-        self.world.bonds_intact()
-    }
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         self.world.balance()
     }
@@ -313,31 +309,7 @@ impl<C: Comm> Runner for SplitRunner<C> {
             .set_external_loads(Some(force), torque);
     }
     fn share<T: Serialize + DeserializeOwned>(&mut self, value: Option<T>) -> Result<T> {
-        // Rank 0 takes part in the gather even when its value does not encode (a
-        // path that is not UTF-8), so that no rank waits for it: a first byte says
-        // whether the value follows, and every rank returns an error where it does not.
-        let rank0 = self.world.rank() == 0;
-        let encoded = match &value {
-            Some(v) if rank0 => postcard::to_allocvec(v)
-                .map_err(|e| DembondError::Other(format!("sharing a value: {e}"))),
-            _ => Ok(Vec::new()),
-        };
-        let mine = match &encoded {
-            Ok(b) => [&[1u8][..], b].concat(),
-            Err(_) => vec![0u8],
-        };
-        let got = self.world.comm().all_gather(mine);
-        encoded?;
-        match value {
-            Some(v) if rank0 => Ok(v),
-            _ => match got[0].split_first() {
-                Some((1, b)) => postcard::from_bytes(b)
-                    .map_err(|e| DembondError::Other(format!("a value from rank 0: {e}"))),
-                _ => Err(DembondError::Other(
-                    "rank 0 could not share a value with the other ranks".into(),
-                )),
-            },
-        }
+        crate::dist::share(self.world.comm(), value)
     }
     fn agree(&mut self, decision: bool) -> bool {
         self.world.agree(decision)
@@ -347,9 +319,11 @@ impl<C: Comm> Runner for SplitRunner<C> {
     }
     fn save_checkpoint(&mut self, file: Option<CheckpointFile>) -> Result<()> {
         let rank0 = self.world.rank() == 0;
-        let path: Option<PathBuf> =
-            self.share(rank0.then(|| file.as_ref().map(|f| f.path.clone())))?;
-        let Some(path) = path else { return Ok(()) };
+        let path: Option<SharedPath> =
+            self.share(rank0.then(|| file.as_ref().map(|f| SharedPath(f.path.clone()))))?;
+        let Some(SharedPath(path)) = path else {
+            return Ok(());
+        };
         let (kind, extra) = file.map_or(("", Vec::new()), |f| (f.kind, f.extra));
         self.world.save_checkpoint(&path, kind, &extra)
     }

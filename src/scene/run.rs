@@ -1040,27 +1040,8 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
         Ok(Some((piece, self.world.rank(), self.world.size())))
     }
     fn share_dir(&mut self, dir: Option<PathBuf>) -> Result<Option<PathBuf>> {
-        // The path's bytes as the OS holds them (Unix), so any folder name goes
-        // through; elsewhere its UTF-8 form.
-        #[cfg(unix)]
-        use std::os::unix::ffi::{OsStrExt, OsStringExt};
-        let mine = match (&dir, self.world.rank()) {
-            #[cfg(unix)]
-            (Some(d), 0) => d.as_os_str().as_bytes().to_vec(),
-            #[cfg(not(unix))]
-            (Some(d), 0) => d.to_string_lossy().into_owned().into_bytes(),
-            _ => Vec::new(),
-        };
-        let mut got = self.world.comm().all_gather(mine);
-        let bytes = std::mem::take(&mut got[0]);
-        if bytes.is_empty() {
-            return Ok(None);
-        }
-        #[cfg(unix)]
-        let path = PathBuf::from(std::ffi::OsString::from_vec(bytes));
-        #[cfg(not(unix))]
-        let path = PathBuf::from(String::from_utf8_lossy(&bytes).into_owned());
-        Ok(Some(path))
+        let mine = (self.world.rank() == 0).then(|| dir.map(crate::dist::SharedPath));
+        Ok(crate::dist::share(self.world.comm(), mine)?.map(|p| p.0))
     }
     fn first_failed(&mut self, ok: bool) -> Option<usize> {
         crate::dist::first_unready(self.world.comm(), ok)
@@ -1219,10 +1200,7 @@ impl SceneEnd {
     fn read<W: SceneWorld>(w: &mut W) -> Result<SceneEnd> {
         let max_bond_stress_ratio = w.max_bond_stress_ratio();
         let r = w.reductions();
-        let mut owned = vec![false; r.here().len()];
-        for (k, _) in r.owned_rows() {
-            owned[k] = true;
-        }
+        let owned = r.owned_mask();
         let here = r.here();
         let mine = [
             touching_contacts_of(here, |i| owned[i]) as u64,

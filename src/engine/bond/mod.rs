@@ -242,6 +242,18 @@ impl BondLaw for ParallelBond {
     }
 }
 
+/// Failures of `log` by mode, (tension, shear).
+pub fn count_by_mode<'a>(log: impl IntoIterator<Item = &'a BondFailure>) -> (usize, usize) {
+    let (mut t, mut s) = (0, 0);
+    for f in log {
+        match f.mode {
+            FailureMode::Tension => t += 1,
+            FailureMode::Shear => s += 1,
+        }
+    }
+    (t, s)
+}
+
 /// A bond failure, as recorded.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BondFailure {
@@ -489,12 +501,7 @@ impl BondGraph {
 
     /// Number of failures of each mode: (tension, shear).
     pub fn broken_counts(&self) -> (usize, usize) {
-        let t = self
-            .broken
-            .iter()
-            .filter(|f| f.mode == FailureMode::Tension)
-            .count();
-        (t, self.broken.len() - t)
+        count_by_mode(&self.broken)
     }
 
     /// The bond pass of law `B`: updates every bond, records failures (a failing bond
