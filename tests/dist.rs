@@ -500,6 +500,92 @@ fn the_energy_check_stops_a_split_blow_up_where_it_stops_one_world() {
     }
 }
 
+/// The block handed out by rank 0 ([`DistWorld::from_root`]: the other ranks never
+/// hold it) steps as the block every rank holds ([`DistWorld::new`]) and as one world:
+/// the same bits on 2 and 3 ranks, slabs and bisection, with bonds breaking; each rank
+/// other than 0 holds only its part (owned particles and ghosts, fewer than the whole).
+#[test]
+fn a_world_handed_out_by_rank_zero_steps_as_one_world() {
+    let steps = 3_000;
+    let mut w = block();
+    w.run(steps).unwrap();
+    let one = bits(&w);
+    let broken = w.bonds().broken.len();
+    assert!(broken > 0, "the block must break bonds in {steps} steps");
+    let n = w.len();
+    for layout in [Layout::Slabs, Layout::Bisection] {
+        for ranks in [2, 3] {
+            let opts = DistOptions {
+                layout,
+                ..split_options()
+            };
+            let got = std::thread::scope(|sc| {
+                let hs: Vec<_> = ThreadComm::group(ranks)
+                    .into_iter()
+                    .map(|c| {
+                        let opts = opts.clone();
+                        sc.spawn(move || {
+                            let rank = c.rank();
+                            let world = Ok((rank == 0).then(block));
+                            let mut d = DistWorld::from_root(world, c, opts).unwrap();
+                            assert_eq!(d.global_len(), n);
+                            let held = d.local().len();
+                            d.run(steps).unwrap();
+                            let g = d.gather().unwrap();
+                            (held, g.map(|g| (bits(&g), g.bonds().broken.len())))
+                        })
+                    })
+                    .collect();
+                hs.into_iter()
+                    .map(|h| h.join().unwrap())
+                    .collect::<Vec<_>>()
+            });
+            let held: Vec<usize> = got.iter().map(|g| g.0).collect();
+            println!("{layout:?}, {ranks} ranks: particles held at the start {held:?} of {n}");
+            assert!(held.iter().all(|&h| h > 0 && h < n), "{held:?} of {n}");
+            let (b, k) = got.into_iter().find_map(|g| g.1).unwrap();
+            assert_eq!(k, broken, "{layout:?}, {ranks} ranks: bonds broken");
+            assert!(
+                b == one,
+                "{layout:?}, {ranks} ranks: bits differ from one world"
+            );
+        }
+    }
+}
+
+/// A rank 0 that could not make its world: every rank returns an error, none runs.
+#[test]
+fn a_world_rank_zero_could_not_make_fails_on_every_rank() {
+    let errs = std::thread::scope(|sc| {
+        let hs: Vec<_> = ThreadComm::group(3)
+            .into_iter()
+            .map(|c| {
+                sc.spawn(move || {
+                    let world = if c.rank() == 0 {
+                        Err(dembond::DembondError::Other("no packing".into()))
+                    } else {
+                        Ok(None)
+                    };
+                    DistWorld::from_root(world, c, split_options())
+                        .err()
+                        .map(|e| e.to_string())
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .map(|h| h.join().unwrap())
+            .collect::<Vec<_>>()
+    });
+    assert_eq!(
+        errs[0].as_deref(),
+        Some("no packing"),
+        "rank 0 returns its own"
+    );
+    for e in &errs[1..] {
+        assert!(e.as_deref().is_some_and(|e| e.contains("rank 0")), "{e:?}");
+    }
+}
+
 #[test]
 fn bad_options_are_refused_naming_the_field() {
     let e = DistWorld::new(
@@ -570,6 +656,8 @@ fn quick_cylinder_on_two_and_three_ranks_records_what_one_world_does() {
                         let mut save = SaveOnce {
                             dir: (ranks == 2 && rank == 0).then_some(dir),
                         };
+                        // Rank 0 builds the world; the others are handed their parts.
+                        let s = (rank == 0).then_some(s);
                         let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut save)
                             .unwrap();
                         (rank == 0).then_some((out.records, out.summary, out.end))
@@ -717,6 +805,7 @@ fn quick_triaxial_on_two_and_three_ranks_records_what_one_world_does() {
                     let (t, s) = (&t, &s);
                     sc.spawn(move || {
                         let rank = c.rank();
+                        let s = (rank == 0).then_some(s);
                         let out = cylinder::run_split(t, s, c, DistOptions::default(), &mut Quiet)
                             .unwrap();
                         (rank == 0).then_some((out.records, out.summary))
@@ -846,7 +935,8 @@ fn scene_split_matches(scene: &dembond::scene::Scene, ranks: &[usize]) -> Output
                     let out = (c.rank() == 0).then(|| out.clone());
                     sc.spawn(move || {
                         let rank = c.rank();
-                        let w = build_world(scene, base).unwrap();
+                        // Only rank 0 builds the world.
+                        let w = (rank == 0).then(|| build_world(scene, base).unwrap());
                         let opts = DistOptions::default();
                         let run =
                             run_world_split(scene, w, c, opts, out.as_deref(), RunHooks::default())

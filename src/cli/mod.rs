@@ -356,7 +356,7 @@ fn run_calibrate(a: &CalibrateArgs) -> crate::Result<()> {
                         "rank {r} could not make its specimen"
                     )));
                 }
-                let out = cylinder::run_split(t, &s, comm, opts, &mut stop.clone())?;
+                let out = cylinder::run_split(t, Some(&s), comm, opts, &mut stop.clone())?;
                 Ok(out.summary)
             });
             return led.expect("this process leads");
@@ -501,9 +501,9 @@ fn prepare_scene(
 }
 
 /// Runs a scene: on this process or, under mpirun, handed by rank 0 to the other ranks
-/// and split over them all. Rank 0 hands it out before it builds its own world, so
-/// the ranks build theirs at once (before, the others waited for rank 0's build, then
-/// built theirs while rank 0 waited).
+/// and split over them all. Rank 0 hands the scene out, builds the world alone and
+/// hands each rank its part ([`crate::scene::run::run_world_split`]): no other rank
+/// builds or holds the whole world.
 fn run_scene_world(
     a: &RunArgs,
     scene: crate::scene::Scene,
@@ -512,7 +512,7 @@ fn run_scene_world(
 ) -> crate::Result<crate::scene::SceneRun> {
     #[cfg(feature = "mpi")]
     if split::leading() {
-        let led = split::lead_scene(&scene, base, |comm, opts| {
+        let led = split::lead_scene(&scene, |comm, opts| {
             let (scene, world, _folder) = match prepare_scene(a, scene.clone(), base) {
                 Ok(p) => p,
                 Err(e) => {
@@ -522,7 +522,14 @@ fn run_scene_world(
                 }
             };
             say_split(crate::dist::Comm::size(comm), &opts);
-            crate::scene::run::run_world_split(&scene, world, comm, opts, a.out.as_deref(), hooks)
+            crate::scene::run::run_world_split(
+                &scene,
+                Some(world),
+                comm,
+                opts,
+                a.out.as_deref(),
+                hooks,
+            )
         });
         return led.expect("this process leads");
     }
@@ -1540,7 +1547,16 @@ fn run_one_cylinder_on<C: crate::dist::Comm>(
             _ => unreachable!("a resume read for the other kind of run"),
         }
     } else {
-        let specimen = cylinder::make_specimen(t)?;
+        let specimen = match cylinder::make_specimen(t) {
+            Ok(s) => s,
+            Err(e) => {
+                // The other ranks, which make no specimen, wait to hear it.
+                if let Some((mut comm, _)) = split {
+                    crate::dist::first_unready(&mut comm, false);
+                }
+                return Err(e);
+            }
+        };
         eprintln!(
             "packed {} particles, density {:.2} % in {:.1} s",
             specimen.radii.len(),

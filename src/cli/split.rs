@@ -3,9 +3,10 @@
 //! process would (checks, folders, outputs, printing, series of seeds, pressures,
 //! sweep values and calibration trials); each compression, triaxial or Brazilian test
 //! and each scene it runs, it first hands to the other ranks as a [`Job`], and the run
-//! is then split over all of them. The others [`follow`]: they wait for a job, build
-//! the same specimen or world (or read the same checkpoint), step their part writing
-//! nothing, and wait for the next, until the leader says it is done. Not here: the split itself
+//! is then split over all of them. The others [`follow`]: they wait for a job, are
+//! handed their part of the world rank 0 builds (or read their share of the
+//! checkpoint), step it writing nothing, and wait for the next, until the leader says
+//! it is done. Not here: the split itself
 //! ([`crate::dist`]).
 
 use std::cell::RefCell;
@@ -14,7 +15,7 @@ use std::path::{Path, PathBuf};
 use crate::dist::mpi::MpiComm;
 use crate::dist::{Comm, DistOptions, Layout};
 use crate::error::{DembondError, Result};
-use crate::lab::cylinder::{self, CylinderTest};
+use crate::lab::cylinder::CylinderTest;
 use serde::{Deserialize, Serialize};
 
 /// What the leader hands the other ranks.
@@ -27,13 +28,8 @@ enum Job {
     },
     /// A test resumed from the checkpoint in this folder.
     Resume { dir: PathBuf, layout: Layout },
-    /// A scene (RON, its overrides and allowances applied, the groups resolved) with
-    /// the folder its relative paths start from.
-    Scene {
-        ron: String,
-        base: PathBuf,
-        layout: Layout,
-    },
+    /// A scene (RON, its overrides and allowances applied); rank 0 builds its world.
+    Scene { ron: String, layout: Layout },
     /// The command has ended: stop following.
     Done,
 }
@@ -157,21 +153,16 @@ pub(super) fn lead<T>(
     lead_job(job, f)
 }
 
-/// [`lead`] for the scene `scene` (relative paths from `base`).
+/// [`lead`] for the scene `scene`.
 pub(super) fn lead_scene<T>(
     scene: &crate::scene::Scene,
-    base: &Path,
     f: impl FnOnce(&mut MpiComm, DistOptions) -> Result<T>,
 ) -> Option<Result<T>> {
     let ron = match ron::to_string(scene) {
         Ok(r) => r,
         Err(e) => return Some(Err(DembondError::Other(format!("the scene as RON: {e}")))),
     };
-    let job = |layout| Job::Scene {
-        ron,
-        base: base.to_path_buf(),
-        layout,
-    };
+    let job = |layout| Job::Scene { ron, layout };
     lead_job(job, f)
 }
 
@@ -216,38 +207,32 @@ fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
             Job::Done => break,
             // A specimen or checkpoint this rank cannot make or read: it says so to the
             // others, waiting to start, and the run stops on every rank.
+            // Rank 0 makes the specimen and hands this rank its part of the world.
             Job::Run { test, layout } => options(layout).and_then(|opts| {
-                let s = unready_on_error(comm, cylinder::make_specimen(&test))?;
-                crate::lab::cylinder_checkpoint::run_split_quietly(&test, &s, &mut *comm, opts)
+                crate::lab::cylinder_checkpoint::run_split_quietly(&test, &mut *comm, opts)
                     .map(|_| ())
             }),
             Job::Resume { dir, layout } => options(layout).and_then(|opts| {
                 crate::lab::cylinder_checkpoint::resume_split_quietly(&dir, &mut *comm, opts)
                     .map(|_| ())
             }),
-            Job::Scene { ron, base, layout } => options(layout).and_then(|opts| {
-                let built = ron::from_str(&ron)
-                    .map_err(|e| DembondError::Other(format!("the scene from rank 0: {e}")))
-                    .and_then(|mut scene: crate::scene::Scene| {
-                        // Its files (a packing) are read again here, from `base`, and
-                        // the particles its outputs name resolved as rank 0 does.
-                        let (world, recorded) =
-                            crate::scene::build_world_and_outputs(&scene, &base)?;
-                        scene.outputs.particles = recorded;
-                        scene.outputs.groups.clear();
-                        Ok((scene, world))
-                    });
-                match built {
-                    Ok((scene, world)) => {
+            // Rank 0 builds the world (its files read from its folder) and resolves the
+            // particles its outputs name; this rank is handed its part and that list.
+            Job::Scene { ron, layout } => {
+                options(layout).and_then(|opts| match ron::from_str::<crate::scene::Scene>(&ron) {
+                    Ok(scene) => {
                         let hooks = crate::scene::RunHooks::default();
                         crate::scene::run::run_world_split(
-                            &scene, world, &mut *comm, opts, None, hooks,
+                            &scene, None, &mut *comm, opts, None, hooks,
                         )
                         .map(|_| ())
                     }
-                    Err(e) => unready_on_error(comm, Err(e)),
-                }
-            }),
+                    Err(e) => unready_on_error(
+                        comm,
+                        Err(DembondError::Other(format!("the scene from rank 0: {e}"))),
+                    ),
+                })
+            }
         };
         if let Err(e) = r {
             first_error.get_or_insert(DembondError::Other(format!("rank {}: {e}", comm.rank())));

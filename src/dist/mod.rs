@@ -93,8 +93,13 @@
 //! gather either ([`end`]: the whole failure log, rows to rank 0, counts and exact
 //! sums over the ranks).
 //!
-//! Left out so far: a start without the whole world on every rank (each rank builds
-//! it, or reads every part of a checkpoint), and a distributed critical-step estimate.
+//! A fresh start holds the whole world on rank 0 alone ([`DistWorld::from_root`]): it
+//! builds the world and hands each rank its part, so the others never hold it; a
+//! split checkpoint resumes with no rank holding it ([`load_split_with`]).
+//!
+//! Left out so far: a fresh start in which no rank holds the whole world (each rank
+//! making its own region: the packing's share, its bonds with their places in the
+//! global order, and a distributed critical-step estimate).
 
 pub(crate) mod bisect;
 pub mod comm;
@@ -117,7 +122,8 @@ use crate::engine::state::Vec3;
 use crate::engine::timestep::CriticalStep;
 use crate::engine::world::step::{PassHalves, StepHook};
 use crate::engine::world::{
-    Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, StageTimers, World, WorldData,
+    Energies, EnergySums, PairForces, PairListUpdates, ParticleRow, RunSettings, StageTimers,
+    World, WorldData,
 };
 use crate::error::{DembondError, Problem, Result};
 use comm::{Posted, Reader, Writer};
@@ -351,6 +357,17 @@ struct Start {
     failures: Vec<FailureRecord>,
     prior_failures: Vec<crate::engine::bond::BondFailure>,
     n_global: usize,
+    skin_d_m: f64,
+}
+
+/// What rank 0 hands the others at [`DistWorld::from_root`]: its world's data without
+/// particles, bonds or contacts, what the world runs by, and the two numbers of the
+/// whole that the start needs.
+#[derive(Serialize, serde::Deserialize)]
+struct RootStart {
+    shared: WorldData,
+    settings: RunSettings,
+    n_global: u64,
     skin_d_m: f64,
 }
 
@@ -782,7 +799,8 @@ impl<C: Comm> StepHook for PlateSum<'_, C> {
 impl<C: Comm> DistWorld<C> {
     /// Splits `world` over the ranks of `comm`. Every rank passes the same world (as
     /// each builds it from the same scene, or loads it from the same checkpoint); each
-    /// keeps its part. Collective.
+    /// keeps its part. [`DistWorld::from_root`] gives the same parts with only rank 0
+    /// holding the world. Collective.
     pub fn new(world: World, comm: C, opts: DistOptions) -> Result<Self> {
         check_options(&opts)?;
         let n = world.len();
@@ -819,6 +837,76 @@ impl<C: Comm> DistWorld<C> {
                 prior_failures,
                 n_global: n,
                 skin_d_m,
+            },
+        )
+    }
+
+    /// Splits rank 0's world over the ranks of `comm`, the others never holding it:
+    /// rank 0 passes the world it built or read (`Ok(Some(world))`), or the error that
+    /// kept it from one; the others pass `Ok(None)` (anything else there is dropped).
+    /// Rank 0 hands the others what its world runs by but its particles, bonds and
+    /// contacts (a few kilobytes: materials, plates, law, step, sanity checks), then
+    /// sends each rank its records as a redistribution does, so its part is all a
+    /// rank other than 0 ever holds; rank 0 holds the whole until then.
+    ///
+    /// The parts, and so the bits of every step, are those of [`DistWorld::new`] on
+    /// the same world: a redistribution's cuts come from sums over the ranks (the
+    /// extent and the work histogram, or the bisection's), which do not depend on
+    /// which rank held what before it. Where rank 0 passes an error, every rank returns
+    /// one (rank 0 its own). Collective.
+    pub fn from_root(world: Result<Option<World>>, mut comm: C, opts: DistOptions) -> Result<Self> {
+        check_options(&opts)?;
+        let me = comm.rank();
+        let (world, error) = match world {
+            Ok(w) if me == 0 => (w, None),
+            Ok(_) => (None, None),
+            Err(e) => (None, (me == 0).then_some(e)),
+        };
+        let skin = |w: &World| {
+            opts.decomposition_skin_m
+                .unwrap_or_else(|| default_decomposition_skin_m(w))
+        };
+        let head = world.as_ref().map(|w| RootStart {
+            shared: parts::local_data(w.data(), &Part::default()).0,
+            settings: w.run_settings(),
+            n_global: w.len() as u64,
+            skin_d_m: skin(w),
+        });
+        let shared = share(&mut comm, head);
+        if let Some(e) = error {
+            return Err(e);
+        }
+        let head = shared.map_err(|_| {
+            DembondError::Other(format!(
+                "rank {me}: rank 0 has no world to split (it could not make or read it)"
+            ))
+        })?;
+        let world = match world {
+            Some(w) => w,
+            None => World::made_of(head.shared, head.settings),
+        };
+        let n = world.len();
+        let d = world.data();
+        let serial = d
+            .bonds
+            .pairs
+            .iter()
+            .enumerate()
+            .map(|(b, p)| (*p, b as u64))
+            .collect();
+        let prior_failures = d.bonds.broken.clone();
+        Self::start(
+            world,
+            comm,
+            opts,
+            Start {
+                ids: (0..n as u32).collect(),
+                owner: vec![0; n],
+                serial,
+                failures: Vec::new(),
+                prior_failures,
+                n_global: head.n_global as usize,
+                skin_d_m: head.skin_d_m,
             },
         )
     }
@@ -2647,25 +2735,64 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     prepare: impl FnOnce(&mut World, &T) -> Result<()>,
 ) -> Result<(DistWorld<C>, T)> {
     check_options(&opts)?;
-    let read = checkpoint::read(path).and_then(|b| {
-        let d = checkpoint::decode_envelope(path, &b, kind)?;
-        let extra: T = match kind {
-            Some(_) => checkpoint::decode_extra(path, &d.extra)?,
-            None => checkpoint::decode_extra(path, &[])?,
-        };
-        Ok((d, extra))
-    });
-    let (d, extra) = ready_everywhere(&mut comm, read)?;
-    if d.parts.is_empty() {
-        // One file: the whole world on every rank, then split.
-        let world = checkpoint::assemble_checked(path, d.world, None).and_then(|mut w| {
-            prepare(&mut w, &extra)?;
-            Ok(w)
-        });
-        let world = ready_everywhere(&mut comm, world)?;
-        return Ok((DistWorld::new(world, comm, opts)?, extra));
-    }
-    let (me, size) = (comm.rank(), comm.size());
+    // Rank 0 reads the envelope. A split run's (its manifest: a few kilobytes, the
+    // part files listed) goes to every rank; a one-file checkpoint's world stays on
+    // rank 0, which hands the others their parts of it: no other rank reads or holds
+    // the whole.
+    let me = comm.rank();
+    let read = (me == 0)
+        .then(|| checkpoint::read(path).and_then(|b| checkpoint::decode_envelope(path, &b, kind)));
+    let (whole, head) = match read {
+        Some(Ok(d)) if d.parts.is_empty() => (
+            Some(d.world),
+            Some(ResumeHead {
+                manifest: None,
+                parts: Vec::new(),
+                extra: d.extra,
+            }),
+        ),
+        Some(Ok(d)) => (
+            None,
+            Some(ResumeHead {
+                manifest: Some(d.world),
+                parts: d.parts,
+                extra: d.extra,
+            }),
+        ),
+        Some(Err(e)) => {
+            let _ = share::<C, ResumeHead>(&mut comm, None);
+            return Err(e);
+        }
+        None => (None, None),
+    };
+    let head = share(&mut comm, head).map_err(|_| {
+        DembondError::Other(format!(
+            "rank {me}: rank 0 could not read the checkpoint {}",
+            path.display()
+        ))
+    })?;
+    // Every rank decodes the same bytes, so every rank refuses alike.
+    let extra: T = match kind {
+        Some(_) => checkpoint::decode_extra(path, &head.extra)?,
+        None => checkpoint::decode_extra(path, &[])?,
+    };
+    let Some(manifest) = head.manifest else {
+        // One file: the whole world on rank 0, handed out.
+        let world = whole
+            .map(|data| {
+                let mut w = checkpoint::assemble_checked(path, data, None)?;
+                prepare(&mut w, &extra)?;
+                Ok(w)
+            })
+            .transpose();
+        return Ok((DistWorld::from_root(world, comm, opts)?, extra));
+    };
+    let d = checkpoint::Decoded {
+        world: manifest,
+        extra: head.extra,
+        parts: head.parts,
+    };
+    let size = comm.size();
     // This rank's share of the part files.
     let mine = (me..d.parts.len())
         .step_by(size)
@@ -2772,6 +2899,16 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
         },
     )?;
     Ok((d, extra))
+}
+
+/// What rank 0 hands the others of a checkpoint it read ([`load_split_with`]): a split
+/// run's manifest world and part files, or nothing of a one-file checkpoint's world
+/// (rank 0 hands out its parts); the driver's state, still encoded, either way.
+#[derive(Serialize, serde::Deserialize)]
+struct ResumeHead {
+    manifest: Option<WorldData>,
+    parts: Vec<checkpoint::PartFile>,
+    extra: Vec<u8>,
 }
 
 /// `r` on this rank, once every rank says whether its own is ready: an error on

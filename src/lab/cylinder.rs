@@ -1398,20 +1398,34 @@ pub fn run(t: &CylinderTest, s: &Specimen, obs: &mut dyn Observer) -> Result<Out
 }
 
 /// [`run`] with the world split over the ranks of `comm` ([`crate::dist`]): every
-/// rank calls it with the same test and specimen; rank 0 measures and hands `obs`
-/// the records, frames and checkpoints (give the others an observer that writes
-/// nothing). The records are those of [`run`], bit for bit.
+/// rank calls it with the same test, rank 0 with the specimen and the others with
+/// `None`. Rank 0 builds the world and hands each rank its part
+/// ([`crate::dist::DistWorld::from_root`]), so no other rank holds the whole; rank 0
+/// measures and hands `obs` the records, frames and checkpoints (give the others an
+/// observer that writes nothing). The records are those of [`run`], bit for bit.
 pub fn run_split<C: crate::dist::Comm>(
     t: &CylinderTest,
-    s: &Specimen,
+    s: Option<&Specimen>,
     comm: C,
     opts: crate::dist::DistOptions,
     obs: &mut dyn Observer,
 ) -> Result<Outcome> {
-    let (w, l0) = build_world(t, s)?;
-    let d = crate::dist::DistWorld::new(w, comm, opts)?;
+    let (world, l0) = match s.map(|s| build_world(t, s)).transpose() {
+        Ok(Some((w, l0))) => (Ok(Some(w)), Some(l0)),
+        Ok(None) => (Ok(None), None),
+        Err(e) => (Err(e), None),
+    };
+    let d = crate::dist::DistWorld::from_root(world, comm, opts)?;
     let mut r = crate::lab::runner::SplitRunner::new(d);
-    let p = prepare(&mut r, t, s, l0)?;
+    // What the run reads of rank 0's specimen: its height, solid fraction and the
+    // time its packing took.
+    let (l0, density, wall_s) = r.share(s.zip(l0).map(|(s, l0)| (l0, s.density, s.wall_s)))?;
+    let s = Specimen {
+        density,
+        wall_s,
+        ..Default::default()
+    };
+    let p = prepare(&mut r, t, &s, l0)?;
     continue_on(r, p, obs)
 }
 

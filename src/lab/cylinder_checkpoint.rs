@@ -158,7 +158,7 @@ pub fn run_in_dir_split<C: crate::dist::Comm>(
     }
     obs.progress = progress;
     obs.stop = stop.clone();
-    let out = super::cylinder::run_split(t, s, comm, opts, &mut obs);
+    let out = super::cylinder::run_split(t, Some(s), comm, opts, &mut obs);
     finish(dir, &mut obs, out)
 }
 
@@ -222,19 +222,19 @@ fn load_split<C: crate::dist::Comm>(
     )
 }
 
-/// A rank other than 0 of [`run_in_dir_split`]: the same run, writing nothing (an
-/// error, and nothing run, if a rank could not start it: every rank says whether it
-/// is ready first).
+/// A rank other than 0 of [`run_in_dir_split`]: the same run, writing nothing, on the
+/// part of rank 0's world it is handed (it makes no specimen of its own). An error,
+/// and nothing run, if a rank could not start it: every rank says whether it is ready
+/// first.
 pub fn run_split_quietly<C: crate::dist::Comm>(
     t: &CylinderTest,
-    s: &Specimen,
     mut comm: C,
     opts: crate::dist::DistOptions,
 ) -> Result<Outcome> {
     if let Some(r) = crate::dist::first_unready(&mut comm, true) {
         return Err(unready_rank(&comm, r));
     }
-    super::cylinder::run_split(t, s, comm, opts, &mut Quiet)
+    super::cylinder::run_split(t, None, comm, opts, &mut Quiet)
 }
 
 /// An observer that keeps nothing.

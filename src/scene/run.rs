@@ -839,45 +839,66 @@ fn groups_unresolved(o: &Outputs) -> DembondError {
 }
 
 /// [`run_world_with`] with the world split over the ranks of `comm`
-/// ([`crate::dist`]): every rank calls it with the same scene and world; rank 0 passes
-/// the output folder and the hooks, the others `None` and none. Every rank first says
-/// whether it is ready (rank 0: its outputs open); if one is not, every rank returns
-/// an error and nothing runs (a rank that could not even build its world says so with
-/// [`crate::dist::first_unready`] before it returns its error). The run takes the steps of one world, and rank 0's outputs and report are
+/// ([`crate::dist`]): every rank calls it with the same scene, rank 0 with its world,
+/// the output folder and the hooks, the others with `None` and none: rank 0 hands each
+/// its part ([`crate::dist::DistWorld::from_root`]), and the particles its outputs
+/// record, so no other rank builds or holds the whole world. Every rank first says
+/// whether it is ready (rank 0: its world checked and its outputs open); if one is
+/// not, every rank returns an error and nothing runs (rank 0, when it could not even
+/// build its world, says so with [`crate::dist::first_unready`] before it returns its
+/// error). The run takes the steps of one world, and rank 0's outputs and report are
 /// its bits, save the diagnostics of the loop (stage times, counters, pair-list
 /// updates, contact durations, the critical-step estimate), which are rank 0's part.
-/// Records, frames and the report gather the whole world onto rank 0 when they are
-/// written; the stop conditions on the whole world are collective measures instead
-/// (broken bonds and the largest bond stress ratio: a number per rank; the kinetic
-/// energy: each particle's terms to rank 0, summed in the world's particle order).
-/// Rank 0's [`SceneRun`] is the run's; the others' holds their part.
+/// Records, frames and the report read the whole world's measures from the owners
+/// and as reductions, without a gather. Rank 0's [`SceneRun`] is the run's; the
+/// others' holds their part.
 pub fn run_world_split<C: crate::dist::Comm>(
     scene: &Scene,
-    world: World,
+    world: Option<World>,
     mut comm: C,
     opts: crate::dist::DistOptions,
     out_dir: Option<&Path>,
     hooks: RunHooks<'_>,
 ) -> Result<SceneRun> {
     let o = &scene.outputs;
-    let ready = if !o.groups.is_empty() && out_dir.is_some() {
-        Err(groups_unresolved(o))
-    } else {
-        check_limits(scene, &world, out_dir.is_some()).and_then(|()| match out_dir {
-            Some(d) => Recorders::open(d, o, &world).map(Some),
+    let rank0 = comm.rank() == 0;
+    let ready = match &world {
+        _ if !rank0 => Ok(None),
+        None => Err(DembondError::Other(
+            "rank 0 of a split scene run has no world to hand the others".into(),
+        )),
+        Some(_) if !o.groups.is_empty() && out_dir.is_some() => Err(groups_unresolved(o)),
+        Some(w) => check_limits(scene, w, out_dir.is_some()).and_then(|()| match out_dir {
+            Some(d) => Recorders::open(d, o, w).map(Some),
             None => Ok(None),
-        })
+        }),
     };
     let unready = crate::dist::first_unready(&mut comm, ready.is_ok());
     let rec = ready?;
     if let Some(r) = unready {
         return Err(DembondError::Other(format!(
-            "rank {}: rank {r} could not start the run (rank 0's outputs, or another rank's copy of the world)",
+            "rank {}: rank {r} could not start the run (rank 0's world or outputs)",
             comm.rank()
         )));
     }
-    let bonds_initial = world.bonds().len();
-    let d = crate::dist::DistWorld::new(world, comm, opts)?;
+    // What the others read of rank 0's world and scene: the bonds it starts with and
+    // the particles its outputs record (its groups resolved on its world).
+    let head = world
+        .as_ref()
+        .filter(|_| rank0)
+        .map(|w| (w.bonds().len(), o.particles.clone()));
+    let (bonds_initial, recorded) = crate::dist::share(&mut comm, head)?;
+    let followed;
+    let scene = if rank0 {
+        scene
+    } else {
+        let mut s = scene.clone();
+        s.outputs.particles = recorded;
+        s.outputs.groups.clear();
+        followed = s;
+        &followed
+    };
+    let d = crate::dist::DistWorld::from_root(Ok(world), comm, opts)?;
     run_on(
         scene,
         SplitScene {

@@ -214,6 +214,18 @@ pub struct World {
     counted: Option<Vec<bool>>,
 }
 
+/// What a world runs by that is not in its data (so not in a checkpoint): its sanity
+/// checks, how its time step was set and whether fast particles refresh only their own
+/// pairs. A world made again from its data with these runs as it did.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub(crate) struct RunSettings {
+    sanity: Sanity,
+    dt_unchecked: bool,
+    warned_above_critical: bool,
+    dt_rule: String,
+    partial_refresh: bool,
+}
+
 impl World {
     /// The one place a world is put together from its data: the kernels (with the
     /// law's pair properties) chosen from the law, effects, materials and plates, the
@@ -257,23 +269,46 @@ impl World {
     /// particles moved between ranks, [`crate::dist`]). Its rapier pair source is made
     /// afresh at the Verlet references.
     pub(crate) fn respawn(&self, data: WorldData) -> World {
+        World::made_of(data, self.run_settings())
+    }
+
+    /// [`World::respawn`] with a given pair source.
+    pub(crate) fn respawn_with(&self, data: WorldData, source: Box<dyn PairSource>) -> World {
+        World::made_with(data, source, self.run_settings())
+    }
+
+    /// What this world runs by beyond its data ([`RunSettings`]).
+    pub(crate) fn run_settings(&self) -> RunSettings {
+        RunSettings {
+            sanity: self.sanity.clone(),
+            dt_unchecked: self.dt_unchecked,
+            warned_above_critical: self.warned_above_critical,
+            dt_rule: self.dt_rule.clone(),
+            partial_refresh: self.partial_refresh,
+        }
+    }
+
+    /// The world of `data` that runs by `settings`, its rapier pair source made at the
+    /// Verlet references: [`World::respawn`] for a world this process does not hold
+    /// (a split world's rank that never held the whole, [`crate::dist`]).
+    pub(crate) fn made_of(data: WorldData, settings: RunSettings) -> World {
         let views = data.plate_views_at_reference();
         let source = Box::new(crate::engine::pairs::RapierPairSource::new(
             &data.reference,
             &data.model.radius,
             &views,
         ));
-        self.respawn_with(data, source)
+        World::made_with(data, source, settings)
     }
 
-    /// [`World::respawn`] with a given pair source.
-    pub(crate) fn respawn_with(&self, data: WorldData, source: Box<dyn PairSource>) -> World {
+    /// [`World::made_of`] with a given pair source.
+    fn made_with(data: WorldData, source: Box<dyn PairSource>, settings: RunSettings) -> World {
         let mut w = World::assemble(data, source);
-        w.sanity = self.sanity.clone();
-        w.dt_unchecked = self.dt_unchecked;
-        w.warned_above_critical = self.warned_above_critical;
-        w.dt_rule = self.dt_rule.clone();
-        w.partial_refresh = self.partial_refresh;
+        w.sanity = settings.sanity;
+        w.dt_unchecked = settings.dt_unchecked;
+        w.warned_above_critical = settings.warned_above_critical;
+        w.dt_rule = settings.dt_rule;
+        w.partial_refresh = settings.partial_refresh;
         w
     }
 
