@@ -1746,24 +1746,33 @@ impl<C: Comm> DistWorld<C> {
             to.extend(near.iter().map(|&t| (t, k as u32)));
         }
         let mut parts: Vec<Part> = vec![Part::default(); size];
-        let owned_pairs = self.owned_pair_records();
-        for ([i, j], rec) in owned_pairs.bonds {
-            for t in dests(new_owner[i], new_owner[j]) {
-                parts[t as usize].bonds.push(rec.clone());
+        // Each record goes straight into its destinations' lists, sized first (a clone
+        // for the first of two ranks, the record itself to the last): at a start from
+        // rank 0 these are every bond of the world, which a list of them before the
+        // parts, and a clone each, held twice over.
+        let mut bonds_for = vec![0usize; size];
+        for p in d.bonds.pairs.iter().filter(|p| owned(p[0] as usize)) {
+            dests(new_owner[p[0] as usize], new_owner[p[1] as usize])
+                .for_each(|t| bonds_for[t as usize] += 1);
+        }
+        for (part, n) in parts.iter_mut().zip(bonds_for) {
+            part.bonds.reserve_exact(n);
+        }
+        self.each_owned_pair_record(|rec| match rec {
+            OwnedRecord::Bond([i, j], rec) => to_dests(new_owner[i], new_owner[j], rec, |t, r| {
+                parts[t as usize].bonds.push(r);
                 to.push((t, i as u32));
                 to.push((t, j as u32));
+            }),
+            OwnedRecord::Contact([i, j], rec) => {
+                to_dests(new_owner[i], new_owner[j], rec, |t, r| {
+                    parts[t as usize].contacts.push(r);
+                    to.push((t, i as u32));
+                    to.push((t, j as u32));
+                })
             }
-        }
-        for ([i, j], rec) in owned_pairs.contacts {
-            for t in dests(new_owner[i], new_owner[j]) {
-                parts[t as usize].contacts.push(rec.clone());
-                to.push((t, i as u32));
-                to.push((t, j as u32));
-            }
-        }
-        for (i, rec) in owned_pairs.plate_contacts {
-            parts[new_owner[i] as usize].plate_contacts.push(rec);
-        }
+            OwnedRecord::Plate(i, rec) => parts[new_owner[i] as usize].plate_contacts.push(rec),
+        });
         to.sort_unstable();
         to.dedup();
         for (t, k) in to {
@@ -1776,14 +1785,20 @@ impl<C: Comm> DistWorld<C> {
                 owned(k),
             ));
         }
-        let merged = Part::merge(send_parts(&mut self.comm, parts)?);
-        let (data, ids) = parts::local_data(d, &merged);
-        self.owner = merged.particles.iter().map(|p| p.owner).collect();
-        self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
-        let fresh = self.local.respawn(data);
+        // Its records made, the old part goes before the new one comes, so a rank holds
+        // one world at a time (at a start from rank 0, the whole world goes before
+        // rank 0's part is made).
+        let empty = parts::local_data(d, &Part::default()).0;
         add_timers(&mut self.timers_before, self.local.timers());
         self.updates_before = self.updates_before + self.local.pair_list_updates();
-        self.local = fresh;
+        let settings = self.local.run_settings();
+        self.local = World::made_of(empty.clone(), settings.clone());
+        let merged = Part::merge(send_parts(&mut self.comm, parts)?);
+        let (data, ids) = parts::local_data(&empty, &merged);
+        self.owner = merged.particles.iter().map(|p| p.owner).collect();
+        self.serial = merged.bonds.iter().map(|b| (b.pair, b.serial)).collect();
+        drop(merged);
+        self.local = World::made_of(data, settings);
         // The part carries the split's lowest critical step in global numbering, and
         // counts the contacts whose first particle it owns.
         self.local.data_mut().critical = self.critical.clone();
@@ -1848,12 +1863,23 @@ impl<C: Comm> DistWorld<C> {
     /// The bonds, touching contacts and touching plate contacts whose first particle
     /// this rank owns, as records, with their local particles.
     fn owned_pair_records(&self) -> OwnedPairs {
+        let mut o = OwnedPairs::default();
+        self.each_owned_pair_record(|rec| match rec {
+            OwnedRecord::Bond(p, r) => o.bonds.push((p, r)),
+            OwnedRecord::Contact(p, r) => o.contacts.push((p, r)),
+            OwnedRecord::Plate(i, r) => o.plate_contacts.push((i, r)),
+        });
+        o
+    }
+
+    /// [`DistWorld::owned_pair_records`], each handed to `take` as it is made (bonds in
+    /// bond order, then contacts, then plate contacts).
+    fn each_owned_pair_record(&self, mut take: impl FnMut(OwnedRecord)) {
         let me = self.comm.rank() as u32;
         let d = self.local.data();
         let owned = |k: u32| self.owner[k as usize] == me;
         let global = |p: &[u32; 2]| [self.ids[p[0] as usize], self.ids[p[1] as usize]];
         let local = |p: &[u32; 2]| [p[0] as usize, p[1] as usize];
-        let mut o = OwnedPairs::default();
         for (b, p) in d.bonds.pairs.iter().enumerate() {
             if owned(p[0]) {
                 let pair = global(p);
@@ -1864,7 +1890,7 @@ impl<C: Comm> DistWorld<C> {
                     load: d.bonds.load(b),
                     out: d.bonds.out[b],
                 };
-                o.bonds.push((local(p), rec));
+                take(OwnedRecord::Bond(local(p), rec));
             }
         }
         // A pair counts if it has history, or if it touches now, at the step's end
@@ -1881,7 +1907,7 @@ impl<C: Comm> DistWorld<C> {
                     history: c.history[k],
                     out: c.out[k],
                 };
-                o.contacts.push((local(p), rec));
+                take(OwnedRecord::Contact(local(p), rec));
             }
         }
         let c = &d.plate_contacts;
@@ -1897,10 +1923,9 @@ impl<C: Comm> DistWorld<C> {
                     history: c.history[k],
                     out: c.out[k],
                 };
-                o.plate_contacts.push((p[0] as usize, rec));
+                take(OwnedRecord::Plate(p[0] as usize, rec));
             }
         }
-        o
     }
 
     /// The whole world on rank 0 (`None` on the others): every particle, bond and
@@ -3111,6 +3136,13 @@ pub fn first_unready<C: Comm>(comm: &mut C, ready: bool) -> Option<usize> {
         .position(|b| b[..] != [1])
 }
 
+/// One record of [`DistWorld::each_owned_pair_record`], with its local particles.
+enum OwnedRecord {
+    Bond([usize; 2], BondRecord),
+    Contact([usize; 2], PairRecord),
+    Plate(usize, PairRecord),
+}
+
 /// What [`DistWorld::owned_pair_records`] finds.
 #[derive(Default)]
 struct OwnedPairs {
@@ -3122,6 +3154,15 @@ struct OwnedPairs {
 /// The ranks a pair's records go to: its particles' owners, once each.
 fn dests(a: u32, b: u32) -> impl Iterator<Item = u32> {
     std::iter::once(a).chain((b != a).then_some(b))
+}
+
+/// Hands `rec` to `give` for each rank of [`dests`]`(a, b)`: a clone to the first of
+/// two, the record itself to the last.
+fn to_dests<R: Clone>(a: u32, b: u32, rec: R, mut give: impl FnMut(u32, R)) {
+    if a != b {
+        give(a, rec.clone());
+    }
+    give(b, rec);
 }
 
 fn add_timers(sum: &mut StageTimers, t: &StageTimers) {
