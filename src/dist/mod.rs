@@ -806,39 +806,13 @@ impl<C: Comm> DistWorld<C> {
         let n = world.len();
         let size = comm.size();
         let me = comm.rank();
-        let d = world.data();
         // Nominal owners for the first redistribution: every rank holds every particle,
         // so blocks of indices will do.
         let owner = (0..n).map(|k| (k * size / n.max(1)) as u32).collect();
-        let serial = d
-            .bonds
-            .pairs
-            .iter()
-            .enumerate()
-            .map(|(b, p)| (*p, b as u64))
-            .collect();
-        let prior_failures = if me == 0 {
-            d.bonds.broken.clone()
-        } else {
-            Vec::new()
-        };
         let skin_d_m = opts
             .decomposition_skin_m
             .unwrap_or_else(|| default_decomposition_skin_m(&world));
-        Self::start(
-            world,
-            comm,
-            opts,
-            Start {
-                ids: (0..n as u32).collect(),
-                owner,
-                serial,
-                failures: Vec::new(),
-                prior_failures,
-                n_global: n,
-                skin_d_m,
-            },
-        )
+        Self::start_whole(world, comm, opts, owner, me == 0, (n, skin_d_m))
     }
 
     /// Splits rank 0's world over the ranks of `comm`, the others never holding it:
@@ -886,6 +860,22 @@ impl<C: Comm> DistWorld<C> {
             None => World::made_of(head.shared, head.settings),
         };
         let n = world.len();
+        let whole = (head.n_global as usize, head.skin_d_m);
+        Self::start_whole(world, comm, opts, vec![0; n], true, whole)
+    }
+
+    /// [`DistWorld::start`] on `world`, particles 0.. of the whole (all of them, or none
+    /// on a rank that is handed its part), `owner` their owners until the first
+    /// redistribution, its failure log kept where `keeps_log` (on one rank only), and
+    /// the whole world's particle count and decomposition skin (m). Collective.
+    fn start_whole(
+        world: World,
+        comm: C,
+        opts: DistOptions,
+        owner: Vec<u32>,
+        keeps_log: bool,
+        (n_global, skin_d_m): (usize, f64),
+    ) -> Result<Self> {
         let d = world.data();
         let serial = d
             .bonds
@@ -894,19 +884,24 @@ impl<C: Comm> DistWorld<C> {
             .enumerate()
             .map(|(b, p)| (*p, b as u64))
             .collect();
-        let prior_failures = d.bonds.broken.clone();
+        let prior_failures = if keeps_log {
+            d.bonds.broken.clone()
+        } else {
+            Vec::new()
+        };
+        let ids = (0..world.len() as u32).collect();
         Self::start(
             world,
             comm,
             opts,
             Start {
-                ids: (0..n as u32).collect(),
-                owner: vec![0; n],
+                ids,
+                owner,
                 serial,
                 failures: Vec::new(),
                 prior_failures,
-                n_global: head.n_global as usize,
-                skin_d_m: head.skin_d_m,
+                n_global,
+                skin_d_m,
             },
         )
     }
