@@ -1643,6 +1643,9 @@ impl<C: Comm> DistWorld<C> {
         let size = self.comm.size();
         let me = self.comm.rank() as u32;
         let axis = self.opts.axis;
+        // The old part is only read for its records from here on: its rapier pipeline
+        // goes first (at a start from rank 0, the whole world's).
+        self.local.release_pair_source();
         let d = self.local.data();
         let n = self.ids.len();
         let owned = |k: usize| self.owner[k] == me;

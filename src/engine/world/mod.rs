@@ -277,6 +277,14 @@ impl World {
         World::made_with(data, source, self.run_settings())
     }
 
+    /// Drops the pair source's state (rapier's bodies, colliders and broad phase), for a
+    /// world that is about to be made again from its data and will not step: a split
+    /// world's old part at a redistribution, which then holds only what its records
+    /// are made of ([`crate::dist`]). Stepping it afterwards finds no candidate pairs.
+    pub(crate) fn release_pair_source(&mut self) {
+        self.source = Box::new(crate::engine::pairs::BvhPairSource::new(Vec::new()));
+    }
+
     /// What this world runs by beyond its data ([`RunSettings`]).
     pub(crate) fn run_settings(&self) -> RunSettings {
         RunSettings {
