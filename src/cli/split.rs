@@ -205,9 +205,10 @@ fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
         let job = send(comm, None).expect("a follower receives");
         let r = match job {
             Job::Done => break,
-            // A specimen or checkpoint this rank cannot make or read: it says so to the
-            // others, waiting to start, and the run stops on every rank.
-            // Rank 0 makes the specimen and hands this rank its part of the world.
+            // Rank 0 makes the specimen and hands this rank its part of the world. A rank
+            // that cannot start (rank 0's specimen or outputs, a checkpoint share this
+            // rank cannot read) says so to the others, waiting to start, and the run
+            // stops on every rank.
             Job::Run { test, layout } => options(layout).and_then(|opts| {
                 crate::lab::cylinder_checkpoint::run_split_quietly(&test, &mut *comm, opts)
                     .map(|_| ())
