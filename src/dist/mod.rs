@@ -2728,14 +2728,16 @@ pub fn load_split<C: Comm>(
 
 /// The checkpoint at `path`, of `kind`, split over the ranks of `comm`, with the
 /// driver's state; `prepare` runs on each rank's first world with that state (the
-/// checks the driver sets) before the split.
+/// checks the driver sets) before the split (on a one-file checkpoint, on rank 0's
+/// whole world, whose settings the others' parts then take).
 ///
-/// A split run's checkpoint is read part by part: rank r reads the part files r,
-/// r + N, … (of N ranks) and the particles its bonds and contacts need from the
-/// others' files, and the records then move to their new ranks as at a
+/// Rank 0 reads the envelope and hands every rank the driver's state (and a split
+/// run's manifest). A split run's checkpoint is read part by part: rank r reads the
+/// part files r, r + N, … (of N ranks) and the particles its bonds and contacts need
+/// from the others' files, and the records then move to their new ranks as at a
 /// redistribution. No rank holds the whole world: its peak is its own share of the
-/// files plus its part. A one-file checkpoint is read whole on every rank and split
-/// ([`DistWorld::new`]). Either way the run continues with the bits of
+/// files plus its part. A one-file checkpoint is read whole on rank 0 alone and handed
+/// out ([`DistWorld::from_root`]). Either way the run continues with the bits of
 /// [`load_checkpoint_with`] followed by [`DistWorld::new`] (the cuts may differ: they
 /// weigh only the bonds and contacts each rank read). Collective: where one rank
 /// cannot read its share, every rank returns an error.
