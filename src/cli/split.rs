@@ -236,7 +236,15 @@ fn follow(comm: &mut MpiComm, base: &DistOptions) -> Result<()> {
             }
         };
         if let Err(e) = r {
-            first_error.get_or_insert(DembondError::Other(format!("rank {}: {e}", comm.rank())));
+            // Named by its rank once (the split's own errors already say which rank).
+            let me = format!("rank {}: ", comm.rank());
+            let text = e.to_string();
+            let named = if text.starts_with(&me) {
+                text
+            } else {
+                format!("{me}{text}")
+            };
+            first_error.get_or_insert(DembondError::Other(named));
         }
     }
     first_error.map_or(Ok(()), Err)
