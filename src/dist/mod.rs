@@ -2143,47 +2143,30 @@ impl<C: Comm> DistWorld<C> {
     /// Bond failures logged so far on every rank, and how many of them had their two
     /// particles on different ranks; the same on every rank. Collective.
     pub fn failure_counts(&mut self) -> (u64, u64) {
-        let mut w = Writer::default();
-        w.f64(self.failures.len() as f64);
-        w.f64(self.failures.iter().filter(|f| f.across_ranks).count() as f64);
-        let (mut all, mut across) = (0u64, 0u64);
-        for buf in self.comm.all_gather(w.0) {
-            let mut r = Reader::new(&buf);
-            all += r.f64() as u64;
-            across += r.f64() as u64;
-        }
-        (all, across)
+        let across = self.failures.iter().filter(|f| f.across_ranks).count();
+        let sums = self
+            .comm
+            .sum_u64s(&[self.failures.len() as u64, across as u64]);
+        (sums[0], sums[1])
     }
 
     /// Bonds broken in the whole world (those logged before the split included), as
     /// `world.bonds().broken.len()` of the world on one rank; the same on every rank.
-    /// Collective: one gather of a number per rank.
+    /// Collective: one sum of a count per rank.
     pub fn bonds_broken(&mut self) -> usize {
-        let mut w = Writer::default();
-        w.f64((self.failures.len() + self.prior_failures.len()) as f64);
-        self.comm
-            .all_gather(w.0)
-            .iter()
-            .map(|b| Reader::new(b).f64() as usize)
-            .sum()
+        let mine = (self.failures.len() + self.prior_failures.len()) as u64;
+        self.comm.sum_u64s(&[mine])[0] as usize
     }
 
     /// Bonds broken in the whole world by mode, (tension, shear), as
     /// `world.bonds().broken_counts()` on one rank; the same on every rank.
-    /// Collective: one gather of two numbers per rank.
+    /// Collective: one sum of two counts per rank.
     pub fn broken_counts(&mut self) -> (usize, usize) {
         let logged = self.failures.iter().map(|f| &f.failure);
         let (tension, shear) =
             crate::engine::bond::count_by_mode(logged.chain(&self.prior_failures));
-        let mut w = Writer::default();
-        w.f64s(&[tension as f64, shear as f64]);
-        let (mut t, mut s) = (0, 0);
-        for b in self.comm.all_gather(w.0) {
-            let mut r = Reader::new(&b);
-            t += r.f64() as usize;
-            s += r.f64() as usize;
-        }
-        (t, s)
+        let sums = self.comm.sum_u64s(&[tension as u64, shear as u64]);
+        (sums[0] as usize, sums[1] as usize)
     }
 
     /// The positions of the whole world's particles `ids` (global indices, sorted,
