@@ -11,14 +11,14 @@
 //! writers, over [`crate::io::vtk`]).
 
 use super::{Comm, DistWorld, Reductions, decode, encode};
-
-/// What the messages of this module carry, for their errors.
-const WHAT: &str = "a frame piece";
 use crate::engine::bond::FailureMode;
 use crate::engine::state::Vec3;
 use crate::engine::world::World;
 use crate::error::{DembondError, Result};
 use std::collections::HashMap;
+
+/// What the messages of this module carry, for their errors.
+const WHAT: &str = "a frame piece";
 
 /// One file's share of a frame. Its points are the particles `rows` (in that order),
 /// then `end_points`; its lines index those points.

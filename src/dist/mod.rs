@@ -3078,38 +3078,6 @@ pub fn agree<C: Comm>(comm: &mut C, decision: bool) -> bool {
     comm.all_gather(vec![decision as u8])[0] == [1]
 }
 
-/// The whole world gathered onto rank 0 at most once a step, for what asks for it
-/// whole (frames, records and the ends of runs read the world without it). Every rank keeps one and
-/// calls it at the same steps (the ranks gather together).
-#[derive(Default)]
-pub struct GatherOnce {
-    at: Option<u64>,
-    world: Option<World>,
-}
-
-impl GatherOnce {
-    /// The whole world now on rank 0 (`None` on the others). Collective, unless it was
-    /// gathered at this step already.
-    pub fn get<C: Comm>(&mut self, d: &mut DistWorld<C>) -> Result<Option<&World>> {
-        let step = d.local().state().step;
-        if self.at != Some(step) {
-            self.world = d.gather()?;
-            self.at = Some(step);
-        }
-        Ok(self.world.as_ref())
-    }
-
-    /// Whether the world was gathered at this step (the same on every rank).
-    pub fn gathered_now<C: Comm>(&self, d: &DistWorld<C>) -> bool {
-        self.at == Some(d.local().state().step)
-    }
-
-    /// The whole world if it was gathered at this step (rank 0), without a collective.
-    pub fn held<C: Comm>(&self, d: &DistWorld<C>) -> Option<&World> {
-        self.world.as_ref().filter(|_| self.gathered_now(d))
-    }
-}
-
 /// The first rank (in rank order) whose `ready` is false, on every rank: how a run's
 /// ranks learn that one of them could not start it (its outputs, its copy of the
 /// world). Collective.

@@ -1293,10 +1293,10 @@ fn draw_frame<R: Runner>(
     record: &dyn Fn(&Reading) -> Record,
 ) -> Result<()> {
     let Some(split) = w.frame_piece()? else {
-        if let Some(whole) = w.whole()? {
-            let r = record(&Reading::of(whole, gauge));
-            obs.frame(whole, &r)?;
-        }
+        // One world: drawn whole.
+        let whole = w.here();
+        let r = record(&Reading::of(whole, gauge));
+        obs.frame(whole, &r)?;
         return Ok(());
     };
     let at: Option<FramePieces> = w.share(Some(obs.frame_pieces()))?;

@@ -5,7 +5,7 @@
 //! 0, so every rank runs the same steps and only rank 0 writes the other outputs. Not
 //! here: the tests.
 
-use crate::dist::{Comm, DistWorld, FramePiece, GatherOnce, Reductions, SharedPath};
+use crate::dist::{Comm, DistWorld, FramePiece, Reductions, SharedPath};
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::world::{StageSeconds, World};
 use crate::error::{DembondError, Result};
@@ -70,9 +70,6 @@ pub trait Runner {
         }
         Ok(())
     }
-    /// The whole world as it is now: `None` on the ranks that do not hold it
-    /// (collective when split: every rank calls it at the same steps).
-    fn whole(&mut self) -> Result<Option<&World>>;
     /// The particles of the whole world, for a record (positions, velocities,
     /// plates, broken bonds: no bonds or contacts when split); `None` on the ranks
     /// that do not hold it. Collective when split.
@@ -82,8 +79,8 @@ pub trait Runner {
     /// others). Split, it gathers the gauge's particles, each particle's kinetic
     /// energy terms and a few counts, not the world. Collective when split.
     fn read(&mut self, gauge: &LateralGauge, compact: &LateralGauge) -> Result<Option<Reading>>;
-    /// The whole world where this process holds it without a gather (one world, or a
-    /// split one gathered at this step on rank 0); `None` otherwise.
+    /// The whole world where this process holds it (one world); `None` when split,
+    /// where no rank holds it.
     fn held(&self) -> Option<&World>;
     /// Intact bonds in the whole world, on every rank (the particles of
     /// [`Runner::measured`] carry no bonds). Collective when split.
@@ -155,9 +152,6 @@ impl Runner for World {
     fn here(&self) -> &World {
         self
     }
-    fn whole(&mut self) -> Result<Option<&World>> {
-        Ok(Some(self))
-    }
     fn measured(&mut self) -> Result<Option<&World>> {
         Ok(Some(self))
     }
@@ -209,11 +203,9 @@ impl Runner for World {
     }
 }
 
-/// A world split over the ranks of `C`, the whole gathered onto rank 0 when asked
-/// for (once per step, however often asked).
+/// A world split over the ranks of `C`: no rank holds the whole world.
 pub struct SplitRunner<C: Comm> {
     world: DistWorld<C>,
-    whole: GatherOnce,
     /// The step of the last particles-only gather (on every rank) and, on rank 0,
     /// its world.
     measured_at: Option<u64>,
@@ -225,7 +217,6 @@ impl<C: Comm> SplitRunner<C> {
     pub fn new(world: DistWorld<C>) -> Self {
         SplitRunner {
             world,
-            whole: GatherOnce::default(),
             measured_at: None,
             measured: None,
         }
@@ -244,15 +235,8 @@ impl<C: Comm> Runner for SplitRunner<C> {
     fn run(&mut self, n: u64) -> Result<()> {
         self.world.run(n)
     }
-    fn whole(&mut self) -> Result<Option<&World>> {
-        self.whole.get(&mut self.world)
-    }
     fn measured(&mut self) -> Result<Option<&World>> {
         let step = self.world.local().state().step;
-        // Every rank has gathered at the same steps, so every rank returns here alike.
-        if self.whole.gathered_now(&self.world) {
-            return Ok(self.whole.held(&self.world));
-        }
         if self.measured_at != Some(step) {
             self.measured = self.world.gather_particles()?;
             self.measured_at = Some(step);
@@ -260,9 +244,6 @@ impl<C: Comm> Runner for SplitRunner<C> {
         Ok(self.measured.as_ref())
     }
     fn read(&mut self, gauge: &LateralGauge, compact: &LateralGauge) -> Result<Option<Reading>> {
-        if self.whole.gathered_now(&self.world) {
-            return Ok(self.whole.held(&self.world).map(|w| Reading::of(w, gauge)));
-        }
         let broken = self.world.broken_counts();
         let kinetic_j = self.world.kinetic_energy_j();
         let positions = self.world.positions_of(&gauge.particles())?;
@@ -277,7 +258,7 @@ impl<C: Comm> Runner for SplitRunner<C> {
         }))
     }
     fn held(&self) -> Option<&World> {
-        self.whole.held(&self.world)
+        None
     }
     fn balance(&mut self) -> Vec<crate::dist::RankLoad> {
         self.world.balance()

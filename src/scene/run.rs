@@ -733,10 +733,9 @@ impl SceneFrame {
 /// the run on every rank, naming itself.
 fn scene_frame<W: SceneWorld>(w: &mut W, rec: &mut Option<Recorders>) -> Result<()> {
     let Some((piece, rank, ranks)) = w.frame_piece()? else {
-        if let Some(whole) = w.whole()?
-            && let Some(r) = rec
-        {
-            r.frame(whole)?;
+        // One world: drawn whole.
+        if let Some(r) = rec {
+            r.frame(w.here())?;
         }
         return Ok(());
     };
@@ -899,16 +898,7 @@ pub fn run_world_split<C: crate::dist::Comm>(
         &followed
     };
     let d = crate::dist::DistWorld::from_root(Ok(world), comm, opts)?;
-    run_on(
-        scene,
-        SplitScene {
-            world: d,
-            whole: Default::default(),
-        },
-        rec,
-        bonds_initial,
-        hooks,
-    )
+    run_on(scene, SplitScene { world: d }, rec, bonds_initial, hooks)
 }
 
 /// What a scene's loop steps: one world, or a world split over ranks.
@@ -916,8 +906,6 @@ trait SceneWorld {
     fn step(&mut self) -> Result<()>;
     /// This rank's world: its step, time and time step are every rank's.
     fn here(&self) -> &World;
-    /// The whole world now on rank 0 (`None` on the others). Collective when split.
-    fn whole(&mut self) -> Result<Option<&World>>;
     /// A record's reading on rank 0 (`None` on the others). Collective when split.
     fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>>;
     /// Rank 0's `value` on every rank. Collective when split.
@@ -973,9 +961,6 @@ impl SceneWorld for World {
     fn here(&self) -> &World {
         self
     }
-    fn whole(&mut self) -> Result<Option<&World>> {
-        Ok(Some(self))
-    }
     fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>> {
         Ok(Some(reading_of(self, o)))
     }
@@ -1009,11 +994,9 @@ impl SceneWorld for World {
     }
 }
 
-/// A split world (the whole gathered onto rank 0 at most once per step, where a
-/// frame is drawn whole: never, since frames are drawn in pieces).
+/// A split world: no rank holds the whole world.
 struct SplitScene<C: crate::dist::Comm> {
     world: crate::dist::DistWorld<C>,
-    whole: crate::dist::GatherOnce,
 }
 
 impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
@@ -1022,9 +1005,6 @@ impl<C: crate::dist::Comm> SceneWorld for SplitScene<C> {
     }
     fn here(&self) -> &World {
         self.world.local()
-    }
-    fn whole(&mut self) -> Result<Option<&World>> {
-        self.whole.get(&mut self.world)
     }
     fn reading(&mut self, o: &Outputs) -> Result<Option<SceneReading>> {
         split_reading_of(&mut self.world, o)
