@@ -1,7 +1,6 @@
 //! Determinism: the same scene gives the same bits with 1 and 2 threads.
 
-#[path = "common/block.rs"]
-mod common;
+use crate::common;
 
 /// The bonded FCC block (`common::block`: random velocities, gravity, local damping, a
 /// floor plate rising into it and weak bonds so that some break and contacts form).

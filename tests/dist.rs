@@ -3,10 +3,8 @@
 //! rising plate, its particles redistributed as they drift; a gathered world resumes
 //! on one rank and a checkpoint of one on two, bit for bit.
 
-#[path = "common/block.rs"]
-mod common;
-#[path = "common/vtk.rs"]
-mod vtk;
+use crate::common;
+use crate::vtk;
 
 use common::{bits, block, split_options, unstable_block};
 use dembond::dist::{Comm, DistOptions, DistWorld, Layout, ThreadComm};

@@ -11,10 +11,8 @@
 //! The MPI build is `dembond-mpi` beside the default build's `dembond` (the other
 //! tests run that one meanwhile), sharing every dependency's build.
 
-#[path = "common/block.rs"]
-mod common;
-#[path = "common/vtk.rs"]
-mod vtk;
+use crate::common;
+use crate::vtk;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -2,7 +2,7 @@
 //! examples/mpi_block.rs): the determinism test's scene, and every bit a step
 //! depends on.
 
-// Each including crate uses a part of it.
+// Each file that uses it uses a part of it.
 #![allow(dead_code)]
 
 use dembond::engine::bond::ParallelBond;

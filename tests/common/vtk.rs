@@ -2,7 +2,7 @@
 //! `.pvtp` of a split run's pieces), for tests that compare a split run's frames with
 //! one world's: every array's raw little-endian bytes by name. Not a general VTK reader.
 
-// Each including crate uses a part of it.
+// Each file that uses it uses a part of it.
 #![allow(dead_code)]
 
 use base64::Engine as _;
