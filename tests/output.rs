@@ -48,6 +48,16 @@ fn csv_child_writer() {
     }
 }
 
+/// The full name libtest knows the test `f` of this file by: `output::f` in the one
+/// test crate (tests/suite.rs), whatever the crate's name.
+fn this_test(f: &str) -> String {
+    let path = module_path!();
+    match path.split_once("::") {
+        Some((_crate, module)) => format!("{module}::{f}"),
+        None => f.to_string(),
+    }
+}
+
 #[test]
 fn csv_log_survives_sigkill() {
     let dir = tempfile::tempdir().unwrap();
@@ -55,7 +65,12 @@ fn csv_log_survives_sigkill() {
     for round in 0..3 {
         let _ = fs::remove_file(&path); // so the size polled below is this round's
         let mut child = Command::new(std::env::current_exe().unwrap())
-            .args(["--ignored", "--exact", "csv_child_writer", "--nocapture"])
+            .args([
+                "--ignored",
+                "--exact",
+                &this_test("csv_child_writer"),
+                "--nocapture",
+            ])
             .env("DEMBOND_CSV_CHILD", &path)
             .stdout(std::process::Stdio::null())
             .spawn()
