@@ -1168,3 +1168,77 @@ fn frame_pieces_put_together_are_the_whole_worlds_frame() {
         assert!(far_ends > 0, "some bonds cross a rank boundary");
     }
 }
+
+/// The BVH pair source lists the pairs rapier's broad phase lists, so a run writes the
+/// same files with either: the granular drop (contacts with the floor, the walls and
+/// each other forming and ending; on one world and on 2 ranks, whose parts, made again
+/// at each redistribution, keep the source) and the bonded beam (bonds breaking).
+/// A world switched to the other source in the middle of its run goes on as before.
+#[test]
+fn the_bvh_pair_source_writes_what_rapiers_does() {
+    use dembond::engine::pairs::PairSourceKind;
+    use dembond::scene::{apply_overrides, build_world, load_scene};
+    let base = std::path::Path::new("assets");
+    let drop = apply_overrides(
+        load_scene(std::path::Path::new("assets/granular_drop.ron")).unwrap(),
+        &[
+            // Settled on the floor (as in the three-rank test above).
+            ("stop.kinetic_energy_below_j".into(), "5e-6".into()),
+            ("stop.min_steps".into(), "80000".into()),
+            ("outputs.vtk_every_steps".into(), "40000".into()),
+            (
+                "outputs.pairs".into(),
+                "[[0, 1], [0, 6], [107, 100]]".into(),
+            ),
+        ],
+    )
+    .unwrap();
+    let beam = load_scene(std::path::Path::new("assets/bonded_beam.ron")).unwrap();
+    let mut steps = 0;
+    for (name, scene, ranks) in [("drop", drop.clone(), &[2][..]), ("beam", beam, &[])] {
+        let bvh = apply_overrides(scene.clone(), &[("pair_source".into(), "Bvh".into())]).unwrap();
+        assert_eq!(
+            build_world(&bvh, base).unwrap().pair_source(),
+            PairSourceKind::Bvh
+        );
+        let rapier = scene_split_matches(&scene, &[]);
+        let with_bvh = scene_split_matches(&bvh, ranks);
+        for (file, bytes) in &rapier.files {
+            assert!(&with_bvh.files[file] == bytes, "{name}: {file} differs");
+        }
+        // The same report but for the source it names (one world's and rank 0's part's:
+        // the split compared them).
+        assert_eq!(rapier.json["pair_source"], "Rapier");
+        assert_eq!(with_bvh.json["pair_source"], "Bvh", "{name}");
+        let mut json = with_bvh.json.clone();
+        json["pair_source"] = "Rapier".into();
+        assert_eq!(json, rapier.json, "{name}: report");
+        println!(
+            "{name}: {} steps, {} touching, {} on plates, {} bonds broken",
+            rapier.json["steps"],
+            rapier.json["touching_contacts"],
+            rapier.json["touching_plate_contacts"],
+            rapier.json["bonds_broken_shear"].as_u64().unwrap()
+                + rapier.json["bonds_broken_tension"].as_u64().unwrap()
+        );
+        if name == "drop" {
+            // It landed and bounced: contacts formed and ended.
+            let ended = rapier.json["contact_steps"]["ended"].as_u64().unwrap();
+            assert!(ended > 10, "{ended} contacts ended");
+            steps = rapier.json["steps"].as_u64().unwrap();
+        }
+    }
+    // The drop's first third on rapier's source, the rest (the impact) on the BVH:
+    // the same bits as on rapier's throughout.
+    let mut a = build_world(&drop, base).unwrap();
+    let mut b = build_world(&drop, base).unwrap();
+    for k in 0..steps {
+        if k == steps / 3 {
+            b.use_pair_source(PairSourceKind::Bvh);
+            assert_eq!(b.pair_source(), PairSourceKind::Bvh);
+        }
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    assert_eq!(bits(&a), bits(&b));
+}

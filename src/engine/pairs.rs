@@ -26,7 +26,12 @@
 //! Both list the same pairs: every pair whose exact gap is below
 //! `prediction_m(skin)` (the boxes' f32 rounding only ever adds overlapping boxes).
 //!
-//! Included: the [`PairSource`] trait and the two implementations. Not included:
+//! Which of the two a world built from a [`crate::engine::world::WorldBuilder`] (a
+//! scene's `pair_source`) uses is a [`PairSourceKind`]: rapier's by default, the BVH
+//! where a run wants the lighter and faster list updates (docs/performance.md,
+//! seventeenth part). The bits of a run are the same with either.
+//!
+//! Included: the [`PairSource`] trait, the two implementations and [`PairSourceKind`]. Not included:
 //! forces, history (see [`crate::engine::contact::ContactStore`]).
 
 use crate::engine::contact::{PlateView, sphere_plate};
@@ -34,6 +39,7 @@ use crate::engine::state::Vec3;
 use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace};
 use rapier3d::prelude::*;
+use serde::{Deserialize, Serialize};
 
 /// Length scale of the rapier world: rapier coordinates are millimetres.
 pub const RAPIER_UNITS_PER_M: f64 = 1000.0;
@@ -90,6 +96,41 @@ pub trait PairSource: Send {
 
     /// Rapier handle of each particle's body, if the source has rapier bodies.
     fn particle_handles(&self) -> Vec<RigidBodyHandle>;
+}
+
+/// Which source lists a world's candidate pairs. Both list the same pairs (the module
+/// docs), so a run's bits do not depend on it; what it changes is the memory a world
+/// holds and what a list update costs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PairSourceKind {
+    /// rapier's broad phase over one kinematic body and collider per particle and
+    /// plate ([`RapierPairSource`]): the incremental BVH, its map of overlapping box
+    /// pairs and its add/remove events. The default.
+    #[default]
+    Rapier,
+    /// parry's BVH (the structure rapier's broad phase is built on), built afresh
+    /// over the particles' boxes at each list update ([`BvhPairSource`]): no rapier
+    /// bodies, colliders or pair map are held. The particles' handles are their
+    /// indices ([`BvhPairSource::index_handles`]).
+    Bvh,
+}
+
+impl PairSourceKind {
+    /// A source of this kind over particles at `position` (m) of radius `radius` (m)
+    /// and the plates `plates`.
+    pub fn source(
+        self,
+        position: &[Vec3],
+        radius: &[f64],
+        plates: &[PlateView],
+    ) -> Box<dyn PairSource> {
+        match self {
+            PairSourceKind::Rapier => Box::new(RapierPairSource::new(position, radius, plates)),
+            PairSourceKind::Bvh => Box::new(BvhPairSource::new(BvhPairSource::index_handles(
+                position.len(),
+            ))),
+        }
+    }
 }
 
 /// Each collider's `user_data` is its index: the particle's, or `INDEX_PLATE | plate`.
@@ -391,6 +432,15 @@ impl BvhPairSource {
             handles,
             workspace: BvhWorkspace::default(),
         }
+    }
+
+    /// Handles for `n` particles that no rapier set holds: particle `k`'s is the handle
+    /// of index `k`, generation 0 (what a bond graph is keyed by where no host's
+    /// bodies are).
+    pub fn index_handles(n: usize) -> Vec<RigidBodyHandle> {
+        (0..n as u32)
+            .map(|k| RigidBodyHandle::from_raw_parts(k, 0))
+            .collect()
     }
 }
 

@@ -678,6 +678,7 @@ fn build_parts(
         effects: scene.effects,
         time_step,
         skin_m: scene.skin_m,
+        pair_source: scene.pair_source,
         max_initial_overlap: scene.max_initial_overlap,
         sanity: scene.checks.clone(),
         external_force,

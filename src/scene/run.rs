@@ -72,6 +72,9 @@ pub struct SceneReport {
     /// How the pair list was brought up to date (full rebuilds, partial refreshes).
     #[serde(default)]
     pub pair_list_updates: PairListUpdates,
+    /// Which source listed the candidate pairs (this rank's world's, split).
+    #[serde(default)]
+    pub pair_source: crate::engine::pairs::PairSourceKind,
     /// Each rank's load when the world was split over ranks (`mpirun`): particles,
     /// ghosts, pairs, bonds, slab, stage times, exchanges (rank 0's stages are
     /// `stage_wall_s`). Empty for one world.
@@ -1132,6 +1135,7 @@ fn run_on<W: SceneWorld>(
         counters: *here.counters(),
         pair_list_updates,
         time_step_rule: here.time_step_rule().to_string(),
+        pair_source: here.pair_source(),
     };
     // The last record and frame, where the last step wrote none, as the loop writes
     // them (split: from the owners and in pieces, no gather).
@@ -1172,6 +1176,7 @@ struct LoopDiagnostics {
     counters: PassCounters,
     pair_list_updates: PairListUpdates,
     time_step_rule: String,
+    pair_source: crate::engine::pairs::PairSourceKind,
 }
 
 /// What a scene's report reads of the whole world at the end ([`SceneEnd::read`]):
@@ -1275,6 +1280,7 @@ fn report_of(
         wall_s: d.wall_s,
         stage_wall_s: d.stage_wall_s,
         pair_list_updates: d.pair_list_updates,
+        pair_source: d.pair_source,
         ranks: Vec::new(),
         touching_contacts: end.touching_contacts,
         touching_plate_contacts: end.touching_plate_contacts,

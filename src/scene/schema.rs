@@ -45,6 +45,11 @@ pub struct Scene {
     /// Verlet skin (m); default 0.1 × the median radius.
     #[serde(default)]
     pub skin_m: Option<f64>,
+    /// Which source lists the candidate pairs: `Rapier` (rapier's broad phase, the
+    /// default) or `Bvh` (parry's BVH built afresh at each list update: less memory
+    /// and cheaper updates, docs/scenes.md). The same pairs, so the same bits.
+    #[serde(default)]
+    pub pair_source: crate::engine::pairs::PairSourceKind,
     /// Largest initial overlap accepted, as a fraction of the smaller radius.
     #[serde(default = "default_max_overlap")]
     pub max_initial_overlap: f64,

@@ -10,7 +10,7 @@ use crate::engine::contact::{
 };
 use crate::engine::effects::{Effects, PassCounters};
 use crate::engine::model::{Material, Model};
-use crate::engine::pairs::{PairSource, RapierPairSource};
+use crate::engine::pairs::{PairSource, PairSourceKind};
 use crate::engine::plates::Plate;
 use crate::engine::sanity::{Allow, Sanity};
 use crate::engine::state::{State, Vec3};
@@ -120,6 +120,9 @@ pub struct WorldBuilder {
     pub external_force: Option<Vec<Vec3>>,
     /// A constant torque (N·m) on each particle, as `external_force`.
     pub external_torque: Option<Vec<Vec3>>,
+    /// Which source lists the candidate pairs (default rapier's broad phase; the same
+    /// pairs, so the same bits, with either).
+    pub pair_source: PairSourceKind,
 }
 
 impl Default for WorldBuilder {
@@ -138,6 +141,7 @@ impl Default for WorldBuilder {
             reference_overlap: 0.05,
             external_force: None,
             external_torque: None,
+            pair_source: PairSourceKind::default(),
         }
     }
 }
@@ -331,8 +335,11 @@ impl WorldBuilder {
         if !problems.is_empty() {
             return Err(DembondError::Invalid(problems));
         }
-        let source = RapierPairSource::new(&positions, &radii, &plate_views);
-        self.build_with_source(Box::new(source))
+        let kind = self.pair_source;
+        let source = kind.source(&positions, &radii, &plate_views);
+        let mut w = self.build_with_source(source)?;
+        w.set_pair_source_kind(kind);
+        Ok(w)
     }
 
     /// Like [`WorldBuilder::build`] with another pair source.

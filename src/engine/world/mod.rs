@@ -32,7 +32,7 @@ use crate::engine::contact::{ContactModel, ContactStore, PlateContactStore, Plat
 use crate::engine::effects::{Effects, PassCounters};
 use crate::engine::kernels::Kernels;
 use crate::engine::model::Model;
-use crate::engine::pairs::{Candidates, PairSource};
+use crate::engine::pairs::{Candidates, PairSource, PairSourceKind};
 use crate::engine::plates::Plate;
 use crate::engine::sanity::{EnergyWatch, Sanity};
 use crate::engine::state::{State, Vec3};
@@ -208,6 +208,8 @@ pub struct World {
     dt_rule: String,
     /// Whether a few fast particles refresh only their own pairs (the default).
     partial_refresh: bool,
+    /// The kind of `source`, for a world made again from this one's data.
+    pair_source: PairSourceKind,
     updates: PairListUpdates,
     /// The particles whose ended contacts this world counts (a split world's part:
     /// its owned ones); all where `None`.
@@ -215,8 +217,9 @@ pub struct World {
 }
 
 /// What a world runs by that is not in its data (so not in a checkpoint): its sanity
-/// checks, how its time step was set and whether fast particles refresh only their own
-/// pairs. A world made again from its data with these runs as it did.
+/// checks, how its time step was set, whether fast particles refresh only their own
+/// pairs and which source lists them. A world made again from its data with these
+/// runs as it did.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct RunSettings {
     sanity: Sanity,
@@ -224,6 +227,7 @@ pub(crate) struct RunSettings {
     warned_above_critical: bool,
     dt_rule: String,
     partial_refresh: bool,
+    pair_source: PairSourceKind,
 }
 
 impl World {
@@ -259,6 +263,7 @@ impl World {
             warnings: Vec::new(),
             dt_rule: String::new(),
             partial_refresh: true,
+            pair_source: PairSourceKind::default(),
             updates: PairListUpdates::default(),
             counted: None,
         }
@@ -293,19 +298,18 @@ impl World {
             warned_above_critical: self.warned_above_critical,
             dt_rule: self.dt_rule.clone(),
             partial_refresh: self.partial_refresh,
+            pair_source: self.pair_source,
         }
     }
 
-    /// The world of `data` that runs by `settings`, its rapier pair source made at the
-    /// Verlet references: [`World::respawn`] for a world this process does not hold
-    /// (a split world's rank that never held the whole, [`crate::dist`]).
+    /// The world of `data` that runs by `settings`, its pair source (of the settings'
+    /// kind) made at the Verlet references: [`World::respawn`] for a world this process
+    /// does not hold (a split world's rank that never held the whole, [`crate::dist`]).
     pub(crate) fn made_of(data: WorldData, settings: RunSettings) -> World {
         let views = data.plate_views_at_reference();
-        let source = Box::new(crate::engine::pairs::RapierPairSource::new(
-            &data.reference,
-            &data.model.radius,
-            &views,
-        ));
+        let source = settings
+            .pair_source
+            .source(&data.reference, &data.model.radius, &views);
         World::made_with(data, source, settings)
     }
 
@@ -317,6 +321,7 @@ impl World {
         w.warned_above_critical = settings.warned_above_critical;
         w.dt_rule = settings.dt_rule;
         w.partial_refresh = settings.partial_refresh;
+        w.pair_source = settings.pair_source;
         w
     }
 
@@ -559,6 +564,30 @@ impl World {
     /// never above the checked step).
     pub(crate) fn set_dt_unchecked(&mut self, dt: f64) {
         self.data.dt = dt;
+    }
+
+    /// Which kind of source lists this world's candidate pairs.
+    pub fn pair_source(&self) -> PairSourceKind {
+        self.pair_source
+    }
+
+    /// Lists the candidate pairs with a source of `kind` from now on (a loaded
+    /// checkpoint's world, which comes with rapier's, run as its scene asks): the new
+    /// source is made at the Verlet references, and the bond graph keyed by its
+    /// handles. The pairs it lists are the old source's, so the bits do not change.
+    pub fn use_pair_source(&mut self, kind: PairSourceKind) {
+        if kind == self.pair_source {
+            return;
+        }
+        let views = self.data.plate_views_at_reference();
+        let source = kind.source(&self.data.reference, &self.data.model.radius, &views);
+        self.rekey(source);
+        self.pair_source = kind;
+    }
+
+    /// Records the kind of the source a world was built with.
+    pub(crate) fn set_pair_source_kind(&mut self, kind: PairSourceKind) {
+        self.pair_source = kind;
     }
 
     /// Replaces the pair source by one listing the same particles under other handles
