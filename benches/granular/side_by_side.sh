@@ -53,6 +53,10 @@ for skin in 0.0004 0.0001; do
     for threads in 1 2; do
         timed "dembond-$skin-$threads" "$dembond" run drop.ron --out "out-$skin-$threads" \
             --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps"
+        # The same with the pair source that holds no rapier bodies (the same bits).
+        timed "dembondbvh-$skin-$threads" "$dembond" run drop.ron --out "outbvh-$skin-$threads" \
+            --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps" \
+            --set pair_source=Bvh
         if [ "$threads" = 2 ] && [ -n "$dembond_mpi" ]; then
             timed "dembond-$skin-r2" mpirun --allow-run-as-root --oversubscribe -np 2 \
                 "$dembond_mpi" --threads 1 run drop.ron --out "out-$skin-r2" --overwrite \
@@ -80,21 +84,24 @@ ratios = []
 for line in open(os.path.join(work, "results.txt")):
     label, wall, kb = line.split()
     rows[label] = (float(wall), int(kb))
-print(f"| code | skin (mm) | cores | loop wall (s) | ns per particle-step | peak RSS (MB) | KE (J) | contacts | z of centre (mm) |")
-print("|---|---|---|---|---|---|---|---|---|")
+print(f"| code | skin (mm) | cores | loop wall (s) | ns per particle-step | ms per pair-list update | peak RSS (MB) | KE (J) | contacts | z of centre (mm) |")
+print("|---|---|---|---|---|---|---|---|---|---|")
 for skin in ("0.0004", "0.0001"):
     loops = {}
     for cores in (1, 2):
-        for kind, suffix, name in (("dembond", f"{cores}", "dembond"),
-                                   ("dembond-r2", "r2", "dembond, 2 MPI ranks")):
-            label = f"dembond-{skin}-{suffix}"
+        for kind, prefix, suffix, name in (("dembond", "", f"{cores}", "dembond"),
+                                           ("dembondbvh", "bvh", f"{cores}", "dembond, pair_source Bvh"),
+                                           ("dembond-r2", "", "r2", "dembond, 2 MPI ranks")):
+            label = f"dembond{prefix}-{skin}-{suffix}"
             if label not in rows or (kind == "dembond-r2" and cores != 2):
                 continue
-            s = json.load(open(os.path.join(work, f"out-{skin}-{suffix}", "summary.json")))
+            s = json.load(open(os.path.join(work, f"out{prefix}-{skin}-{suffix}", "summary.json")))
             loop = s["wall_s"]
             loops[(kind, cores)] = loop
             per_rank = " per rank" if kind == "dembond-r2" else ""
-            print(f"| {name} | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
+            u = s["pair_list_updates"]
+            per_update = s["stage_wall_s"]["pairs"] / max(u["full"] + u["partial"], 1) * 1e3
+            print(f"| {name} | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | {per_update:.1f} | "
                   f"{rows[label][1]/1024:.0f}{per_rank} | {s['energies']['kinetic_translation_j']:.4f} | "
                   f"{s['touching_contacts']} | {s['centre_of_mass_m'][2]*1e3:.3f} |")
         label = f"liggghts-{skin}-{cores}"
@@ -105,11 +112,14 @@ for skin in ("0.0004", "0.0001"):
             loop = float(m.group(1))
             loops[("liggghts", cores)] = loop
             last = [l.split() for l in text.splitlines() if re.match(rf"\s*{steps}\s+{n}\s", l)][-1]
-            print(f"| LIGGGHTS | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | "
+            neigh = float(re.search(r"Neigh time \(%\) = ([0-9.eE+-]+)", text).group(1))
+            builds = int(re.search(r"Neighbor list builds = (\d+)", text).group(1))
+            print(f"| LIGGGHTS | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | {neigh/max(builds,1)*1e3:.1f} | "
                   f"{rows[label][1]/1024:.0f}{' per rank' if cores == 2 else ''} | {float(last[2]):.4f} | "
                   f"{float(last[3]):.0f} | {float(last[4])*1e3:.3f} |")
     for cores in (1, 2):
-        for kind, how in (("dembond", f"{cores} thread(s)"), ("dembond-r2", "2 MPI ranks")):
+        for kind, how in (("dembond", f"{cores} thread(s)"), ("dembondbvh", f"{cores} thread(s), pair_source Bvh"),
+                          ("dembond-r2", "2 MPI ranks")):
             if (kind, cores) in loops and ("liggghts", cores) in loops:
                 r = loops[("liggghts", cores)] / loops[(kind, cores)]
                 ratios.append(f"skin {float(skin)*1e3:g} mm, {cores} core(s): LIGGGHTS time / dembond ({how}) time = {r:.2f}")
