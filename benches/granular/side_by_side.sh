@@ -99,7 +99,8 @@ for skin in ("0.0004", "0.0001"):
             loop = s["wall_s"]
             loops[(kind, cores)] = loop
             per_rank = " per rank" if kind == "dembond-r2" else ""
-            u = s["pair_list_updates"]
+            # Split: rank 0's stage time over rank 0's own updates.
+            u = s["ranks"][0]["pair_list_updates"] if s.get("ranks") else s["pair_list_updates"]
             per_update = s["stage_wall_s"]["pairs"] / max(u["full"] + u["partial"], 1) * 1e3
             print(f"| {name} | {float(skin)*1e3:g} | {cores} | {loop:.2f} | {loop/(n*steps)*1e9:.1f} | {per_update:.1f} | "
                   f"{rows[label][1]/1024:.0f}{per_rank} | {s['energies']['kinetic_translation_j']:.4f} | "
