@@ -60,21 +60,11 @@ fn child_process() {
     println!("CHILD-STOP {}", out.summary.stop_reason);
 }
 
-/// The full name libtest knows the test `f` of this file by: `kill_resume::f` in the
-/// one test crate (tests/suite.rs), whatever the crate's name.
-fn this_test(f: &str) -> String {
-    let path = module_path!();
-    match path.split_once("::") {
-        Some((_crate, module)) => format!("{module}::{f}"),
-        None => f.to_string(),
-    }
-}
-
 fn spawn(what: &str, dir: &Path) -> Child {
     Command::new(std::env::current_exe().unwrap())
         .args([
             "--exact",
-            &this_test("child_process"),
+            &this_test!("child_process"),
             "--nocapture",
             "--test-threads=1",
         ])

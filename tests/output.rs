@@ -48,16 +48,6 @@ fn csv_child_writer() {
     }
 }
 
-/// The full name libtest knows the test `f` of this file by: `output::f` in the one
-/// test crate (tests/suite.rs), whatever the crate's name.
-fn this_test(f: &str) -> String {
-    let path = module_path!();
-    match path.split_once("::") {
-        Some((_crate, module)) => format!("{module}::{f}"),
-        None => f.to_string(),
-    }
-}
-
 #[test]
 fn csv_log_survives_sigkill() {
     let dir = tempfile::tempdir().unwrap();
@@ -68,7 +58,7 @@ fn csv_log_survives_sigkill() {
             .args([
                 "--ignored",
                 "--exact",
-                &this_test("csv_child_writer"),
+                &this_test!("csv_child_writer"),
                 "--nocapture",
             ])
             .env("DEMBOND_CSV_CHILD", &path)

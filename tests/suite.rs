@@ -9,6 +9,19 @@
 //!
 //! `cargo test --release --test suite dist::` runs one file's tests.
 
+/// The full name libtest knows the test `$f` of the calling file by (`FILE::$f` in
+/// this crate): for the tests that run their own binary again as a child with
+/// `--exact NAME`.
+macro_rules! this_test {
+    ($f:expr) => {{
+        let path = module_path!();
+        match path.split_once("::") {
+            Some((_crate, module)) => format!("{module}::{}", $f),
+            None => $f.to_string(),
+        }
+    }};
+}
+
 // The helpers some files share (examples/mpi_block.rs includes the first too).
 #[path = "common/block.rs"]
 mod common;
