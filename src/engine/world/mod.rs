@@ -208,7 +208,10 @@ pub struct World {
     dt_rule: String,
     /// Whether a few fast particles refresh only their own pairs (the default).
     partial_refresh: bool,
-    /// The kind of `source`, for a world made again from this one's data.
+    /// The kind of source this world lists with, for a world made again from its
+    /// data. Kept, not read off `source`: a released part ([`World::release_pair_source`])
+    /// holds a placeholder BVH source, and an embedding's BVH source is keyed by the
+    /// host's handles, which a world made again could not have.
     pair_source: PairSourceKind,
     updates: PairListUpdates,
     /// The particles whose ended contacts this world counts (a split world's part:
