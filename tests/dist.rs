@@ -1169,13 +1169,14 @@ fn frame_pieces_put_together_are_the_whole_worlds_frame() {
     }
 }
 
-/// The BVH pair source lists the pairs rapier's broad phase lists, so a run writes the
-/// same files with either: the granular drop (contacts with the floor, the walls and
-/// each other forming and ending; on one world and on 2 ranks, whose parts, made again
-/// at each redistribution, keep the source) and the bonded beam (bonds breaking).
-/// A world switched to the other source in the middle of its run goes on as before.
+/// The BVH and grid pair sources list the pairs rapier's broad phase lists, so a run
+/// writes the same files with any: the granular drop (contacts with the floor, the
+/// walls and each other forming and ending; with the grid also on 2 ranks, whose
+/// parts, made again at each redistribution, keep the source) and the bonded beam
+/// (bonds breaking). A world switched to another source in the middle of its run goes
+/// on as before.
 #[test]
-fn the_bvh_pair_source_writes_what_rapiers_does() {
+fn the_bvh_and_grid_pair_sources_write_what_rapiers_does() {
     use dembond::engine::pairs::PairSourceKind;
     use dembond::scene::{apply_overrides, build_world, load_scene};
     let base = std::path::Path::new("assets");
@@ -1195,24 +1196,31 @@ fn the_bvh_pair_source_writes_what_rapiers_does() {
     .unwrap();
     let beam = load_scene(std::path::Path::new("assets/bonded_beam.ron")).unwrap();
     let mut steps = 0;
-    for (name, scene, ranks) in [("drop", drop.clone(), &[2][..]), ("beam", beam, &[])] {
-        let bvh = apply_overrides(scene.clone(), &[("pair_source".into(), "Bvh".into())]).unwrap();
-        assert_eq!(
-            build_world(&bvh, base).unwrap().pair_source(),
-            PairSourceKind::Bvh
-        );
+    for (name, scene) in [("drop", drop.clone()), ("beam", beam)] {
         let rapier = scene_split_matches(&scene, &[]);
-        let with_bvh = scene_split_matches(&bvh, ranks);
-        for (file, bytes) in &rapier.files {
-            assert!(&with_bvh.files[file] == bytes, "{name}: {file} differs");
+        for (kind, ranks) in [(PairSourceKind::Bvh, &[][..]), (PairSourceKind::Grid, &[2])] {
+            let ranks = if name == "drop" { ranks } else { &[] };
+            let other = apply_overrides(
+                scene.clone(),
+                &[("pair_source".into(), format!("{kind:?}"))],
+            )
+            .unwrap();
+            assert_eq!(build_world(&other, base).unwrap().pair_source(), kind);
+            let with = scene_split_matches(&other, ranks);
+            for (file, bytes) in &rapier.files {
+                assert!(
+                    &with.files[file] == bytes,
+                    "{name}, {kind:?}: {file} differs"
+                );
+            }
+            // The same report but for the source it names (one world's and rank 0's
+            // part's: the split compared them).
+            assert_eq!(rapier.json["pair_source"], "Rapier");
+            assert_eq!(with.json["pair_source"], format!("{kind:?}"), "{name}");
+            let mut json = with.json.clone();
+            json["pair_source"] = "Rapier".into();
+            assert_eq!(json, rapier.json, "{name}, {kind:?}: report");
         }
-        // The same report but for the source it names (one world's and rank 0's part's:
-        // the split compared them).
-        assert_eq!(rapier.json["pair_source"], "Rapier");
-        assert_eq!(with_bvh.json["pair_source"], "Bvh", "{name}");
-        let mut json = with_bvh.json.clone();
-        json["pair_source"] = "Rapier".into();
-        assert_eq!(json, rapier.json, "{name}: report");
         println!(
             "{name}: {} steps, {} touching, {} on plates, {} bonds broken",
             rapier.json["steps"],
@@ -1228,14 +1236,18 @@ fn the_bvh_pair_source_writes_what_rapiers_does() {
             steps = rapier.json["steps"].as_u64().unwrap();
         }
     }
-    // The drop's first third on rapier's source, the rest (the impact) on the BVH:
-    // the same bits as on rapier's throughout.
+    // The drop's first third on rapier's source, the second on the BVH, the last (the
+    // impact) on the grid: the same bits as on rapier's throughout.
     let mut a = build_world(&drop, base).unwrap();
     let mut b = build_world(&drop, base).unwrap();
     for k in 0..steps {
         if k == steps / 3 {
             b.use_pair_source(PairSourceKind::Bvh);
             assert_eq!(b.pair_source(), PairSourceKind::Bvh);
+        }
+        if k == 2 * steps / 3 {
+            b.use_pair_source(PairSourceKind::Grid);
+            assert_eq!(b.pair_source(), PairSourceKind::Grid);
         }
         a.step().unwrap();
         b.step().unwrap();

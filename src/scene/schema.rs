@@ -46,8 +46,9 @@ pub struct Scene {
     #[serde(default)]
     pub skin_m: Option<f64>,
     /// Which source lists the candidate pairs: `Rapier` (rapier's broad phase, the
-    /// default) or `Bvh` (parry's BVH built afresh at each list update: less memory
-    /// and cheaper updates, docs/scenes.md). The same pairs, so the same bits.
+    /// default), `Bvh` (parry's BVH, refitted at each list update) or `Grid` (a grid
+    /// of cells, in parallel): the last two hold less memory and update the list
+    /// faster (docs/scenes.md). The same pairs, so the same bits.
     #[serde(default)]
     pub pair_source: crate::engine::pairs::PairSourceKind,
     /// Largest initial overlap accepted, as a fraction of the smaller radius.

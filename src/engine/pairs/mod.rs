@@ -18,21 +18,23 @@
 //! [`crate::engine::world::World`] checks that.
 //!
 //! [`BvhPairSource`] uses only the broad-phase structure rapier's pipeline is built on
-//! (parry's BVH, built afresh at each call) over the particles' and plates' boxes, tests
-//! the exact gap in f64, and keeps no state and no bodies of its own: its particle
-//! handles are given by its owner, so an embedding's particles are the host's own
-//! bodies ([`crate::embed`]).
+//! (parry's BVH, kept between calls and refitted) over the particles' boxes, tests
+//! the exact gap in f64, and holds no bodies of its own: its particle handles are
+//! given by its owner, so an embedding's particles are the host's own bodies
+//! ([`crate::embed`]). [`GridPairSource`] (in [`grid`]) bins the particles into cells,
+//! as LIGGGHTS's neighbour lists do, in parallel.
 //!
-//! Both list the same pairs: every pair whose exact gap is below
+//! All three list the same pairs: every pair whose exact gap is below
 //! `prediction_m(skin)` (the boxes' f32 rounding only ever adds overlapping boxes).
 //!
-//! Which of the two a world built from a [`crate::engine::world::WorldBuilder`] (a
-//! scene's `pair_source`) uses is a [`PairSourceKind`]: rapier's by default, the BVH
-//! where a run wants the lighter and faster list updates (docs/performance.md,
-//! seventeenth part). The bits of a run are the same with either.
+//! Which one a world built from a [`crate::engine::world::WorldBuilder`] (a scene's
+//! `pair_source`) uses is a [`PairSourceKind`]: rapier's by default, the BVH or the
+//! grid where a run wants lighter and faster list updates (docs/performance.md,
+//! seventeenth and eighteenth parts). The bits of a run are the same with any.
 //!
-//! Included: the [`PairSource`] trait, the two implementations and [`PairSourceKind`]. Not included:
-//! forces, history (see [`crate::engine::contact::ContactStore`]).
+//! Included: the [`PairSource`] trait, rapier's and the BVH source, [`PairSourceKind`].
+//! Not included: the grid (its own file), forces, history (see
+//! [`crate::engine::contact::ContactStore`]).
 
 use crate::engine::contact::{PlateView, sphere_plate};
 use crate::engine::state::Vec3;
@@ -40,6 +42,9 @@ use rapier3d::parry::bounding_volume::Aabb;
 use rapier3d::parry::partitioning::{Bvh, BvhBuildStrategy, BvhWorkspace};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
+
+pub mod grid;
+pub use grid::GridPairSource;
 
 /// Length scale of the rapier world: rapier coordinates are millimetres.
 pub const RAPIER_UNITS_PER_M: f64 = 1000.0;
@@ -113,6 +118,10 @@ pub enum PairSourceKind {
     /// bodies, colliders or pair map are held. The particles' handles are their
     /// indices ([`BvhPairSource::index_handles`]).
     Bvh,
+    /// A grid of cells as wide as the largest sphere plus the reach, each particle
+    /// tested against the 27 cells around it ([`GridPairSource`], LIGGGHTS's `neighbor
+    /// ... bin`): no tree, parallel over blocks of particles. Handles as for `Bvh`.
+    Grid,
 }
 
 impl PairSourceKind {
@@ -127,6 +136,9 @@ impl PairSourceKind {
         match self {
             PairSourceKind::Rapier => Box::new(RapierPairSource::new(position, radius, plates)),
             PairSourceKind::Bvh => Box::new(BvhPairSource::new(BvhPairSource::index_handles(
+                position.len(),
+            ))),
+            PairSourceKind::Grid => Box::new(GridPairSource::new(BvhPairSource::index_handles(
                 position.len(),
             ))),
         }
@@ -420,17 +432,32 @@ fn prediction_m(skin_m: f64) -> f64 {
 /// Candidate pairs from a BVH over the particles' boxes (rapier's broad-phase
 /// structure, parry's `Bvh`), each pair's gap then tested exactly in f64; no narrow
 /// phase, no bodies. The particle handles are its owner's ([`PairSource::particle_handles`]).
+///
+/// The tree is kept between calls. A call refits it to the new boxes (O(n), the
+/// topology unchanged) and builds it afresh (parry's binned build) only every
+/// [`BvhPairSource::REFITS_PER_BUILD`] + 1 calls or when the particle count changed:
+/// a Verlet list's particles move less than half the skin between updates, so a
+/// refitted tree stays nearly as tight as a new one. The tree is then traversed
+/// against itself (serial) and the pairs sorted. Which tree answers does not change
+/// the list: every pair whose boxes overlap is tested exactly.
 pub struct BvhPairSource {
     handles: Vec<RigidBodyHandle>,
     workspace: BvhWorkspace,
+    tree: Option<Bvh>,
+    refits: u32,
 }
 
 impl BvhPairSource {
+    /// Refits of the kept tree between two builds.
+    pub const REFITS_PER_BUILD: u32 = 8;
+
     /// A source whose particle `k` is the body `handles[k]` (of a host's set, say).
     pub fn new(handles: Vec<RigidBodyHandle>) -> Self {
         BvhPairSource {
             handles,
             workspace: BvhWorkspace::default(),
+            tree: None,
+            refits: 0,
         }
     }
 
@@ -441,6 +468,27 @@ impl BvhPairSource {
         (0..n as u32)
             .map(|k| RigidBodyHandle::from_raw_parts(k, 0))
             .collect()
+    }
+
+    /// The tree over `leaves`: the kept one refitted, or a new one.
+    fn tree_over(&mut self, leaves: &[Aabb]) -> &Bvh {
+        let keep = self.refits < Self::REFITS_PER_BUILD
+            && self
+                .tree
+                .as_ref()
+                .is_some_and(|t| t.leaf_count() as usize == leaves.len());
+        if keep {
+            let tree = self.tree.as_mut().expect("kept");
+            for (k, b) in leaves.iter().enumerate() {
+                tree.update_partially_if_present(*b, k as u32, 0.0);
+            }
+            tree.refit(&mut self.workspace);
+            self.refits += 1;
+        } else {
+            self.tree = Some(Bvh::from_leaves(BvhBuildStrategy::Binned, leaves));
+            self.refits = 0;
+        }
+        self.tree.as_ref().expect("just made")
     }
 }
 
@@ -469,29 +517,33 @@ impl PairSource for BvhPairSource {
         plates: &[PlateView],
         skin_m: f64,
     ) -> Candidates {
+        use rayon::prelude::*;
         let reach = prediction_m(skin_m);
         let half = 0.5 * reach;
         // Boxes grown by half the reach overlap for every pair whose gap is below it.
-        let leaves: Vec<Aabb> = position
-            .iter()
+        let mut leaves = Vec::with_capacity(position.len());
+        position
+            .par_iter()
             .zip(radius)
             .map(|(x, r)| {
                 let e = Vec3::repeat(r + half);
                 aabb_mm(x - e, x + e)
             })
-            .collect();
+            .collect_into_vec(&mut leaves);
         let mut out = Candidates::default();
         if leaves.is_empty() {
             return out;
         }
-        let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
-        bvh.traverse_bvtt_single_tree::<false>(&mut self.workspace, &mut |a, b| {
+        let bvh = self.tree_over(&leaves);
+        let mut traversal = BvhWorkspace::default();
+        bvh.traverse_bvtt_single_tree::<false>(&mut traversal, &mut |a, b| {
             let (i, j) = (a.min(b) as usize, a.max(b) as usize);
             let gap = (position[j] - position[i]).norm() - radius[i] - radius[j];
             if gap < reach {
                 out.spheres.push([i as u32, j as u32]);
             }
         });
+        out.spheres.sort_unstable();
         for (k, p) in plates.iter().enumerate() {
             let e = p.half_extents + Vec3::repeat(half);
             let query = aabb_mm(p.center - e, p.center + e);
@@ -503,7 +555,8 @@ impl PairSource for BvhPairSource {
                 }
             }
         }
-        out.sorted()
+        out.plates.sort_unstable();
+        out
     }
 
     fn particle_handles(&self) -> Vec<RigidBodyHandle> {
@@ -564,14 +617,16 @@ mod tests {
         c.sorted()
     }
 
-    /// Both sources list exactly the pairs closer than the reach, also after the
-    /// particles moved (rapier's broad phase then adds and removes pairs incrementally)
-    /// and for a wider skin than before.
+    /// Every source lists exactly the pairs closer than the reach, also after the
+    /// particles moved (rapier's broad phase then adds and removes pairs
+    /// incrementally, the BVH source refits its tree) and for a wider skin than
+    /// before.
     #[test]
     fn sources_list_exactly_the_pairs_within_reach() {
         let (mut x, r, mut plates) = cloud(400, 7);
         let mut rapier = RapierPairSource::new(&x, &r, &plates);
         let mut bvh = BvhPairSource::new(Vec::new());
+        let mut grid = GridPairSource::new(Vec::new());
         let mut s = 99u64;
         for (round, skin) in [0.1e-3, 0.1e-3, 0.4e-3, 0.05e-3].into_iter().enumerate() {
             let want = brute_force(&x, &r, &plates, skin);
@@ -582,6 +637,11 @@ mod tests {
                 "round {round}"
             );
             assert_eq!(bvh.candidates(&x, &r, &plates, skin), want, "round {round}");
+            assert_eq!(
+                grid.candidates(&x, &r, &plates, skin),
+                want,
+                "round {round}"
+            );
             // Move every particle by up to 1.5 mm and the floor up by 0.5 mm.
             for p in x.iter_mut() {
                 for c in p.iter_mut() {
@@ -593,6 +653,47 @@ mod tests {
             }
             plates[0].center.z += 0.5e-3;
         }
+    }
+
+    /// The BVH source past its builds (refitted trees over many calls) and the grid
+    /// with cells widened for a particle far from the others, over particles that
+    /// drift, list the pairs all pairs tested give.
+    #[test]
+    fn kept_trees_and_wide_cells_list_the_same_pairs() {
+        let (mut x, mut r, plates) = cloud(300, 3);
+        // One particle a metre away: the grid over all of them would be 10⁸ cells of
+        // 2.5 mm, so its cells are widened; and a particle twice the others' size.
+        x.push(Vec3::new(1.0, 0.5, -0.3));
+        r.push(1e-3);
+        r[5] = 2.4e-3;
+        let mut bvh = BvhPairSource::new(Vec::new());
+        let mut grid = GridPairSource::new(Vec::new());
+        let mut s = 5u64;
+        let rounds = 3 * (BvhPairSource::REFITS_PER_BUILD as usize + 1);
+        for round in 0..rounds {
+            let want = brute_force(&x, &r, &plates, 0.2e-3);
+            assert!(want.spheres.len() > 50);
+            assert_eq!(
+                bvh.candidates(&x, &r, &plates, 0.2e-3),
+                want,
+                "round {round}"
+            );
+            assert_eq!(
+                grid.candidates(&x, &r, &plates, 0.2e-3),
+                want,
+                "round {round}"
+            );
+            for p in x.iter_mut() {
+                for c in p.iter_mut() {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    *c += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.4e-3;
+                }
+            }
+        }
+        let none = grid.candidates(&[], &[], &plates, 0.2e-3);
+        assert!(none.spheres.is_empty() && none.plates.is_empty());
     }
 
     /// The sorted merge leaves the set a hash set applying the same events holds.
