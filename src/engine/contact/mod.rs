@@ -640,11 +640,22 @@ impl ContactStore {
     /// Replaces the candidate pairs (sorted, unique), keeping the history of pairs
     /// present before and after.
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
-        let history = carry_history(&self.pairs, &self.history, &new_pairs);
-        reset_results(&mut self.out, new_pairs.len());
+        // The history's merge beside the results' reset and the new gather lists (on
+        // two threads where the pool has them; each is the same whatever runs where).
+        // The old lists go before the new ones are built, not after.
+        self.csr = Csr::default();
+        let (old_pairs, old_history, out) = (&self.pairs, &self.history, &mut self.out);
+        let (history, csr) = rayon::join(
+            || carry_history(old_pairs, old_history, &new_pairs),
+            || {
+                reset_results(out, new_pairs.len());
+                Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], Some(p[1]))))
+            },
+        );
         self.pairs = new_pairs;
         self.history = history;
-        self.rebuild_lists(n_particles);
+        self.csr = csr;
+        self.touching = touching_of(&self.history);
     }
 }
 
