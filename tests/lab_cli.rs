@@ -158,3 +158,47 @@ fn brazilian_rate_is_capped_unless_given() {
         assert_eq!(json["test"]["loading"].as_str(), Some("Brazilian"));
     }
 }
+
+/// `--pair-source` changes how the candidate pairs are listed, never what is listed:
+/// the quick cylinder writes the same stress–strain bytes with rapier's broad phase,
+/// the BVH and the grid, and its summary names the source.
+#[test]
+fn a_lab_test_gives_the_same_curve_with_any_pair_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut curves = Vec::new();
+    for src in ["rapier", "bvh", "grid"] {
+        let out = dir.path().join(src);
+        let r = dembond(&[
+            "cylinder",
+            "--preset",
+            "quick",
+            "--quiet",
+            "--pair-source",
+            src,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            r.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&r.stderr)
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let named = summary["test"]["pair_source"]
+            .as_str()
+            .unwrap()
+            .to_lowercase();
+        assert_eq!(named, src);
+        assert!(summary["broken_bonds_shear"].as_u64().unwrap() > 0);
+        curves.push(std::fs::read(out.join("stress_strain.csv")).unwrap());
+    }
+    assert!(curves[0].len() > 1000);
+    assert!(curves[1] == curves[0], "bvh's curve differs from rapier's");
+    assert!(curves[2] == curves[0], "grid's curve differs from rapier's");
+    let bad = dembond(&["cylinder", "--preset", "quick", "--pair-source", "octree"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("octree"));
+}

@@ -110,6 +110,31 @@ struct PresetArgs {
     /// above-critical step becomes a warning in the summary.
     #[arg(long, value_enum, value_delimiter = ',')]
     allow: Vec<AllowArg>,
+    /// Which source lists the candidate pairs: rapier (rapier's broad phase over a
+    /// body per particle), bvh (parry's BVH) or grid (a grid of cells, in parallel).
+    /// The same pairs with any, so the same results; bvh and grid hold no rapier
+    /// bodies, so less memory (docs/performance.md) [default: rapier].
+    #[arg(long, value_enum)]
+    pair_source: Option<PairSourceArg>,
+}
+
+/// `--pair-source`: [`crate::engine::pairs::PairSourceKind`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum PairSourceArg {
+    Rapier,
+    Bvh,
+    Grid,
+}
+
+impl PairSourceArg {
+    fn kind(self) -> crate::engine::pairs::PairSourceKind {
+        use crate::engine::pairs::PairSourceKind;
+        match self {
+            PairSourceArg::Rapier => PairSourceKind::Rapier,
+            PairSourceArg::Bvh => PairSourceKind::Bvh,
+            PairSourceArg::Grid => PairSourceKind::Grid,
+        }
+    }
 }
 
 /// `--allow`: the physics sanity checks ([`crate::engine::sanity::Allow`]).
@@ -184,6 +209,9 @@ impl PresetArgs {
             t.particle.young_modulus_pa = e * 1e9;
         }
         add_allowed(&mut t.checks.allow, &self.allow);
+        if let Some(k) = self.pair_source {
+            t.pair_source = k.kind();
+        }
     }
 }
 

@@ -245,6 +245,11 @@ pub struct CylinderTest {
     pub checkpoint_every_minutes: f64,
     /// Physics sanity checks (all on by default; [`crate::engine::sanity`]).
     pub checks: crate::engine::sanity::Sanity,
+    /// Which source lists the candidate pairs ([`crate::engine::pairs::PairSourceKind`]):
+    /// rapier's broad phase by default. The same pairs with any, so the same results;
+    /// `Grid` and `Bvh` hold no rapier bodies (less memory).
+    #[serde(default)]
+    pub pair_source: crate::engine::pairs::PairSourceKind,
 }
 
 impl Default for CylinderTest {
@@ -323,6 +328,7 @@ impl CylinderTest {
             checkpoint_every_steps: 0,
             checkpoint_every_minutes: 10.0,
             checks: crate::engine::sanity::Sanity::default(),
+            pair_source: Default::default(),
         }
     }
 
@@ -1129,6 +1135,7 @@ fn build_world_with(t: &CylinderTest, s: &Specimen, bonded: bool) -> Result<(Wor
     };
     b.skin_m = Some(t.skin_over_radius * t.particle_radius_m);
     b.sanity = t.checks.clone();
+    b.pair_source = t.pair_source;
     let mut w = b.build()?;
     if bonded && t.equalize_coordination {
         equalize_coordination(&mut w, &t.bond, zmin, zmax);

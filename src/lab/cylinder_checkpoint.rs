@@ -121,8 +121,10 @@ pub fn resume_loaded(
     stop: &StopFlag,
 ) -> Result<Outcome> {
     let path = dir.join(CHECKPOINT_FILE);
-    // Sanity checks are the run's options, not part of the world's checkpoint.
+    // Sanity checks and the pair source are the run's options, not part of the
+    // world's checkpoint.
     w.set_sanity(saved.progress.test.checks.clone())?;
+    w.use_pair_source(saved.progress.test.pair_source);
     if let Some(why) = &saved.progress.stopped {
         return Err(DembondError::Checkpoint {
             path,
@@ -218,7 +220,10 @@ fn load_split<C: crate::dist::Comm>(
         KIND,
         comm,
         opts,
-        |w, saved: &SavedRun| w.set_sanity(saved.progress.test.checks.clone()),
+        |w, saved: &SavedRun| {
+            w.use_pair_source(saved.progress.test.pair_source);
+            w.set_sanity(saved.progress.test.checks.clone())
+        },
     )
 }
 
