@@ -53,14 +53,21 @@ for skin in 0.0004 0.0001; do
     for threads in 1 2; do
         timed "dembond-$skin-$threads" "$dembond" run drop.ron --out "out-$skin-$threads" \
             --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps"
-        # The same with the pair source that holds no rapier bodies (the same bits).
-        timed "dembondbvh-$skin-$threads" "$dembond" run drop.ron --out "outbvh-$skin-$threads" \
-            --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps" \
-            --set pair_source=Bvh
+        # The same with the pair sources that hold no rapier bodies (the same bits):
+        # parry's BVH, and the grid of cells (LIGGGHTS's binning).
+        for src in Bvh Grid; do
+            low="$(echo "$src" | tr A-Z a-z)"
+            timed "dembond$low-$skin-$threads" "$dembond" run drop.ron --out "out$low-$skin-$threads" \
+                --overwrite --threads "$threads" --set "skin_m=$skin" --set "stop.steps=$steps" \
+                --set "pair_source=$src"
+        done
         if [ "$threads" = 2 ] && [ -n "$dembond_mpi" ]; then
             timed "dembond-$skin-r2" mpirun --allow-run-as-root --oversubscribe -np 2 \
                 "$dembond_mpi" --threads 1 run drop.ron --out "out-$skin-r2" --overwrite \
                 --set "skin_m=$skin" --set "stop.steps=$steps"
+            timed "dembondgrid-$skin-r2" mpirun --allow-run-as-root --oversubscribe -np 2 \
+                "$dembond_mpi" --threads 1 run drop.ron --out "outgrid-$skin-r2" --overwrite \
+                --set "skin_m=$skin" --set "stop.steps=$steps" --set pair_source=Grid
         fi
         if [ "$have_liggghts" = 1 ]; then
             if [ "$threads" = 1 ]; then
@@ -91,14 +98,16 @@ for skin in ("0.0004", "0.0001"):
     for cores in (1, 2):
         for kind, prefix, suffix, name in (("dembond", "", f"{cores}", "dembond"),
                                            ("dembondbvh", "bvh", f"{cores}", "dembond, pair_source Bvh"),
-                                           ("dembond-r2", "", "r2", "dembond, 2 MPI ranks")):
+                                           ("dembondgrid", "grid", f"{cores}", "dembond, pair_source Grid"),
+                                           ("dembond-r2", "", "r2", "dembond, 2 MPI ranks"),
+                                           ("dembondgrid-r2", "grid", "r2", "dembond, 2 MPI ranks, Grid")):
             label = f"dembond{prefix}-{skin}-{suffix}"
-            if label not in rows or (kind == "dembond-r2" and cores != 2):
+            if label not in rows or (kind.endswith("-r2") and cores != 2):
                 continue
             s = json.load(open(os.path.join(work, f"out{prefix}-{skin}-{suffix}", "summary.json")))
             loop = s["wall_s"]
             loops[(kind, cores)] = loop
-            per_rank = " per rank" if kind == "dembond-r2" else ""
+            per_rank = " per rank" if kind.endswith("-r2") else ""
             # Split: rank 0's stage time over rank 0's own updates.
             u = s["ranks"][0]["pair_list_updates"] if s.get("ranks") else s["pair_list_updates"]
             per_update = s["stage_wall_s"]["pairs"] / max(u["full"] + u["partial"], 1) * 1e3
@@ -120,7 +129,8 @@ for skin in ("0.0004", "0.0001"):
                   f"{float(last[3]):.0f} | {float(last[4])*1e3:.3f} |")
     for cores in (1, 2):
         for kind, how in (("dembond", f"{cores} thread(s)"), ("dembondbvh", f"{cores} thread(s), pair_source Bvh"),
-                          ("dembond-r2", "2 MPI ranks")):
+                          ("dembondgrid", f"{cores} thread(s), pair_source Grid"),
+                          ("dembond-r2", "2 MPI ranks"), ("dembondgrid-r2", "2 MPI ranks, pair_source Grid")):
             if (kind, cores) in loops and ("liggghts", cores) in loops:
                 r = loops[("liggghts", cores)] / loops[(kind, cores)]
                 ratios.append(f"skin {float(skin)*1e3:g} mm, {cores} core(s): LIGGGHTS time / dembond ({how}) time = {r:.2f}")
