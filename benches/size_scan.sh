@@ -4,7 +4,8 @@
 # to the first 1e-4 of strain, each under /usr/bin/time -v; prints ns per particle-step
 # (whole and per stage, from summary.json), peak RSS and RSS per particle.
 # Usage: benches/size_scan.sh [workdir]   (from the repository root, after
-# `cargo build --release`; needs python3 and GNU time)
+# `cargo build --release`; needs python3 and GNU time). Options for every run go in
+# EXTRA, e.g. EXTRA="--pair-source grid".
 set -euo pipefail
 D=${DEMBOND:-target/release/dembond}
 W=${1:-/tmp/dembond-size-scan}
@@ -15,7 +16,7 @@ print('machine speed: python 1e7 loop', round(time.time()-t,2),'s')"
 for R in 1.25 0.75 0.5; do
   rm -rf "$W/size-$R"
   /usr/bin/time -v "$D" cylinder --radius-mm $R --max-strain 0.0001 --vtk-frames 0 \
-    --out "$W/size-$R" --quiet > "$W/size-$R.log" 2> "$W/size-$R.time"
+    ${EXTRA:-} --out "$W/size-$R" --quiet > "$W/size-$R.log" 2> "$W/size-$R.time"
   python3 - "$W" "$R" <<'PY'
 import json, re, sys
 w, r = sys.argv[1], sys.argv[2]
