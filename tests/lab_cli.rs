@@ -11,6 +11,16 @@ fn dembond(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Asserts that a command exited 0, showing its stderr where it did not.
+fn succeeded(r: &Output) {
+    assert_eq!(
+        r.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+}
+
 /// Each bad input names what is wrong, exits 1 and leaves no output folder.
 #[test]
 fn bad_lab_input_names_the_field_and_writes_nothing() {
@@ -109,12 +119,7 @@ fn quick_sweep_writes_its_table() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(
-        r.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&r.stderr)
-    );
+    succeeded(&r);
     let table = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
     let rows: Vec<&str> = table.lines().collect();
     assert_eq!(rows.len(), 3, "{table}");
@@ -146,12 +151,7 @@ fn brazilian_rate_is_capped_unless_given() {
         args.extend(extra);
         args.extend(["--out", out.to_str().unwrap()]);
         let r = dembond(&args);
-        assert_eq!(
-            r.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&r.stderr)
-        );
+        succeeded(&r);
         let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
         let json: serde_json::Value = serde_json::from_str(&summary).unwrap();
         assert_eq!(json["test"]["loading_rate_m_s"].as_f64(), Some(expected));
@@ -178,12 +178,7 @@ fn a_lab_test_gives_the_same_curve_with_any_pair_source() {
             "--out",
             out.to_str().unwrap(),
         ]);
-        assert_eq!(
-            r.status.code(),
-            Some(0),
-            "{}",
-            String::from_utf8_lossy(&r.stderr)
-        );
+        succeeded(&r);
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();

@@ -85,8 +85,8 @@ pub trait PairSource: Send {
     /// The same list after only the particles `moved` changed position since the
     /// last call (a partial Verlet refresh, [`crate::engine::world::World`]): every
     /// pair whose gap between the positions given is below `skin_m`. Plates have not
-    /// moved. A source that keeps no state lists the pairs afresh (the default); the
-    /// rapier source hands the broad phase only the moved colliders.
+    /// moved. The BVH and the grid list the pairs afresh (the default); the rapier
+    /// source hands the broad phase only the moved colliders.
     fn refresh(
         &mut self,
         moved: &[u32],
@@ -568,16 +568,28 @@ impl PairSource for BvhPairSource {
 mod tests {
     use super::*;
 
+    /// The next number in [0, 1) of a linear congruential sequence whose state is `s`.
+    fn uniform(s: &mut u64) -> f64 {
+        *s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*s >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Moves every coordinate of `x` by a draw in ±`span_m` / 2.
+    fn jiggle(x: &mut [Vec3], s: &mut u64, span_m: f64) {
+        for p in x.iter_mut() {
+            for c in p.iter_mut() {
+                *c += (uniform(s) - 0.5) * span_m;
+            }
+        }
+    }
+
     /// A cloud of spheres (radii 0.8–1.2 mm) in a 12 mm box with a floor plate and a
     /// wall plate, from a fixed linear congruential sequence.
     fn cloud(n: usize, seed: u64) -> (Vec<Vec3>, Vec<f64>, Vec<PlateView>) {
         let mut s = seed;
-        let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = || uniform(&mut s);
         let mut x = Vec::new();
         let mut r = Vec::new();
         for _ in 0..n {
@@ -643,14 +655,7 @@ mod tests {
                 "round {round}"
             );
             // Move every particle by up to 1.5 mm and the floor up by 0.5 mm.
-            for p in x.iter_mut() {
-                for c in p.iter_mut() {
-                    s = s
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    *c += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3e-3;
-                }
-            }
+            jiggle(&mut x, &mut s, 3e-3);
             plates[0].center.z += 0.5e-3;
         }
     }
@@ -683,14 +688,7 @@ mod tests {
                 want,
                 "round {round}"
             );
-            for p in x.iter_mut() {
-                for c in p.iter_mut() {
-                    s = s
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    *c += ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.4e-3;
-                }
-            }
+            jiggle(&mut x, &mut s, 0.4e-3);
         }
         let none = grid.candidates(&[], &[], &plates, 0.2e-3);
         assert!(none.spheres.is_empty() && none.plates.is_empty());
