@@ -22,8 +22,8 @@ use rayon::prelude::*;
 /// Particles per task.
 const BLOCK: usize = 1024;
 
-/// At most this many cells per particle (plus a few): a world whose particles are
-/// spread far apart gets wider cells rather than a grid mostly empty.
+/// At most this many cells per particle (plus 64): a world whose particles are spread
+/// far apart gets wider cells rather than a grid mostly empty.
 const CELLS_PER_PARTICLE: f64 = 4.0;
 
 /// Candidate pairs from a grid of cells ([`self`]). The particle handles are its
@@ -31,7 +31,7 @@ const CELLS_PER_PARTICLE: f64 = 4.0;
 pub struct GridPairSource {
     handles: Vec<RigidBodyHandle>,
     /// Each cell's first entry in `sorted`; one more than the cells.
-    start: Vec<u32>,
+    pub(super) start: Vec<u32>,
     /// The particles, cell by cell, in index order within a cell.
     sorted: Vec<u32>,
     /// Each particle's cell.
@@ -47,28 +47,32 @@ struct Grid {
 }
 
 impl Grid {
-    /// A grid over `position` with cells at least `width` (m) wide.
+    /// A grid over `position` with cells at least `width` (m) wide. Coordinates that
+    /// are not finite are left out of its box (`coords` puts them in an edge cell,
+    /// where the exact test, false for them, drops them).
     fn over(position: &[Vec3], width: f64) -> Grid {
+        let none = || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY));
         let (lo, hi) = position
             .par_iter()
-            .fold(
-                || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
-                |(lo, hi), x| (lo.inf(x), hi.sup(x)),
-            )
-            .reduce(
-                || (Vec3::repeat(f64::INFINITY), Vec3::repeat(f64::NEG_INFINITY)),
-                |a, b| (a.0.inf(&b.0), a.1.sup(&b.1)),
-            );
+            .filter(|x| x.iter().all(|c| c.is_finite()))
+            .fold(none, |(lo, hi), x| (lo.inf(x), hi.sup(x)))
+            .reduce(none, |a, b| (a.0.inf(&b.0), a.1.sup(&b.1)));
+        if !(lo.iter().all(|c| c.is_finite()) && width.is_finite() && width > 0.0) {
+            return Grid {
+                lo: Vec3::zeros(),
+                width: 1.0,
+                dims: [1, 1, 1],
+            };
+        }
         let extent = hi - lo;
         let cells = |w: f64| extent.map(|e| (e / w).floor() + 1.0);
-        let mut width = width;
         let most = CELLS_PER_PARTICLE * position.len() as f64 + 64.0;
-        let n = cells(width);
-        let count = n.x * n.y * n.z;
-        if count > most {
-            width *= (count / most).cbrt() * 1.001;
+        let mut width = width;
+        let mut n = cells(width);
+        while n.x * n.y * n.z > most {
+            width *= ((n.x * n.y * n.z) / most).cbrt().max(1.01);
+            n = cells(width);
         }
-        let n = cells(width);
         Grid {
             lo,
             width,

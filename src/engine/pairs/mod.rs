@@ -694,6 +694,26 @@ mod tests {
         assert!(none.spheres.is_empty() && none.plates.is_empty());
     }
 
+    /// The grid over particles strung along a line a kilometre long (its cells
+    /// widened until the grid is small), with one particle at NaN and one at infinity
+    /// (left out of the grid's box, never listed): the pairs all pairs tested give.
+    #[test]
+    fn the_grid_lists_a_line_and_skips_what_is_not_finite() {
+        let mut x: Vec<Vec3> = (0..400)
+            .map(|k| Vec3::new(k as f64 * 2.5 * (1.0 + 1e-4 * (k % 7) as f64), 0.0, 0.0) * 1e-3)
+            .collect();
+        x.push(Vec3::new(1000.0, 0.0, 0.0));
+        x.push(Vec3::new(f64::NAN, 0.0, 0.0));
+        x.push(Vec3::new(f64::INFINITY, 1.0, 0.0));
+        let r = vec![1.2e-3; x.len()];
+        let mut grid = GridPairSource::new(Vec::new());
+        let want = brute_force(&x, &r, &[], 0.2e-3);
+        assert!(want.spheres.len() > 300, "{}", want.spheres.len());
+        assert_eq!(grid.candidates(&x, &r, &[], 0.2e-3), want);
+        let grid_cells = grid.start.len() - 1;
+        assert!(grid_cells <= 4 * x.len() + 64, "{grid_cells} cells");
+    }
+
     /// The sorted merge leaves the set a hash set applying the same events holds.
     #[test]
     fn merging_events_gives_the_set_of_applying_them() {
