@@ -161,7 +161,8 @@ fn brazilian_rate_is_capped_unless_given() {
 
 /// `--pair-source` changes how the candidate pairs are listed, never what is listed:
 /// the quick cylinder writes the same stress–strain bytes with rapier's broad phase,
-/// the BVH and the grid, and its summary names the source.
+/// the BVH and the grid, its summary names the source, and its checkpoint loads with
+/// that source (made once, not rapier's first).
 #[test]
 fn a_lab_test_gives_the_same_curve_with_any_pair_source() {
     let dir = tempfile::tempdir().unwrap();
@@ -175,10 +176,14 @@ fn a_lab_test_gives_the_same_curve_with_any_pair_source() {
             "--quiet",
             "--pair-source",
             src,
+            "--checkpoint-every-steps",
+            "200",
             "--out",
             out.to_str().unwrap(),
         ]);
         succeeded(&r);
+        let (w, _) = dembond::lab::cylinder_checkpoint::load(&out).unwrap();
+        assert_eq!(format!("{:?}", w.pair_source()).to_lowercase(), src);
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();

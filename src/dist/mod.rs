@@ -116,6 +116,7 @@ pub use frame::FramePiece;
 use crate::engine::bond::failure_point;
 use crate::engine::checkpoint;
 use crate::engine::contact::{ContactDurations, PlateContactStore};
+use crate::engine::pairs::PairSourceKind;
 use crate::engine::plates::{Plate, PlateMotion};
 use crate::engine::sanity::Allow;
 use crate::engine::state::Vec3;
@@ -2684,17 +2685,36 @@ fn read_messages_with_headers(
 /// put together into the whole world. Either way the world continues bit for bit as
 /// the run that wrote it, on one rank or split again over any number.
 pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
-    whole_world(path.as_ref(), None).map(|(w, _)| w)
+    let path = path.as_ref();
+    let (data, _) = whole_data(path, None)?;
+    assemble_listing(path, data, PairSourceKind::Rapier)
 }
 
-/// [`load_checkpoint`] of a checkpoint written with `kind`, with the driver's state.
+/// [`load_checkpoint`] of a checkpoint written with `kind`, with the driver's state;
+/// the world lists its pairs with the source `source_of` reads off that state (made
+/// once: a world loaded for a grid run never holds rapier's bodies).
 pub fn load_checkpoint_with<T: serde::de::DeserializeOwned>(
     path: impl AsRef<Path>,
     kind: &str,
+    source_of: impl FnOnce(&T) -> PairSourceKind,
 ) -> Result<(World, T)> {
     let path = path.as_ref();
-    let (w, extra) = whole_world(path, Some(kind))?;
-    Ok((w, checkpoint::decode_extra(path, &extra)?))
+    let (data, extra) = whole_data(path, Some(kind))?;
+    let state: T = checkpoint::decode_extra(path, &extra)?;
+    let w = assemble_listing(path, data, source_of(&state))?;
+    Ok((w, state))
+}
+
+/// The world of checkpoint `path`'s `data`, listing its pairs with a source of `kind`
+/// made at its Verlet references.
+fn assemble_listing(path: &Path, data: WorldData, kind: PairSourceKind) -> Result<World> {
+    let source = (kind != PairSourceKind::Rapier).then(|| {
+        let views = data.plate_views_at_reference();
+        kind.source(&data.reference, &data.model.radius, &views)
+    });
+    let mut w = checkpoint::assemble_checked(path, data, source)?;
+    w.set_pair_source_kind(kind);
+    Ok(w)
 }
 
 /// [`load_split_with`] of a checkpoint with no driver state (a world's own,
@@ -2705,12 +2725,20 @@ pub fn load_split<C: Comm>(
     opts: DistOptions,
 ) -> Result<DistWorld<C>> {
     let path = path.as_ref();
-    let (d, ()) = split_from(path, None, comm, opts, |_, _: &()| Ok(()))?;
+    let (d, ()) = split_from(
+        path,
+        None,
+        comm,
+        opts,
+        |_: &()| PairSourceKind::Rapier,
+        |_, _: &()| Ok(()),
+    )?;
     Ok(d)
 }
 
 /// The checkpoint at `path`, of `kind`, split over the ranks of `comm`, with the
-/// driver's state; `prepare` runs on each rank's first world with that state (the
+/// driver's state; every part lists its pairs with the source `source_of` reads off
+/// that state; `prepare` runs on each rank's first world with that state (the
 /// checks the driver sets) before the split (on a one-file checkpoint, on rank 0's
 /// whole world, whose settings the others' parts then take).
 ///
@@ -2729,9 +2757,10 @@ pub fn load_split_with<T: serde::de::DeserializeOwned, C: Comm>(
     kind: &str,
     comm: C,
     opts: DistOptions,
+    source_of: impl FnOnce(&T) -> PairSourceKind,
     prepare: impl FnOnce(&mut World, &T) -> Result<()>,
 ) -> Result<(DistWorld<C>, T)> {
-    split_from(path.as_ref(), Some(kind), comm, opts, prepare)
+    split_from(path.as_ref(), Some(kind), comm, opts, source_of, prepare)
 }
 
 /// [`load_split_with`], the kind optional (none: no driver state is decoded).
@@ -2740,6 +2769,7 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     kind: Option<&str>,
     mut comm: C,
     opts: DistOptions,
+    source_of: impl FnOnce(&T) -> PairSourceKind,
     prepare: impl FnOnce(&mut World, &T) -> Result<()>,
 ) -> Result<(DistWorld<C>, T)> {
     check_options(&opts)?;
@@ -2784,11 +2814,12 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
         Some(_) => checkpoint::decode_extra(path, &head.extra)?,
         None => checkpoint::decode_extra(path, &[])?,
     };
+    let listing = source_of(&extra);
     let Some(manifest) = head.manifest else {
         // One file: the whole world on rank 0, handed out.
         let world = whole
             .map(|data| {
-                let mut w = checkpoint::assemble_checked(path, data, None)?;
+                let mut w = assemble_listing(path, data, listing)?;
                 prepare(&mut w, &extra)?;
                 Ok(w)
             })
@@ -2862,7 +2893,7 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     }
     .and_then(|()| {
         let (data, ids) = parts::local_data(&d.world, &merged);
-        let mut w = checkpoint::assemble_checked(path, data, None)?;
+        let mut w = assemble_listing(path, data, listing)?;
         prepare(&mut w, &extra)?;
         Ok((w, ids))
     });
@@ -2946,7 +2977,9 @@ fn read_part_records(path: &Path, f: &checkpoint::PartFile) -> Result<Part> {
 
 /// The whole world of the checkpoint at `path` (of `kind`, if given), reading its part
 /// files if it has them, and the driver's state still encoded.
-fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
+/// The whole world's data of the checkpoint at `path` (a one-file checkpoint's, or a
+/// split run's put together from its part files), with the driver's state encoded.
+fn whole_data(path: &Path, kind: Option<&str>) -> Result<(WorldData, Vec<u8>)> {
     let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, kind)?;
     let data = if d.parts.is_empty() {
         d.world
@@ -2963,7 +2996,7 @@ fn whole_world(path: &Path, kind: Option<&str>) -> Result<(World, Vec<u8>)> {
             problem: e.to_string(),
         })?
     };
-    Ok((checkpoint::assemble_checked(path, data, None)?, d.extra))
+    Ok((data, d.extra))
 }
 
 /// `v` in the messages' format (postcard); an error names `what` the message carries.

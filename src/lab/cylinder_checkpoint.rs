@@ -82,7 +82,9 @@ pub fn file(dir: &Path, p: &RunProgress, frames: u64) -> Result<CheckpointFile> 
 /// Reads the checkpoint of the run in `dir`, written by one process or split over
 /// any number of ranks ([`crate::dist::load_checkpoint`]).
 pub fn load(dir: &Path) -> Result<(World, SavedRun)> {
-    crate::dist::load_checkpoint_with(dir.join(CHECKPOINT_FILE), KIND)
+    crate::dist::load_checkpoint_with(dir.join(CHECKPOINT_FILE), KIND, |s: &SavedRun| {
+        s.progress.test.pair_source
+    })
 }
 
 /// Runs a test with its outputs in `dir`: the CSV and VTK frames while it runs,
@@ -122,7 +124,8 @@ pub fn resume_loaded(
 ) -> Result<Outcome> {
     let path = dir.join(CHECKPOINT_FILE);
     // Sanity checks and the pair source are the run's options, not part of the
-    // world's checkpoint.
+    // world's checkpoint ([`load`] made its source already; a world loaded otherwise
+    // is switched to it).
     w.set_sanity(saved.progress.test.checks.clone())?;
     w.use_pair_source(saved.progress.test.pair_source);
     if let Some(why) = &saved.progress.stopped {
@@ -220,10 +223,8 @@ fn load_split<C: crate::dist::Comm>(
         KIND,
         comm,
         opts,
-        |w, saved: &SavedRun| {
-            w.use_pair_source(saved.progress.test.pair_source);
-            w.set_sanity(saved.progress.test.checks.clone())
-        },
+        |saved: &SavedRun| saved.progress.test.pair_source,
+        |w, saved: &SavedRun| w.set_sanity(saved.progress.test.checks.clone()),
     )
 }
 
