@@ -1,7 +1,7 @@
 //! Bonds in structure-of-arrays blocks of [`LANES`]: the constants the parallel-bond
-//! pass reads ([`PropBlock`]) and the evolving loads ([`LoadBlock`]), bond `b` in
-//! lane `b % LANES` of block `b / LANES`, so one pass of the vector units advances
-//! [`LANES`] bonds.
+//! pass reads ([`PropBlock`], kept per block or shared by every bond in a
+//! [`PropStore`]) and the evolving loads ([`LoadBlock`]), bond `b` in lane `b % LANES`
+//! of block `b / LANES`, so one pass of the vector units advances [`LANES`] bonds.
 //!
 //! Holds the layout and the conversions between a lane and the per-bond values
 //! ([`BondProps`], [`BondLoad`]) that the rest of the engine, the checkpoints and the
@@ -127,6 +127,179 @@ pub fn fill_prop_blocks(
     }
 }
 
+/// The constants the pass reads, stored per bond or shared. Where every bond has the
+/// same constants but its rest length (one material and one radius: every preset's
+/// specimen), the pass reads one [`PropBlock`] for all of them and 8 B a bond of rest
+/// lengths, instead of 80 B a bond. The pass sees the same values either way, so the
+/// same bits.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PropStore {
+    /// A block of constants per block of bonds.
+    PerBond(Vec<PropBlock>),
+    /// One block of constants for every bond (its rest lengths unused) and each
+    /// block's rest lengths.
+    Shared {
+        /// The constants every bond has, in every lane.
+        common: Box<PropBlock>,
+        /// d₀ (m) of each block's bonds (spare lanes repeat the block's first).
+        rest_length: Vec<Lanes>,
+    },
+}
+
+impl Default for PropStore {
+    fn default() -> Self {
+        PropStore::PerBond(Vec::new())
+    }
+}
+
+/// What the pass reads of a run of blocks' constants ([`PropStore::view`]).
+#[derive(Clone, Copy)]
+pub enum PropView<'a> {
+    /// A block of constants per block.
+    PerBond(&'a [PropBlock]),
+    /// One block of constants and each block's rest lengths.
+    Shared(&'a PropBlock, &'a [Lanes]),
+}
+
+impl PropView<'_> {
+    /// The number of blocks it covers.
+    pub fn len(&self) -> usize {
+        match self {
+            PropView::PerBond(b) => b.len(),
+            PropView::Shared(_, r) => r.len(),
+        }
+    }
+
+    /// Whether it covers no block.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The blocks `range` of it.
+    pub fn slice(&self, range: std::ops::Range<usize>) -> Self {
+        match *self {
+            PropView::PerBond(b) => PropView::PerBond(&b[range]),
+            PropView::Shared(c, r) => PropView::Shared(c, &r[range]),
+        }
+    }
+}
+
+/// The bits of lane `l`'s constants but its rest length.
+fn constant_bits(p: &PropBlock, l: usize) -> [u64; 9] {
+    [
+        p.kn_area[l],
+        p.ks_area[l],
+        p.kn_inertia[l],
+        p.ks_polar[l],
+        p.tension_per_n[l],
+        p.bending2_per_nm2[l],
+        p.shear2_per_n2[l],
+        p.twist_per_nm[l],
+        p.friction_per_n[l],
+    ]
+    .map(f64::to_bits)
+}
+
+/// Whether bond `p` gives the pass `common`'s constants (but its rest length), bit for
+/// bit.
+fn has_constants(common: &PropBlock, p: &BondProps) -> bool {
+    let mut b = PropBlock::default();
+    b.set(0, p);
+    constant_bits(&b, 0) == constant_bits(common, 0)
+}
+
+impl PropStore {
+    /// The store of `props`: shared where every bond's constants but its rest length
+    /// are the first bond's, bit for bit.
+    pub fn of(props: &[BondProps]) -> PropStore {
+        let Some(p0) = props.first() else {
+            return PropStore::PerBond(Vec::new());
+        };
+        let mut common = PropBlock::default();
+        for l in 0..LANES {
+            common.set(l, p0);
+        }
+        if !props.iter().all(|p| has_constants(&common, p)) {
+            return PropStore::PerBond(prop_blocks(props));
+        }
+        let mut s = PropStore::Shared {
+            common: Box::new(common),
+            rest_length: Vec::new(),
+        };
+        s.refill(props, 0..blocks_for(props.len()));
+        s
+    }
+
+    /// The number of blocks.
+    pub fn len(&self) -> usize {
+        self.view().len()
+    }
+
+    /// Whether it holds no block.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// A block of constants per block, whatever the store (what the pass reads of
+    /// each block).
+    pub fn expanded(&self) -> Vec<PropBlock> {
+        match self {
+            PropStore::PerBond(b) => b.clone(),
+            PropStore::Shared {
+                common,
+                rest_length,
+            } => rest_length
+                .iter()
+                .map(|r: &Lanes| {
+                    let mut b: PropBlock = **common;
+                    b.rest_length = *r;
+                    b
+                })
+                .collect(),
+        }
+    }
+
+    /// What the pass reads.
+    pub fn view(&self) -> PropView<'_> {
+        match self {
+            PropStore::PerBond(b) => PropView::PerBond(b),
+            PropStore::Shared {
+                common,
+                rest_length,
+            } => PropView::Shared(common, rest_length),
+        }
+    }
+
+    /// Rewrites the blocks `range` from `props`, the store as long as `props` needs
+    /// (blocks past it dropped). A bond of the range whose constants are not the
+    /// shared ones turns the store into one per bond.
+    pub fn refill(&mut self, props: &[BondProps], range: std::ops::Range<usize>) {
+        let nb = blocks_for(props.len());
+        let bonds = (range.start * LANES).min(props.len())..(range.end * LANES).min(props.len());
+        if let PropStore::Shared { common, .. } = self
+            && !props[bonds].iter().all(|p| has_constants(common, p))
+        {
+            *self = PropStore::PerBond(prop_blocks(props));
+            return;
+        }
+        match self {
+            PropStore::PerBond(blocks) => {
+                blocks.resize(nb, PropBlock::default());
+                fill_prop_blocks(blocks, props, range);
+            }
+            PropStore::Shared { rest_length, .. } => {
+                rest_length.resize(nb, [0.0; LANES]);
+                for k in range {
+                    let chunk = &props[k * LANES..(k * LANES + LANES).min(props.len())];
+                    for (l, r) in rest_length[k].iter_mut().enumerate() {
+                        *r = chunk.get(l).unwrap_or(&chunk[0]).rest_length;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// The load blocks of `loads` (spare lanes zero).
 pub fn load_blocks(loads: &[BondLoad]) -> Vec<LoadBlock> {
     let mut blocks = vec![LoadBlock::default(); blocks_for(loads.len())];
@@ -139,6 +312,34 @@ pub fn load_blocks(loads: &[BondLoad]) -> Vec<LoadBlock> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Bonds of one radius share their constants: the store holds one block and the
+    /// rest lengths, and reads as the per-bond blocks would. Rewriting blocks keeps it
+    /// shared while the bonds' constants are the shared ones; a bond of another radius
+    /// turns it into one block per block of bonds, the same values.
+    #[test]
+    fn shared_constants_read_as_per_bond_blocks() {
+        let bond = crate::engine::bond::ParallelBond::default();
+        let mut props: Vec<BondProps> = (0..10)
+            .map(|k| bond.props(1e-3, 1e-3, 2e-3 + 1e-6 * k as f64))
+            .collect();
+        let mut store = PropStore::of(&props);
+        assert!(matches!(store, PropStore::Shared { .. }));
+        assert_eq!(store.len(), 3);
+        assert_eq!(store.expanded(), prop_blocks(&props));
+        // Two bonds go (as after failures) and one changes its rest length only.
+        props.drain(2..4);
+        props[1].rest_length = 2.5e-3;
+        store.refill(&props, 0..blocks_for(props.len()));
+        assert!(matches!(store, PropStore::Shared { .. }));
+        assert_eq!(store.expanded(), prop_blocks(&props));
+        // A bond of another radius.
+        props[6] = bond.props(1e-3, 1.2e-3, 2.2e-3);
+        store.refill(&props, 1..2);
+        assert!(matches!(store, PropStore::PerBond(_)));
+        assert_eq!(store.expanded(), prop_blocks(&props));
+        assert!(matches!(PropStore::of(&props), PropStore::PerBond(_)));
+    }
 
     #[test]
     fn lanes_round_trip_and_spare_lanes_repeat_the_first_bond() {

@@ -16,7 +16,7 @@
 //! Not here: the layout and conversions ([`super::blocks`]), the graph and failure
 //! log ([`super::BondGraph`]).
 
-use super::blocks::{LANES, LoadBlock, PropBlock};
+use super::blocks::{LANES, LoadBlock, PropBlock, PropView};
 use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
 use crate::engine::simd::avx;
@@ -126,7 +126,7 @@ pub struct Run<'a> {
     /// Particle index pairs of the run's bonds.
     pub pairs: &'a [[u32; 2]],
     /// The run's constant blocks.
-    pub props: &'a [PropBlock],
+    pub props: PropView<'a>,
     /// The run's load blocks.
     pub loads: &'a mut [LoadBlock],
     /// One result per bond.
@@ -137,63 +137,93 @@ pub struct Run<'a> {
 
 #[inline(always)]
 fn run_blocks<F: Lane>(run: Run, s: Particles, dt: f64) {
-    let blocks = run.props.iter().zip(run.loads.iter_mut()).zip(run.failed);
-    for (k, ((p, load), mask)) in blocks.enumerate() {
-        // The second particles of the bonds a few blocks ahead, which sit out of
-        // order (the first particles come in order, and the hardware sees to them).
-        let ahead = (k + AHEAD_BLOCKS) * LANES;
-        for b in run.pairs.iter().skip(ahead).take(LANES) {
-            let j = b[1] as usize;
-            prefetch_first_line(&s.position[j]);
-            prefetch_first_line(&s.velocity[j]);
-            prefetch_first_line(&s.angular_velocity[j]);
-        }
-        let first = k * LANES;
-        let pairs = &run.pairs[first..(first + LANES).min(run.pairs.len())];
-        let out = &mut run.out[first..first + pairs.len()];
-        let mut idx = [[pairs[0][0] as usize, pairs[0][1] as usize]; LANES];
-        for (l, p) in pairs.iter().enumerate() {
-            idx[l] = [p[0] as usize, p[1] as usize];
-        }
-        let gather = |end: usize, of: &[Vec3]| F::gather3(of, &idx.map(|i| i[end]));
-        let radius = |end: usize| {
-            let mut r = [0.0; LANES];
-            for (l, r) in r.iter_mut().enumerate() {
-                *r = s.radius[idx[l][end]];
-            }
-            F::load(&r)
-        };
-        let ends = Ends {
-            x: [gather(0, s.position), gather(1, s.position)],
-            v: [gather(0, s.velocity), gather(1, s.velocity)],
-            w: [gather(0, s.angular_velocity), gather(1, s.angular_velocity)],
-            r: [radius(0), radius(1)],
-        };
-        let (o, failing) = update(p, load, &ends, dt);
-        let (f, ti, tj) = (o.force_j, o.torque_i, o.torque_j);
-        let rows = [f.x, f.y, f.z, ti.x, ti.y, ti.z, tj.x, tj.y, tj.z];
-        if failing == 0
-            && let Ok(out) = <&mut [PairForce; LANES]>::try_from(&mut *out)
-        {
-            F::transpose9(&rows, PairForce::rows_mut(out));
-            *mask = 0;
-            continue;
-        }
-        // A short last block or a failing bond: the block's results through a buffer,
-        // then each real lane's, zero where its bond fails.
-        let mut all = [PairForce::default(); LANES];
-        F::transpose9(&rows, PairForce::rows_mut(&mut all));
-        let mut m = 0u8;
-        for (l, (out, r)) in out.iter_mut().zip(all).enumerate() {
-            if failing >> l & 1 == 1 {
-                *out = PairForce::default();
-                m |= 1 << l;
-            } else {
-                *out = r;
+    let (pairs, out) = (run.pairs, run.out);
+    let each = run.loads.iter_mut().zip(run.failed).enumerate();
+    match run.props {
+        PropView::PerBond(props) => {
+            for ((k, (load, mask)), p) in each.zip(props) {
+                block::<F>(k, p, load, mask, pairs, out, s, dt);
             }
         }
-        *mask = m;
+        PropView::Shared(common, rest_length) => {
+            // The shared constants in one block on the stack, its rest lengths the
+            // block's: the same values the per-bond blocks would hold.
+            let mut p = *common;
+            for ((k, (load, mask)), r) in each.zip(rest_length) {
+                p.rest_length = *r;
+                block::<F>(k, &p, load, mask, pairs, out, s, dt);
+            }
+        }
     }
+}
+
+/// Block `k` of a run: its bonds' loads and results from constants `p`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn block<F: Lane>(
+    k: usize,
+    p: &PropBlock,
+    load: &mut LoadBlock,
+    mask: &mut u8,
+    pairs_all: &[[u32; 2]],
+    out_all: &mut [PairForce],
+    s: Particles,
+    dt: f64,
+) {
+    // The second particles of the bonds a few blocks ahead, which sit out of
+    // order (the first particles come in order, and the hardware sees to them).
+    let ahead = (k + AHEAD_BLOCKS) * LANES;
+    for b in pairs_all.iter().skip(ahead).take(LANES) {
+        let j = b[1] as usize;
+        prefetch_first_line(&s.position[j]);
+        prefetch_first_line(&s.velocity[j]);
+        prefetch_first_line(&s.angular_velocity[j]);
+    }
+    let first = k * LANES;
+    let pairs = &pairs_all[first..(first + LANES).min(pairs_all.len())];
+    let out = &mut out_all[first..first + pairs.len()];
+    let mut idx = [[pairs[0][0] as usize, pairs[0][1] as usize]; LANES];
+    for (l, p) in pairs.iter().enumerate() {
+        idx[l] = [p[0] as usize, p[1] as usize];
+    }
+    let gather = |end: usize, of: &[Vec3]| F::gather3(of, &idx.map(|i| i[end]));
+    let radius = |end: usize| {
+        let mut r = [0.0; LANES];
+        for (l, r) in r.iter_mut().enumerate() {
+            *r = s.radius[idx[l][end]];
+        }
+        F::load(&r)
+    };
+    let ends = Ends {
+        x: [gather(0, s.position), gather(1, s.position)],
+        v: [gather(0, s.velocity), gather(1, s.velocity)],
+        w: [gather(0, s.angular_velocity), gather(1, s.angular_velocity)],
+        r: [radius(0), radius(1)],
+    };
+    let (o, failing) = update(p, load, &ends, dt);
+    let (f, ti, tj) = (o.force_j, o.torque_i, o.torque_j);
+    let rows = [f.x, f.y, f.z, ti.x, ti.y, ti.z, tj.x, tj.y, tj.z];
+    if failing == 0
+        && let Ok(out) = <&mut [PairForce; LANES]>::try_from(&mut *out)
+    {
+        F::transpose9(&rows, PairForce::rows_mut(out));
+        *mask = 0;
+        return;
+    }
+    // A short last block or a failing bond: the block's results through a buffer,
+    // then each real lane's, zero where its bond fails.
+    let mut all = [PairForce::default(); LANES];
+    F::transpose9(&rows, PairForce::rows_mut(&mut all));
+    let mut m = 0u8;
+    for (l, (out, r)) in out.iter_mut().zip(all).enumerate() {
+        if failing >> l & 1 == 1 {
+            *out = PairForce::default();
+            m |= 1 << l;
+        } else {
+            *out = r;
+        }
+    }
+    *mask = m;
 }
 
 /// A compiled instance of the pass over one run of blocks.
@@ -242,7 +272,7 @@ const BLOCKS_PER_TASK: usize = 256;
 pub fn pass(
     f: RunFn,
     pairs: &[[u32; 2]],
-    props: &[PropBlock],
+    props: PropView,
     loads: &mut [LoadBlock],
     out: &mut [PairForce],
     failed: &mut [u8],
@@ -253,14 +283,15 @@ pub fn pass(
     pairs
         .par_chunks(bonds)
         .zip(out.par_chunks_mut(bonds))
-        .zip(props.par_chunks(BLOCKS_PER_TASK))
         .zip(loads.par_chunks_mut(BLOCKS_PER_TASK))
         .zip(failed.par_chunks_mut(BLOCKS_PER_TASK))
-        .for_each(|((((pairs, out), props), loads), failed)| {
+        .enumerate()
+        .for_each(|(t, (((pairs, out), loads), failed))| {
+            let first = t * BLOCKS_PER_TASK;
             f(
                 Run {
                     pairs,
-                    props,
+                    props: props.slice(first..first + loads.len()),
                     loads,
                     out,
                     failed,
@@ -274,7 +305,7 @@ pub fn pass(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::bond::blocks::{load_blocks, prop_blocks};
+    use crate::engine::bond::blocks::{PropStore, load_blocks};
     use crate::engine::bond::parallel::tests::Rng;
     use crate::engine::bond::parallel::{self, BondEnds};
     use crate::engine::bond::{BondLoad, ParallelBond};
@@ -282,10 +313,13 @@ mod tests {
     /// Every lane of both instances gives the scalar law's bits (loads, results,
     /// failure flags) over random bonds walked past both thresholds, with and without
     /// the remedies, a zero stored shear (the rotation's first branch) and large turns
-    /// (its exact root); 4,003 bonds, so the last block has spare lanes.
+    /// (its exact root); 4,003 bonds, so the last block has spare lanes. Bonds of
+    /// random radii (constants per bond) and of one radius (constants shared, rest
+    /// lengths per bond).
     #[test]
     fn lanes_give_the_scalar_law_bit_for_bit() {
-        for (beta, phi) in [(1.0, 0.0), (0.0, 50.0), (0.3, 20.0)] {
+        let cases = [(1.0, 0.0), (0.0, 50.0), (0.3, 20.0)];
+        for ((beta, phi), one_radius) in cases.into_iter().flat_map(|c| [(c, false), (c, true)]) {
             let bond = ParallelBond {
                 moment_factor: beta,
                 friction_angle_deg: phi,
@@ -301,10 +335,14 @@ mod tests {
             let mut props = Vec::new();
             let mut loads = Vec::new();
             for b in 0..nb {
-                let r = [
-                    0.75e-3 * (1.0 + 0.3 * rng.next()),
-                    0.75e-3 * (1.0 + 0.3 * rng.next()),
-                ];
+                let r = if one_radius {
+                    [0.75e-3; 2]
+                } else {
+                    [
+                        0.75e-3 * (1.0 + 0.3 * rng.next()),
+                        0.75e-3 * (1.0 + 0.3 * rng.next()),
+                    ]
+                };
                 let d0 = r[0] + r[1] + 1e-5 * rng.next();
                 let dir = rng.vec(1.0).normalize();
                 let xa = rng.vec(1e-2);
@@ -337,17 +375,18 @@ mod tests {
                 radius: &radius,
             };
             for isa in [Isa::Baseline, Isa::Avx2] {
-                let pb = prop_blocks(&props);
+                let store = PropStore::of(&props);
+                assert_eq!(matches!(store, PropStore::Shared { .. }), one_radius);
                 let mut lb = load_blocks(&loads);
                 let mut out = vec![PairForce::default(); nb];
-                let mut failed = vec![0u8; pb.len()];
+                let mut failed = vec![0u8; store.len()];
                 let mut scalar = loads.clone();
                 let mut fails = 0;
                 for _ in 0..3 {
                     pass(
                         instance(isa),
                         &pairs,
-                        &pb,
+                        store.view(),
                         &mut lb,
                         &mut out,
                         &mut failed,

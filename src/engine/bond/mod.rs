@@ -21,7 +21,7 @@ pub mod form;
 pub mod lanes;
 pub mod parallel;
 
-use blocks::{LANES, LoadBlock, PropBlock};
+use blocks::{LANES, LoadBlock, PropStore};
 
 pub use parallel::{BondLoad, BondProps, BondStrength, FailureMode, stress_ratio};
 
@@ -294,8 +294,9 @@ pub struct BondGraph {
     failed: Vec<u32>,
     /// The last pass's failures, one mask per block (bit l: lane l).
     failed_mask: Vec<u8>,
-    /// The constants the pass reads, in blocks (derived from `props`).
-    prop_blocks: Vec<PropBlock>,
+    /// The constants the pass reads, in blocks, shared where every bond has the same
+    /// (derived from `props`).
+    prop_store: PropStore,
     /// Gather lists.
     pub csr: Csr,
     /// Bonds that broke, in order.
@@ -352,7 +353,7 @@ impl<'de> Deserialize<'de> for BondGraph {
         let g = GraphIn::deserialize(d)?;
         Ok(BondGraph {
             pairs: g.pairs,
-            prop_blocks: blocks::prop_blocks(&g.props),
+            prop_store: PropStore::of(&g.props),
             failed_mask: vec![0; blocks::blocks_for(g.props.len())],
             props: g.props,
             loads: blocks::load_blocks(&g.loads),
@@ -426,8 +427,8 @@ impl BondGraph {
     fn rebuild(&mut self) {
         self.out = vec![PairForce::default(); self.pairs.len()];
         self.failed.clear();
-        self.prop_blocks = blocks::prop_blocks(&self.props);
-        self.failed_mask = vec![0; self.prop_blocks.len()];
+        self.prop_store = PropStore::of(&self.props);
+        self.failed_mask = vec![0; self.prop_store.len()];
         self.rebuild_lists();
     }
 
@@ -440,7 +441,7 @@ impl BondGraph {
     pub fn set_props(&mut self, b: usize, p: BondProps) {
         self.props[b] = p;
         let k = b / LANES;
-        blocks::fill_prop_blocks(&mut self.prop_blocks, &self.props, k..k + 1);
+        self.prop_store.refill(&self.props, k..k + 1);
     }
 
     /// The load of bond `b`.
@@ -515,7 +516,7 @@ impl BondGraph {
         dt: f64,
     ) -> u64 {
         let n = self.pass_blocks::<B>(
-            0..self.prop_blocks.len(),
+            0..self.prop_store.len(),
             position,
             velocity,
             angular_velocity,
@@ -528,7 +529,7 @@ impl BondGraph {
 
     /// The number of blocks of [`LANES`] bonds the pass runs over.
     pub fn blocks(&self) -> usize {
-        self.prop_blocks.len()
+        self.prop_store.len()
     }
 
     /// [`BondGraph::pass`] over the blocks `blocks` only (a split world runs the bonds
@@ -557,7 +558,7 @@ impl BondGraph {
             Some(f) => lanes::pass(
                 f,
                 &self.pairs[bonds.clone()],
-                &self.prop_blocks[blocks.clone()],
+                self.prop_store.view().slice(blocks.clone()),
                 &mut self.loads[blocks.clone()],
                 &mut self.out[bonds],
                 &mut self.failed_mask[blocks],
@@ -681,9 +682,8 @@ impl BondGraph {
         let nb = blocks::blocks_for(keep);
         self.loads.truncate(nb);
         self.n_loads = keep;
-        self.prop_blocks.truncate(nb);
         self.failed_mask.truncate(nb);
-        blocks::fill_prop_blocks(&mut self.prop_blocks, &self.props, first / LANES..nb);
+        self.prop_store.refill(&self.props, first / LANES..nb);
         self.rebuild_lists();
         failed.len()
     }
@@ -750,8 +750,8 @@ mod tests {
             assert_eq!(g.load(k).bend_moment.z, -(b as f64));
             assert_eq!(g.out[k].force_j.x, b as f64);
         }
-        assert_eq!(g.prop_blocks, blocks::prop_blocks(&g.props));
-        assert_eq!(g.failed_mask.len(), g.prop_blocks.len());
+        assert_eq!(g.prop_store.expanded(), blocks::prop_blocks(&g.props));
+        assert_eq!(g.failed_mask.len(), g.prop_store.len());
         assert_eq!(g.broken.len(), 3);
         assert_eq!(g.broken[1].particles, [7, 8]);
     }
