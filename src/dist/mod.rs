@@ -2687,7 +2687,7 @@ fn read_messages_with_headers(
 pub fn load_checkpoint(path: impl AsRef<Path>) -> Result<World> {
     let path = path.as_ref();
     let (data, _) = whole_data(path, None)?;
-    assemble_listing(path, data, PairSourceKind::Rapier)
+    checkpoint::assemble_listing(path, data, PairSourceKind::Rapier)
 }
 
 /// [`load_checkpoint`] of a checkpoint written with `kind`, with the driver's state;
@@ -2701,20 +2701,8 @@ pub fn load_checkpoint_with<T: serde::de::DeserializeOwned>(
     let path = path.as_ref();
     let (data, extra) = whole_data(path, Some(kind))?;
     let state: T = checkpoint::decode_extra(path, &extra)?;
-    let w = assemble_listing(path, data, source_of(&state))?;
+    let w = checkpoint::assemble_listing(path, data, source_of(&state))?;
     Ok((w, state))
-}
-
-/// The world of checkpoint `path`'s `data`, listing its pairs with a source of `kind`
-/// made at its Verlet references.
-fn assemble_listing(path: &Path, data: WorldData, kind: PairSourceKind) -> Result<World> {
-    let source = (kind != PairSourceKind::Rapier).then(|| {
-        let views = data.plate_views_at_reference();
-        kind.source(&data.reference, &data.model.radius, &views)
-    });
-    let mut w = checkpoint::assemble_checked(path, data, source)?;
-    w.set_pair_source_kind(kind);
-    Ok(w)
 }
 
 /// [`load_split_with`] of a checkpoint with no driver state (a world's own,
@@ -2819,7 +2807,7 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
         // One file: the whole world on rank 0, handed out.
         let world = whole
             .map(|data| {
-                let mut w = assemble_listing(path, data, listing)?;
+                let mut w = checkpoint::assemble_listing(path, data, listing)?;
                 prepare(&mut w, &extra)?;
                 Ok(w)
             })
@@ -2893,7 +2881,7 @@ fn split_from<T: serde::de::DeserializeOwned, C: Comm>(
     }
     .and_then(|()| {
         let (data, ids) = parts::local_data(&d.world, &merged);
-        let mut w = assemble_listing(path, data, listing)?;
+        let mut w = checkpoint::assemble_listing(path, data, listing)?;
         prepare(&mut w, &extra)?;
         Ok((w, ids))
     });
@@ -2975,10 +2963,9 @@ fn read_part_records(path: &Path, f: &checkpoint::PartFile) -> Result<Part> {
     })
 }
 
-/// The whole world of the checkpoint at `path` (of `kind`, if given), reading its part
-/// files if it has them, and the driver's state still encoded.
-/// The whole world's data of the checkpoint at `path` (a one-file checkpoint's, or a
-/// split run's put together from its part files), with the driver's state encoded.
+/// The whole world's data of the checkpoint at `path` (of `kind`, if given): a
+/// one-file checkpoint's, or a split run's put together from its part files; and the
+/// driver's state still encoded.
 fn whole_data(path: &Path, kind: Option<&str>) -> Result<(WorldData, Vec<u8>)> {
     let d = checkpoint::decode_envelope(path, &checkpoint::read(path)?, kind)?;
     let data = if d.parts.is_empty() {

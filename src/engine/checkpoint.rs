@@ -65,7 +65,7 @@
 //! magic, another format version, checksum mismatch, a payload that does not decode or
 //! whose arrays disagree in length or index out of range, or another kind of run.
 
-use crate::engine::pairs::{PairSource, RapierPairSource};
+use crate::engine::pairs::{PairSource, PairSourceKind};
 use crate::engine::world::{World, WorldData};
 use crate::error::{DembondError, Result};
 use serde::de::DeserializeOwned;
@@ -441,28 +441,37 @@ pub fn decode(
 
 /// The world of a checkpoint's whole-world data, checked, with `source` or a rapier
 /// pair source rebuilt at the saved Verlet references.
-pub(crate) fn assemble_checked(
+fn assemble_checked(
     path: &Path,
     world: WorldData,
     source: Option<Box<dyn PairSource>>,
 ) -> Result<World> {
+    check_data(path, &world)?;
+    // At the Verlet references, where an uninterrupted run's broad phase has them (a
+    // partial refresh moves only some of them).
+    let source = source.unwrap_or_else(|| world.source_at_reference(PairSourceKind::Rapier));
+    Ok(World::assemble(world, source))
+}
+
+/// The world of a checkpoint's whole-world data, checked, listing its pairs with a
+/// source of `kind` made at the saved Verlet references (the only source it makes).
+pub(crate) fn assemble_listing(
+    path: &Path,
+    world: WorldData,
+    kind: PairSourceKind,
+) -> Result<World> {
+    check_data(path, &world)?;
+    let source = world.source_at_reference(kind);
+    let mut w = World::assemble(world, source);
+    w.set_pair_source_kind(kind);
+    Ok(w)
+}
+
+/// Refuses data whose parts do not fit together.
+fn check_data(path: &Path, world: &WorldData) -> Result<()> {
     world
         .check()
-        .map_err(|e| bad(path, format!("inconsistent world: {e}")))?;
-    let source: Box<dyn PairSource> = match source {
-        Some(s) => s,
-        None => {
-            // At the Verlet references, where an uninterrupted run's broad phase has
-            // them (a partial refresh moves only some of them).
-            let views = world.plate_views_at_reference();
-            Box::new(RapierPairSource::new(
-                &world.reference,
-                &world.model.radius,
-                &views,
-            ))
-        }
-    };
-    Ok(World::assemble(world, source))
+        .map_err(|e| bad(path, format!("inconsistent world: {e}")))
 }
 
 /// The payload of part file `name` of the checkpoint at `path`, checked against the

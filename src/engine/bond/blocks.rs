@@ -241,8 +241,9 @@ impl PropStore {
     }
 
     /// A block of constants per block, whatever the store (what the pass reads of
-    /// each block).
-    pub fn expanded(&self) -> Vec<PropBlock> {
+    /// each block; the tests compare stores by it).
+    #[cfg(test)]
+    pub(crate) fn expanded(&self) -> Vec<PropBlock> {
         match self {
             PropStore::PerBond(b) => b.clone(),
             PropStore::Shared {

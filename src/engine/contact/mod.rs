@@ -623,7 +623,7 @@ impl ContactStore {
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         // The old lists go before the new ones are built, not after.
         self.csr = Csr::default();
-        self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], Some(p[1]))));
+        self.csr = sphere_lists(n_particles, &self.pairs);
         self.touching = touching_of(&self.history);
     }
 
@@ -649,7 +649,7 @@ impl ContactStore {
             || carry_history(old_pairs, old_history, &new_pairs),
             || {
                 reset_results(out, new_pairs.len());
-                Csr::build(n_particles, new_pairs.iter().map(|p| (p[0], Some(p[1]))))
+                sphere_lists(n_particles, &new_pairs)
             },
         );
         self.pairs = new_pairs;
@@ -657,6 +657,11 @@ impl ContactStore {
         self.csr = csr;
         self.touching = touching_of(&self.history);
     }
+}
+
+/// The gather lists of sphere pairs `pairs` over `n_particles` (both ends).
+fn sphere_lists(n_particles: usize, pairs: &[[u32; 2]]) -> Csr {
+    Csr::build(n_particles, pairs.iter().map(|p| (p[0], Some(p[1]))))
 }
 
 /// Sphere–plate contacts: candidate (particle, plate) pairs, history and results.

@@ -13,8 +13,8 @@
 //! Included: [`GridPairSource`]. Not included: the other sources and the trait
 //! ([`super`]).
 
-use super::{Candidates, PairSource, prediction_m};
-use crate::engine::contact::{PlateView, sphere_plate};
+use super::{Candidates, PairSource, plate_in_reach, prediction_m, spheres_in_reach};
+use crate::engine::contact::PlateView;
 use crate::engine::state::Vec3;
 use rapier3d::prelude::RigidBodyHandle;
 use rayon::prelude::*;
@@ -172,10 +172,9 @@ impl PairSource for GridPairSource {
                                 }
                                 // A pair clearly beyond reach is dropped on its squared
                                 // distance; the rest take the other sources' exact test.
-                                let d = position[ju] - xi;
                                 let far = ri + radius[ju] + reach;
-                                if d.norm_squared() <= far * far * (1.0 + 1e-9)
-                                    && d.norm() - ri - radius[ju] < reach
+                                if (position[ju] - xi).norm_squared() <= far * far * (1.0 + 1e-9)
+                                    && spheres_in_reach(position, radius, i, ju, reach)
                                 {
                                     near.push(j);
                                 }
@@ -185,7 +184,7 @@ impl PairSource for GridPairSource {
                     near.sort_unstable();
                     spheres.extend(near.iter().map(|&j| [i as u32, j]));
                     for (k, p) in plates.iter().enumerate() {
-                        if sphere_plate(&xi, p).1 - ri < reach {
+                        if plate_in_reach(position, radius, i, p, reach) {
                             on_plates.push([i as u32, k as u32]);
                         }
                     }

@@ -103,7 +103,7 @@ pub trait PairSource: Send {
     fn particle_handles(&self) -> Vec<RigidBodyHandle>;
 }
 
-/// Which source lists a world's candidate pairs. Both list the same pairs (the module
+/// Which source lists a world's candidate pairs. All list the same pairs (the module
 /// docs), so a run's bits do not depend on it; what it changes is the memory a world
 /// holds and what a list update costs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -113,9 +113,9 @@ pub enum PairSourceKind {
     /// pairs and its add/remove events. The default.
     #[default]
     Rapier,
-    /// parry's BVH (the structure rapier's broad phase is built on), built afresh
-    /// over the particles' boxes at each list update ([`BvhPairSource`]): no rapier
-    /// bodies, colliders or pair map are held. The particles' handles are their
+    /// parry's BVH (the structure rapier's broad phase is built on) over the
+    /// particles' boxes, kept and refitted at each list update ([`BvhPairSource`]): no
+    /// rapier bodies, colliders or pair map are held. The particles' handles are their
     /// indices ([`BvhPairSource::index_handles`]).
     Bvh,
     /// A grid of cells as wide as the largest sphere plus the reach, each particle
@@ -357,19 +357,16 @@ impl RapierPairSource {
         for &key in &self.overlapping {
             let (a, b) = ((key >> 32) as u32, key as u32);
             match (a & INDEX_PLATE != 0, b & INDEX_PLATE != 0) {
-                (false, false) => {
-                    let (i, j) = (a as usize, b as usize);
-                    let gap = (position[j] - position[i]).norm() - radius[i] - radius[j];
-                    if gap < reach {
-                        out.spheres.push([a, b]);
-                    }
+                (false, false)
+                    if spheres_in_reach(position, radius, a as usize, b as usize, reach) =>
+                {
+                    out.spheres.push([a, b]);
                 }
                 // A particle's index is below every plate's, so the plate is `b`.
                 (false, true) => {
-                    let (i, k) = (a as usize, (b & !INDEX_PLATE) as usize);
-                    let (_, dist) = sphere_plate(&position[i], &plates[k]);
-                    if dist - radius[i] < reach {
-                        out.plates.push([a, k as u32]);
+                    let k = b & !INDEX_PLATE;
+                    if plate_in_reach(position, radius, a as usize, &plates[k as usize], reach) {
+                        out.plates.push([a, k]);
                     }
                 }
                 _ => {}
@@ -423,10 +420,24 @@ impl PairSource for RapierPairSource {
     }
 }
 
-/// The prediction distance both sources list pairs within (m): a little more than the
+/// The prediction distance every source lists pairs within (m): a little more than the
 /// skin, so that f32 rounding in rapier never drops a pair.
 fn prediction_m(skin_m: f64) -> f64 {
     skin_m * 1.01 + 1e-7
+}
+
+/// Whether spheres `i` and `j` are listed: their exact gap is below `reach` (m). Every
+/// source takes this one test, so all list the same pairs.
+#[inline(always)]
+fn spheres_in_reach(position: &[Vec3], radius: &[f64], i: usize, j: usize, reach: f64) -> bool {
+    (position[j] - position[i]).norm() - radius[i] - radius[j] < reach
+}
+
+/// Whether sphere `i` and plate `p` are listed: the sphere's exact gap to the plate is
+/// below `reach` (m).
+#[inline(always)]
+fn plate_in_reach(position: &[Vec3], radius: &[f64], i: usize, p: &PlateView, reach: f64) -> bool {
+    sphere_plate(&position[i], p).1 - radius[i] < reach
 }
 
 /// Candidate pairs from a BVH over the particles' boxes (rapier's broad-phase
@@ -442,7 +453,9 @@ fn prediction_m(skin_m: f64) -> f64 {
 /// the list: every pair whose boxes overlap is tested exactly.
 pub struct BvhPairSource {
     handles: Vec<RigidBodyHandle>,
+    /// The refit's workspace and the traversal's, kept with the tree.
     workspace: BvhWorkspace,
+    traversal: BvhWorkspace,
     tree: Option<Bvh>,
     refits: u32,
 }
@@ -456,6 +469,7 @@ impl BvhPairSource {
         BvhPairSource {
             handles,
             workspace: BvhWorkspace::default(),
+            traversal: BvhWorkspace::default(),
             tree: None,
             refits: 0,
         }
@@ -470,8 +484,8 @@ impl BvhPairSource {
             .collect()
     }
 
-    /// The tree over `leaves`: the kept one refitted, or a new one.
-    fn tree_over(&mut self, leaves: &[Aabb]) -> &Bvh {
+    /// Makes `tree` the tree over `leaves`: the kept one refitted, or a new one.
+    fn refit_or_build(&mut self, leaves: &[Aabb]) {
         let keep = self.refits < Self::REFITS_PER_BUILD
             && self
                 .tree
@@ -488,7 +502,6 @@ impl BvhPairSource {
             self.tree = Some(Bvh::from_leaves(BvhBuildStrategy::Binned, leaves));
             self.refits = 0;
         }
-        self.tree.as_ref().expect("just made")
     }
 }
 
@@ -534,13 +547,12 @@ impl PairSource for BvhPairSource {
         if leaves.is_empty() {
             return out;
         }
-        let bvh = self.tree_over(&leaves);
-        let mut traversal = BvhWorkspace::default();
-        bvh.traverse_bvtt_single_tree::<false>(&mut traversal, &mut |a, b| {
-            let (i, j) = (a.min(b) as usize, a.max(b) as usize);
-            let gap = (position[j] - position[i]).norm() - radius[i] - radius[j];
-            if gap < reach {
-                out.spheres.push([i as u32, j as u32]);
+        self.refit_or_build(&leaves);
+        let (bvh, traversal) = (self.tree.as_ref().expect("just made"), &mut self.traversal);
+        bvh.traverse_bvtt_single_tree::<false>(traversal, &mut |a, b| {
+            let (i, j) = (a.min(b), a.max(b));
+            if spheres_in_reach(position, radius, i as usize, j as usize, reach) {
+                out.spheres.push([i, j]);
             }
         });
         out.spheres.sort_unstable();
@@ -548,10 +560,8 @@ impl PairSource for BvhPairSource {
             let e = p.half_extents + Vec3::repeat(half);
             let query = aabb_mm(p.center - e, p.center + e);
             for i in bvh.intersect_aabb(&query) {
-                let i = i as usize;
-                let (_, dist) = sphere_plate(&position[i], p);
-                if dist - radius[i] < reach {
-                    out.plates.push([i as u32, k as u32]);
+                if plate_in_reach(position, radius, i as usize, p, reach) {
+                    out.plates.push([i, k as u32]);
                 }
             }
         }

@@ -169,6 +169,14 @@ impl WorldData {
         self.counters.pair_rebuilds += 1;
     }
 
+    /// A pair source of `kind` over the particles and plates at their Verlet references
+    /// (where the pair list last listed them): what a world made from this data lists
+    /// with.
+    pub(crate) fn source_at_reference(&self, kind: PairSourceKind) -> Box<dyn PairSource> {
+        let views = self.plate_views_at_reference();
+        kind.source(&self.reference, &self.model.radius, &views)
+    }
+
     /// The plates as the passes see them, each at its Verlet reference (where the pair
     /// list last listed its pairs).
     pub(crate) fn plate_views_at_reference(&self) -> Vec<PlateView> {
@@ -309,10 +317,7 @@ impl World {
     /// kind) made at the Verlet references: [`World::respawn`] for a world this process
     /// does not hold (a split world's rank that never held the whole, [`crate::dist`]).
     pub(crate) fn made_of(data: WorldData, settings: RunSettings) -> World {
-        let views = data.plate_views_at_reference();
-        let source = settings
-            .pair_source
-            .source(&data.reference, &data.model.radius, &views);
+        let source = data.source_at_reference(settings.pair_source);
         World::made_with(data, source, settings)
     }
 
@@ -582,8 +587,7 @@ impl World {
         if kind == self.pair_source {
             return;
         }
-        let views = self.data.plate_views_at_reference();
-        let source = kind.source(&self.data.reference, &self.data.model.radius, &views);
+        let source = self.data.source_at_reference(kind);
         self.rekey(source);
         self.pair_source = kind;
     }
