@@ -12,7 +12,12 @@ Writes, in the folder given (default: the current one):
   lattice.data  LIGGGHTS `read_data`, atom_style granular (id type diameter density x y z)
   lattice.csv   dembond's packing file, x_m,y_m,z_m,r_m,vx_m_s,vy_m_s,vz_m_s
 
-Usage: python3 lattice.py [folder]
+With `--scale K` (an integer, default 1) the lattice has K times as many sites along
+each axis (25K x 25K x 32K, K^3 x 20,000 spheres) in a box K times as large, drawn
+the same way: the case at K^3 times the size, for cost against size
+(`size_side_by_side.sh`).
+
+Usage: python3 lattice.py [folder] [--scale K]
 """
 import os
 import random
@@ -27,9 +32,9 @@ JITTER_M = 0.05e-3
 BOX_M = (0.055, 0.055, 0.075)
 
 
-def sites():
+def sites(scale=1):
     draw = random.Random(12345)
-    nx, ny, nz = CELLS
+    nx, ny, nz = (c * scale for c in CELLS)
     for k in range(nz):
         for j in range(ny):
             for i in range(nx):
@@ -40,13 +45,22 @@ def sites():
 
 
 def main():
-    folder = sys.argv[1] if len(sys.argv) > 1 else "."
+    args = sys.argv[1:]
+    scale = 1
+    if "--scale" in args:
+        k = args.index("--scale")
+        scale = int(args[k + 1])
+        if scale < 1:
+            sys.exit(f"--scale must be a whole number of at least 1, not {scale}")
+        del args[k : k + 2]
+    folder = args[0] if args else "."
     os.makedirs(folder, exist_ok=True)
-    centres = list(sites())
+    box = tuple(b * scale for b in BOX_M)
+    centres = list(sites(scale))
     with open(os.path.join(folder, "lattice.data"), "w") as f:
         f.write("granular side-by-side lattice (benches/granular/lattice.py)\n\n")
         f.write(f"{len(centres)} atoms\n1 atom types\n\n")
-        f.write(f"0.0 {BOX_M[0]!r} xlo xhi\n0.0 {BOX_M[1]!r} ylo yhi\n0.0 {BOX_M[2]!r} zlo zhi\n\n")
+        f.write(f"0.0 {box[0]!r} xlo xhi\n0.0 {box[1]!r} ylo yhi\n0.0 {box[2]!r} zlo zhi\n\n")
         f.write("Atoms\n\n")
         for n, (x, y, z) in enumerate(centres, 1):
             f.write(f"{n} 1 {2 * RADIUS_M!r} {DENSITY!r} {x!r} {y!r} {z!r}\n")
