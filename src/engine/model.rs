@@ -135,6 +135,17 @@ impl Model {
         (self.materials.len() - 1) as u16
     }
 
+    /// Room for `additional` more particles in every per-particle array, exactly (as
+    /// [`crate::engine::state::State::reserve_exact`]).
+    pub fn reserve_exact(&mut self, additional: usize) {
+        self.radius.reserve_exact(additional);
+        self.mass.reserve_exact(additional);
+        self.inertia.reserve_exact(additional);
+        self.inv_mass.reserve_exact(additional);
+        self.inv_inertia.reserve_exact(additional);
+        self.material.reserve_exact(additional);
+    }
+
     /// Appends a particle of the given radius and material; `fixed` particles get
     /// zero inverse mass and inertia.
     pub fn push_particle(&mut self, radius_m: f64, material: u16, fixed: bool) {

@@ -35,6 +35,19 @@ pub struct State {
 }
 
 impl State {
+    /// Room for `additional` more particles in every array, exactly: a world built
+    /// from a known count holds no growth slack (pushing one at a time doubles the
+    /// arrays, up to 64 % spare at 160,000 particles, 18 MB of the build's peak).
+    pub fn reserve_exact(&mut self, additional: usize) {
+        self.position.reserve_exact(additional);
+        self.initial_position.reserve_exact(additional);
+        self.velocity.reserve_exact(additional);
+        self.angular_velocity.reserve_exact(additional);
+        self.orientation.reserve_exact(additional);
+        self.force.reserve_exact(additional);
+        self.torque.reserve_exact(additional);
+    }
+
     /// Appends a particle at rest or with the given velocities.
     pub fn push_particle(&mut self, x: Vec3, v: Vec3, w: Vec3) {
         self.position.push(x);

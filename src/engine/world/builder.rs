@@ -353,6 +353,8 @@ impl WorldBuilder {
             ..Default::default()
         };
         let mut state = State::default();
+        model.reserve_exact(self.particles.len());
+        state.reserve_exact(self.particles.len());
         for p in &self.particles {
             model.push_particle(p.radius, p.material, p.fixed);
             state.push_particle(p.position, p.velocity, p.angular_velocity);
