@@ -129,7 +129,7 @@ pub fn build_world_and_outputs(scene: &Scene, base_dir: &Path) -> Result<(World,
 fn build_from(
     scene: &Scene,
     b: Option<WorldBuilder>,
-    paths: Vec<String>,
+    paths: ParticlePaths,
     mut problems: Vec<Problem>,
 ) -> Result<World> {
     // The builder re-checks what we checked (under its own field names); run it when
@@ -173,7 +173,7 @@ fn build_from(
                 &format!(
                     "above the critical time step {critical_s:e} s (limited by {}, {limit}); \
                      use at most {critical_s:e} s or Auto(safety: {})",
-                    paths.get(particle).map_or("?", String::as_str),
+                    paths.get(particle).as_deref().unwrap_or("?"),
                     crate::engine::world::DEFAULT_SAFETY
                 ),
             ));
@@ -183,8 +183,50 @@ fn build_from(
     }
 }
 
+/// The scene path of each particle (`particles[2].PackingFile[17]`), for problem
+/// messages: one prefix a particle source, not one string a particle (at 160,000
+/// spheres the strings were 14 MB of the build's peak).
+#[derive(Clone, Debug, Default)]
+pub struct ParticlePaths {
+    /// Each source's first particle and prefix; particle `first + k` is `prefix[k]`.
+    runs: Vec<(usize, String)>,
+    len: usize,
+}
+
+impl ParticlePaths {
+    /// Starts a source whose particles are `prefix[0]`, `prefix[1]`, … in order.
+    fn start(&mut self, prefix: String) {
+        self.runs.push((self.len, prefix));
+    }
+
+    /// Adds the next particle of the last source started.
+    fn push(&mut self) {
+        self.len += 1;
+    }
+
+    /// Particles named.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no particle is named.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The path of particle `i`.
+    pub fn get(&self, i: usize) -> Option<String> {
+        if i >= self.len {
+            return None;
+        }
+        let r = self.runs.partition_point(|(first, _)| *first <= i) - 1;
+        let (first, prefix) = &self.runs[r];
+        Some(format!("{prefix}[{}]", i - first))
+    }
+}
+
 /// `particles[i]` (global index, as the builder names them) → the scene's path.
-fn rename_particles(path: &str, paths: &[String]) -> String {
+fn rename_particles(path: &str, paths: &ParticlePaths) -> String {
     let mut out = String::new();
     let mut rest = path;
     while let Some(k) = rest.find("particles[") {
@@ -196,7 +238,7 @@ fn rename_particles(path: &str, paths: &[String]) -> String {
             .ok()
             .and_then(|i| paths.get(i))
         {
-            Some(p) => out.push_str(p),
+            Some(p) => out.push_str(&p),
             None => out.push_str(&rest[k..k + "particles[".len() + end + 1]),
         }
         rest = &after[end + 1..];
@@ -223,7 +265,7 @@ fn check_finite3(e: &mut Vec<Problem>, path: &str, a: &[f64; 3]) {
 pub fn builder(
     scene: &Scene,
     base_dir: &Path,
-) -> (Option<WorldBuilder>, Vec<String>, Vec<Problem>) {
+) -> (Option<WorldBuilder>, ParticlePaths, Vec<Problem>) {
     let (b, paths, e, _) = build_parts(scene, base_dir);
     (b, paths, e)
 }
@@ -234,7 +276,7 @@ fn build_parts(
     base_dir: &Path,
 ) -> (
     Option<WorldBuilder>,
-    Vec<String>,
+    ParticlePaths,
     Vec<Problem>,
     HashMap<String, Vec<usize>>,
 ) {
@@ -286,7 +328,7 @@ fn build_parts(
 
     // Particles.
     let mut specs: Vec<ParticleSpec> = Vec::new();
-    let mut paths: Vec<String> = Vec::new();
+    let mut paths = ParticlePaths::default();
     let mut tags: Vec<Option<String>> = Vec::new();
     let n_before = e.len();
     for (s, src) in scene.particles.iter().enumerate() {
@@ -299,6 +341,15 @@ fn build_parts(
             ParticleSource::PackingFile(f) => f.tag.clone(),
             ParticleSource::FccBlock(f) => f.tag.clone(),
         };
+        paths.start(format!(
+            "particles[{s}].{}",
+            match src {
+                ParticleSource::Explicit(_) => "Explicit",
+                ParticleSource::Packing(_) => "Packing",
+                ParticleSource::PackingFile(_) => "PackingFile",
+                ParticleSource::FccBlock(_) => "FccBlock",
+            }
+        ));
         match src {
             ParticleSource::Explicit(list) => {
                 for (k, p) in list.iter().enumerate() {
@@ -320,7 +371,7 @@ fn build_parts(
                         angular_velocity: v3(p.angular_velocity_rad_s),
                         fixed: p.fixed,
                     });
-                    paths.push(path);
+                    paths.push();
                 }
             }
             ParticleSource::FccBlock(f) => {
@@ -345,14 +396,11 @@ fn build_parts(
                     e.extend(p);
                 }
                 if e.len() == n_before {
-                    for (k, x) in crate::pack::lattice::fcc_block(nx, ny, nz, f.radius_m)
-                        .into_iter()
-                        .enumerate()
-                    {
+                    for x in crate::pack::lattice::fcc_block(nx, ny, nz, f.radius_m) {
                         let mut p = ParticleSpec::new(x + v3(f.origin_m), f.radius_m, m);
                         p.velocity = v3(f.velocity_m_s);
                         specs.push(p);
-                        paths.push(format!("{path}[{k}]"));
+                        paths.push();
                     }
                 }
             }
@@ -363,7 +411,6 @@ fn build_parts(
                 match packing::read_csv(&base_dir.join(&f.path)) {
                     Ok((p, vel, ang)) => {
                         for (k, (c, r)) in p.centers.into_iter().zip(p.radii).enumerate() {
-                            let pp = format!("{path}[{k}]");
                             let mut s = ParticleSpec::new(v3(c) + v3(f.origin_m), r, m);
                             if let Some(v) = &vel {
                                 s.velocity = v3(v[k]);
@@ -372,7 +419,7 @@ fn build_parts(
                                 s.angular_velocity = v3(w[k]);
                             }
                             specs.push(s);
-                            paths.push(pp);
+                            paths.push();
                         }
                     }
                     Err(msg) => e.push(Problem::new(format!("{path}.path"), &f.path, &msg)),
@@ -384,9 +431,9 @@ fn build_parts(
                 let m = material(&mut e, format!("{path}.material"), &b.material);
                 match packing::generate(b) {
                     Ok((c, r)) => {
-                        for (k, (c, r)) in c.into_iter().zip(r).enumerate() {
+                        for (c, r) in c.into_iter().zip(r) {
                             specs.push(ParticleSpec::new(v3(c) + v3(b.origin_m), r, m));
-                            paths.push(format!("{path}[{k}]"));
+                            paths.push();
                         }
                     }
                     Err(msg) => e.push(Problem::new(path, "Packing(..)", &msg)),
@@ -690,7 +737,7 @@ fn build_parts(
 
 /// A particle whose centre lies inside a plate, or (with two plates or more) outside
 /// the box the plates span, can never be held by them.
-fn walls(specs: &[ParticleSpec], paths: &[String], plates: &[Plate], e: &mut Vec<Problem>) {
+fn walls(specs: &[ParticleSpec], paths: &ParticlePaths, plates: &[Plate], e: &mut Vec<Problem>) {
     let mut lo = Vec3::repeat(f64::INFINITY);
     let mut hi = Vec3::repeat(f64::NEG_INFINITY);
     for p in plates {
@@ -699,7 +746,7 @@ fn walls(specs: &[ParticleSpec], paths: &[String], plates: &[Plate], e: &mut Vec
     }
     let mut reported = 0;
     let mut more = 0;
-    for (s, path) in specs.iter().zip(paths) {
+    for (k, s) in specs.iter().enumerate() {
         let x = s.position;
         let inside_plate = plates.iter().find(|p| {
             let d = (x - p.center).abs();
@@ -717,6 +764,7 @@ fn walls(specs: &[ParticleSpec], paths: &[String], plates: &[Plate], e: &mut Vec
         };
         if let Some(m) = msg {
             if reported < 20 {
+                let path = paths.get(k).unwrap_or_else(|| format!("particles[{k}]"));
                 e.push(Problem::new(
                     format!("{path}.position_m"),
                     format!("({:e}, {:e}, {:e})", x.x, x.y, x.z),
@@ -734,5 +782,37 @@ fn walls(specs: &[ParticleSpec], paths: &[String], plates: &[Plate], e: &mut Vec
             format!("{more} more"),
             "further particles outside the walls (not listed)",
         ));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ParticlePaths;
+
+    /// Each particle is named by its source and its place in it, past sources of no
+    /// particle, as one string a particle named them.
+    #[test]
+    fn particle_paths_name_each_particle_in_its_source() {
+        let mut p = ParticlePaths::default();
+        let sources = [
+            ("particles[0].Explicit", 2),
+            ("particles[1].Packing", 0),
+            ("particles[2].PackingFile", 3),
+            ("particles[3].FccBlock", 0),
+        ];
+        let mut want = Vec::new();
+        for (prefix, n) in sources {
+            p.start(prefix.to_string());
+            for k in 0..n {
+                p.push();
+                want.push(format!("{prefix}[{k}]"));
+            }
+        }
+        assert_eq!(p.len(), want.len());
+        for (i, w) in want.iter().enumerate() {
+            assert_eq!(p.get(i).as_deref(), Some(w.as_str()), "particle {i}");
+        }
+        assert_eq!(p.get(want.len()), None);
+        assert!(ParticlePaths::default().get(0).is_none());
     }
 }
