@@ -38,16 +38,9 @@ python3 "$here/lattice.py" "$work" > /dev/null
 cp "$here/drop.ron" "$here/drop.in" "$work/"
 cd "$work"
 
-have_liggghts=1; command -v liggghts > /dev/null || { have_liggghts=0; echo "note: liggghts not installed: its runs are skipped (apt-get install liggghts)"; }
+# shellcheck source=timed.sh
+source "$here/timed.sh"
 have_mpirun=1; command -v mpirun > /dev/null || { have_mpirun=0; echo "note: mpirun not installed: two-rank runs are skipped (apt-get install openmpi-bin)"; }
-
-results="$work/results.txt"
-: > "$results"
-timed() { # label, then the command; appends "label wall_s peak_kb" from /usr/bin/time
-    local label="$1"; shift
-    /usr/bin/time -f "%e %M" -o "$work/time.$label" "$@" > "$work/log.$label" 2>&1
-    echo "$label $(cat "$work/time.$label")" >> "$results"
-}
 
 for skin in 0.0004 0.0001; do
     for threads in 1 2; do

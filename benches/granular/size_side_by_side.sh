@@ -22,16 +22,8 @@ skin="${3:-0.0001}"
 mkdir -p "$work"
 (cd "$root" && cargo build --release --quiet)
 dembond="$root/target/release/dembond"
-have_liggghts=1
-command -v liggghts > /dev/null || { have_liggghts=0; echo "note: liggghts not installed: its runs are skipped (apt-get install liggghts)"; }
-
-results="$work/results.txt"
-: > "$results"
-timed() { # label, then the command; appends "label wall_s peak_kb" from /usr/bin/time
-    local label="$1"; shift
-    /usr/bin/time -f "%e %M" -o "$work/time.$label" "$@" > "$work/log.$label" 2>&1
-    echo "$label $(cat "$work/time.$label")" >> "$results"
-}
+# shellcheck source=timed.sh
+source "$here/timed.sh"
 
 for k in 1 2; do
     d="$work/x$k"

@@ -341,7 +341,8 @@ fn build_parts(
             ParticleSource::PackingFile(f) => f.tag.clone(),
             ParticleSource::FccBlock(f) => f.tag.clone(),
         };
-        paths.start(format!(
+        // The source's path (`particles[2].PackingFile`); its particles are `[k]` of it.
+        let source_path = format!(
             "particles[{s}].{}",
             match src {
                 ParticleSource::Explicit(_) => "Explicit",
@@ -349,11 +350,12 @@ fn build_parts(
                 ParticleSource::PackingFile(_) => "PackingFile",
                 ParticleSource::FccBlock(_) => "FccBlock",
             }
-        ));
+        );
+        paths.start(source_path.clone());
         match src {
             ParticleSource::Explicit(list) => {
                 for (k, p) in list.iter().enumerate() {
-                    let path = format!("particles[{s}].Explicit[{k}]");
+                    let path = format!("{source_path}[{k}]");
                     crate::check_positive(&mut e, &format!("{path}.radius_m"), p.radius_m);
                     check_finite3(&mut e, &format!("{path}.position_m"), &p.position_m);
                     check_finite3(&mut e, &format!("{path}.velocity_m_s"), &p.velocity_m_s);
@@ -375,7 +377,7 @@ fn build_parts(
                 }
             }
             ParticleSource::FccBlock(f) => {
-                let path = format!("particles[{s}].FccBlock");
+                let path = source_path;
                 crate::check_positive(&mut e, &format!("{path}.radius_m"), f.radius_m);
                 check_finite3(&mut e, &format!("{path}.origin_m"), &f.origin_m);
                 check_finite3(&mut e, &format!("{path}.velocity_m_s"), &f.velocity_m_s);
@@ -405,7 +407,7 @@ fn build_parts(
                 }
             }
             ParticleSource::PackingFile(f) => {
-                let path = format!("particles[{s}].PackingFile");
+                let path = source_path;
                 let m = material(&mut e, format!("{path}.material"), &f.material);
                 check_finite3(&mut e, &format!("{path}.origin_m"), &f.origin_m);
                 match packing::read_csv(&base_dir.join(&f.path)) {
@@ -426,7 +428,7 @@ fn build_parts(
                 }
             }
             ParticleSource::Packing(b) => {
-                let path = format!("particles[{s}].Packing");
+                let path = source_path;
                 packing::validate_block(b, &path, &mut e);
                 let m = material(&mut e, format!("{path}.material"), &b.material);
                 match packing::generate(b) {
