@@ -204,10 +204,14 @@ pub(crate) fn local_data(template: &WorldData, part: &Part) -> (WorldData, Vec<u
         step: template.state.step,
         ..State::default()
     };
+    // Every array sized to the part's count, as the builder's (a part is made at each
+    // redistribution); the external loads only where the template has them.
+    model.reserve_exact(n);
+    state.reserve_exact(n);
     let has_ext_f = template.external_force.is_some();
     let has_ext_t = template.external_torque.is_some();
-    let mut ext_f = Vec::new();
-    let mut ext_t = Vec::new();
+    let mut ext_f = Vec::with_capacity(if has_ext_f { n } else { 0 });
+    let mut ext_t = Vec::with_capacity(if has_ext_t { n } else { 0 });
     for p in &part.particles {
         model.radius.push(p.radius);
         model.mass.push(p.mass);
@@ -222,8 +226,12 @@ pub(crate) fn local_data(template: &WorldData, part: &Part) -> (WorldData, Vec<u
         state.force.push(p.force);
         state.torque.push(p.torque);
         state.initial_position.push(p.initial_position);
-        ext_f.push(p.external_force.unwrap_or_default());
-        ext_t.push(p.external_torque.unwrap_or_default());
+        if has_ext_f {
+            ext_f.push(p.external_force.unwrap_or_default());
+        }
+        if has_ext_t {
+            ext_t.push(p.external_torque.unwrap_or_default());
+        }
     }
     let mut bonds = BondGraph::new(vec![RigidBodyHandle::invalid(); n]);
     bonds.add(
