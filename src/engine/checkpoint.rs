@@ -446,15 +446,17 @@ fn assemble_checked(
     world: WorldData,
     source: Option<Box<dyn PairSource>>,
 ) -> Result<World> {
+    let Some(source) = source else {
+        return assemble_listing(path, world, PairSourceKind::Rapier);
+    };
     check_data(path, &world)?;
-    // At the Verlet references, where an uninterrupted run's broad phase has them (a
-    // partial refresh moves only some of them).
-    let source = source.unwrap_or_else(|| world.source_at_reference(PairSourceKind::Rapier));
     Ok(World::assemble(world, source))
 }
 
 /// The world of a checkpoint's whole-world data, checked, listing its pairs with a
-/// source of `kind` made at the saved Verlet references (the only source it makes).
+/// source of `kind` made at the saved Verlet references (the only source it makes;
+/// at the references, where an uninterrupted run's list has them, since a partial
+/// refresh moves only some of them).
 pub(crate) fn assemble_listing(
     path: &Path,
     world: WorldData,

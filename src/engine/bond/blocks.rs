@@ -226,7 +226,7 @@ impl PropStore {
             common: Box::new(common),
             rest_length: Vec::new(),
         };
-        s.refill(props, 0..blocks_for(props.len()));
+        s.fill(props, 0..blocks_for(props.len()));
         s
     }
 
@@ -275,7 +275,6 @@ impl PropStore {
     /// (blocks past it dropped). A bond of the range whose constants are not the
     /// shared ones turns the store into one per bond.
     pub fn refill(&mut self, props: &[BondProps], range: std::ops::Range<usize>) {
-        let nb = blocks_for(props.len());
         let bonds = (range.start * LANES).min(props.len())..(range.end * LANES).min(props.len());
         if let PropStore::Shared { common, .. } = self
             && !props[bonds].iter().all(|p| has_constants(common, p))
@@ -283,6 +282,12 @@ impl PropStore {
             *self = PropStore::PerBond(prop_blocks(props));
             return;
         }
+        self.fill(props, range);
+    }
+
+    /// [`PropStore::refill`] once the range's bonds are known to fit the store.
+    fn fill(&mut self, props: &[BondProps], range: std::ops::Range<usize>) {
+        let nb = blocks_for(props.len());
         match self {
             PropStore::PerBond(blocks) => {
                 blocks.resize(nb, PropBlock::default());
