@@ -19,7 +19,7 @@ use dembond::engine::contact::{
     sphere_pass,
 };
 use dembond::engine::effects::Effects;
-use dembond::engine::integrate::{self, Damping, GatherList, Motion};
+use dembond::engine::integrate::{self, Damping, GatherList, Motion, PairResults};
 use dembond::engine::model::Material;
 use dembond::engine::pairs::{PairSource, RapierPairSource};
 use dembond::engine::plates::{Plate, PlateMotion};
@@ -94,7 +94,7 @@ fn passes(c: &mut Criterion) {
         w.len(),
         bonds.pairs.len(),
         contacts.pairs.len(),
-        contacts.touching.iter().filter(|t| **t).count(),
+        contacts.touching_count(),
         plates.pairs.len()
     );
 
@@ -167,19 +167,16 @@ fn passes(c: &mut Criterion) {
     let lists = [
         GatherList {
             csr: &bonds.csr,
-            out: &bonds.out,
-            touching: None,
+            results: PairResults::Each(&bonds.out),
         },
         GatherList {
             csr: &contacts.csr,
-            out: &contacts.out,
-            touching: Some(&contacts.touching),
+            results: PairResults::Touching(&contacts.touching),
         },
     ];
     let plate_list = GatherList {
         csr: &plates.csr,
-        out: &plates.out,
-        touching: Some(&plates.touching),
+        results: PairResults::Touching(&plates.touching),
     };
     g.bench_function("gather (bonds, contacts, plates, gravity)", |b| {
         let (mut f, mut t) = (state.force.clone(), state.torque.clone());

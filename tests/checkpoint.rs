@@ -116,11 +116,10 @@ fn resumed_run_matches_uninterrupted_bit_for_bit() {
         "no bond broke after the checkpoint"
     );
     assert!(rebuilds_at_n >= 1 && straight.counters().pair_rebuilds > rebuilds_at_n);
+    let c = straight.contacts();
     assert!(
-        straight
-            .contacts()
-            .history
-            .iter()
+        (0..c.pairs.len())
+            .map(|k| c.history(k))
             .any(|h| h.tangential != Vec3::zeros() && h.rolling != Vec3::zeros())
     );
     assert!(straight.plate_contacts().touching_count() > 0);
@@ -148,18 +147,6 @@ fn chained_reloads_match_too() {
         w = World::load_checkpoint(&path).unwrap();
     }
     assert!(image(&straight) == image(&w), "world images differ");
-}
-
-trait Touching {
-    fn touching_count(&self) -> usize;
-}
-impl Touching for dembond::engine::contact::PlateContactStore {
-    fn touching_count(&self) -> usize {
-        self.out
-            .iter()
-            .filter(|o| o.force_j != Vec3::zeros())
-            .count()
-    }
 }
 
 fn saved(dir: &Path) -> (std::path::PathBuf, Vec<u8>) {

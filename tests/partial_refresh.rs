@@ -101,12 +101,7 @@ fn run_with(partial: bool, resume_at: Option<u64>) -> (Vec<u64>, usize, PairList
         }
     }
     bits.push(w.plates()[0].reaction.z.to_bits());
-    let touching = w
-        .contacts()
-        .out
-        .iter()
-        .filter(|o| o.force_j.norm() > 0.0)
-        .count();
+    let touching = w.contacts().touching_count();
     println!(
         "partial {partial}: dt {:e} s, {:?}, {} broken, {} candidates, {touching} touching",
         w.dt(),

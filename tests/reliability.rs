@@ -302,8 +302,11 @@ fn a_step_under_the_gershgorin_bound_skips_the_re_estimate_at_rebuilds() {
     let landed = (0..most).find(|_| {
         w.step().unwrap();
         let c = w.contacts();
-        let on_small = c.pairs.iter().zip(&c.touching);
-        on_small.filter(|(p, t)| **t && p.contains(&2)).count() == 2
+        let on_small = c.pairs.iter().enumerate();
+        on_small
+            .filter(|(k, p)| c.touching.touches(*k) && p.contains(&2))
+            .count()
+            == 2
     });
     assert!(
         landed.is_some(),

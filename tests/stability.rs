@@ -1002,7 +1002,7 @@ fn rolling_sphere_stops_at_the_closed_form_rate_and_stays_stopped() {
                 t_stop = Some(t);
             }
             omega.push(w.state().angular_velocity[0].y);
-            moment.push(w.plate_contacts().history[0].rolling.y);
+            moment.push(w.plate_contacts().history(0).rolling.y);
         }
         let a = 0.6 * v0 / (t_lo.unwrap() - t_hi.unwrap());
         let t_stop = t_stop.expect("stopped");

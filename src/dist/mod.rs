@@ -456,9 +456,10 @@ pub const OVERLAP_MARGIN: f64 = 0.1;
 
 /// The granularity of the pass halves: groups of this many bond blocks, and of this
 /// many sphere pairs, go whole to one half or the other (runs of whole groups keep
-/// each pass's calls few and long).
+/// each pass's calls few and long). A group of pairs is a whole number of the contact
+/// store's blocks, as a run of pairs must be.
 const HALF_GROUP_BLOCKS: usize = 16;
-const HALF_GROUP_PAIRS: usize = 128;
+const HALF_GROUP_PAIRS: usize = crate::engine::contact::touching::BLOCK;
 
 /// The runs of `len` items (in groups of `group`, `needs_ghost` of each) before and
 /// after the ghosts arrive, consecutive groups of one kind merged.
@@ -687,8 +688,9 @@ fn owned_plate_entries(
     me: u32,
     w: &mut Writer,
 ) {
-    for ((pair, o), t) in store.pairs.iter().zip(&store.out).zip(&store.touching) {
-        if *t && owner[pair[0] as usize] == me {
+    for (k, _, o) in store.touching.iter() {
+        let pair = &store.pairs[k];
+        if owner[pair[0] as usize] == me {
             w.u32(ids[pair[0] as usize]);
             w.u32(pair[1]);
             w.f64s(o.force_j.as_slice());
@@ -1900,11 +1902,11 @@ impl<C: Comm> DistWorld<C> {
         for (k, p) in c.pairs.iter().enumerate() {
             let (i, j) = (p[0] as usize, p[1] as usize);
             let touching = || r[i] + r[j] - (x[j] - x[i]).norm() > 0.0;
-            if owned(p[0]) && (c.history[k].steps > 0 || touching()) {
+            if owned(p[0]) && (c.touching.touches(k) || touching()) {
                 let rec = PairRecord {
                     pair: global(p),
-                    history: c.history[k],
-                    out: c.out[k],
+                    history: c.history(k),
+                    out: c.result(k),
                 };
                 take(OwnedRecord::Contact(local(p), rec));
             }
@@ -1916,11 +1918,11 @@ impl<C: Comm> DistWorld<C> {
                 let plate = d.plates[p[1] as usize].view();
                 r[i] - crate::engine::contact::sphere_plate(&x[i], &plate).1 > 0.0
             };
-            if owned(p[0]) && (c.history[k].steps > 0 || touching()) {
+            if owned(p[0]) && (c.touching.touches(k) || touching()) {
                 let rec = PairRecord {
                     pair: [self.ids[p[0] as usize], p[1]],
-                    history: c.history[k],
-                    out: c.out[k],
+                    history: c.history(k),
+                    out: c.result(k),
                 };
                 take(OwnedRecord::Plate(p[0] as usize, rec));
             }

@@ -244,26 +244,30 @@ pub(crate) fn local_data(template: &WorldData, part: &Part) -> (WorldData, Vec<u
         bonds.set_load(k, &b.load);
         bonds.out[k] = b.out;
     }
-    let contacts = ContactStore {
-        pairs: part
-            .contacts
+    let each = |c: &[PairRecord]| -> (Vec<ContactHistory>, Vec<PairForce>) {
+        (
+            c.iter().map(|c| c.history).collect(),
+            c.iter().map(|c| c.out).collect(),
+        )
+    };
+    let (history, out) = each(&part.contacts);
+    let contacts = ContactStore::from_each(
+        part.contacts
             .iter()
             .map(|c| [local(c.pair[0]), local(c.pair[1])])
             .collect(),
-        history: part.contacts.iter().map(|c| c.history).collect(),
-        out: part.contacts.iter().map(|c| c.out).collect(),
-        ..ContactStore::default()
-    };
-    let plate_contacts = PlateContactStore {
-        pairs: part
-            .plate_contacts
+        &history,
+        &out,
+    );
+    let (history, out) = each(&part.plate_contacts);
+    let plate_contacts = PlateContactStore::from_each(
+        part.plate_contacts
             .iter()
             .map(|c| [local(c.pair[0]), c.pair[1]])
             .collect(),
-        history: part.plate_contacts.iter().map(|c| c.history).collect(),
-        out: part.plate_contacts.iter().map(|c| c.out).collect(),
-        ..PlateContactStore::default()
-    };
+        &history,
+        &out,
+    );
     let data = WorldData {
         reference: state.position.clone(),
         model,

@@ -224,12 +224,18 @@ impl WorldData {
         {
             return Err(format!("broken[{k}] names a particle out of range"));
         }
+        // The saved form has one history and one result per pair; where their counts
+        // did not match the pairs, the store kept their lengths to say so here.
         let nc = self.contacts.pairs.len();
-        same("contact_history", self.contacts.history.len(), nc)?;
-        same("contact_out", self.contacts.out.len(), nc)?;
+        if let Some([h, o]) = self.contacts.loaded_mismatch() {
+            same("contact_history", h, nc)?;
+            same("contact_out", o, nc)?;
+        }
         let npc = self.plate_contacts.pairs.len();
-        same("plate_history", self.plate_contacts.history.len(), npc)?;
-        same("plate_out", self.plate_contacts.out.len(), npc)?;
+        if let Some([h, o]) = self.plate_contacts.loaded_mismatch() {
+            same("plate_history", h, npc)?;
+            same("plate_out", o, npc)?;
+        }
         if let Some(k) = self
             .plate_contacts
             .pairs

@@ -8,31 +8,29 @@
 //! Local (non-viscous) damping, Potyondy & Cundall 2004: each component of force and
 //! moment is reduced by α |F_i| sign(v_i). Viscous damping: F −= c m v with c in 1/s.
 
-use crate::engine::contact::PairForce;
+use crate::engine::contact::{PairForce, TouchingContacts};
 use crate::engine::csr::Csr;
 use crate::engine::state::Vec3;
 use nalgebra::{Quaternion, UnitQuaternion};
 use rayon::prelude::*;
 
-/// One kind of pair result the gather sums: the gather lists, the results, and which
-/// results are non-zero (`None`: all of them, as for bonds).
+/// One kind of pair result the gather sums: the gather lists and the results.
 #[derive(Clone, Copy)]
 pub struct GatherList<'a> {
     /// Per-particle lists of (pair, side).
     pub csr: &'a Csr,
-    /// One result per pair.
-    pub out: &'a [PairForce],
-    /// Whether each pair touched at the last pass: the others' results are zero and
-    /// are not read.
-    pub touching: Option<&'a [bool]>,
+    /// The pairs' results.
+    pub results: PairResults<'a>,
 }
 
-impl GatherList<'_> {
-    /// Whether pair `p`'s result counts.
-    #[inline(always)]
-    fn counts(&self, p: usize) -> bool {
-        self.touching.is_none_or(|t| t[p])
-    }
+/// Where a kind of pair keeps its results.
+#[derive(Clone, Copy)]
+pub enum PairResults<'a> {
+    /// One result per pair, every one read (bonds).
+    Each(&'a [PairForce]),
+    /// The results of the touching pairs only: the others' are zero and are not read
+    /// (contacts).
+    Touching(&'a TouchingContacts),
 }
 
 /// Particles per task of the gather: each task is a plain loop over its particles,
@@ -81,31 +79,44 @@ pub fn gather<const GRAVITY: bool>(
 fn sum_of_pairs(k: usize, lists: &[GatherList], plate_list: Option<&GatherList>) -> (Vec3, Vec3) {
     let mut fs = Vec3::zeros();
     let mut ts = Vec3::zeros();
+    // Entry `e` names pair e >> 1 and its side: 0 for i (−force on j, torque on i),
+    // 1 for j.
+    let mut add = |e: u32, o: &PairForce| {
+        if e & 1 == 0 {
+            fs -= o.force_j;
+            ts += o.torque_i;
+        } else {
+            fs += o.force_j;
+            ts += o.torque_j;
+        }
+    };
     for list in lists {
-        for &e in list.csr.of(k) {
-            let p = (e >> 1) as usize;
-            if !list.counts(p) {
-                continue;
+        match list.results {
+            PairResults::Each(out) => {
+                for &e in list.csr.of(k) {
+                    add(e, &out[(e >> 1) as usize]);
+                }
             }
-            let o = &list.out[p];
-            if e & 1 == 0 {
-                fs -= o.force_j;
-                ts += o.torque_i;
-            } else {
-                fs += o.force_j;
-                ts += o.torque_j;
+            PairResults::Touching(t) => {
+                for &e in list.csr.of(k) {
+                    if let Some(o) = t.result((e >> 1) as usize) {
+                        add(e, o);
+                    }
+                }
             }
         }
     }
     if let Some(list) = plate_list {
+        // A plate pair's entries are all on the particle's side.
+        let each = |p: usize| match list.results {
+            PairResults::Each(out) => Some(&out[p]),
+            PairResults::Touching(t) => t.result(p),
+        };
         for &e in list.csr.of(k) {
-            let p = (e >> 1) as usize;
-            if !list.counts(p) {
-                continue;
+            if let Some(o) = each((e >> 1) as usize) {
+                fs -= o.force_j;
+                ts += o.torque_i;
             }
-            let o = &list.out[p];
-            fs -= o.force_j;
-            ts += o.torque_i;
         }
     }
     (fs, ts)

@@ -124,18 +124,12 @@ impl Plate {
 pub fn gather_reactions(
     plates: &mut [Plate],
     pairs: &[[u32; 2]],
-    force_on_plate: &[crate::engine::contact::PairForce],
-    touching: &[bool],
+    contacts: &crate::engine::contact::TouchingContacts,
 ) {
     for p in plates.iter_mut() {
         p.reaction = Vec3::zeros();
     }
-    for ((pair, o), _) in pairs
-        .iter()
-        .zip(force_on_plate)
-        .zip(touching)
-        .filter(|(_, t)| **t)
-    {
-        plates[pair[1] as usize].reaction += o.force_j;
+    for (k, _, o) in contacts.iter() {
+        plates[pairs[k][1] as usize].reaction += o.force_j;
     }
 }

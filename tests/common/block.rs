@@ -106,11 +106,12 @@ pub fn bits(w: &World) -> Vec<u64> {
     }
     let c = w.contacts();
     for (k, p) in c.pairs.iter().enumerate() {
-        if c.history[k].steps > 0 {
+        let h = c.history(k);
+        if h.steps > 0 {
             b.push(u64::from(p[0]) << 32 | u64::from(p[1]));
-            b.push(u64::from(c.history[k].steps));
-            b.push(c.history[k].tangential.x.to_bits());
-            b.push(c.history[k].rolling.y.to_bits());
+            b.push(u64::from(h.steps));
+            b.push(h.tangential.x.to_bits());
+            b.push(h.rolling.y.to_bits());
         }
     }
     b

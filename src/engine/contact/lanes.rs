@@ -25,8 +25,8 @@
 
 use super::rolling::ROLLING_DAMPING_RATIO;
 use super::{
-    ContactDurations, ContactHistory, PairSlots, ParticleView, PassCount, SlotChunk, SpringLaw,
-    by_chunk, count_ended, end_contact,
+    ContactDurations, ContactHistory, PairSlots, ParticleView, PassCount, SpringLaw, by_chunk,
+    count_ended,
 };
 use crate::engine::contact::PairForce;
 #[cfg(target_arch = "x86_64")]
@@ -41,7 +41,10 @@ const AHEAD: usize = 16;
 const CHUNK: usize = 512;
 
 /// One chunk of candidates with what the pass writes for them.
-type Chunk<'a> = SlotChunk<'a, [u32; 2]>;
+struct Chunk<'a> {
+    pairs: &'a [[u32; 2]],
+    slots: PairSlots<'a>,
+}
 
 /// What every chunk reads.
 #[derive(Clone, Copy)]
@@ -59,11 +62,15 @@ fn run_chunk<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bo
     s: Shared<L::Pair>,
 ) -> (u64, ContactDurations) {
     let pv = s.pv;
+    let Chunk {
+        pairs,
+        slots: mut c,
+    } = c;
     let mut idx = [0u16; CHUNK];
     let mut n = 0;
     let mut acc = count_ended();
-    for (k, pair) in c.pairs.iter().enumerate() {
-        if let Some(ahead) = c.pairs.get(k + AHEAD) {
+    for (k, pair) in pairs.iter().enumerate() {
+        if let Some(ahead) = pairs.get(k + AHEAD) {
             // The second particle's position, which the scan reads out of order.
             prefetch(&pv.position[ahead[1] as usize]);
         }
@@ -76,33 +83,53 @@ fn run_chunk<F: Lane, L: SpringLaw, const FR: bool, const RO: bool, const TW: bo
             d.norm_squared().partial_cmp(&(sum * sum)),
             Some(std::cmp::Ordering::Greater | std::cmp::Ordering::Equal)
         );
-        if touches {
-            // The touching pairs' histories and results are read and written after
-            // the scan, a few per cache line at best: ask for them now.
-            prefetch(&c.history[k]);
-            prefetch(&c.out[k]);
+        let was = c.touches(k);
+        if touches != was {
+            begin_or_end(&mut c, k, touches, pv.counts(i), &mut acc.1);
+        } else if touches {
+            // The touching pairs' histories are read and their results written
+            // after the scan: ask for them now.
+            let (b, p) = c.at(k).expect("a touching pair has a place");
+            prefetch(c.history_at(b, p));
+            prefetch(c.result_at(b, p));
         }
         idx[n] = k as u16;
         n += touches as usize;
-        if !touches && c.touching[k] {
-            let (_, ended) = end_contact(&mut c.out[k], &mut c.history[k], pv.counts(i), true);
-            acc.1.add(ended);
-        }
-        c.touching[k] = touches;
     }
     acc.0 = n as u64;
     for group in idx[..n].chunks(LANES) {
         // Fewer than LANES pairs repeat the last one; only the real lanes are written.
         let k: [usize; LANES] = std::array::from_fn(|l| group[l.min(group.len() - 1)] as usize);
-        let pairs = k.map(|k| [c.pairs[k][0] as usize, c.pairs[k][1] as usize]);
-        let history = k.map(|k| c.history[k]);
-        let (out, history) = compute::<F, L, FR, RO, TW>(pairs, history, s);
+        let at = k.map(|k| c.at(k).expect("a touching pair has a place"));
+        let ends = k.map(|k| [pairs[k][0] as usize, pairs[k][1] as usize]);
+        let history = at.map(|(b, p)| *c.history_at(b, p));
+        let (out, history) = compute::<F, L, FR, RO, TW>(ends, history, s);
         for l in 0..group.len() {
-            c.out[k[l]] = out[l];
-            c.history[k[l]] = history[l];
+            c.write(at[l], out[l], history[l]);
         }
     }
     acc
+}
+
+/// Pair `k` of a chunk begins to touch (from the default history; its place's result
+/// is written after the scan) or stops, its duration counted where `counted`. Out of
+/// the scan's loop: few pairs a step change, and with this inlined the scan took 1.4×
+/// the time on the granular drop (docs/performance.md, twentieth part).
+#[cold]
+#[inline(never)]
+fn begin_or_end(
+    c: &mut PairSlots,
+    k: usize,
+    touches: bool,
+    counted: bool,
+    ended: &mut ContactDurations,
+) {
+    if touches {
+        c.begin(k, ContactHistory::default(), PairForce::default());
+    } else {
+        let h = c.end(k);
+        ended.add(if counted { h.steps } else { 0 });
+    }
 }
 
 /// The lanes' inputs and the arithmetic of [`super::sphere_pass`]'s body and
@@ -303,7 +330,9 @@ fn pass<I: ChunkIsa, L: SpringLaw, const FR: bool, const RO: bool, const TW: boo
         n_materials,
         dt,
     };
-    let counts = by_chunk(slots, pairs, CHUNK, |c| I::run::<L, FR, RO, TW>(c, s));
+    let counts = by_chunk(slots, pairs, CHUNK, |pairs, slots| {
+        I::run::<L, FR, RO, TW>(Chunk { pairs, slots }, s)
+    });
     PassCount::of::<FR, RO, TW>(pairs.len(), counts)
 }
 
@@ -347,7 +376,9 @@ pub fn instance<L: SpringLaw, const FR: bool, const RO: bool, const TW: bool>(
 mod tests {
     use super::*;
     use crate::engine::bond::parallel::tests::Rng;
-    use crate::engine::contact::{ContactLaw, Dmt, HertzMindlin, LinearSpringDashpot};
+    use crate::engine::contact::{
+        ContactLaw, Dmt, HertzMindlin, LinearSpringDashpot, TouchingContacts,
+    };
     use crate::engine::model::Material;
 
     /// Random pairs around contact (about half touching), spins up to 10⁶ rad/s,
@@ -435,45 +466,23 @@ mod tests {
             counted: None,
         };
         let n = s.pairs.len();
-        let start = || {
-            let touching: Vec<bool> = s.history.iter().map(|h| h.steps > 0).collect();
-            (s.history.clone(), vec![PairForce::default(); n], touching)
-        };
-        let (mut h1, mut o1, mut t1) = start();
-        let (mut h2, mut o2, mut t2) = start();
+        let start = || TouchingContacts::from_each(&s.history, &vec![PairForce::default(); n]);
+        let (mut t1, mut t2) = (start(), start());
         let lanes = instance::<L, FR, RO, TW>(ContactIsa::Lanes(isa));
         let dt = 2e-8;
         let mut touched = 0;
         for pass in 0..3 {
-            let slots = |h, o, t| PairSlots {
-                history: h,
-                out: o,
-                touching: t,
-            };
-            let a = super::super::sphere_pass::<L, FR, RO, TW>(
-                &pv,
-                &s.pairs,
-                slots(&mut h1, &mut o1, &mut t1),
-                props,
-                2,
-                dt,
-            );
-            let b = lanes(
-                &pv,
-                &s.pairs,
-                slots(&mut h2, &mut o2, &mut t2),
-                props,
-                2,
-                dt,
-            );
+            let a =
+                super::super::sphere_pass::<L, FR, RO, TW>(&pv, &s.pairs, t1.slots(), props, 2, dt);
+            let b = lanes(&pv, &s.pairs, t2.slots(), props, 2, dt);
             let what = format!(
                 "{} {FR} {RO} {TW} {isa:?} pass {pass}",
                 std::any::type_name::<L>()
             );
             assert_eq!(a, b, "{what}");
-            assert_eq!(t1, t2, "{what}");
             for k in 0..n {
-                let (x, y) = (&o1[k], &o2[k]);
+                assert_eq!(t1.touches(k), t2.touches(k), "pair {k}, {what}");
+                let (x, y) = (&t1.result_or_zero(k), &t2.result_or_zero(k));
                 assert_eq!(bits(x.force_j), bits(y.force_j), "force, pair {k}, {what}");
                 assert_eq!(
                     bits(x.torque_i),
@@ -485,7 +494,7 @@ mod tests {
                     bits(y.torque_j),
                     "torque j, pair {k}, {what}"
                 );
-                let (x, y) = (&h1[k], &h2[k]);
+                let (x, y) = (&t1.history(k), &t2.history(k));
                 assert_eq!(bits(x.tangential), bits(y.tangential), "pair {k}, {what}");
                 assert_eq!(bits(x.rolling), bits(y.rolling), "pair {k}, {what}");
                 assert_eq!(

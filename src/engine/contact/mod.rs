@@ -27,8 +27,10 @@ pub mod impact;
 pub mod lanes;
 pub mod penalty;
 pub mod rolling;
+pub mod touching;
 
 pub use penalty::{PenaltyPair, PlatePenalty};
+pub use touching::{PairSlots, TouchingContacts};
 
 use crate::engine::csr::Csr;
 use crate::engine::model::Material;
@@ -578,84 +580,82 @@ impl ParticleView<'_> {
     }
 }
 
-/// What a contact pass writes per pair: its history, its result, and whether it
-/// touches (one entry per candidate pair each, in pair order).
-pub struct PairSlots<'a> {
-    /// History per pair.
-    pub history: &'a mut [ContactHistory],
-    /// Result per pair.
-    pub out: &'a mut [PairForce],
-    /// Whether each pair touched at the last pass (read, then written).
-    pub touching: &'a mut [bool],
-}
-
-impl PairSlots<'_> {
-    /// The slots of the pairs `r` only.
-    pub fn range(&mut self, r: std::ops::Range<usize>) -> PairSlots<'_> {
-        PairSlots {
-            history: &mut self.history[r.clone()],
-            out: &mut self.out[r.clone()],
-            touching: &mut self.touching[r],
-        }
-    }
-}
-
-/// Sphere–sphere contacts: the candidate pairs, their history and results.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+/// Sphere–sphere contacts: the candidate pairs, and the history and result of those
+/// that touch ([`TouchingContacts`]).
+#[derive(Clone, Debug, Default)]
 pub struct ContactStore {
     /// Candidate pairs (i < j), sorted.
     pub pairs: Vec<[u32; 2]>,
-    /// History per pair.
-    pub history: Vec<ContactHistory>,
-    /// Result per pair, written by the pass.
-    pub out: Vec<PairForce>,
-    /// Whether each pair touched at the last pass (written by the pass, read by the
-    /// gather, which skips the others' zero results; derived: not saved).
-    #[serde(skip)]
-    pub touching: Vec<bool>,
+    /// Which pairs touch, with their histories and results (written by the pass, read
+    /// by the gather).
+    pub touching: TouchingContacts,
     /// Gather lists (derived from the pairs: not saved).
-    #[serde(skip)]
     pub csr: Csr,
+    /// The lengths of the history and result lists a checkpoint gave, where they did
+    /// not match its pairs (reported by the checkpoint's checks; the store itself is
+    /// then left without contacts).
+    loaded_mismatch: Option<[usize; 2]>,
 }
 
 impl ContactStore {
+    /// The store of `pairs` with one history and one result per pair (the saved form:
+    /// those that do not touch have the default history and a zero result).
+    pub fn from_each(pairs: Vec<[u32; 2]>, history: &[ContactHistory], out: &[PairForce]) -> Self {
+        ContactStore {
+            touching: TouchingContacts::from_each(history, out),
+            pairs,
+            ..ContactStore::default()
+        }
+    }
+
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         // The old lists go before the new ones are built, not after.
         self.csr = Csr::default();
         self.csr = sphere_lists(n_particles, &self.pairs);
-        self.touching = touching_of(&self.history);
     }
 
     /// The pairs and what a pass writes for them.
     pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        slots(
-            &self.pairs,
-            &mut self.history,
-            &mut self.out,
-            &mut self.touching,
-        )
+        (&self.pairs, self.touching.slots())
     }
 
     /// Replaces the candidate pairs (sorted, unique), keeping the history of pairs
-    /// present before and after.
+    /// present before and after; every result is zero until the next pass.
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
-        // The history's merge beside the results' reset and the new gather lists (on
-        // two threads where the pool has them; each is the same whatever runs where).
-        // The old lists go before the new ones are built, not after.
+        // The history's merge beside the new gather lists (on two threads where the
+        // pool has them; each is the same whatever runs where). The old lists go
+        // before the new ones are built, not after.
         self.csr = Csr::default();
-        let (old_pairs, old_history, out) = (&self.pairs, &self.history, &mut self.out);
-        let (history, csr) = rayon::join(
-            || carry_history(old_pairs, old_history, &new_pairs),
-            || {
-                reset_results(out, new_pairs.len());
-                sphere_lists(n_particles, &new_pairs)
-            },
+        let (old_pairs, old) = (&self.pairs, &self.touching);
+        let (touching, csr) = rayon::join(
+            || TouchingContacts::carried(old_pairs, old, &new_pairs),
+            || sphere_lists(n_particles, &new_pairs),
         );
         self.pairs = new_pairs;
-        self.history = history;
+        self.touching = touching;
         self.csr = csr;
-        self.touching = touching_of(&self.history);
+    }
+
+    /// Pair `k`'s history (the default where it does not touch).
+    pub fn history(&self, k: usize) -> ContactHistory {
+        self.touching.history(k)
+    }
+
+    /// Pair `k`'s result (zero where it does not touch).
+    pub fn result(&self, k: usize) -> PairForce {
+        self.touching.result_or_zero(k)
+    }
+
+    /// Pairs that touched at the last pass.
+    pub fn touching_count(&self) -> usize {
+        self.touching.count()
+    }
+
+    /// Where a checkpoint's history or result list did not match its pairs: the
+    /// lengths it gave ([history, results]).
+    pub(crate) fn loaded_mismatch(&self) -> Option<[usize; 2]> {
+        self.loaded_mismatch
     }
 }
 
@@ -664,97 +664,148 @@ fn sphere_lists(n_particles: usize, pairs: &[[u32; 2]]) -> Csr {
     Csr::build(n_particles, pairs.iter().map(|p| (p[0], Some(p[1]))))
 }
 
-/// Sphere–plate contacts: candidate (particle, plate) pairs, history and results.
-#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+/// Sphere–plate contacts: candidate (particle, plate) pairs, and the history and
+/// result of those that touch. A result's `force_j` is the force on the plate, its
+/// `torque_i` the torque on the particle.
+#[derive(Clone, Debug, Default)]
 pub struct PlateContactStore {
     /// Candidate pairs `[particle, plate]`, sorted.
     pub pairs: Vec<[u32; 2]>,
-    /// History per pair.
-    pub history: Vec<ContactHistory>,
-    /// Result per pair: `force_j` is the force on the plate, `torque_i` the torque on
-    /// the particle.
-    pub out: Vec<PairForce>,
-    /// Whether each pair touched at the last pass (as [`ContactStore::touching`]).
-    #[serde(skip)]
-    pub touching: Vec<bool>,
+    /// Which pairs touch, with their histories and results.
+    pub touching: TouchingContacts,
     /// Gather lists (particle side only; derived from the pairs: not saved).
-    #[serde(skip)]
     pub csr: Csr,
+    /// As [`ContactStore`]'s.
+    loaded_mismatch: Option<[usize; 2]>,
 }
 
 impl PlateContactStore {
+    /// As [`ContactStore::from_each`].
+    pub fn from_each(pairs: Vec<[u32; 2]>, history: &[ContactHistory], out: &[PairForce]) -> Self {
+        PlateContactStore {
+            touching: TouchingContacts::from_each(history, out),
+            pairs,
+            ..PlateContactStore::default()
+        }
+    }
+
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], None)));
-        self.touching = touching_of(&self.history);
     }
 
     /// The pairs and what a pass writes for them.
     pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        slots(
-            &self.pairs,
-            &mut self.history,
-            &mut self.out,
-            &mut self.touching,
-        )
+        (&self.pairs, self.touching.slots())
     }
 
     /// Replaces the candidate pairs, keeping history as [`ContactStore::sync`].
     pub fn sync(&mut self, n_particles: usize, new_pairs: Vec<[u32; 2]>) {
-        let history = carry_history(&self.pairs, &self.history, &new_pairs);
-        reset_results(&mut self.out, new_pairs.len());
+        self.touching = TouchingContacts::carried(&self.pairs, &self.touching, &new_pairs);
         self.pairs = new_pairs;
-        self.history = history;
         self.rebuild_lists(n_particles);
     }
+
+    /// Pair `k`'s history (the default where it does not touch).
+    pub fn history(&self, k: usize) -> ContactHistory {
+        self.touching.history(k)
+    }
+
+    /// Pair `k`'s result (zero where it does not touch).
+    pub fn result(&self, k: usize) -> PairForce {
+        self.touching.result_or_zero(k)
+    }
+
+    /// Pairs that touched at the last pass.
+    pub fn touching_count(&self) -> usize {
+        self.touching.count()
+    }
+
+    /// As [`ContactStore::loaded_mismatch`].
+    pub(crate) fn loaded_mismatch(&self) -> Option<[usize; 2]> {
+        self.loaded_mismatch
+    }
 }
 
-/// A store's pairs with the slots a pass writes.
-fn slots<'a>(
-    pairs: &'a [[u32; 2]],
-    history: &'a mut [ContactHistory],
-    out: &'a mut [PairForce],
-    touching: &'a mut [bool],
-) -> (&'a [[u32; 2]], PairSlots<'a>) {
-    let slots = PairSlots {
-        history,
-        out,
-        touching,
-    };
-    (pairs, slots)
-}
+/// The saved form of a contact store, the same bytes as when the stores held one
+/// history and one result per candidate: the pairs, then per pair its history, then
+/// per pair its result (the default and zero for pairs that do not touch).
+struct SavedRef<'a>(&'a [[u32; 2]], &'a TouchingContacts);
 
-/// Which pairs touch by their history (a touching pair has lasted at least one step).
-/// `out` as `len` zero results, in its own buffer: a second buffer of results (72 B
-/// a candidate pair) alongside the first while the lists are swapped was the largest
-/// transient of a pair-list update. The old results are never read again.
-fn reset_results(out: &mut Vec<PairForce>, len: usize) {
-    out.clear();
-    out.resize(len, PairForce::default());
-}
-
-fn touching_of(history: &[ContactHistory]) -> Vec<bool> {
-    history.iter().map(|h| h.steps > 0).collect()
-}
-
-/// Merges two sorted pair lists: history of surviving pairs is kept, new pairs start
-/// from zero.
-fn carry_history(
-    old: &[[u32; 2]],
-    old_hist: &[ContactHistory],
-    new: &[[u32; 2]],
-) -> Vec<ContactHistory> {
-    let mut out = vec![ContactHistory::default(); new.len()];
-    let mut k = 0;
-    for (slot, p) in out.iter_mut().zip(new) {
-        while k < old.len() && old[k] < *p {
-            k += 1;
+impl Serialize for SavedRef<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        struct Each<'a, T>(&'a TouchingContacts, fn(&TouchingContacts, usize) -> T);
+        impl<T: Serialize> Serialize for Each<'_, T> {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.collect_seq((0..self.0.len()).map(|k| (self.1)(self.0, k)))
+            }
         }
-        if k < old.len() && old[k] == *p {
-            *slot = old_hist[k];
+        let mut st = s.serialize_struct("ContactStore", 3)?;
+        st.serialize_field("pairs", self.0)?;
+        st.serialize_field("history", &Each(self.1, TouchingContacts::history))?;
+        st.serialize_field("out", &Each(self.1, TouchingContacts::result_or_zero))?;
+        st.end()
+    }
+}
+
+/// [`SavedRef`] read back.
+#[derive(Deserialize)]
+struct Saved {
+    pairs: Vec<[u32; 2]>,
+    history: Vec<ContactHistory>,
+    out: Vec<PairForce>,
+}
+
+impl Saved {
+    /// The pairs and their contacts, or no contacts and the lengths where the lists
+    /// do not match the pairs.
+    fn into_parts(self) -> (Vec<[u32; 2]>, TouchingContacts, Option<[usize; 2]>) {
+        let n = self.pairs.len();
+        if self.history.len() == n && self.out.len() == n {
+            let t = TouchingContacts::from_each(&self.history, &self.out);
+            (self.pairs, t, None)
+        } else {
+            let lens = [self.history.len(), self.out.len()];
+            (self.pairs, TouchingContacts::with_len(n), Some(lens))
         }
     }
-    out
+}
+
+impl Serialize for ContactStore {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        SavedRef(&self.pairs, &self.touching).serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for ContactStore {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (pairs, touching, loaded_mismatch) = Saved::deserialize(d)?.into_parts();
+        Ok(ContactStore {
+            pairs,
+            touching,
+            loaded_mismatch,
+            ..ContactStore::default()
+        })
+    }
+}
+
+impl Serialize for PlateContactStore {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        SavedRef(&self.pairs, &self.touching).serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for PlateContactStore {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let (pairs, touching, loaded_mismatch) = Saved::deserialize(d)?.into_parts();
+        Ok(PlateContactStore {
+            pairs,
+            touching,
+            loaded_mismatch,
+            ..PlateContactStore::default()
+        })
+    }
 }
 
 /// Relative kinematics of a touching pair.
@@ -945,19 +996,35 @@ pub fn sphere_pass<
 /// Runs `body` over every pair in parallel chunks of `chunk` pairs, each summing its
 /// touching pairs and ended contacts into a local count (a pair's results do not
 /// depend on the chunking), then adds the chunks' counts. `body` is told whether the
-/// pair touched at the last pass, and its answer is stored for the next pass and the
-/// gather.
+/// pair touched at the last pass, with its history and result (the default and zero
+/// where it did not); a pair that begins to touch takes a place for them, one that
+/// ends frees its place.
 fn chunked<P: Sync>(
     slots: PairSlots,
     pairs: &[P],
     chunk: usize,
     body: impl Fn(&mut PairForce, &mut ContactHistory, bool, &P) -> (u64, u32) + Sync,
 ) -> (u64, ContactDurations) {
-    by_chunk(slots, pairs, chunk, |c| {
+    by_chunk(slots, pairs, chunk, |pairs, mut c| {
         let mut acc = count_ended();
-        for (((o, h), t), pair) in c.out.iter_mut().zip(c.history).zip(c.touching).zip(c.pairs) {
-            let (touches, ended) = body(o, h, *t, pair);
-            *t = touches != 0;
+        for (k, pair) in pairs.iter().enumerate() {
+            let (touches, ended) = match c.get_mut(k) {
+                Some((o, h)) => {
+                    let r = body(o, h, true, pair);
+                    if r.0 == 0 {
+                        c.end(k);
+                    }
+                    r
+                }
+                None => {
+                    let (mut o, mut h) = (PairForce::default(), ContactHistory::default());
+                    let r = body(&mut o, &mut h, false, pair);
+                    if r.0 != 0 {
+                        c.begin(k, h, o);
+                    }
+                    r
+                }
+            };
             acc.0 += touches;
             if ended > 0 {
                 acc.1.add(ended);
@@ -967,36 +1034,20 @@ fn chunked<P: Sync>(
     })
 }
 
-/// One chunk of a pass: its pairs and what the pass writes for them.
-pub(crate) struct SlotChunk<'a, P> {
-    pub(crate) pairs: &'a [P],
-    pub(crate) out: &'a mut [PairForce],
-    pub(crate) history: &'a mut [ContactHistory],
-    pub(crate) touching: &'a mut [bool],
-}
-
-/// Runs `body` on parallel chunks of `chunk` pairs and adds their counts (touching
-/// pairs, ended contacts): the chunking every contact pass shares.
+/// Runs `body` on parallel chunks of `chunk` pairs (a whole number of
+/// [`touching::BLOCK`]s) with their slots, and adds their counts (touching pairs,
+/// ended contacts): the chunking every contact pass shares.
 pub(crate) fn by_chunk<P: Sync>(
     slots: PairSlots,
     pairs: &[P],
     chunk: usize,
-    body: impl Fn(SlotChunk<P>) -> (u64, ContactDurations) + Sync,
+    body: impl Fn(&[P], PairSlots) -> (u64, ContactDurations) + Sync,
 ) -> (u64, ContactDurations) {
+    assert_eq!(slots.len(), pairs.len(), "one slot a pair");
     slots
-        .out
-        .par_chunks_mut(chunk)
-        .zip(slots.history.par_chunks_mut(chunk))
-        .zip(slots.touching.par_chunks_mut(chunk))
+        .par_chunks(chunk)
         .zip(pairs.par_chunks(chunk))
-        .map(|(((out, history), touching), pairs)| {
-            body(SlotChunk {
-                pairs,
-                out,
-                history,
-                touching,
-            })
-        })
+        .map(|(slots, pairs)| body(pairs, slots))
         .reduce(count_ended, merge_ended)
 }
 

@@ -45,8 +45,7 @@ impl World {
             .pairs
             .binary_search(&pair)
             .ok()
-            .filter(|&k| c.touching[k])
-            .map_or(Vec3::zeros(), |k| c.out[k].force_j);
+            .map_or(Vec3::zeros(), |k| c.result(k).force_j);
         let b = self.bonds();
         let bond = b
             .pairs

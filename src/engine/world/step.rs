@@ -5,7 +5,7 @@
 
 use super::{World, WorldData};
 use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
-use crate::engine::integrate::{Damping, GatherList, Motion};
+use crate::engine::integrate::{Damping, GatherList, Motion, PairResults};
 use crate::engine::plates::{Plate, gather_reactions};
 use crate::engine::sanity::{
     self, Allow, CheckedAt, EnergyBaseline, EnergyNow, EnergyWatch, Sanity,
@@ -173,7 +173,7 @@ impl World {
             let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
             data.counters.add_plate_contacts(&n);
             let c = &data.plate_contacts;
-            gather_reactions(&mut data.plates, &c.pairs, &c.out, &c.touching);
+            gather_reactions(&mut data.plates, &c.pairs, &c.touching);
             reactions_final = hook.plate_reactions(&mut data.plates, c);
         }
         let t2 = Instant::now();
@@ -182,24 +182,21 @@ impl World {
         if k.bonds.is_some() && !data.bonds.is_empty() {
             lists.push(GatherList {
                 csr: &data.bonds.csr,
-                out: &data.bonds.out,
-                touching: None,
+                results: PairResults::Each(&data.bonds.out),
             });
         }
         if k.contacts.is_some() {
             let c = &data.contacts;
             lists.push(GatherList {
                 csr: &c.csr,
-                out: &c.out,
-                touching: Some(&c.touching),
+                results: PairResults::Touching(&c.touching),
             });
         }
         let plate_list = k.plates.then(|| {
             let c = &data.plate_contacts;
             GatherList {
                 csr: &c.csr,
-                out: &c.out,
-                touching: Some(&c.touching),
+                results: PairResults::Touching(&c.touching),
             }
         });
         let (mut n, mut gravity) = (0, 0);
