@@ -598,26 +598,11 @@ pub struct ContactStore {
 }
 
 impl ContactStore {
-    /// The store of `pairs` with one history and one result per pair (the saved form:
-    /// those that do not touch have the default history and a zero result).
-    pub fn from_each(pairs: Vec<[u32; 2]>, history: &[ContactHistory], out: &[PairForce]) -> Self {
-        ContactStore {
-            touching: TouchingContacts::from_each(history, out),
-            pairs,
-            ..ContactStore::default()
-        }
-    }
-
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         // The old lists go before the new ones are built, not after.
         self.csr = Csr::default();
         self.csr = sphere_lists(n_particles, &self.pairs);
-    }
-
-    /// The pairs and what a pass writes for them.
-    pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        (&self.pairs, self.touching.slots())
     }
 
     /// Replaces the candidate pairs (sorted, unique), keeping the history of pairs
@@ -635,27 +620,6 @@ impl ContactStore {
         self.pairs = new_pairs;
         self.touching = touching;
         self.csr = csr;
-    }
-
-    /// Pair `k`'s history (the default where it does not touch).
-    pub fn history(&self, k: usize) -> ContactHistory {
-        self.touching.history(k)
-    }
-
-    /// Pair `k`'s result (zero where it does not touch).
-    pub fn result(&self, k: usize) -> PairForce {
-        self.touching.result_or_zero(k)
-    }
-
-    /// Pairs that touched at the last pass.
-    pub fn touching_count(&self) -> usize {
-        self.touching.count()
-    }
-
-    /// Where a checkpoint's history or result list did not match its pairs: the
-    /// lengths it gave ([history, results]).
-    pub(crate) fn loaded_mismatch(&self) -> Option<[usize; 2]> {
-        self.loaded_mismatch
     }
 }
 
@@ -680,23 +644,9 @@ pub struct PlateContactStore {
 }
 
 impl PlateContactStore {
-    /// As [`ContactStore::from_each`].
-    pub fn from_each(pairs: Vec<[u32; 2]>, history: &[ContactHistory], out: &[PairForce]) -> Self {
-        PlateContactStore {
-            touching: TouchingContacts::from_each(history, out),
-            pairs,
-            ..PlateContactStore::default()
-        }
-    }
-
     /// Rebuilds the gather lists from the pairs.
     pub(crate) fn rebuild_lists(&mut self, n_particles: usize) {
         self.csr = Csr::build(n_particles, self.pairs.iter().map(|p| (p[0], None)));
-    }
-
-    /// The pairs and what a pass writes for them.
-    pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
-        (&self.pairs, self.touching.slots())
     }
 
     /// Replaces the candidate pairs, keeping history as [`ContactStore::sync`].
@@ -704,26 +654,6 @@ impl PlateContactStore {
         self.touching = TouchingContacts::carried(&self.pairs, &self.touching, &new_pairs);
         self.pairs = new_pairs;
         self.rebuild_lists(n_particles);
-    }
-
-    /// Pair `k`'s history (the default where it does not touch).
-    pub fn history(&self, k: usize) -> ContactHistory {
-        self.touching.history(k)
-    }
-
-    /// Pair `k`'s result (zero where it does not touch).
-    pub fn result(&self, k: usize) -> PairForce {
-        self.touching.result_or_zero(k)
-    }
-
-    /// Pairs that touched at the last pass.
-    pub fn touching_count(&self) -> usize {
-        self.touching.count()
-    }
-
-    /// As [`ContactStore::loaded_mismatch`].
-    pub(crate) fn loaded_mismatch(&self) -> Option<[usize; 2]> {
-        self.loaded_mismatch
     }
 }
 
@@ -772,41 +702,75 @@ impl Saved {
     }
 }
 
-impl Serialize for ContactStore {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        SavedRef(&self.pairs, &self.touching).serialize(s)
-    }
+/// What both stores share: access to a pair's contact, the saved form ([`SavedRef`],
+/// [`Saved`]).
+macro_rules! touching_store {
+    ($store:ident) => {
+        impl $store {
+            /// The store of `pairs` with one history and one result per pair (the saved
+            /// form: those that do not touch have the default history and a zero
+            /// result).
+            pub fn from_each(
+                pairs: Vec<[u32; 2]>,
+                history: &[ContactHistory],
+                out: &[PairForce],
+            ) -> Self {
+                $store {
+                    touching: TouchingContacts::from_each(history, out),
+                    pairs,
+                    ..$store::default()
+                }
+            }
+
+            /// The pairs and what a pass writes for them.
+            pub fn slots(&mut self) -> (&[[u32; 2]], PairSlots<'_>) {
+                (&self.pairs, self.touching.slots())
+            }
+
+            /// Pair `k`'s history (the default where it does not touch).
+            pub fn history(&self, k: usize) -> ContactHistory {
+                self.touching.history(k)
+            }
+
+            /// Pair `k`'s result (zero where it does not touch).
+            pub fn result(&self, k: usize) -> PairForce {
+                self.touching.result_or_zero(k)
+            }
+
+            /// Pairs that touched at the last pass.
+            pub fn touching_count(&self) -> usize {
+                self.touching.count()
+            }
+
+            /// Where a checkpoint's history or result list did not match its pairs:
+            /// the lengths it gave ([history, results]).
+            pub(crate) fn loaded_mismatch(&self) -> Option<[usize; 2]> {
+                self.loaded_mismatch
+            }
+        }
+
+        impl Serialize for $store {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                SavedRef(&self.pairs, &self.touching).serialize(s)
+            }
+        }
+
+        impl<'de> Deserialize<'de> for $store {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let (pairs, touching, loaded_mismatch) = Saved::deserialize(d)?.into_parts();
+                Ok($store {
+                    pairs,
+                    touching,
+                    loaded_mismatch,
+                    ..$store::default()
+                })
+            }
+        }
+    };
 }
 
-impl<'de> Deserialize<'de> for ContactStore {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (pairs, touching, loaded_mismatch) = Saved::deserialize(d)?.into_parts();
-        Ok(ContactStore {
-            pairs,
-            touching,
-            loaded_mismatch,
-            ..ContactStore::default()
-        })
-    }
-}
-
-impl Serialize for PlateContactStore {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        SavedRef(&self.pairs, &self.touching).serialize(s)
-    }
-}
-
-impl<'de> Deserialize<'de> for PlateContactStore {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let (pairs, touching, loaded_mismatch) = Saved::deserialize(d)?.into_parts();
-        Ok(PlateContactStore {
-            pairs,
-            touching,
-            loaded_mismatch,
-            ..PlateContactStore::default()
-        })
-    }
-}
+touching_store!(ContactStore);
+touching_store!(PlateContactStore);
 
 /// Relative kinematics of a touching pair.
 pub struct Touch {
@@ -1289,6 +1253,68 @@ fn merge_ended(a: (u64, ContactDurations), b: (u64, ContactDurations)) -> (u64, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A store with contacts only for its touching pairs saves what the stores saved
+    /// when they held one history and one result per candidate, byte for byte (so old
+    /// checkpoints load and new ones are the same files), and reads it back; lists
+    /// whose lengths do not match the pairs leave their lengths for the checkpoint's
+    /// checks to name.
+    #[test]
+    fn a_store_saves_one_history_and_one_result_per_pair_as_before() {
+        #[derive(Serialize)]
+        struct Each {
+            pairs: Vec<[u32; 2]>,
+            history: Vec<ContactHistory>,
+            out: Vec<PairForce>,
+        }
+        let n = 3 * touching::BLOCK + 5;
+        let pairs: Vec<[u32; 2]> = (0..n as u32).map(|k| [k, k + 1]).collect();
+        let history: Vec<ContactHistory> = (0..n as u32)
+            .map(|k| match k % 3 {
+                0 => ContactHistory {
+                    tangential: Vec3::new(k as f64, -1.0, 0.5),
+                    twisting: 1e-6 * k as f64,
+                    steps: k + 1,
+                    ..ContactHistory::default()
+                },
+                _ => ContactHistory::default(),
+            })
+            .collect();
+        let out: Vec<PairForce> = (0..n)
+            .map(|k| match history[k].steps {
+                0 => PairForce::default(),
+                _ => PairForce {
+                    force_j: Vec3::new(1.0, k as f64, -0.0),
+                    torque_i: Vec3::new(0.0, 2.0, k as f64),
+                    torque_j: Vec3::new(-3.0, 0.0, 1.0),
+                },
+            })
+            .collect();
+        let store = ContactStore::from_each(pairs.clone(), &history, &out);
+        assert_eq!(store.touching_count(), n.div_ceil(3));
+        let bytes = postcard::to_allocvec(&store).unwrap();
+        let each = Each {
+            pairs: pairs.clone(),
+            history: history.clone(),
+            out: out.clone(),
+        };
+        assert_eq!(bytes, postcard::to_allocvec(&each).unwrap());
+        let back: ContactStore = postcard::from_bytes(&bytes).unwrap();
+        assert_eq!(postcard::to_allocvec(&back).unwrap(), bytes);
+        assert_eq!(back.loaded_mismatch(), None);
+        for k in 0..n {
+            assert_eq!(back.history(k), history[k]);
+            assert_eq!(back.result(k), out[k]);
+        }
+        let short = Each {
+            history: history[1..].to_vec(),
+            ..each
+        };
+        let back: PlateContactStore =
+            postcard::from_bytes(&postcard::to_allocvec(&short).unwrap()).unwrap();
+        assert_eq!(back.loaded_mismatch(), Some([n - 1, n]));
+        assert_eq!(back.touching_count(), 0);
+    }
 
     /// The distance from `x` to a jaw's surface by brute force: the nearest of 20,001
     /// points along its arc (and the plate's length along y), the arc's edges

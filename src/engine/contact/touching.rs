@@ -166,13 +166,6 @@ impl TouchingContacts {
         t
     }
 
-    /// Every result set to zero, the histories kept.
-    pub fn zero_results(&mut self) {
-        for o in self.out.iter_mut().flatten() {
-            *o = PairForce::default();
-        }
-    }
-
     /// What a pass writes, for all the pairs.
     pub fn slots(&mut self) -> PairSlots<'_> {
         PairSlots {
