@@ -201,57 +201,42 @@ pub fn step<
     dt: f64,
 ) -> (f64, IntegrateCount) {
     let n = m.position.len() as u64;
+    // Each task a plain loop over its own particles, as the gather's (a closure per
+    // particle handed to rayon need not be inlined into its loop).
     let max_d2 = m
         .position
-        .par_iter_mut()
-        .zip(m.velocity.par_iter_mut())
-        .zip(m.angular_velocity.par_iter_mut())
-        .zip(m.orientation.par_iter_mut())
+        .par_chunks_mut(INTEGRATE_CHUNK)
+        .zip(m.velocity.par_chunks_mut(INTEGRATE_CHUNK))
+        .zip(m.angular_velocity.par_chunks_mut(INTEGRATE_CHUNK))
+        .zip(m.orientation.par_chunks_mut(INTEGRATE_CHUNK))
         .enumerate()
-        .with_min_len(1024)
-        .map(|(k, (((x, v), w), q))| {
-            let im = inv_mass[k];
-            if im == 0.0 {
-                // A fixed particle keeps its prescribed velocities.
-                *x += *v * dt;
-                if ROTATION && ORIENTATION {
-                    let half = *w * (0.5 * dt);
-                    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
-                    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
-                }
-                return (*x - reference[k]).norm_squared();
+        .map(|(c, (((xc, vc), wc), qc))| {
+            let k0 = c * INTEGRATE_CHUNK;
+            let mut max_d2: f64 = 0.0;
+            for (i, (((x, v), w), q)) in xc
+                .iter_mut()
+                .zip(vc.iter_mut())
+                .zip(wc.iter_mut())
+                .zip(qc.iter_mut())
+                .enumerate()
+            {
+                let k = k0 + i;
+                let d2 = advance::<ROTATION, ORIENTATION, LOCAL, VISCOUS>(
+                    x,
+                    v,
+                    w,
+                    q,
+                    force[k],
+                    torque[k],
+                    inv_mass[k],
+                    inv_inertia[k],
+                    &reference[k],
+                    damping,
+                    dt,
+                );
+                max_d2 = max_d2.max(d2);
             }
-            let mut f = force[k];
-            if VISCOUS {
-                f -= *v * (damping.viscous_per_s / im);
-            }
-            if LOCAL {
-                f = local_damping(f, v, damping.local);
-            }
-            *v += f * (im * dt);
-            *x += *v * dt;
-            let mut finite = x.iter().chain(v.iter()).all(|c| c.is_finite());
-            if ROTATION {
-                let ii = inv_inertia[k];
-                let mut t = torque[k];
-                if VISCOUS {
-                    t -= *w * (damping.viscous_per_s / ii);
-                }
-                if LOCAL {
-                    t = local_damping(t, w, damping.local);
-                }
-                *w += t * (ii * dt);
-                if ORIENTATION {
-                    let half = *w * (0.5 * dt);
-                    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
-                    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
-                }
-                finite &= w.iter().all(|c| c.is_finite());
-            }
-            if !finite {
-                return f64::INFINITY;
-            }
-            (*x - reference[k]).norm_squared()
+            max_d2
         })
         .reduce(|| 0.0, f64::max);
     let count = IntegrateCount {
@@ -262,4 +247,71 @@ pub fn step<
         viscous_damping: if VISCOUS { n } else { 0 },
     };
     (max_d2, count)
+}
+
+/// Particles per task of the integration.
+const INTEGRATE_CHUNK: usize = 1024;
+
+/// One particle's leapfrog step ([`step`]); returns its squared displacement from
+/// `reference`, or +∞ where an updated value is not finite.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn advance<
+    const ROTATION: bool,
+    const ORIENTATION: bool,
+    const LOCAL: bool,
+    const VISCOUS: bool,
+>(
+    x: &mut Vec3,
+    v: &mut Vec3,
+    w: &mut Vec3,
+    q: &mut UnitQuaternion<f64>,
+    force: Vec3,
+    torque: Vec3,
+    im: f64,
+    ii: f64,
+    reference: &Vec3,
+    damping: Damping,
+    dt: f64,
+) -> f64 {
+    if im == 0.0 {
+        // A fixed particle keeps its prescribed velocities.
+        *x += *v * dt;
+        if ROTATION && ORIENTATION {
+            let half = *w * (0.5 * dt);
+            let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+            *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+        }
+        return (*x - reference).norm_squared();
+    }
+    let mut f = force;
+    if VISCOUS {
+        f -= *v * (damping.viscous_per_s / im);
+    }
+    if LOCAL {
+        f = local_damping(f, v, damping.local);
+    }
+    *v += f * (im * dt);
+    *x += *v * dt;
+    let mut finite = x.iter().chain(v.iter()).all(|c| c.is_finite());
+    if ROTATION {
+        let mut t = torque;
+        if VISCOUS {
+            t -= *w * (damping.viscous_per_s / ii);
+        }
+        if LOCAL {
+            t = local_damping(t, w, damping.local);
+        }
+        *w += t * (ii * dt);
+        if ORIENTATION {
+            let half = *w * (0.5 * dt);
+            let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+            *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+        }
+        finite &= w.iter().all(|c| c.is_finite());
+    }
+    if !finite {
+        return f64::INFINITY;
+    }
+    (*x - reference).norm_squared()
 }
