@@ -244,29 +244,22 @@ pub(crate) fn local_data(template: &WorldData, part: &Part) -> (WorldData, Vec<u
         bonds.set_load(k, &b.load);
         bonds.out[k] = b.out;
     }
-    let each = |c: &[PairRecord]| -> (Vec<ContactHistory>, Vec<PairForce>) {
-        (
-            c.iter().map(|c| c.history).collect(),
-            c.iter().map(|c| c.out).collect(),
-        )
-    };
-    let (history, out) = each(&part.contacts);
+    fn each(c: &[PairRecord]) -> impl ExactSizeIterator<Item = (ContactHistory, PairForce)> + '_ {
+        c.iter().map(|c| (c.history, c.out))
+    }
     let contacts = ContactStore::from_each(
         part.contacts
             .iter()
             .map(|c| [local(c.pair[0]), local(c.pair[1])])
             .collect(),
-        &history,
-        &out,
+        each(&part.contacts),
     );
-    let (history, out) = each(&part.plate_contacts);
     let plate_contacts = PlateContactStore::from_each(
         part.plate_contacts
             .iter()
             .map(|c| [local(c.pair[0]), c.pair[1]])
             .collect(),
-        &history,
-        &out,
+        each(&part.plate_contacts),
     );
     let data = WorldData {
         reference: state.position.clone(),

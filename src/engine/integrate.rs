@@ -278,9 +278,7 @@ fn advance<
         // A fixed particle keeps its prescribed velocities.
         *x += *v * dt;
         if ROTATION && ORIENTATION {
-            let half = *w * (0.5 * dt);
-            let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
-            *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+            turn(q, w, dt);
         }
         return (*x - reference).norm_squared();
     }
@@ -304,9 +302,7 @@ fn advance<
         }
         *w += t * (ii * dt);
         if ORIENTATION {
-            let half = *w * (0.5 * dt);
-            let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
-            *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
+            turn(q, w, dt);
         }
         finite &= w.iter().all(|c| c.is_finite());
     }
@@ -314,4 +310,12 @@ fn advance<
         return f64::INFINITY;
     }
     (*x - reference).norm_squared()
+}
+
+/// q(t + dt) = normalise(q + ½ dt (0, ω) q): the orientation turned by ω over dt.
+#[inline(always)]
+fn turn(q: &mut UnitQuaternion<f64>, w: &Vec3, dt: f64) {
+    let half = *w * (0.5 * dt);
+    let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
+    *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
 }

@@ -194,14 +194,16 @@ pub struct ParticlePaths {
 }
 
 impl ParticlePaths {
-    /// Starts a source whose particles are `prefix[0]`, `prefix[1]`, … in order.
-    fn start(&mut self, prefix: String) {
-        self.runs.push((self.len, prefix));
+    /// Starts a source whose particles, from particle `first` on, are `prefix[0]`,
+    /// `prefix[1]`, … in order (its end is the next source's start or [`Self::end`]).
+    fn start(&mut self, first: usize, prefix: String) {
+        self.runs.push((first, prefix));
+        self.len = first;
     }
 
-    /// Adds the next particle of the last source started.
-    fn push(&mut self) {
-        self.len += 1;
+    /// The last source ends before particle `len`: `len` particles are named.
+    fn end(&mut self, len: usize) {
+        self.len = len;
     }
 
     /// Particles named.
@@ -351,7 +353,7 @@ fn build_parts(
                 ParticleSource::FccBlock(_) => "FccBlock",
             }
         );
-        paths.start(source_path.clone());
+        paths.start(specs.len(), source_path.clone());
         match src {
             ParticleSource::Explicit(list) => {
                 for (k, p) in list.iter().enumerate() {
@@ -373,7 +375,6 @@ fn build_parts(
                         angular_velocity: v3(p.angular_velocity_rad_s),
                         fixed: p.fixed,
                     });
-                    paths.push();
                 }
             }
             ParticleSource::FccBlock(f) => {
@@ -402,7 +403,6 @@ fn build_parts(
                         let mut p = ParticleSpec::new(x + v3(f.origin_m), f.radius_m, m);
                         p.velocity = v3(f.velocity_m_s);
                         specs.push(p);
-                        paths.push();
                     }
                 }
             }
@@ -421,7 +421,6 @@ fn build_parts(
                                 s.angular_velocity = v3(w[k]);
                             }
                             specs.push(s);
-                            paths.push();
                         }
                     }
                     Err(msg) => e.push(Problem::new(format!("{path}.path"), &f.path, &msg)),
@@ -435,7 +434,6 @@ fn build_parts(
                     Ok((c, r)) => {
                         for (c, r) in c.into_iter().zip(r) {
                             specs.push(ParticleSpec::new(v3(c) + v3(b.origin_m), r, m));
-                            paths.push();
                         }
                     }
                     Err(msg) => e.push(Problem::new(path, "Packing(..)", &msg)),
@@ -445,6 +443,7 @@ fn build_parts(
         // Every particle of a generated source carries the source's tag.
         tags.resize(specs.len(), source_tag);
     }
+    paths.end(specs.len());
     if scene.particles.is_empty() {
         e.push(Problem::new("particles", "[]", "no particle source"));
     }
@@ -804,12 +803,12 @@ mod tests {
         ];
         let mut want = Vec::new();
         for (prefix, n) in sources {
-            p.start(prefix.to_string());
+            p.start(want.len(), prefix.to_string());
             for k in 0..n {
-                p.push();
                 want.push(format!("{prefix}[{k}]"));
             }
         }
+        p.end(want.len());
         assert_eq!(p.len(), want.len());
         for (i, w) in want.iter().enumerate() {
             assert_eq!(p.get(i).as_deref(), Some(w.as_str()), "particle {i}");

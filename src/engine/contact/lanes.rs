@@ -466,7 +466,8 @@ mod tests {
             counted: None,
         };
         let n = s.pairs.len();
-        let start = || TouchingContacts::from_each(&s.history, &vec![PairForce::default(); n]);
+        let start =
+            || TouchingContacts::from_each(s.history.iter().map(|h| (*h, PairForce::default())));
         let (mut t1, mut t2) = (start(), start());
         let lanes = instance::<L, FR, RO, TW>(ContactIsa::Lanes(isa));
         let dt = 2e-8;

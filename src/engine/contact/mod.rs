@@ -693,7 +693,7 @@ impl Saved {
     fn into_parts(self) -> (Vec<[u32; 2]>, TouchingContacts, Option<[usize; 2]>) {
         let n = self.pairs.len();
         if self.history.len() == n && self.out.len() == n {
-            let t = TouchingContacts::from_each(&self.history, &self.out);
+            let t = TouchingContacts::from_each(self.history.into_iter().zip(self.out));
             (self.pairs, t, None)
         } else {
             let lens = [self.history.len(), self.out.len()];
@@ -707,16 +707,16 @@ impl Saved {
 macro_rules! touching_store {
     ($store:ident) => {
         impl $store {
-            /// The store of `pairs` with one history and one result per pair (the saved
-            /// form: those that do not touch have the default history and a zero
+            /// The store of `pairs` with one history and one result per pair, in pair
+            /// order (those that do not touch have the default history and a zero
             /// result).
             pub fn from_each(
                 pairs: Vec<[u32; 2]>,
-                history: &[ContactHistory],
-                out: &[PairForce],
+                each: impl ExactSizeIterator<Item = (ContactHistory, PairForce)>,
             ) -> Self {
+                assert_eq!(each.len(), pairs.len(), "one history and one result a pair");
                 $store {
-                    touching: TouchingContacts::from_each(history, out),
+                    touching: TouchingContacts::from_each(each),
                     pairs,
                     ..$store::default()
                 }
@@ -1290,7 +1290,10 @@ mod tests {
                 },
             })
             .collect();
-        let store = ContactStore::from_each(pairs.clone(), &history, &out);
+        let store = ContactStore::from_each(
+            pairs.clone(),
+            history.iter().copied().zip(out.iter().copied()),
+        );
         assert_eq!(store.touching_count(), n.div_ceil(3));
         let bytes = postcard::to_allocvec(&store).unwrap();
         let each = Each {

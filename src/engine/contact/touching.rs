@@ -59,19 +59,15 @@ impl TouchingContacts {
         }
     }
 
-    /// From one history and one result per candidate (the saved form): the pairs whose
-    /// history has lasted a step touch. A pair that does not touch has the default
-    /// history and a zero result, and keeps nothing.
-    pub fn from_each(history: &[ContactHistory], out: &[PairForce]) -> Self {
-        assert_eq!(
-            history.len(),
-            out.len(),
-            "one history and one result a pair"
-        );
-        let mut t = Self::with_len(history.len());
-        for (k, (h, o)) in history.iter().zip(out).enumerate() {
+    /// From one history and one result per candidate, in pair order (the saved form,
+    /// a split run's records): the pairs whose history has lasted a step touch. A pair
+    /// that does not touch has the default history and a zero result, and keeps
+    /// nothing.
+    pub fn from_each(each: impl ExactSizeIterator<Item = (ContactHistory, PairForce)>) -> Self {
+        let mut t = Self::with_len(each.len());
+        for (k, (h, o)) in each.enumerate() {
             if h.steps > 0 {
-                t.push(k, *h, *o);
+                t.push(k, h, o);
             }
         }
         t
@@ -407,7 +403,7 @@ mod tests {
         // The saved form and back.
         let h: Vec<ContactHistory> = (0..n).map(|k| t.history(k)).collect();
         let o: Vec<PairForce> = (0..n).map(|k| t.result_or_zero(k)).collect();
-        let back = TouchingContacts::from_each(&h, &o);
+        let back = TouchingContacts::from_each(h.into_iter().zip(o));
         for k in 0..n {
             assert_eq!(back.history(k), t.history(k));
             assert_eq!(back.result(k), t.result(k));
