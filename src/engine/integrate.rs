@@ -80,15 +80,15 @@ fn sum_of_pairs(k: usize, lists: &[GatherList], plate_list: Option<&GatherList>)
     let mut fs = Vec3::zeros();
     let mut ts = Vec3::zeros();
     // Entry `e` names pair e >> 1 and its side: 0 for i (−force on j, torque on i),
-    // 1 for j.
+    // 1 for j. Without a branch on the side: the force is added times ∓1, and
+    // x + (−1 · y) is x − y bit for bit (IEEE 754 defines x − y as x + (−y), and
+    // −1 · y is y with its sign flipped, zeros and infinities included); the torque is
+    // the side's row of the result. Within a particle's list the sides come in runs
+    // that change, and the branch they made was mispredicted at each change.
     let mut add = |e: u32, o: &PairForce| {
-        if e & 1 == 0 {
-            fs -= o.force_j;
-            ts += o.torque_i;
-        } else {
-            fs += o.force_j;
-            ts += o.torque_j;
-        }
+        let side = (e & 1) as usize;
+        fs += o.force_j * [-1.0, 1.0][side];
+        ts += o.torques()[side];
     };
     for list in lists {
         match list.results {

@@ -516,6 +516,16 @@ impl PairForce {
                 as *mut [[f64; 9]; crate::engine::simd::LANES])
         }
     }
+
+    /// The torques on i and on j, in that order (the gather picks one by its side).
+    #[inline(always)]
+    pub fn torques(&self) -> &[Vec3; 2] {
+        // SAFETY: `PairForce` is `repr(C)` of three `Vec3` without padding (asserted
+        // in `rows_mut`): its second and third are `torque_i` and `torque_j`, the
+        // layout of `[Vec3; 2]`, of the same alignment. The pointer is the whole
+        // struct's, so it may read both.
+        unsafe { &*((self as *const PairForce as *const Vec3).add(1) as *const [Vec3; 2]) }
+    }
 }
 
 /// Which optional slots of the contact model are on.
