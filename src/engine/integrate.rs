@@ -319,3 +319,87 @@ fn turn(q: &mut UnitQuaternion<f64>, w: &Vec3, dt: f64) {
     let dq = Quaternion::new(0.0, half.x, half.y, half.z) * q.into_inner();
     *q = UnitQuaternion::new_normalize(q.into_inner() + dq);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pack::lattice::SplitMix64;
+
+    /// The gather's branch-free sum gives, particle by particle, the bits of the sum
+    /// the branch on the side made (−force and the torque on i where the particle is
+    /// a pair's first, +force and the torque on j where it is the second), over
+    /// particles whose lists mix both sides, results with zeros of both signs among
+    /// their components, and pairs whose results cancel.
+    #[test]
+    fn the_gather_adds_each_side_as_the_branch_on_it_did() {
+        let n = 7;
+        let mut rng = SplitMix64(19);
+        let mut pairs = Vec::new();
+        let mut out = Vec::new();
+        for p in 0..60u64 {
+            let a = (rng.next_u64() % n as u64) as u32;
+            let b = (a + 1 + (rng.next_u64() % (n as u64 - 1)) as u32) % n as u32;
+            pairs.push((a.min(b), Some(a.max(b))));
+            let mut v = || {
+                let mut c = Vec3::new(rng.symmetric(), rng.symmetric(), rng.symmetric());
+                match p % 5 {
+                    0 => c.x = 0.0,
+                    1 => c.y = -0.0,
+                    _ => {}
+                }
+                c
+            };
+            let r = PairForce {
+                force_j: v(),
+                torque_i: v(),
+                torque_j: v(),
+            };
+            out.push(r);
+            if p % 9 == 0 {
+                // The same pair again with the opposite result: sums that cancel.
+                pairs.push((a.min(b), Some(a.max(b))));
+                out.push(PairForce {
+                    force_j: -r.force_j,
+                    torque_i: -r.torque_i,
+                    torque_j: -r.torque_j,
+                });
+            }
+        }
+        let csr = Csr::build(n, pairs.iter().copied());
+        let mut force = vec![Vec3::zeros(); n];
+        let mut torque = vec![Vec3::zeros(); n];
+        let lists = [GatherList {
+            csr: &csr,
+            results: PairResults::Each(&out),
+        }];
+        gather::<false>(
+            0,
+            &mut force,
+            &mut torque,
+            &[1.0; 7],
+            Vec3::zeros(),
+            &lists,
+            None,
+        );
+        let mut sides = [0usize; 2];
+        for k in 0..n {
+            let (mut f, mut t) = (Vec3::zeros(), Vec3::zeros());
+            for &e in csr.of(k) {
+                let o = &out[(e >> 1) as usize];
+                sides[(e & 1) as usize] += 1;
+                if e & 1 == 0 {
+                    f -= o.force_j;
+                    t += o.torque_i;
+                } else {
+                    f += o.force_j;
+                    t += o.torque_j;
+                }
+            }
+            for c in 0..3 {
+                assert_eq!(force[k][c].to_bits(), f[c].to_bits(), "force of {k}");
+                assert_eq!(torque[k][c].to_bits(), t[c].to_bits(), "torque of {k}");
+            }
+        }
+        assert!(sides[0] > 50 && sides[1] > 50, "{sides:?}");
+    }
+}
