@@ -102,6 +102,11 @@ fn resumed_run_matches_uninterrupted_bit_for_bit() {
     let broken_at_n = first.bonds().broken.len();
     let rebuilds_at_n = first.counters().pair_rebuilds;
     first.save_checkpoint(&path).unwrap();
+    // The file, encoded straight to it, is the bytes of the encoding in memory.
+    assert!(
+        std::fs::read(&path).unwrap() == image(&first),
+        "saved bytes differ"
+    );
     drop(first);
     let mut resumed = World::load_checkpoint(&path).unwrap();
     // A loaded world saves to the same bytes it was loaded from.

@@ -305,12 +305,83 @@ pub(crate) fn framed(magic: &[u8; 8], payload: &[u8]) -> Vec<u8> {
 
 /// The header [`framed`] puts before `payload`.
 fn header(magic: &[u8; 8], payload: &[u8]) -> [u8; HEADER_LEN] {
+    header_of(magic, payload.len() as u64, crc32fast::hash(payload))
+}
+
+/// The header of a payload of `len` bytes with CRC-32 `crc`.
+fn header_of(magic: &[u8; 8], len: u64, crc: u32) -> [u8; HEADER_LEN] {
     let mut h = [0u8; HEADER_LEN];
     h[..8].copy_from_slice(magic);
     h[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
-    h[12..20].copy_from_slice(&(payload.len() as u64).to_le_bytes());
-    h[20..24].copy_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    h[12..20].copy_from_slice(&len.to_le_bytes());
+    h[20..24].copy_from_slice(&crc.to_le_bytes());
     h
+}
+
+/// A writer that passes its bytes on to `inner` and counts them and their CRC-32.
+struct Counted<W> {
+    inner: W,
+    len: u64,
+    crc: crc32fast::Hasher,
+}
+
+impl<W> Counted<W> {
+    fn new(inner: W) -> Self {
+        Counted {
+            inner,
+            len: 0,
+            crc: crc32fast::Hasher::new(),
+        }
+    }
+
+    fn len_and_crc(&self) -> (u64, u32) {
+        (self.len, self.crc.clone().finalize())
+    }
+}
+
+impl<W: std::io::Write> std::io::Write for Counted<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.len += n as u64;
+        self.crc.update(&buf[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Writes `value`, postcard-encoded behind its header ([`framed`]'s bytes), to `path`
+/// atomically, without the encoding in memory. The header, which comes first, needs
+/// the payload's length and CRC-32: a first encoding into a sink counts them, a second
+/// goes to the file after the header (postcard's encoding of a value is one sequence
+/// of bytes, and the second pass is checked against the first). Holding the encoding
+/// and its framed copy had raised the paper specimen's peak from 136 MB to 246 MB at
+/// each checkpoint (docs/performance.md, twenty-first part).
+fn write_framed<T: Serialize + ?Sized>(path: &Path, magic: &[u8; 8], value: &T) -> Result<()> {
+    let encoding = |e: postcard::Error| DembondError::Other(format!("encoding checkpoint: {e}"));
+    let io = |source| DembondError::Io {
+        context: format!("writing checkpoint {}", path.display()),
+        source,
+    };
+    let sink = std::io::BufWriter::with_capacity(1 << 16, Counted::new(std::io::sink()));
+    let sink = postcard::to_io(value, sink).map_err(encoding)?;
+    let (len, crc) = sink
+        .into_inner()
+        .map_err(|e| io(e.into_error()))?
+        .len_and_crc();
+    let mut file = crate::atomic::AtomicFile::create(path).map_err(io)?;
+    std::io::Write::write_all(&mut file, &header_of(magic, len, crc)).map_err(io)?;
+    let file = postcard::to_io(value, Counted::new(file)).map_err(encoding)?;
+    if file.len_and_crc() != (len, crc) {
+        // Dropping the file removes it: the checkpoint before stays.
+        return Err(DembondError::Other(format!(
+            "encoding checkpoint {}: the second encoding differs from the first",
+            path.display()
+        )));
+    }
+    file.inner.commit().map_err(io)
 }
 
 /// Checks the header and checksum and returns the payload.
@@ -627,7 +698,15 @@ pub fn save_with<T: Serialize>(path: &Path, w: &World, kind: &str, extra: &T) ->
 
 /// Saves a world and a driver's state already encoded ([`encode_extra`]) atomically.
 pub fn save_encoded(path: &Path, w: &World, kind: &str, extra: &[u8]) -> Result<()> {
-    write_manifest(path, &encode_manifest(w.data(), kind, extra, &[])?, &[])
+    let env = EnvelopeOut {
+        kind,
+        engine_version: env!("CARGO_PKG_VERSION"),
+        world: w.data(),
+        extra,
+        parts: &[],
+    };
+    write_framed(path, &MAGIC, &env)?;
+    remove_stale_parts(path, &[])
 }
 
 /// Loads a checkpoint written by [`save_with`] with the same `kind`.
