@@ -202,3 +202,22 @@ fn a_lab_test_gives_the_same_curve_with_any_pair_source() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("octree"));
 }
+
+/// A bad `DEMBOND_SWEEP` (the one-thread sweep's switch, docs/performance.md) is
+/// refused by name before anything runs.
+#[test]
+fn a_bad_sweep_switch_is_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    for v in ["0", "on", "-5"] {
+        let r = Command::new(env!("CARGO_BIN_EXE_dembond"))
+            .args(["cylinder", "--out", out.to_str().unwrap()])
+            .env("DEMBOND_SWEEP", v)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{err}");
+        assert!(err.contains(&format!("DEMBOND_SWEEP = {v}")), "{err}");
+        assert!(!out.exists(), "DEMBOND_SWEEP={v} wrote {}", out.display());
+    }
+}

@@ -1751,6 +1751,11 @@ pub fn main() -> ExitCode {
             ),
         ));
     }
+    // The engine's switch is also checked at a world's first step (an embedding's);
+    // here before anything runs.
+    if let Err(p) = crate::engine::world::sweep_from_env() {
+        bad.push(p);
+    }
     if !bad.is_empty() {
         eprintln!("error: {}", crate::DembondError::Invalid(bad));
         return ExitCode::from(crate::error::EXIT_FAILED);

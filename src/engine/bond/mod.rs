@@ -299,6 +299,9 @@ pub struct BondGraph {
     prop_store: PropStore,
     /// Gather lists.
     pub csr: Csr,
+    /// Whether every bond's first particle is below its second and the bonds come in
+    /// order of their first particle (derived with the lists; [`BondGraph::ordered`]).
+    ordered: bool,
     /// Bonds that broke, in order.
     pub broken: Vec<BondFailure>,
     /// Handle of each particle (for the public, handle-keyed API).
@@ -390,6 +393,23 @@ impl BondGraph {
             self.n_particles,
             self.pairs.iter().map(|p| (p[0], Some(p[1]))),
         );
+        self.ordered = self.pairs.iter().all(|p| p[0] < p[1])
+            && self.pairs.windows(2).all(|w| w[0][0] <= w[1][0]);
+    }
+
+    /// Whether every bond's first particle is below its second and the bonds come in
+    /// order of their first particle, as [`form`] makes them. A step may then run the
+    /// bonds of the particles below a bound before the particles above it move
+    /// (`World::step`'s sweep); bonds added later out of that order
+    /// ([`BondGraph::add`]) turn it off.
+    pub fn ordered(&self) -> bool {
+        self.ordered
+    }
+
+    /// The number of bonds whose first particle is below `particle` (of an
+    /// [`ordered`](BondGraph::ordered) graph: they come first).
+    pub fn first_below(&self, particle: u32) -> usize {
+        self.pairs.partition_point(|p| p[0] < particle)
     }
 
     /// Number of intact bonds.
@@ -754,5 +774,33 @@ mod tests {
         assert_eq!(g.failed_mask.len(), g.prop_store.len());
         assert_eq!(g.broken.len(), 3);
         assert_eq!(g.broken[1].particles, [7, 8]);
+    }
+
+    /// The graph says it is in order (first particle below the second, bonds by first
+    /// particle) as the MAXGAP rule makes it, and through removals; a bond added out
+    /// of that order says it is not, which keeps a step off the sweep.
+    #[test]
+    fn the_order_a_sweep_needs_is_tracked() {
+        let bond = ParallelBond::default();
+        let p = bond.props(1e-3, 1e-3, 2e-3);
+        let mut g = BondGraph::new(vec![RigidBodyHandle::invalid(); 6]);
+        g.add(vec![([0, 1], p), ([0, 2], p), ([1, 2], p), ([3, 4], p)]);
+        assert!(g.ordered());
+        assert_eq!(
+            [0, 1, 2, 3, 4, 6].map(|k| g.first_below(k)),
+            [0, 2, 3, 3, 4, 4]
+        );
+        let x = vec![Vec3::zeros(); 6];
+        g.failed = vec![1];
+        g.remove_failed(1, 1e-6, &x, &[1e-3; 6]);
+        assert!(g.ordered());
+        g.add(vec![([0, 5], p)]);
+        assert!(!g.ordered(), "a bond of particle 0 after particle 3's");
+        let mut h = BondGraph::new(vec![RigidBodyHandle::invalid(); 6]);
+        h.add(vec![([2, 1], p)]);
+        assert!(
+            !h.ordered(),
+            "a bond whose first particle is above its second"
+        );
     }
 }

@@ -40,6 +40,7 @@ use crate::engine::timestep::{CriticalStep, StepInputs, critical_time_step};
 use crate::error::{DembondError, Result};
 use rapier3d::prelude::RigidBodyHandle;
 use serde::{Deserialize, Serialize};
+use std::num::NonZeroUsize;
 use std::time::{Duration, Instant};
 
 /// Wall time spent in each stage.
@@ -225,6 +226,33 @@ pub struct World {
     /// The particles whose ended contacts this world counts (a split world's part:
     /// its owned ones); all where `None`.
     counted: Option<Vec<bool>>,
+    /// Particles per block of a one-thread step's sweep; `None`: the passes whole
+    /// ([`World::set_sweep`]). Not saved: it changes no bit.
+    sweep_particles: Option<NonZeroUsize>,
+    /// Whether the last step ran as a sweep ([`World::last_step_swept`]).
+    swept: bool,
+}
+
+/// Particles per block of the sweep by default: a block's pair results and particle
+/// state (about 1 KB a particle on the cylinder) stay within the 2 MB L2 of the
+/// development machine (docs/performance.md, twenty-second part).
+pub const SWEEP_PARTICLES: usize = 1024;
+
+/// The sweep's block from `DEMBOND_SWEEP`: `off`, or a particle count (the default,
+/// [`SWEEP_PARTICLES`], where unset). A measurement's switch; both give the same bits.
+pub(crate) fn sweep_from_env() -> std::result::Result<Option<NonZeroUsize>, crate::Problem> {
+    match std::env::var("DEMBOND_SWEEP") {
+        Err(_) => Ok(NonZeroUsize::new(SWEEP_PARTICLES)),
+        Ok(v) if v == "off" => Ok(None),
+        Ok(v) => match v.parse::<usize>().ok().and_then(NonZeroUsize::new) {
+            Some(n) => Ok(Some(n)),
+            None => Err(crate::Problem::new(
+                "DEMBOND_SWEEP",
+                &v,
+                "must be off or a number of particles per block, such as 1024",
+            )),
+        },
+    }
 }
 
 /// What a world runs by that is not in its data (so not in a checkpoint): its sanity
@@ -277,6 +305,8 @@ impl World {
             pair_source: PairSourceKind::default(),
             updates: PairListUpdates::default(),
             counted: None,
+            sweep_particles: sweep_from_env().unwrap_or(NonZeroUsize::new(SWEEP_PARTICLES)),
+            swept: false,
         }
     }
 
@@ -535,6 +565,22 @@ impl World {
     /// Either gives the same bits: see [`World::refresh_pairs`].
     pub fn set_partial_refresh(&mut self, on: bool) {
         self.partial_refresh = on;
+    }
+
+    /// Whether a step on one thread runs as a sweep, in blocks of `particles` (the
+    /// default: [`SWEEP_PARTICLES`], or `DEMBOND_SWEEP`), or its passes whole, one
+    /// after the other, as on several threads (`None`). A sweep computes a block's
+    /// pairs, then gathers and moves its particles while their pairs' results are in
+    /// the cache. Either gives the same bits; a world of several threads, a split
+    /// world's part, or a bond graph out of order ([`crate::engine::bond::BondGraph::ordered`])
+    /// runs the passes whole.
+    pub fn set_sweep(&mut self, particles: Option<NonZeroUsize>) {
+        self.sweep_particles = particles;
+    }
+
+    /// Whether the last step ran as a sweep ([`World::set_sweep`]).
+    pub fn last_step_swept(&self) -> bool {
+        self.swept
     }
 
     /// Sets the stage timers back to zero.

@@ -4,8 +4,11 @@
 //! energies, checkpoints.
 
 use super::{World, WorldData};
+use crate::engine::bond::blocks::LANES as BOND_LANES;
+use crate::engine::contact::touching::BLOCK as SLOT_BLOCK;
 use crate::engine::contact::{ParticleView, PlateContactStore, PlateView};
 use crate::engine::integrate::{Damping, GatherList, Motion, PairResults};
+use crate::engine::kernels::Kernels;
 use crate::engine::plates::{Plate, gather_reactions};
 use crate::engine::sanity::{
     self, Allow, CheckedAt, EnergyBaseline, EnergyNow, EnergyWatch, Sanity,
@@ -19,6 +22,10 @@ use std::time::{Duration, Instant};
 /// the plate reactions this world's pairs sum by the sum over every rank's, now or
 /// after the step. The unit type does nothing ([`World::step`]).
 pub(crate) trait StepHook {
+    /// Whether a step with this hook may run as a sweep on one thread ([`sweep`]):
+    /// the hook then has nothing to do between the halves, and its
+    /// [`StepHook::plate_reactions`] runs after every particle has moved.
+    const SWEEPS: bool = false;
     /// Called once the plate pass has summed each plate's reaction from this world's
     /// pairs, before anything reads them (the servo, the plate work). Returns whether
     /// the reactions are final. If not (no plate's motion reads its reaction), the
@@ -74,10 +81,230 @@ struct Runs<'a> {
 }
 
 impl StepHook for () {
+    const SWEEPS: bool = true;
     #[inline]
     fn plate_reactions(&mut self, _: &mut [Plate], _: &PlateContactStore) -> bool {
         true
     }
+}
+
+/// What a step's passes, gather and integration hand to the rest of the step.
+struct Passed {
+    bonds: Duration,
+    contacts: Duration,
+    gather: Duration,
+    integrate: Duration,
+    /// The largest squared displacement from the Verlet references (NaN if any is).
+    max_d2: f64,
+    reactions_final: bool,
+}
+
+/// The bond and contact passes, the gather and the integration of a world on one
+/// thread, in blocks of `block` particles: block by block, the pairs whose first
+/// particle is in the block or below (those not yet computed), then the block's
+/// gather and integration.
+///
+/// Why it is the staged step's bits: every pair's first particle is below its second
+/// and the pairs come in order of their first particle (bonds: [`BondGraph::ordered`];
+/// the contact stores keep theirs sorted). So when block `[lo, hi)` is gathered,
+/// every pair of its particles has been computed (its first particle is below `hi`),
+/// and no pair computed after it names one of its particles (such a pair's particles
+/// are both at or above `hi`); a pair computed ahead of its block (the runs end on a
+/// bond block of four or a contact block of 128) names particles that have not moved
+/// yet. Each pair reads the state the staged passes read and writes its own slot, in
+/// the same order (the runs follow one another through the pairs), and each
+/// particle's sum is the gather's, in its lists' order. Bits unchanged, on one
+/// thread or several.
+///
+/// Why it is faster: a block's pair results are still in the cache when its gather
+/// reads them; staged, the gather reads them back from memory once the specimen's
+/// arrays outgrow the caches (docs/performance.md, twenty-second part).
+///
+/// [`BondGraph::ordered`]: crate::engine::bond::BondGraph::ordered
+fn sweep(
+    data: &mut WorldData,
+    k: &Kernels,
+    counted: Option<&[bool]>,
+    block: usize,
+    dt: f64,
+) -> Passed {
+    let n = data.model.len();
+    let bonds_on = k.bonds.is_some() && !data.bonds.is_empty();
+    let plates_on = k.contacts.is_some() && k.plates;
+    let views: Vec<PlateView> = if plates_on {
+        data.plates.iter().map(|p| p.view()).collect()
+    } else {
+        Vec::new()
+    };
+    let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
+    let damping = Damping {
+        local: data.effects.local_damping.unwrap_or(0.0),
+        viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
+    };
+    let (n_bond_blocks, n_sphere, n_plate) = (
+        data.bonds.blocks(),
+        data.contacts.pairs.len(),
+        data.plate_contacts.pairs.len(),
+    );
+    // The pairs computed so far: bond blocks, sphere and plate candidates.
+    let (mut bonds_done, mut spheres_done, mut plates_done) = (0, 0, 0);
+    // The end of the first run of `len` pairs (`pairs` sorted by first particle) that
+    // holds every pair whose first particle is below `hi`, on a whole slot block.
+    let run_end = |pairs: &[[u32; 2]], hi: usize| {
+        let below = pairs.partition_point(|p| (p[0] as usize) < hi);
+        below.next_multiple_of(SLOT_BLOCK).min(pairs.len())
+    };
+    let mut p = Passed {
+        bonds: Duration::ZERO,
+        contacts: Duration::ZERO,
+        gather: Duration::ZERO,
+        integrate: Duration::ZERO,
+        max_d2: 0.0,
+        reactions_final: true,
+    };
+    let (mut gathered, mut gravity) = (0, 0);
+    let mut lo = 0;
+    while lo < n {
+        let hi = (lo + block).min(n);
+        let t0 = Instant::now();
+        if let Some(bond_pass) = k.bonds
+            && bonds_on
+        {
+            let end = if hi == n {
+                n_bond_blocks
+            } else {
+                data.bonds.first_below(hi as u32).div_ceil(BOND_LANES)
+            };
+            if end > bonds_done {
+                data.counters.bonds += bond_pass(
+                    &mut data.bonds,
+                    bonds_done..end,
+                    &data.state.position,
+                    &data.state.velocity,
+                    &data.state.angular_velocity,
+                    &data.model.radius,
+                    dt,
+                );
+                bonds_done = end;
+            }
+        }
+        let t1 = Instant::now();
+        if let Some(ck) = &k.contacts {
+            let pv = ParticleView::new(&data.model, &data.state, counted);
+            let end = if hi == n {
+                n_sphere
+            } else {
+                run_end(&data.contacts.pairs, hi)
+            };
+            if end > spheres_done {
+                let run = spheres_done..end;
+                let (pairs, mut slots) = data.contacts.slots();
+                let c = ck.sphere_pass(&pv, &pairs[run.clone()], slots.range(run), dt);
+                data.counters.add_contacts(&c);
+                spheres_done = end;
+            }
+            if plates_on {
+                let end = if hi == n {
+                    n_plate
+                } else {
+                    run_end(&data.plate_contacts.pairs, hi)
+                };
+                if end > plates_done {
+                    let run = plates_done..end;
+                    let (pairs, mut slots) = data.plate_contacts.slots();
+                    let c = ck.plate_pass(&pv, &views, &pairs[run.clone()], slots.range(run), dt);
+                    data.counters.add_plate_contacts(&c);
+                    plates_done = end;
+                }
+            }
+        }
+        let t2 = Instant::now();
+        let mut lists: Vec<GatherList> = Vec::with_capacity(2);
+        if bonds_on {
+            lists.push(GatherList {
+                csr: &data.bonds.csr,
+                results: PairResults::Each(&data.bonds.out),
+            });
+        }
+        if k.contacts.is_some() {
+            let c = &data.contacts;
+            lists.push(GatherList {
+                csr: &c.csr,
+                results: PairResults::Touching(&c.touching),
+            });
+        }
+        let plate_list = k.plates.then(|| {
+            let c = &data.plate_contacts;
+            GatherList {
+                csr: &c.csr,
+                results: PairResults::Touching(&c.touching),
+            }
+        });
+        let r = lo..hi;
+        let (ni, gi) = (k.gather)(
+            lo,
+            &mut data.state.force[r.clone()],
+            &mut data.state.torque[r.clone()],
+            &data.model.mass,
+            g,
+            &lists,
+            plate_list,
+        );
+        gathered += ni;
+        gravity += gi;
+        if let Some(ext) = &data.external_force {
+            for (f, e) in data.state.force[r.clone()].iter_mut().zip(&ext[r.clone()]) {
+                *f += e;
+            }
+        }
+        if let Some(ext) = &data.external_torque {
+            for (t, e) in data.state.torque[r.clone()].iter_mut().zip(&ext[r.clone()]) {
+                *t += e;
+            }
+        }
+        let t3 = Instant::now();
+        let st = &mut data.state;
+        let (d2, done) = (k.integrate)(
+            Motion {
+                position: &mut st.position[r.clone()],
+                velocity: &mut st.velocity[r.clone()],
+                angular_velocity: &mut st.angular_velocity[r.clone()],
+                orientation: &mut st.orientation[r.clone()],
+            },
+            &st.force[r.clone()],
+            &st.torque[r.clone()],
+            &data.model.inv_mass[r.clone()],
+            &data.model.inv_inertia[r.clone()],
+            &data.reference[r.clone()],
+            damping,
+            dt,
+        );
+        // NaN, if any, is kept: `max` would drop it.
+        p.max_d2 = if d2.is_nan() || p.max_d2.is_nan() {
+            f64::NAN
+        } else {
+            p.max_d2.max(d2)
+        };
+        data.counters.add_integration(&done);
+        let t4 = Instant::now();
+        p.bonds += t1 - t0;
+        p.contacts += t2 - t1;
+        p.gather += t3 - t2;
+        p.integrate += t4 - t3;
+        lo = hi;
+    }
+    data.counters.gather += gathered;
+    data.counters.gravity += gravity;
+    if k.bonds.is_some() {
+        data.bonds.collect_failed();
+    }
+    if plates_on {
+        let t = Instant::now();
+        let c = &data.plate_contacts;
+        gather_reactions(&mut data.plates, &c.pairs, &c.touching);
+        p.contacts += t.elapsed();
+    }
+    p
 }
 
 impl World {
@@ -98,6 +325,7 @@ impl World {
         // checked where they are made (the integration's finiteness test).
         if self.inputs_unchecked {
             self.check_inputs()?;
+            super::sweep_from_env().map_err(|p| DembondError::Invalid(vec![p]))?;
             self.inputs_unchecked = false;
         }
         let watch_energy = !self.sanity.allows(Allow::EnergyGrowth);
@@ -108,6 +336,14 @@ impl World {
             self.update_pairs()?;
         }
         let dt = self.data.dt;
+        // One thread, one world and pairs in order: the sweep (same bits, [`sweep`]).
+        let block = self.sweep_particles.filter(|_| {
+            halves.is_none()
+                && H::SWEEPS
+                && rayon::current_num_threads() == 1
+                && (self.kernels.bonds.is_none() || self.data.bonds.ordered())
+        });
+        self.swept = block.is_some();
         let counted = self.counted.as_deref();
         let data = &mut self.data;
         let k = &self.kernels;
@@ -125,137 +361,163 @@ impl World {
                 particles: std::slice::from_ref(&all[2]),
             },
         };
-        let mut bonds_s = Duration::ZERO;
-        let mut contacts_s = Duration::ZERO;
-        for half in 0..2 {
-            if half == 1 {
-                hook.between_halves(data)?;
+        let passed = if let Some(block) = block {
+            let mut p = sweep(data, k, counted, block.get(), dt);
+            if k.contacts.is_some() && k.plates {
+                p.reactions_final = hook.plate_reactions(&mut data.plates, &data.plate_contacts);
             }
-            let t0 = Instant::now();
-            if let Some(bond_pass) = k.bonds
-                && !data.bonds.is_empty()
-            {
-                for run in runs.bond_blocks[half] {
-                    data.counters.bonds += bond_pass(
-                        &mut data.bonds,
-                        run.clone(),
-                        &data.state.position,
-                        &data.state.velocity,
-                        &data.state.angular_velocity,
-                        &data.model.radius,
-                        dt,
-                    );
+            p
+        } else {
+            let mut bonds_s = Duration::ZERO;
+            let mut contacts_s = Duration::ZERO;
+            for half in 0..2 {
+                if half == 1 {
+                    hook.between_halves(data)?;
                 }
+                let t0 = Instant::now();
+                if let Some(bond_pass) = k.bonds
+                    && !data.bonds.is_empty()
+                {
+                    for run in runs.bond_blocks[half] {
+                        data.counters.bonds += bond_pass(
+                            &mut data.bonds,
+                            run.clone(),
+                            &data.state.position,
+                            &data.state.velocity,
+                            &data.state.angular_velocity,
+                            &data.model.radius,
+                            dt,
+                        );
+                    }
+                }
+                let t1 = Instant::now();
+                if let Some(ck) = &k.contacts {
+                    let pv = ParticleView::new(&data.model, &data.state, counted);
+                    let (pairs, mut slots) = data.contacts.slots();
+                    for run in runs.sphere_pairs[half] {
+                        let n =
+                            ck.sphere_pass(&pv, &pairs[run.clone()], slots.range(run.clone()), dt);
+                        data.counters.add_contacts(&n);
+                    }
+                }
+                bonds_s += t1 - t0;
+                contacts_s += t1.elapsed();
+            }
+            if k.bonds.is_some() {
+                data.bonds.collect_failed();
             }
             let t1 = Instant::now();
-            if let Some(ck) = &k.contacts {
-                let pv = ParticleView::new(&data.model, &data.state, counted);
-                let (pairs, mut slots) = data.contacts.slots();
-                for run in runs.sphere_pairs[half] {
-                    let n = ck.sphere_pass(&pv, &pairs[run.clone()], slots.range(run.clone()), dt);
-                    data.counters.add_contacts(&n);
+            let pv = ParticleView::new(&data.model, &data.state, counted);
+            let mut reactions_final = true;
+            if let Some(ck) = &k.contacts
+                && k.plates
+            {
+                let views: Vec<PlateView> = data.plates.iter().map(|p| p.view()).collect();
+                let (pairs, slots) = data.plate_contacts.slots();
+                let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
+                data.counters.add_plate_contacts(&n);
+                let c = &data.plate_contacts;
+                gather_reactions(&mut data.plates, &c.pairs, &c.touching);
+                reactions_final = hook.plate_reactions(&mut data.plates, c);
+            }
+            let t2 = Instant::now();
+            let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
+            let mut lists: Vec<GatherList> = Vec::with_capacity(2);
+            if k.bonds.is_some() && !data.bonds.is_empty() {
+                lists.push(GatherList {
+                    csr: &data.bonds.csr,
+                    results: PairResults::Each(&data.bonds.out),
+                });
+            }
+            if k.contacts.is_some() {
+                let c = &data.contacts;
+                lists.push(GatherList {
+                    csr: &c.csr,
+                    results: PairResults::Touching(&c.touching),
+                });
+            }
+            let plate_list = k.plates.then(|| {
+                let c = &data.plate_contacts;
+                GatherList {
+                    csr: &c.csr,
+                    results: PairResults::Touching(&c.touching),
+                }
+            });
+            let (mut n, mut gravity) = (0, 0);
+            for r in runs.particles {
+                let (ni, gi) = (k.gather)(
+                    r.start,
+                    &mut data.state.force[r.clone()],
+                    &mut data.state.torque[r.clone()],
+                    &data.model.mass,
+                    g,
+                    &lists,
+                    plate_list,
+                );
+                n += ni;
+                gravity += gi;
+            }
+            data.counters.gather += n;
+            data.counters.gravity += gravity;
+            if let Some(ext) = &data.external_force {
+                for (f, e) in data.state.force.iter_mut().zip(ext) {
+                    *f += e;
                 }
             }
-            bonds_s += t1 - t0;
-            contacts_s += t1.elapsed();
-        }
-        if k.bonds.is_some() {
-            data.bonds.collect_failed();
-        }
-        let t1 = Instant::now();
-        let pv = ParticleView::new(&data.model, &data.state, counted);
-        let mut reactions_final = true;
-        if let Some(ck) = &k.contacts
-            && k.plates
-        {
-            let views: Vec<PlateView> = data.plates.iter().map(|p| p.view()).collect();
-            let (pairs, slots) = data.plate_contacts.slots();
-            let n = ck.plate_pass(&pv, &views, pairs, slots, dt);
-            data.counters.add_plate_contacts(&n);
-            let c = &data.plate_contacts;
-            gather_reactions(&mut data.plates, &c.pairs, &c.touching);
-            reactions_final = hook.plate_reactions(&mut data.plates, c);
-        }
-        let t2 = Instant::now();
-        let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
-        let mut lists: Vec<GatherList> = Vec::with_capacity(2);
-        if k.bonds.is_some() && !data.bonds.is_empty() {
-            lists.push(GatherList {
-                csr: &data.bonds.csr,
-                results: PairResults::Each(&data.bonds.out),
-            });
-        }
-        if k.contacts.is_some() {
-            let c = &data.contacts;
-            lists.push(GatherList {
-                csr: &c.csr,
-                results: PairResults::Touching(&c.touching),
-            });
-        }
-        let plate_list = k.plates.then(|| {
-            let c = &data.plate_contacts;
-            GatherList {
-                csr: &c.csr,
-                results: PairResults::Touching(&c.touching),
+            if let Some(ext) = &data.external_torque {
+                for (t, e) in data.state.torque.iter_mut().zip(ext) {
+                    *t += e;
+                }
             }
-        });
-        let (mut n, mut gravity) = (0, 0);
-        for r in runs.particles {
-            let (ni, gi) = (k.gather)(
-                r.start,
-                &mut data.state.force[r.clone()],
-                &mut data.state.torque[r.clone()],
-                &data.model.mass,
-                g,
-                &lists,
-                plate_list,
-            );
-            n += ni;
-            gravity += gi;
-        }
-        data.counters.gather += n;
-        data.counters.gravity += gravity;
-        if let Some(ext) = &data.external_force {
-            for (f, e) in data.state.force.iter_mut().zip(ext) {
-                *f += e;
-            }
-        }
-        if let Some(ext) = &data.external_torque {
-            for (t, e) in data.state.torque.iter_mut().zip(ext) {
-                *t += e;
-            }
-        }
-        let t_gathered = Instant::now();
-        let damping = Damping {
-            local: data.effects.local_damping.unwrap_or(0.0),
-            viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
-        };
-        let mut max_d2: f64 = 0.0;
-        for r in runs.particles {
-            let st = &mut data.state;
-            let (d2, done) = (k.integrate)(
-                Motion {
-                    position: &mut st.position[r.clone()],
-                    velocity: &mut st.velocity[r.clone()],
-                    angular_velocity: &mut st.angular_velocity[r.clone()],
-                    orientation: &mut st.orientation[r.clone()],
-                },
-                &st.force[r.clone()],
-                &st.torque[r.clone()],
-                &data.model.inv_mass[r.clone()],
-                &data.model.inv_inertia[r.clone()],
-                &data.reference[r.clone()],
-                damping,
-                dt,
-            );
-            // NaN, if any, is kept: `max` would drop it.
-            max_d2 = if d2.is_nan() || max_d2.is_nan() {
-                f64::NAN
-            } else {
-                max_d2.max(d2)
+            let t_gathered = Instant::now();
+            let damping = Damping {
+                local: data.effects.local_damping.unwrap_or(0.0),
+                viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
             };
-            data.counters.add_integration(&done);
-        }
+            let mut max_d2: f64 = 0.0;
+            for r in runs.particles {
+                let st = &mut data.state;
+                let (d2, done) = (k.integrate)(
+                    Motion {
+                        position: &mut st.position[r.clone()],
+                        velocity: &mut st.velocity[r.clone()],
+                        angular_velocity: &mut st.angular_velocity[r.clone()],
+                        orientation: &mut st.orientation[r.clone()],
+                    },
+                    &st.force[r.clone()],
+                    &st.torque[r.clone()],
+                    &data.model.inv_mass[r.clone()],
+                    &data.model.inv_inertia[r.clone()],
+                    &data.reference[r.clone()],
+                    damping,
+                    dt,
+                );
+                // NaN, if any, is kept: `max` would drop it.
+                max_d2 = if d2.is_nan() || max_d2.is_nan() {
+                    f64::NAN
+                } else {
+                    max_d2.max(d2)
+                };
+                data.counters.add_integration(&done);
+            }
+            Passed {
+                bonds: bonds_s,
+                contacts: contacts_s + (t2 - t1),
+                gather: t_gathered - t2,
+                integrate: t_gathered.elapsed(),
+                max_d2,
+                reactions_final,
+            }
+        };
+        let Passed {
+            bonds: bonds_s,
+            contacts: contacts_s,
+            gather: gather_s,
+            integrate: integrate_s,
+            max_d2,
+            reactions_final,
+        } = passed;
+        let t_tail = Instant::now();
         if watch_energy {
             self.watch.work_in_j += self.work_of_fixed_and_loads(dt);
         }
@@ -286,9 +548,9 @@ impl World {
         }
         let t4 = Instant::now();
         self.timers.bonds += bonds_s;
-        self.timers.contacts += contacts_s + (t2 - t1);
-        self.timers.gather += t_gathered - t2;
-        self.timers.integrate += t3 - t_gathered;
+        self.timers.contacts += contacts_s;
+        self.timers.gather += gather_s;
+        self.timers.integrate += integrate_s + (t3 - t_tail);
         self.timers.failures += t4 - t3;
         if !max_d2.is_finite() {
             return Err(self.non_finite());
