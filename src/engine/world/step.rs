@@ -141,15 +141,10 @@ fn sweep(
         local: data.effects.local_damping.unwrap_or(0.0),
         viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
     };
-    let (n_bond_blocks, n_sphere, n_plate) = (
-        data.bonds.blocks(),
-        data.contacts.pairs.len(),
-        data.plate_contacts.pairs.len(),
-    );
     // The pairs computed so far: bond blocks, sphere and plate candidates.
     let (mut bonds_done, mut spheres_done, mut plates_done) = (0, 0, 0);
-    // The end of the first run of `len` pairs (`pairs` sorted by first particle) that
-    // holds every pair whose first particle is below `hi`, on a whole slot block.
+    // Where a run of candidates (`pairs` sorted by first particle) must end to hold
+    // every pair whose first particle is below `hi`: on a whole block of slots.
     let run_end = |pairs: &[[u32; 2]], hi: usize| {
         let below = pairs.partition_point(|p| (p[0] as usize) < hi);
         below.next_multiple_of(SLOT_BLOCK).min(pairs.len())
@@ -170,11 +165,8 @@ fn sweep(
         if let Some(bond_pass) = k.bonds
             && bonds_on
         {
-            let end = if hi == n {
-                n_bond_blocks
-            } else {
-                data.bonds.first_below(hi as u32).div_ceil(BOND_LANES)
-            };
+            // At the last block, every bond: its block count.
+            let end = data.bonds.first_below(hi as u32).div_ceil(BOND_LANES);
             if end > bonds_done {
                 data.counters.bonds += bond_pass(
                     &mut data.bonds,
@@ -191,11 +183,7 @@ fn sweep(
         let t1 = Instant::now();
         if let Some(ck) = &k.contacts {
             let pv = ParticleView::new(&data.model, &data.state, counted);
-            let end = if hi == n {
-                n_sphere
-            } else {
-                run_end(&data.contacts.pairs, hi)
-            };
+            let end = run_end(&data.contacts.pairs, hi);
             if end > spheres_done {
                 let run = spheres_done..end;
                 let (pairs, mut slots) = data.contacts.slots();
@@ -204,11 +192,7 @@ fn sweep(
                 spheres_done = end;
             }
             if plates_on {
-                let end = if hi == n {
-                    n_plate
-                } else {
-                    run_end(&data.plate_contacts.pairs, hi)
-                };
+                let end = run_end(&data.plate_contacts.pairs, hi);
                 if end > plates_done {
                     let run = plates_done..end;
                     let (pairs, mut slots) = data.plate_contacts.slots();
@@ -219,73 +203,13 @@ fn sweep(
             }
         }
         let t2 = Instant::now();
-        let mut lists: Vec<GatherList> = Vec::with_capacity(2);
-        if bonds_on {
-            lists.push(GatherList {
-                csr: &data.bonds.csr,
-                results: PairResults::Each(&data.bonds.out),
-            });
-        }
-        if k.contacts.is_some() {
-            let c = &data.contacts;
-            lists.push(GatherList {
-                csr: &c.csr,
-                results: PairResults::Touching(&c.touching),
-            });
-        }
-        let plate_list = k.plates.then(|| {
-            let c = &data.plate_contacts;
-            GatherList {
-                csr: &c.csr,
-                results: PairResults::Touching(&c.touching),
-            }
-        });
         let r = lo..hi;
-        let (ni, gi) = (k.gather)(
-            lo,
-            &mut data.state.force[r.clone()],
-            &mut data.state.torque[r.clone()],
-            &data.model.mass,
-            g,
-            &lists,
-            plate_list,
-        );
+        let (ni, gi) = gather_run(data, k, r.clone(), g);
         gathered += ni;
         gravity += gi;
-        if let Some(ext) = &data.external_force {
-            for (f, e) in data.state.force[r.clone()].iter_mut().zip(&ext[r.clone()]) {
-                *f += e;
-            }
-        }
-        if let Some(ext) = &data.external_torque {
-            for (t, e) in data.state.torque[r.clone()].iter_mut().zip(&ext[r.clone()]) {
-                *t += e;
-            }
-        }
+        add_external_loads(data, r.clone());
         let t3 = Instant::now();
-        let st = &mut data.state;
-        let (d2, done) = (k.integrate)(
-            Motion {
-                position: &mut st.position[r.clone()],
-                velocity: &mut st.velocity[r.clone()],
-                angular_velocity: &mut st.angular_velocity[r.clone()],
-                orientation: &mut st.orientation[r.clone()],
-            },
-            &st.force[r.clone()],
-            &st.torque[r.clone()],
-            &data.model.inv_mass[r.clone()],
-            &data.model.inv_inertia[r.clone()],
-            &data.reference[r.clone()],
-            damping,
-            dt,
-        );
-        // NaN, if any, is kept: `max` would drop it.
-        p.max_d2 = if d2.is_nan() || p.max_d2.is_nan() {
-            f64::NAN
-        } else {
-            p.max_d2.max(d2)
-        };
-        data.counters.add_integration(&done);
+        move_run(data, k, r, damping, dt, &mut p.max_d2);
         let t4 = Instant::now();
         p.bonds += t1 - t0;
         p.contacts += t2 - t1;
@@ -293,6 +217,13 @@ fn sweep(
         p.integrate += t4 - t3;
         lo = hi;
     }
+    // Every pair computed, once.
+    assert!(
+        (!bonds_on || bonds_done == data.bonds.blocks())
+            && (k.contacts.is_none() || spheres_done == data.contacts.pairs.len())
+            && (!plates_on || plates_done == data.plate_contacts.pairs.len()),
+        "a sweep left pairs out"
+    );
     data.counters.gather += gathered;
     data.counters.gravity += gravity;
     if k.bonds.is_some() {
@@ -305,6 +236,95 @@ fn sweep(
         p.contacts += t.elapsed();
     }
     p
+}
+
+/// The gather ([`crate::engine::integrate::gather`]) of the particles `r`: their
+/// bonds', touching contacts' and plates' results and gravity, in list order.
+/// Returns the particles gathered and those given gravity.
+fn gather_run(data: &mut WorldData, k: &Kernels, r: Range<usize>, g: Vec3) -> (u64, u64) {
+    let mut lists: Vec<GatherList> = Vec::with_capacity(2);
+    if k.bonds.is_some() && !data.bonds.is_empty() {
+        lists.push(GatherList {
+            csr: &data.bonds.csr,
+            results: PairResults::Each(&data.bonds.out),
+        });
+    }
+    if k.contacts.is_some() {
+        let c = &data.contacts;
+        lists.push(GatherList {
+            csr: &c.csr,
+            results: PairResults::Touching(&c.touching),
+        });
+    }
+    let plate_list = k.plates.then(|| {
+        let c = &data.plate_contacts;
+        GatherList {
+            csr: &c.csr,
+            results: PairResults::Touching(&c.touching),
+        }
+    });
+    (k.gather)(
+        r.start,
+        &mut data.state.force[r.clone()],
+        &mut data.state.torque[r],
+        &data.model.mass,
+        g,
+        &lists,
+        plate_list,
+    )
+}
+
+/// Adds the host's external forces and torques, if any, to the particles `r` (a list
+/// shorter than the particles loads the first ones only, as it always did).
+fn add_external_loads(data: &mut WorldData, r: Range<usize>) {
+    let (skip, take) = (r.start, r.len());
+    if let Some(ext) = &data.external_force {
+        let ext = ext.iter().skip(skip).take(take);
+        for (f, e) in data.state.force[r.clone()].iter_mut().zip(ext) {
+            *f += e;
+        }
+    }
+    if let Some(ext) = &data.external_torque {
+        let ext = ext.iter().skip(skip).take(take);
+        for (t, e) in data.state.torque[r].iter_mut().zip(ext) {
+            *t += e;
+        }
+    }
+}
+
+/// The integration of the particles `r`, raising `max_d2` to their largest squared
+/// displacement from the Verlet references (NaN, if any, is kept: `max` would drop
+/// it).
+fn move_run(
+    data: &mut WorldData,
+    k: &Kernels,
+    r: Range<usize>,
+    damping: Damping,
+    dt: f64,
+    max_d2: &mut f64,
+) {
+    let st = &mut data.state;
+    let (d2, done) = (k.integrate)(
+        Motion {
+            position: &mut st.position[r.clone()],
+            velocity: &mut st.velocity[r.clone()],
+            angular_velocity: &mut st.angular_velocity[r.clone()],
+            orientation: &mut st.orientation[r.clone()],
+        },
+        &st.force[r.clone()],
+        &st.torque[r.clone()],
+        &data.model.inv_mass[r.clone()],
+        &data.model.inv_inertia[r.clone()],
+        &data.reference[r],
+        damping,
+        dt,
+    );
+    *max_d2 = if d2.is_nan() || max_d2.is_nan() {
+        f64::NAN
+    } else {
+        max_d2.max(d2)
+    };
+    data.counters.add_integration(&done);
 }
 
 impl World {
@@ -422,53 +442,15 @@ impl World {
             }
             let t2 = Instant::now();
             let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
-            let mut lists: Vec<GatherList> = Vec::with_capacity(2);
-            if k.bonds.is_some() && !data.bonds.is_empty() {
-                lists.push(GatherList {
-                    csr: &data.bonds.csr,
-                    results: PairResults::Each(&data.bonds.out),
-                });
-            }
-            if k.contacts.is_some() {
-                let c = &data.contacts;
-                lists.push(GatherList {
-                    csr: &c.csr,
-                    results: PairResults::Touching(&c.touching),
-                });
-            }
-            let plate_list = k.plates.then(|| {
-                let c = &data.plate_contacts;
-                GatherList {
-                    csr: &c.csr,
-                    results: PairResults::Touching(&c.touching),
-                }
-            });
             let (mut n, mut gravity) = (0, 0);
             for r in runs.particles {
-                let (ni, gi) = (k.gather)(
-                    r.start,
-                    &mut data.state.force[r.clone()],
-                    &mut data.state.torque[r.clone()],
-                    &data.model.mass,
-                    g,
-                    &lists,
-                    plate_list,
-                );
+                let (ni, gi) = gather_run(data, k, r.clone(), g);
                 n += ni;
                 gravity += gi;
             }
             data.counters.gather += n;
             data.counters.gravity += gravity;
-            if let Some(ext) = &data.external_force {
-                for (f, e) in data.state.force.iter_mut().zip(ext) {
-                    *f += e;
-                }
-            }
-            if let Some(ext) = &data.external_torque {
-                for (t, e) in data.state.torque.iter_mut().zip(ext) {
-                    *t += e;
-                }
-            }
+            add_external_loads(data, 0..data.model.len());
             let t_gathered = Instant::now();
             let damping = Damping {
                 local: data.effects.local_damping.unwrap_or(0.0),
@@ -476,29 +458,7 @@ impl World {
             };
             let mut max_d2: f64 = 0.0;
             for r in runs.particles {
-                let st = &mut data.state;
-                let (d2, done) = (k.integrate)(
-                    Motion {
-                        position: &mut st.position[r.clone()],
-                        velocity: &mut st.velocity[r.clone()],
-                        angular_velocity: &mut st.angular_velocity[r.clone()],
-                        orientation: &mut st.orientation[r.clone()],
-                    },
-                    &st.force[r.clone()],
-                    &st.torque[r.clone()],
-                    &data.model.inv_mass[r.clone()],
-                    &data.model.inv_inertia[r.clone()],
-                    &data.reference[r.clone()],
-                    damping,
-                    dt,
-                );
-                // NaN, if any, is kept: `max` would drop it.
-                max_d2 = if d2.is_nan() || max_d2.is_nan() {
-                    f64::NAN
-                } else {
-                    max_d2.max(d2)
-                };
-                data.counters.add_integration(&done);
+                move_run(data, k, r.clone(), damping, dt, &mut max_d2);
             }
             Passed {
                 bonds: bonds_s,
