@@ -1179,6 +1179,39 @@ fn nan_in_a_builder_particle_is_refused_with_its_field_path() {
     }
 }
 
+/// External loads of the wrong length (one entry a particle is the rule) are refused
+/// by the next step, naming the list and its length, before anything runs; the right
+/// length steps.
+#[test]
+fn external_loads_of_the_wrong_length_fail_the_next_step_naming_them() {
+    serial(|| {
+        let mut w = chain(TimeStep::default()).unwrap();
+        w.run(3).unwrap();
+        let n = w.len();
+        for (force, torque, name, len) in [
+            (Some(n - 1), None, "external forces", n - 1),
+            (None, Some(n + 2), "external torques", n + 2),
+        ] {
+            let loads = |l: Option<usize>| l.map(|l| vec![Vec3::zeros(); l]);
+            w.set_external_loads(loads(force), loads(torque));
+            match w
+                .step()
+                .expect_err("a list of the wrong length must fail the step")
+            {
+                DembondError::Invalid(p) => {
+                    assert_eq!(p[0].path, name);
+                    assert_eq!(p[0].value, format!("{len} entries"));
+                }
+                other => panic!("wrong error {other:?}"),
+            }
+            assert_eq!(w.state().step, 3, "refused before the step ran");
+        }
+        w.set_external_loads(Some(vec![Vec3::zeros(); n]), None);
+        w.step().unwrap();
+        assert_eq!(w.state().step, 4);
+    });
+}
+
 #[test]
 fn nan_set_between_steps_fails_the_next_step_naming_it() {
     serial(|| {

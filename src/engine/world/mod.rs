@@ -595,8 +595,10 @@ impl World {
 
     /// External forces (N) and torques (N·m) per particle added after the gather
     /// (e.g. contacts with a host application's bodies, [`crate::embed`]); `None`
-    /// (the default) costs nothing.
+    /// (the default) costs nothing. Each list has one entry per particle: the next
+    /// step refuses one of another length, naming it.
     pub fn set_external_loads(&mut self, force: Option<Vec<Vec3>>, torque: Option<Vec<Vec3>>) {
+        self.inputs_unchecked = true;
         self.data.external_force = force;
         self.data.external_torque = torque;
     }

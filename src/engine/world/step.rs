@@ -274,19 +274,16 @@ fn gather_run(data: &mut WorldData, k: &Kernels, r: Range<usize>, g: Vec3) -> (u
     )
 }
 
-/// Adds the host's external forces and torques, if any, to the particles `r` (a list
-/// shorter than the particles loads the first ones only, as it always did).
+/// Adds the host's external forces and torques, if any, to the particles `r` (one
+/// entry a particle: the step's input check refuses other lengths).
 fn add_external_loads(data: &mut WorldData, r: Range<usize>) {
-    let (skip, take) = (r.start, r.len());
     if let Some(ext) = &data.external_force {
-        let ext = ext.iter().skip(skip).take(take);
-        for (f, e) in data.state.force[r.clone()].iter_mut().zip(ext) {
+        for (f, e) in data.state.force[r.clone()].iter_mut().zip(&ext[r.clone()]) {
             *f += e;
         }
     }
     if let Some(ext) = &data.external_torque {
-        let ext = ext.iter().skip(skip).take(take);
-        for (t, e) in data.state.torque[r].iter_mut().zip(ext) {
+        for (t, e) in data.state.torque[r.clone()].iter_mut().zip(&ext[r]) {
             *t += e;
         }
     }
@@ -733,6 +730,21 @@ impl World {
     /// have run, rather than a neighbour it spread to through a bond or contact.
     /// One multiply-add per component: `c × 0` is NaN only for a non-finite `c`.
     fn check_inputs(&self) -> Result<()> {
+        let n = self.data.model.len();
+        for (name, loads) in [
+            ("external forces", &self.data.external_force),
+            ("external torques", &self.data.external_torque),
+        ] {
+            if let Some(l) = loads
+                && l.len() != n
+            {
+                return Err(DembondError::Invalid(vec![crate::Problem::new(
+                    name,
+                    format!("{} entries", l.len()),
+                    &format!("must have one per particle ({n})"),
+                )]));
+            }
+        }
         let s = &self.data.state;
         let mut acc = 0.0f64;
         for ((x, v), w) in s.position.iter().zip(&s.velocity).zip(&s.angular_velocity) {
