@@ -233,9 +233,9 @@ pub struct World {
     swept: bool,
 }
 
-/// Particles per block of the sweep by default: a block's pair results and particle
-/// state (about 1 KB a particle on the cylinder) stay within the 2 MB L2 of the
-/// development machine (docs/performance.md, twenty-second part).
+/// Particles per block of the sweep by default, as measured on the 161,100-particle
+/// cylinder: blocks of 256 were slower, of 2,048 to 8,192 no faster
+/// (docs/performance.md, twenty-second part).
 pub const SWEEP_PARTICLES: usize = 1024;
 
 /// The sweep's block from `DEMBOND_SWEEP`: `off`, or a particle count (the default,
