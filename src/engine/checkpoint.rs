@@ -119,6 +119,19 @@ struct EnvelopeOut<'a> {
     parts: &'a [PartFile],
 }
 
+impl<'a> EnvelopeOut<'a> {
+    /// The envelope of `world` for driver `kind`, stamped with this engine's version.
+    fn new(world: &'a WorldData, kind: &'a str, extra: &'a [u8], parts: &'a [PartFile]) -> Self {
+        EnvelopeOut {
+            kind,
+            engine_version: env!("CARGO_PKG_VERSION"),
+            world,
+            extra,
+            parts,
+        }
+    }
+}
+
 #[derive(Deserialize)]
 struct Envelope {
     kind: String,
@@ -283,13 +296,7 @@ pub(crate) fn encode_manifest(
     extra: &[u8],
     parts: &[PartFile],
 ) -> Result<Vec<u8>> {
-    let env = EnvelopeOut {
-        kind,
-        engine_version: env!("CARGO_PKG_VERSION"),
-        world,
-        extra,
-        parts,
-    };
+    let env = EnvelopeOut::new(world, kind, extra, parts);
     let payload = postcard::to_stdvec(&env)
         .map_err(|e| DembondError::Other(format!("encoding checkpoint: {e}")))?;
     Ok(framed(&MAGIC, &payload))
@@ -698,14 +705,7 @@ pub fn save_with<T: Serialize>(path: &Path, w: &World, kind: &str, extra: &T) ->
 
 /// Saves a world and a driver's state already encoded ([`encode_extra`]) atomically.
 pub fn save_encoded(path: &Path, w: &World, kind: &str, extra: &[u8]) -> Result<()> {
-    let env = EnvelopeOut {
-        kind,
-        engine_version: env!("CARGO_PKG_VERSION"),
-        world: w.data(),
-        extra,
-        parts: &[],
-    };
-    write_framed(path, &MAGIC, &env)?;
+    write_framed(path, &MAGIC, &EnvelopeOut::new(w.data(), kind, extra, &[]))?;
     remove_stale_parts(path, &[])
 }
 

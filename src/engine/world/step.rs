@@ -121,11 +121,14 @@ struct Passed {
 /// arrays outgrow the caches (docs/performance.md, twenty-second part).
 ///
 /// [`BondGraph::ordered`]: crate::engine::bond::BondGraph::ordered
+#[allow(clippy::too_many_arguments)]
 fn sweep(
     data: &mut WorldData,
     k: &Kernels,
     counted: Option<&[bool]>,
     block: usize,
+    g: Vec3,
+    damping: Damping,
     dt: f64,
 ) -> Passed {
     let n = data.model.len();
@@ -135,11 +138,6 @@ fn sweep(
         data.plates.iter().map(|p| p.view()).collect()
     } else {
         Vec::new()
-    };
-    let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
-    let damping = Damping {
-        local: data.effects.local_damping.unwrap_or(0.0),
-        viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
     };
     // The pairs computed so far: bond blocks, sphere and plate candidates.
     let (mut bonds_done, mut spheres_done, mut plates_done) = (0, 0, 0);
@@ -378,8 +376,13 @@ impl World {
                 particles: std::slice::from_ref(&all[2]),
             },
         };
+        let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
+        let damping = Damping {
+            local: data.effects.local_damping.unwrap_or(0.0),
+            viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
+        };
         let passed = if let Some(block) = block {
-            let mut p = sweep(data, k, counted, block.get(), dt);
+            let mut p = sweep(data, k, counted, block.get(), g, damping, dt);
             if k.contacts.is_some() && k.plates {
                 p.reactions_final = hook.plate_reactions(&mut data.plates, &data.plate_contacts);
             }
@@ -438,7 +441,6 @@ impl World {
                 reactions_final = hook.plate_reactions(&mut data.plates, c);
             }
             let t2 = Instant::now();
-            let g = data.effects.gravity.map_or(Vec3::zeros(), Vec3::from);
             let (mut n, mut gravity) = (0, 0);
             for r in runs.particles {
                 let (ni, gi) = gather_run(data, k, r.clone(), g);
@@ -449,10 +451,6 @@ impl World {
             data.counters.gravity += gravity;
             add_external_loads(data, 0..data.model.len());
             let t_gathered = Instant::now();
-            let damping = Damping {
-                local: data.effects.local_damping.unwrap_or(0.0),
-                viscous_per_s: data.effects.viscous_damping_per_s.unwrap_or(0.0),
-            };
             let mut max_d2: f64 = 0.0;
             for r in runs.particles {
                 move_run(data, k, r.clone(), damping, dt, &mut max_d2);
